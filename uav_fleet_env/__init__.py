@@ -1,0 +1,40 @@
+"""uav_fleet_env: health-aware task allocation for UAV fleets (PettingZoo + Gymnasium).
+
+- ``uav_fleet_v0``: the multi-agent PettingZoo env (one agent per UAV).
+- ``UAVFleetAllocationEnv``: the centralized single-agent Gymnasium view of the same fleet.
+- ``SimplexRegressionEnv``: the paper's simplex regression task.
+- ``core``: the vectorised numpy simulator underneath all of them.
+"""
+
+import gymnasium
+import pettingzoo
+
+from . import uav_fleet_v0
+from .allocation_env import UAVFleetAllocationEnv
+from .core import DegradationParams, FleetSimulator, MissionParams, episode_seeds
+
+__version__ = "0.1.0"
+__all__ = [
+    "DegradationParams",
+    "FleetSimulator",
+    "MissionParams",
+    "UAVFleetAllocationEnv",
+    "__version__",
+    "episode_seeds",
+    "uav_fleet_v0",
+]
+
+_GYM_IDS = {
+    "uav_fleet/UAVFleetAllocation-v0": "uav_fleet_env.allocation_env:UAVFleetAllocationEnv",
+    "uav_fleet/SimplexRegression-v0": "uav_fleet_env.simplex_regression:SimplexRegressionEnv",
+}
+for _id, _entry in _GYM_IDS.items():
+    if _id not in gymnasium.registry:
+        gymnasium.register(id=_id, entry_point=_entry)
+
+# pettingzoo.register arrived in 1.27; on 1.24-1.26 the env is imported directly.
+if hasattr(pettingzoo, "register"):
+    pettingzoo.register(
+        "parallel", "uav_fleet/UAVFleet-v0", "uav_fleet_env.uav_fleet_v0:parallel_env"
+    )
+    pettingzoo.register("aec", "uav_fleet/UAVFleet-v0", "uav_fleet_env.uav_fleet_v0:env")

@@ -1,0 +1,58 @@
+"""Turning share weights into allocations, and checking allocations: one place for every API."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+SIMPLEX_TOL = 1e-6
+"""How far an allocation's sum may stray from 1 before it is rejected."""
+
+
+def _label(i: int, names: Sequence[str] | None) -> str:
+    return names[i] if names is not None else f"entry {i}"
+
+
+def weights_to_allocation(weights: np.ndarray, names: Sequence[str] | None = None) -> np.ndarray:
+    """Normalise non-negative share weights ``(..., N)`` to the simplex; all zero: equal split.
+
+    NaN, inf and negative weights are errors (they must not silently become an equal split).
+    """
+    w = np.asarray(weights, dtype=float)
+    bad = ~np.isfinite(w) | (w < 0)
+    if bad.any():
+        i = int(np.argwhere(bad)[0][-1])
+        v = w[tuple(np.argwhere(bad)[0])]
+        what = "NaN" if np.isnan(v) else ("inf" if np.isinf(v) else "negative")
+        raise ValueError(
+            f"invalid share weight for {_label(i, names)}: {v!r} is {what}; weights must be "
+            "finite and >= 0"
+        )
+    total = w.sum(axis=-1, keepdims=True)
+    n = w.shape[-1]
+    return np.divide(w, total, out=np.full_like(w, 1.0 / n), where=total > 0)
+
+
+def check_allocation(allocation: np.ndarray, n_uavs: int, who: str = "policy") -> np.ndarray:
+    """Validate an allocation ``(..., n_uavs)`` on the simplex; return it as float64.
+
+    Raises ``ValueError`` naming what is wrong: shape, NaN/inf, negative entries, or a sum off 1.
+    """
+    a = np.asarray(allocation, dtype=float)
+    if a.ndim == 0 or a.shape[-1] != n_uavs:
+        raise ValueError(
+            f"{who} returned an allocation of shape {a.shape}; expected (..., {n_uavs})"
+        )
+    if not np.isfinite(a).all():
+        raise ValueError(
+            f"{who} returned an allocation with NaN or inf entries: {a.tolist()!r:.200}"
+        )
+    if (a < 0).any():
+        raise ValueError(f"{who} returned an allocation with negative entries (min {a.min():.3g})")
+    err = np.abs(a.sum(axis=-1) - 1.0)
+    if (err > SIMPLEX_TOL).any():
+        raise ValueError(
+            f"{who} returned an allocation that does not sum to 1 (off by up to {err.max():.3g})"
+        )
+    return a

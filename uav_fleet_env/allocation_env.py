@@ -1,0 +1,130 @@
+"""The centralized single-agent view of the same fleet (Gymnasium), for SB3/CleanRL-style
+trainers and for our allocator: one controller sees the fleet's state and outputs the allocation.
+
+==========================  ====================================================================
+Property                    Value
+==========================  ====================================================================
+ID                          ``uav_fleet/UAVFleetAllocation-v0``
+Observation                 the PettingZoo env's ``state()``: ``Box(0, 1, (N C + 2,), float32)``
+Action                      ``Box(0, 1, (N,), float32)``: share weights, normalised to the simplex
+                            (all zero: equal split); NaN, inf, negative or mis-shaped: ValueError
+Reward                      ``D`` if the mission completed, else 0 (distance units, unscaled)
+Termination / truncation    as ``uav_fleet_v0``: failure / ``max_cycles`` missions
+==========================  ====================================================================
+
+Arguments are those of ``uav_fleet_v0.parallel_env`` except ``observe_fleet``. The info holds the
+raw healths ``(N, C)`` (negative once failed), the allocation, the hover/cruise flown, the
+per-UAV failed component (or -1) and the mission distance, with the same keys at reset and step.
+
+>>> import gymnasium as gym, uav_fleet_env
+>>> env = gym.make("uav_fleet/UAVFleetAllocation-v0", n_uavs=3)
+>>> obs, info = env.reset(seed=0)
+>>> obs.shape, info["health"].shape
+((32,), (3, 10))
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+
+from .allocation import weights_to_allocation
+from .core import DegradationParams, MissionParams
+from .observation import fleet_state, state_dim
+from .render import ansi_table, rgb_array
+from .uav_fleet import RENDER_MODES, build_simulator, check_max_cycles, check_render_mode
+
+
+class UAVFleetAllocationEnv(gymnasium.Env):
+    """See the module docstring."""
+
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 4}
+
+    def __init__(
+        self,
+        n_uavs: int = 4,
+        *,
+        max_cycles: int = 1000,
+        max_distance: float | None = None,
+        n_hover_motors: int = 4,
+        degradation: DegradationParams | dict | None = None,
+        mission: MissionParams | dict | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        self.sim = build_simulator(
+            n_uavs,
+            max_distance=max_distance,
+            n_hover_motors=n_hover_motors,
+            degradation=degradation,
+            mission=mission,
+        )
+        self.max_cycles = check_max_cycles(max_cycles)
+        self.render_mode = check_render_mode(render_mode)
+        self.n_uavs = self.sim.n_uavs
+        dim = state_dim(self.n_uavs, self.sim.n_components)
+        self.observation_space = gymnasium.spaces.Box(0.0, 1.0, (dim,), np.float32)
+        self.action_space = gymnasium.spaces.Box(0.0, 1.0, (self.n_uavs,), np.float32)
+        self._seed_seq: np.random.SeedSequence | None = None
+        self._started = False
+        self._done = False
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None or self._seed_seq is None:
+            self._seed_seq = np.random.SeedSequence(seed)
+        ss = self._seed_seq
+        episode = ss if ss.n_children_spawned == 0 else ss.spawn(1)[0]
+        self.sim.reset([episode])
+        self._started, self._done, self.num_moves = True, False, 0
+        zeros = np.zeros(self.n_uavs)
+        return self._obs(), self._info(zeros, zeros, zeros, np.full(self.n_uavs, -1), 0.0)
+
+    def _obs(self) -> np.ndarray:
+        s = self.sim
+        return fleet_state(
+            s.health, s.mission_hover, s.mission_cruise, s.mission_params.max_distance
+        )[0]
+
+    def _info(self, share, hover, cruise, failed, distance) -> dict[str, Any]:
+        return {
+            "health": self.sim.health[0].copy(),
+            "allocation": np.asarray(share, dtype=float),
+            "hover_distance": np.asarray(hover, dtype=float),
+            "cruise_distance": np.asarray(cruise, dtype=float),
+            "failed_component": np.asarray(failed, dtype=np.int64),
+            "mission_distance": float(distance),
+        }
+
+    def step(self, action):
+        if not self._started:
+            raise RuntimeError("step() called before reset()")
+        if self._done:
+            raise RuntimeError("step() called after the episode ended; call reset() first")
+        w = np.asarray(action, dtype=float)
+        if w.shape != (self.n_uavs,):
+            raise ValueError(f"action has shape {w.shape}; expected ({self.n_uavs},) share weights")
+        alloc = weights_to_allocation(w)
+        out = self.sim.step(alloc[None])
+        self.num_moves += 1
+        terminated = bool(out.failed[0])
+        truncated = not terminated and self.num_moves >= self.max_cycles
+        self._done = terminated or truncated
+        info = self._info(
+            alloc, out.hover[0], out.cruise[0], out.failed_component[0], out.distance[0]
+        )
+        return self._obs(), float(out.reward[0]), terminated, truncated, info
+
+    def render(self):
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; nothing to render")
+            return None
+        names = self.sim.layout.names
+        if self.render_mode == "rgb_array":
+            return rgb_array(self.sim.health[0], names)
+        text = ansi_table(self.sim.health[0], names)
+        if self.render_mode == "human":
+            print(text, end="")
+            return None
+        return text

@@ -1,0 +1,115 @@
+"""Pure, vectorised degradation dynamics. No state, no RNG: randomness comes in as arrays.
+
+Every function works on arrays shaped ``(..., n_uavs, n_components)`` (any leading batch axes).
+
+The wear model in continuous distance ``x`` (1 distance unit = 1 minute of flight):
+
+    dh = -wear_scale * f(x) * (mu dx + sigma dW),   f(x) = f0 * g**x,
+
+with ``g = pre_onset_growth`` while ``h > threshold`` and ``g = severity`` once ``h <= threshold``;
+``mu``, ``sigma**2`` are the mean and variance of the paper's per-minute wear draw ``u``. Over a
+segment of length ``L`` the wear therefore has mean ``wear_scale * mu * f0 * I_g(L)`` and
+variance ``wear_scale**2 * sigma**2 * f0**2 * I_{g**2}(L)`` with ``I_g(L) = (g**L - 1) / ln g``.
+A mission is integrated in closed form: one lognormal draw with exactly that mean and variance
+(positive, so health never increases) per regime, the onset crossing solved analytically. Because
+mean and variance are additive in distance, splitting a flight into pieces costs nothing extra,
+and a fractional distance wears exactly its fraction.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+MIN_LOG_GROWTH = 1e-12
+"""Growth logs are clamped here so ``g == 1`` (constant wear) needs no branch: at this size
+``expm1(L eps) / eps == L`` and ``log1p(v eps) / eps == v`` to double precision."""
+
+
+def growth_integral(length: np.ndarray, log_growth: np.ndarray | float) -> np.ndarray:
+    """``I_g(L) = ∫_0^L g**x dx = expm1(L ln g) / ln g`` (``= L`` when ``g == 1``)."""
+    lg = np.maximum(log_growth, MIN_LOG_GROWTH)
+    return np.expm1(length * lg) / lg
+
+
+def inverse_growth_integral(value: np.ndarray, log_growth: np.ndarray | float) -> np.ndarray:
+    """The distance ``L`` at which ``I_g(L) == value``."""
+    lg = np.maximum(log_growth, MIN_LOG_GROWTH)
+    return np.log1p(value * lg) / lg
+
+
+def lognormal_wear(mean: np.ndarray, var: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """A positive draw with the given mean and variance from standard normals ``z``.
+
+    Zero mean (nothing flown, so zero variance too) gives exactly zero wear.
+    """
+    s2 = np.log1p(var / np.maximum(mean * mean, np.finfo(float).tiny))
+    return mean * np.exp(np.sqrt(s2) * z - 0.5 * s2)
+
+
+def integrate_mission(
+    health: np.ndarray,
+    factor: np.ndarray,
+    threshold: np.ndarray,
+    log_severity: np.ndarray,
+    distance: np.ndarray,
+    z: np.ndarray,
+    wear_mean: np.ndarray,
+    wear_var: np.ndarray,
+    log_pre_growth: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Wear every component over the distance it flies in one mission.
+
+    Args:
+        health, factor, threshold, log_severity: ``(..., N, C)`` state and hidden parameters.
+        distance: ``(..., N, C)`` distance units each component is driven (>= 0).
+        z: ``(..., N, C, 2)`` standard normals: pre-onset and post-onset noise.
+        wear_mean, wear_var: ``(C,)`` mean and variance of wear per distance unit at factor 1
+            (``wear_scale * mu`` and ``wear_scale**2 * sigma**2``).
+        log_pre_growth: ``ln(pre_onset_growth)``.
+
+    Returns:
+        ``(health, factor, progress)``: the state after the mission, and for every component the
+        fraction of its mission distance flown when its health crossed 0 (``inf`` where it did
+        not cross 0 in this mission).
+    """
+    # Identities that save transcendental calls on the hot path, with e = expm1(L ln g):
+    # I_g(L) = e / ln g,  I_{g^2}(L) = e (e + 2) / (2 ln g),  g**L = 1 + e.
+    lg1 = max(log_pre_growth, MIN_LOG_GROWTH)
+    lg2 = np.maximum(log_severity, MIN_LOG_GROWTH)
+
+    # Pre-onset regime, over the whole distance for components above their threshold.
+    pre = health > threshold
+    l1 = np.where(pre, distance, 0.0)
+    e1 = np.expm1(l1 * lg1)
+    i1 = e1 / lg1
+    w1 = lognormal_wear(
+        wear_mean * factor * i1, wear_var * factor * factor * e1 * (e1 + 2) / (2 * lg1), z[..., 0]
+    )
+    margin = health - threshold
+    cross = pre & (w1 >= margin)
+    # Where the threshold is reached mid-mission, the realised path is taken proportional to
+    # its mean path, so the crossing distance x solves I_g(x) = I_g(L) * margin / w1.
+    y = margin * i1 / np.where(cross, w1, 1.0)
+    x1 = np.where(cross, np.log1p(y * lg1) / lg1, l1)
+    h1 = np.where(cross, threshold, health - w1)
+    f1 = factor * np.where(cross, 1.0 + y * lg1, 1.0 + e1)
+
+    # Post-onset regime over the rest (the whole distance for components already past onset).
+    l2 = np.maximum(distance - x1, 0.0)
+    e2 = np.expm1(l2 * lg2)
+    i2 = e2 / lg2
+    w2 = lognormal_wear(
+        wear_mean * f1 * i2, wear_var * f1 * f1 * e2 * (e2 + 2) / (2 * lg2), z[..., 1]
+    )
+    h2 = h1 - w2
+    f2 = f1 * (1.0 + e2)
+
+    progress = np.full_like(h2, np.inf)
+    crossed_zero = (h2 < 0) & (h1 >= 0)
+    if crossed_zero.any():
+        y0 = h1 * i2 / np.where(crossed_zero, w2, 1.0)
+        x0 = inverse_growth_integral(y0, log_severity)
+        frac = (x1 + x0) / np.where(crossed_zero, distance, 1.0)
+        progress = np.where(crossed_zero, frac, np.inf)
+    return h2, f2, progress

@@ -1,0 +1,201 @@
+"""Parameters of the UAV degradation model and the mission generator.
+
+All distances are in *distance units* (1 unit = 1 minute of flight at the paper's unit speed);
+health is dimensionless (1 = new, < 0 = failed). Every field is validated on construction so a
+typo'd or inverted range fails loudly instead of silently running a different model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+Range = tuple[float, float]
+
+INITIAL_HEALTH_SCHEMES = ("normalised", "sparse", "uniform")
+SEGMENT_ORDERS = ("hover_first", "interleaved")
+
+
+def _check_range(name: str, value: Range, lo: float, hi: float, *, strict_lo: bool = False) -> None:
+    if len(value) != 2:
+        raise ValueError(f"{name} must be a (low, high) pair, got {value!r}")
+    a, b = float(value[0]), float(value[1])
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if a > b:
+        raise ValueError(f"{name} is inverted: low {a} > high {b}")
+    if a < lo or (strict_lo and a == lo) or b > hi:
+        bound = f"({lo}, {hi}]" if strict_lo else f"[{lo}, {hi}]"
+        raise ValueError(f"{name} = {value!r} lies outside {bound}")
+
+
+def _uniform_moments(r: Range) -> tuple[float, float]:
+    """Mean and variance of U(r[0], r[1])."""
+    return (r[0] + r[1]) / 2.0, (r[1] - r[0]) ** 2 / 12.0
+
+
+@dataclass(frozen=True)
+class DegradationParams:
+    """Hidden degradation dynamics of one component (drawn per UAV, per component, per episode).
+
+    A component wears ``f(x) * u * wear_scale`` health per distance unit, where ``u`` is fresh
+    noise each unit (bearings ``U(bearing_wear_range)``, coils ``U(coil_wear_range)``) and the
+    acceleration factor grows continuously with distance flown: ``f(x) = f0 * g**x`` with
+    ``g = pre_onset_growth`` while health is above the component's onset threshold and
+    ``g = severity`` once it is at or below it. Coils start slower and fail harder.
+    """
+
+    initial_health_scheme: str = "normalised"
+    """``normalised``: U(initial_health_range), rescaled so each UAV's mean is
+    ``initial_health_mean`` (the paper), then capped at 1; ``sparse``: ``1 - sparse_depth *
+    Dirichlet(sparse_concentration)`` (later public code: one or two weak components);
+    ``uniform``: plain U(initial_health_range)."""
+    initial_health_range: Range = (0.8, 1.0)
+    initial_health_mean: float = 0.9
+    sparse_depth: float = 0.2
+    sparse_concentration: float = 0.1
+    onset_threshold_range: Range = (0.45, 0.60)
+    """Health level (not a time) at which accelerated degradation begins."""
+    bearing_severity_range: Range = (1.004, 1.008)
+    """Post-onset growth of the acceleration factor per distance unit, bearings."""
+    coil_severity_range: Range = (1.008, 1.012)
+    """Post-onset growth of the acceleration factor per distance unit, coils."""
+    bearing_wear_range: Range = (1.0, 5.0)
+    """Per-unit wear noise ``u`` of bearings, multiplied by ``wear_scale``."""
+    coil_wear_range: Range = (1.0, 4.0)
+    """Per-unit wear noise ``u`` of coils, multiplied by ``wear_scale``."""
+    wear_scale: float = 2e-4
+    """Health lost per distance unit per unit of ``u`` at factor 1."""
+    pre_onset_growth: float = 1.001
+    """Growth of the acceleration factor per distance unit before onset."""
+    initial_factor: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.initial_health_scheme not in INITIAL_HEALTH_SCHEMES:
+            raise ValueError(
+                f"initial_health_scheme={self.initial_health_scheme!r} is unknown; "
+                f"choose one of {INITIAL_HEALTH_SCHEMES}"
+            )
+        _check_range("initial_health_range", self.initial_health_range, 0.0, 1.0, strict_lo=True)
+        lo, hi = self.initial_health_range
+        if not lo <= self.initial_health_mean <= hi:
+            raise ValueError(
+                f"initial_health_mean={self.initial_health_mean} lies outside "
+                f"initial_health_range={self.initial_health_range}"
+            )
+        if not 0.0 < self.sparse_depth < 1.0:
+            raise ValueError(f"sparse_depth={self.sparse_depth} must lie in (0, 1)")
+        if not self.sparse_concentration > 0.0:
+            raise ValueError(f"sparse_concentration={self.sparse_concentration} must be > 0")
+        _check_range("onset_threshold_range", self.onset_threshold_range, 0.0, 1.0, strict_lo=True)
+        _check_range("bearing_severity_range", self.bearing_severity_range, 1.0, 2.0)
+        _check_range("coil_severity_range", self.coil_severity_range, 1.0, 2.0)
+        _check_range("bearing_wear_range", self.bearing_wear_range, 0.0, math.inf)
+        _check_range("coil_wear_range", self.coil_wear_range, 0.0, math.inf)
+        if self.bearing_wear_range[1] <= 0 or self.coil_wear_range[1] <= 0:
+            raise ValueError("wear ranges must have a positive upper end")
+        if not (self.wear_scale > 0 and math.isfinite(self.wear_scale)):
+            raise ValueError(f"wear_scale={self.wear_scale} must be a positive finite number")
+        if not 1.0 <= self.pre_onset_growth < 2.0:
+            raise ValueError(f"pre_onset_growth={self.pre_onset_growth} must lie in [1, 2)")
+        if not self.initial_factor > 0:
+            raise ValueError(f"initial_factor={self.initial_factor} must be > 0")
+
+    @property
+    def bearing_wear_moments(self) -> tuple[float, float]:
+        """Mean and variance of the per-unit wear noise ``u`` of a bearing."""
+        return _uniform_moments(self.bearing_wear_range)
+
+    @property
+    def coil_wear_moments(self) -> tuple[float, float]:
+        """Mean and variance of the per-unit wear noise ``u`` of a coil."""
+        return _uniform_moments(self.coil_wear_range)
+
+
+@dataclass(frozen=True)
+class MissionParams:
+    """Missions: total distance ``D ~ U(min_distance, max_distance)`` and cruise fraction
+    ``p ~ U(cruise_fraction_range)``; the fleet hovers ``D (1 - p)`` and cruises ``D p``."""
+
+    max_distance: float = 200.0
+    min_distance: float = 0.0
+    cruise_fraction_range: Range = (0.3, 0.7)
+    segment_order: str = "hover_first"
+    """Timeline of a mission, which only decides which component is reported as failing first
+    when several cross 0 in the same mission (health at the mission's end does not depend on it):
+    ``hover_first`` (take-off/search hover, then cruise), or ``interleaved`` (both at once)."""
+
+    def __post_init__(self) -> None:
+        for name in ("max_distance", "min_distance"):
+            v = getattr(self, name)
+            if not math.isfinite(v) or v < 0:
+                raise ValueError(f"{name}={v} must be a non-negative finite distance")
+        if self.max_distance <= 0:
+            raise ValueError(f"max_distance={self.max_distance} must be > 0")
+        if self.min_distance > self.max_distance:
+            raise ValueError(
+                f"distance range is inverted: min_distance={self.min_distance} > "
+                f"max_distance={self.max_distance}"
+            )
+        _check_range("cruise_fraction_range", self.cruise_fraction_range, 0.0, 1.0)
+        if self.segment_order not in SEGMENT_ORDERS:
+            raise ValueError(
+                f"segment_order={self.segment_order!r} is unknown; choose one of {SEGMENT_ORDERS}"
+            )
+
+
+@dataclass(frozen=True)
+class ComponentLayout:
+    """Which component index is what: hover bearings, hover coils, pusher bearing, pusher coil."""
+
+    n_hover_motors: int = 4
+
+    def __post_init__(self) -> None:
+        if int(self.n_hover_motors) != self.n_hover_motors or self.n_hover_motors < 1:
+            raise ValueError(f"n_hover_motors={self.n_hover_motors} must be an integer >= 1")
+
+    @property
+    def n_components(self) -> int:
+        return 2 * self.n_hover_motors + 2
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        h = self.n_hover_motors
+        return (
+            tuple(f"hover_bearing_{i + 1}" for i in range(h))
+            + tuple(f"hover_coil_{i + 1}" for i in range(h))
+            + ("pusher_bearing", "pusher_coil")
+        )
+
+    @property
+    def is_hover(self) -> np.ndarray:
+        """Boolean mask (n_components,): worn by hover distance (else by cruise distance)."""
+        mask = np.zeros(self.n_components, dtype=bool)
+        mask[: 2 * self.n_hover_motors] = True
+        return mask
+
+    @property
+    def is_bearing(self) -> np.ndarray:
+        """Boolean mask (n_components,): a bearing (else a coil)."""
+        mask = np.zeros(self.n_components, dtype=bool)
+        mask[: self.n_hover_motors] = True
+        mask[2 * self.n_hover_motors] = True
+        return mask
+
+
+def coerce(cls: type, value: Any, name: str) -> Any:
+    """Accept an instance, a dict of fields, or None (defaults); reject unknown field names."""
+    if value is None:
+        return cls()
+    if isinstance(value, cls):
+        return value
+    if isinstance(value, dict):
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(value) - known)
+        if unknown:
+            raise TypeError(f"{name}: unknown field(s) {unknown}; valid fields: {sorted(known)}")
+        return cls(**value)
+    raise TypeError(f"{name} must be a {cls.__name__}, a dict or None, got {type(value).__name__}")

@@ -1,0 +1,187 @@
+"""A batch of UAV fleets stepped in lockstep, one mission per call: the engine under every API.
+
+The PettingZoo env, the centralized Gymnasium view, the baselines harness and the trainers all
+drive :class:`FleetSimulator`; a single env is a batch of one. Arrays are shaped
+``(batch, n_uavs, n_components)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .dynamics import integrate_mission
+from .params import ComponentLayout, DegradationParams, MissionParams
+from .streams import MissionNoiseStreams, SeedLike, draw_fleet, spawn_streams
+
+
+@dataclass
+class MissionOutcome:
+    """What one mission did to each fleet of the batch."""
+
+    reward: np.ndarray
+    """(B,) mission distance if the mission completed, else 0 (also 0 for fleets already done)."""
+    failed: np.ndarray
+    """(B,) bool: some component ended the mission below 0 (the episode terminates)."""
+    distance: np.ndarray
+    """(B,) the mission's total distance D."""
+    cruise_fraction: np.ndarray
+    """(B,) the mission's cruise fraction p."""
+    hover: np.ndarray
+    """(B, N) hover distance each UAV flew."""
+    cruise: np.ndarray
+    """(B, N) cruise distance each UAV flew."""
+    failed_component: np.ndarray
+    """(B, N) int: index of the component of that UAV that crossed 0 first this mission, or -1."""
+    first_failure: np.ndarray
+    """(B, 2) int: (uav, component) that crossed 0 first in the fleet this mission, or (-1, -1)."""
+
+
+class FleetSimulator:
+    """B independent fleets of ``n_uavs`` UAVs.
+
+    Each fleet ``b`` is an episode with its own seed; its initial state, hidden parameters,
+    missions and wear noise never depend on the allocations (see :mod:`.streams`). Fleets that
+    have failed stay frozen: further missions wear nothing and pay nothing.
+    """
+
+    def __init__(
+        self,
+        n_uavs: int,
+        degradation: DegradationParams | None = None,
+        mission: MissionParams | None = None,
+        layout: ComponentLayout | None = None,
+    ) -> None:
+        if int(n_uavs) != n_uavs or n_uavs < 1:
+            raise ValueError(f"n_uavs={n_uavs!r} must be an integer >= 1")
+        self.n_uavs = int(n_uavs)
+        self.degradation = degradation or DegradationParams()
+        self.mission_params = mission or MissionParams()
+        self.layout = layout or ComponentLayout()
+        d = self.degradation
+        bearing = self.layout.is_bearing
+        b_mu, b_var = d.bearing_wear_moments
+        c_mu, c_var = d.coil_wear_moments
+        self._wear_mean = d.wear_scale * np.where(bearing, b_mu, c_mu)
+        self._wear_var = d.wear_scale**2 * np.where(bearing, b_var, c_var)
+        self._log_pre_growth = float(np.log(d.pre_onset_growth))
+        self._is_hover = self.layout.is_hover
+        self._streams: MissionNoiseStreams | None = None
+
+    @property
+    def n_components(self) -> int:
+        return self.layout.n_components
+
+    @property
+    def batch_size(self) -> int:
+        return 0 if self._streams is None else self.health.shape[0]
+
+    def reset(self, seeds: Sequence[SeedLike]) -> None:
+        """Start one episode per seed (``None`` draws fresh OS entropy)."""
+        if len(seeds) < 1:
+            raise ValueError("reset needs at least one episode seed")
+        fleets, gens = [], []
+        for seed in seeds:
+            fleet_rng, mission_rng, noise_rng = spawn_streams(seed)
+            fleets.append(draw_fleet(fleet_rng, self.n_uavs, self.layout, self.degradation))
+            gens.append((mission_rng, noise_rng))
+        self.health = np.stack([f["health"] for f in fleets])
+        self.factor = np.stack([f["factor"] for f in fleets])
+        self.threshold = np.stack([f["threshold"] for f in fleets])
+        self.severity = np.stack([f["severity"] for f in fleets])
+        self._log_severity = np.log(self.severity)
+        self.initial_health = self.health.copy()
+        self.done = np.zeros(len(seeds), dtype=bool)
+        self.missions_flown = np.zeros(len(seeds), dtype=np.int64)
+        self._streams = MissionNoiseStreams(
+            gens, (self.n_uavs, self.n_components, 2), self.mission_params
+        )
+        self._draw_mission()
+
+    def _draw_mission(self) -> None:
+        assert self._streams is not None
+        self.mission_distance, self.cruise_fraction, self._noise = self._streams.next()
+
+    @property
+    def mission_hover(self) -> np.ndarray:
+        """(B,) hover distance of the upcoming mission."""
+        return self.mission_distance * (1.0 - self.cruise_fraction)
+
+    @property
+    def mission_cruise(self) -> np.ndarray:
+        """(B,) cruise distance of the upcoming mission."""
+        return self.mission_distance * self.cruise_fraction
+
+    def step(self, allocation: np.ndarray) -> MissionOutcome:
+        """Fly the upcoming mission of every fleet with ``allocation`` (B, N) on the simplex.
+
+        The allocation is trusted here (the public APIs validate it); fleets already done are
+        not flown.
+        """
+        if self._streams is None:
+            raise RuntimeError("step() called before reset()")
+        active = ~self.done
+        share = allocation * active[:, None]
+        hover = share * self.mission_hover[:, None]
+        cruise = share * self.mission_cruise[:, None]
+        flown = np.where(self._is_hover, hover[..., None], cruise[..., None])
+        start = self.health
+        health, factor, progress = integrate_mission(
+            start,
+            self.factor,
+            self.threshold,
+            self._log_severity,
+            flown,
+            self._noise,
+            self._wear_mean,
+            self._wear_var,
+            self._log_pre_growth,
+        )
+        self.health, self.factor = health, factor
+        failed = active & (health < 0).any(axis=(1, 2))
+        reward = np.where(active & ~failed, self.mission_distance, 0.0)
+        first, fleet_first = self._attribute_failures(progress)
+        outcome = MissionOutcome(
+            reward=reward,
+            failed=failed,
+            distance=self.mission_distance,
+            cruise_fraction=self.cruise_fraction,
+            hover=hover,
+            cruise=cruise,
+            failed_component=first,
+            first_failure=fleet_first,
+        )
+        self.missions_flown += active
+        self.done = self.done | failed
+        self._draw_mission()
+        return outcome
+
+    def _attribute_failures(self, progress: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Order zero crossings on the mission's timeline (see ``MissionParams.segment_order``)."""
+        crossed = np.isfinite(progress)
+        b = progress.shape[0]
+        none = np.full((b, self.n_uavs), -1), np.full((b, 2), -1)
+        if not crossed.any():
+            return none
+        if self.mission_params.segment_order == "hover_first":
+            p = self.cruise_fraction[:, None, None]
+            when = np.where(self._is_hover, (1.0 - p) * progress, (1.0 - p) + p * progress)
+        else:
+            when = progress
+        per_uav = np.where(crossed.any(axis=2), when.argmin(axis=2), -1)
+        flat = when.reshape(b, -1).argmin(axis=1)
+        fleet = np.stack([flat // self.n_components, flat % self.n_components], axis=1)
+        fleet[~crossed.any(axis=(1, 2))] = -1
+        return per_uav, fleet
+
+    def hidden_state(self) -> dict[str, np.ndarray]:
+        """Privileged view (for the oracle and analysis only): hidden parameters, (B, N, C)."""
+        return {
+            "threshold": self.threshold,
+            "severity": self.severity,
+            "factor": self.factor,
+            "wear_mean": np.broadcast_to(self._wear_mean, self.health.shape),
+            "pre_onset_growth": np.full(self.health.shape, self.degradation.pre_onset_growth),
+        }

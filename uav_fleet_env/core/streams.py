@@ -1,0 +1,103 @@
+"""Random streams of an episode, independent of the actions taken in it.
+
+An episode seed spawns three generators: the initial fleet and its hidden parameters, the mission
+sequence, and the wear noise. Each mission consumes a fixed amount of each stream whatever the
+allocation, so every policy run on the same episode seed meets the same fleet, the same missions
+and the same noise (common random numbers for paired evaluation).
+
+Draws are buffered in chunks for speed; numpy generators yield the same sequence whether a
+block is drawn at once or in pieces, so the chunk size never changes results.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from .params import ComponentLayout, DegradationParams, MissionParams
+
+SeedLike = int | np.random.SeedSequence | None
+CHUNK = 16
+"""Missions buffered per refill."""
+
+
+def episode_seeds(seed: int, n_episodes: int) -> list[int]:
+    """``n_episodes`` distinct 32-bit episode seeds derived from one ``seed``.
+
+    Episode ``j`` of an evaluation with ``seed`` is exactly ``env.reset(seed=episode_seeds(seed,
+    n)[j])``.
+    """
+    if n_episodes < 1:
+        raise ValueError(f"n_episodes={n_episodes} must be >= 1")
+    return [int(s) for s in np.random.SeedSequence(seed).generate_state(n_episodes)]
+
+
+def spawn_streams(seed: SeedLike) -> tuple[np.random.Generator, ...]:
+    """(fleet, mission, noise) generators of one episode."""
+    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    return tuple(np.random.Generator(np.random.PCG64(s)) for s in ss.spawn(3))
+
+
+def draw_fleet(
+    rng: np.random.Generator, n_uavs: int, layout: ComponentLayout, params: DegradationParams
+) -> dict[str, np.ndarray]:
+    """Initial health and hidden parameters of one fleet, each ``(n_uavs, n_components)``."""
+    shape = (n_uavs, layout.n_components)
+    lo, hi = params.initial_health_range
+    if params.initial_health_scheme == "sparse":
+        alpha = np.full(layout.n_components, params.sparse_concentration)
+        health = 1.0 - params.sparse_depth * rng.dirichlet(alpha, size=n_uavs)
+    else:
+        health = rng.uniform(lo, hi, size=shape)
+        if params.initial_health_scheme == "normalised":
+            health *= params.initial_health_mean / health.mean(axis=1, keepdims=True)
+            np.minimum(health, 1.0, out=health)
+    threshold = rng.uniform(*params.onset_threshold_range, size=shape)
+    u = rng.random(shape)
+    b_lo, b_hi = params.bearing_severity_range
+    c_lo, c_hi = params.coil_severity_range
+    severity = np.where(layout.is_bearing, b_lo + (b_hi - b_lo) * u, c_lo + (c_hi - c_lo) * u)
+    return {
+        "health": health,
+        "factor": np.full(shape, params.initial_factor),
+        "threshold": threshold,
+        "severity": severity,
+    }
+
+
+class MissionNoiseStreams:
+    """Per-episode mission and noise streams for a batch of episodes stepped in lockstep."""
+
+    def __init__(
+        self,
+        generators: Sequence[tuple[np.random.Generator, np.random.Generator]],
+        noise_shape: tuple[int, ...],
+        mission: MissionParams,
+    ) -> None:
+        self._gens = list(generators)
+        self._noise_shape = noise_shape
+        self._mission = mission
+        b = len(self._gens)
+        self._uniform = np.empty((b, CHUNK, 2))
+        # float32 noise: 30 % faster to draw, and z needs no more precision than that.
+        self._noise = np.empty((b, CHUNK, *noise_shape), dtype=np.float32)
+        self._pos = CHUNK
+
+    def _refill(self) -> None:
+        for i, (m_rng, n_rng) in enumerate(self._gens):
+            self._uniform[i] = m_rng.random((CHUNK, 2))
+            self._noise[i] = n_rng.standard_normal((CHUNK, *self._noise_shape), dtype=np.float32)
+        self._pos = 0
+
+    def next(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(distance (B,), cruise_fraction (B,), noise (B, *noise_shape)) of the next mission."""
+        if self._pos == CHUNK:
+            self._refill()
+        u = self._uniform[:, self._pos]
+        z = self._noise[:, self._pos]
+        self._pos += 1
+        m = self._mission
+        distance = m.min_distance + (m.max_distance - m.min_distance) * u[:, 0]
+        p_lo, p_hi = m.cruise_fraction_range
+        return distance, p_lo + (p_hi - p_lo) * u[:, 1], z

@@ -1,0 +1,338 @@
+"""UAV fleet task allocation (PettingZoo ParallelEnv), version 0.
+
+Each agent is a UAV with ``n_hover_motors`` hover motors and one pusher motor, each with a bearing
+and a coil (10 components by default). Every step is one mission: its total distance ``D`` is
+shared among the UAVs by their share weights, each UAV hovers ``a_i D (1 - p)`` and cruises
+``a_i D p``. Hover distance wears the hover motors, cruise distance the pusher. Components degrade
+with hidden, per-episode parameters (onset threshold, severity, an acceleration factor that grows
+with distance flown). The team's goal: fly as many missions as possible before any component fails.
+
+==========================  ===================================================================
+Property                    Value
+==========================  ===================================================================
+Import                      ``from uav_fleet_env import uav_fleet_v0``
+API                         ``parallel_env`` (native), ``env`` / ``raw_env`` (AEC)
+Agents                      ``uav_0 ... uav_{N-1}``, ``N = n_uavs >= 1``
+Action space (each agent)   ``Box(0, 1, (1,), float32)``: share weight
+Observation space           ``Box(0, 1, (C + 2,), float32)``; ``(C + 2 + N C,)`` with
+                            ``observe_fleet=True``
+State space                 ``Box(0, 1, (N C + 2,), float32)``
+Reward                      cooperative: every agent gets ``D`` if the mission completed, else 0
+Termination                 after the first mission at whose end any component is below 0
+Truncation                  after ``max_cycles`` missions
+==========================  ===================================================================
+
+**Actions.** Agent ``i``'s action is its share weight ``w_i >= 0``; the allocation is
+``a = w / sum(w)`` (all zero: equal split). Weights above 1 are accepted as weights; NaN, inf and
+negative weights raise ``ValueError``.
+
+**Observation of agent i** (``C = 2 * n_hover_motors + 2`` components):
+
+=============  ===========================================  ============  ======
+Index          Meaning                                      Unit          Range
+=============  ===========================================  ============  ======
+[0, h)         hover bearing healths (``h = n_hover_motors``)  health      [0, 1]
+[h, 2h)        hover coil healths                           health        [0, 1]
+[2h, 2h+1)     pusher bearing health                        health        [0, 1]
+[2h+1, C)      pusher coil health                           health        [0, 1]
+[C, C+1)       upcoming mission's hover distance            max_distance  [0, 1]
+[C+1, C+2)     upcoming mission's cruise distance           max_distance  [0, 1]
+[C+2, C+2+NC)  all UAVs' healths (only ``observe_fleet``)    health        [0, 1]
+=============  ===========================================  ============  ======
+
+Healths are clipped to [0, 1]; the raw values (negative once failed) are in the infos. The
+**state** is every UAV's ``C`` healths in agent order followed by the upcoming mission's hover and
+cruise distance (``N C + 2`` values): the input of a centralized allocator.
+
+**Infos** (same keys at reset and at every step): ``health`` (raw component healths after the
+mission, float64 array), ``share`` (allocation), ``hover_distance``, ``cruise_distance`` (flown
+this mission), ``failed_component`` (index of the component that crossed 0 first, or -1),
+``mission_distance``.
+
+**Arguments.**
+
+- ``n_uavs`` (int, 4): fleet size.
+- ``max_cycles`` (int, 1000): missions before truncation.
+- ``max_distance`` (float, 200): shortcut for ``mission={"max_distance": ...}``.
+- ``observe_fleet`` (bool, False): append all UAVs' healths to each observation.
+- ``n_hover_motors`` (int, 4).
+- ``degradation`` (``DegradationParams`` | dict | None): hidden dynamics, see
+  :class:`uav_fleet_env.core.DegradationParams` (units and the paper's defaults there).
+- ``mission`` (``MissionParams`` | dict | None): mission generator.
+- ``render_mode`` (None | ``"human"`` (prints the table) | ``"ansi"`` (returns it) |
+  ``"rgb_array"`` (a heat map drawn with matplotlib, headless)).
+
+Unknown keyword arguments raise ``TypeError`` (``n_uav=8`` does not silently run 4 UAVs).
+
+**Seeding.** ``reset(seed=s)`` fixes the episode: the initial fleet, hidden parameters, missions
+and wear noise are drawn from streams spawned from ``s`` that never depend on the actions, so every
+policy meets the same episode. Later ``reset()`` calls without a seed continue deterministically.
+
+>>> from uav_fleet_env import uav_fleet_v0
+>>> env = uav_fleet_v0.parallel_env(n_uavs=2)
+>>> obs, infos = env.reset(seed=0)
+>>> obs["uav_0"].shape
+(12,)
+>>> obs, rewards, terms, truncs, infos = env.step({"uav_0": [1.0], "uav_1": [0.5]})
+>>> round(infos["uav_0"]["share"], 3), round(float(rewards["uav_0"]), 2)
+(0.667, 135.44)
+
+**Version history.**
+
+- v0: initial release (closed-form wear integration, per-episode hidden parameters per UAV and
+  component, action-independent random streams).
+"""
+
+from __future__ import annotations
+
+import difflib
+from typing import Any
+
+import gymnasium
+import numpy as np
+from pettingzoo import ParallelEnv
+
+from .allocation import weights_to_allocation
+from .core import ComponentLayout, DegradationParams, FleetSimulator, MissionParams
+from .core.params import coerce
+from .observation import agent_obs_dim, agent_observations, fleet_state, state_dim
+from .render import ansi_table, rgb_array
+
+RENDER_MODES = ("human", "ansi", "rgb_array")
+
+
+def build_simulator(
+    n_uavs: int,
+    *,
+    max_distance: float | None,
+    n_hover_motors: int,
+    degradation: Any,
+    mission: Any,
+) -> FleetSimulator:
+    """The simulator an env runs on, from the env's keyword arguments (validated)."""
+    if isinstance(n_uavs, bool) or int(n_uavs) != n_uavs or n_uavs < 1:
+        raise ValueError(f"n_uavs={n_uavs!r} must be an integer >= 1")
+    mission_p = coerce(MissionParams, mission, "mission")
+    if max_distance is not None:
+        if mission is not None and not isinstance(mission, MissionParams | dict):
+            raise TypeError("mission must be a MissionParams, a dict or None")
+        fields_ = {**mission_p.__dict__, "max_distance": float(max_distance)}
+        mission_p = MissionParams(**fields_)
+    return FleetSimulator(
+        int(n_uavs),
+        degradation=coerce(DegradationParams, degradation, "degradation"),
+        mission=mission_p,
+        layout=ComponentLayout(n_hover_motors),
+    )
+
+
+def check_max_cycles(max_cycles: int) -> int:
+    if isinstance(max_cycles, bool) or int(max_cycles) != max_cycles or max_cycles < 1:
+        raise ValueError(f"max_cycles={max_cycles!r} must be an integer >= 1")
+    return int(max_cycles)
+
+
+def check_render_mode(render_mode: str | None) -> str | None:
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise ValueError(f"render_mode={render_mode!r} is not one of {RENDER_MODES} or None")
+    return render_mode
+
+
+class UAVFleetParallelEnv(ParallelEnv):
+    """See the module docstring: it is the specification of this env."""
+
+    metadata = {
+        "name": "uav_fleet_v0",
+        "render_modes": list(RENDER_MODES),
+        "is_parallelizable": True,
+        "render_fps": 4,
+    }
+
+    def __init__(
+        self,
+        n_uavs: int = 4,
+        *,
+        max_cycles: int = 1000,
+        max_distance: float | None = None,
+        observe_fleet: bool = False,
+        n_hover_motors: int = 4,
+        degradation: DegradationParams | dict | None = None,
+        mission: MissionParams | dict | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        self.sim = build_simulator(
+            n_uavs,
+            max_distance=max_distance,
+            n_hover_motors=n_hover_motors,
+            degradation=degradation,
+            mission=mission,
+        )
+        self.max_cycles = check_max_cycles(max_cycles)
+        self.observe_fleet = bool(observe_fleet)
+        self.render_mode = check_render_mode(render_mode)
+        self.n_uavs = self.sim.n_uavs
+        self.component_names = self.sim.layout.names
+        n, c = self.n_uavs, self.sim.n_components
+        self.possible_agents = [f"uav_{i}" for i in range(n)]
+        self.agents: list[str] = []
+        self._agent_set = frozenset(self.possible_agents)
+        obs_box = (agent_obs_dim(n, c, self.observe_fleet),)
+        self.observation_spaces = {
+            a: gymnasium.spaces.Box(0.0, 1.0, obs_box, np.float32) for a in self.possible_agents
+        }
+        self.action_spaces = {
+            a: gymnasium.spaces.Box(0.0, 1.0, (1,), np.float32) for a in self.possible_agents
+        }
+        self.state_space = gymnasium.spaces.Box(0.0, 1.0, (state_dim(n, c),), np.float32)
+        self._seed_seq: np.random.SeedSequence | None = None
+        self._started = False
+        self._infos: dict[str, dict[str, Any]] = {}
+
+    # -- spaces ------------------------------------------------------------------------------
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        return self.observation_spaces[self._known(agent)]
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Box:
+        return self.action_spaces[self._known(agent)]
+
+    def _known(self, agent: str) -> str:
+        if agent not in self._agent_set:
+            hint = difflib.get_close_matches(str(agent), self.possible_agents, n=1)
+            extra = f"; did you mean {hint[0]!r}?" if hint else ""
+            raise KeyError(
+                f"unknown agent {agent!r}: this fleet has uav_0..uav_{self.n_uavs - 1}{extra}"
+            )
+        return agent
+
+    # -- episode -----------------------------------------------------------------------------
+    def reset(
+        self, seed: int | None = None, options: dict | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        if seed is not None or self._seed_seq is None:
+            self._seed_seq = np.random.SeedSequence(seed)
+        # Each reset spawns the next episode from the root: reset(seed=s) is reproducible, and
+        # its episode equals episode seed s of the batched harness.
+        episode = (
+            self._seed_seq if self._seed_seq.n_children_spawned == 0 else self._seed_seq.spawn(1)[0]
+        )
+        self.sim.reset([episode])
+        self.agents = list(self.possible_agents)
+        self._started = True
+        self.num_moves = 0
+        zeros = np.zeros(self.n_uavs)
+        self._infos = self._make_infos(
+            self.sim.health[0], zeros, zeros, zeros, np.full(self.n_uavs, -1), 0.0
+        )
+        return self._observations(), self._infos
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        s = self.sim
+        obs = agent_observations(
+            s.health,
+            s.mission_hover,
+            s.mission_cruise,
+            s.mission_params.max_distance,
+            self.observe_fleet,
+        )[0]
+        return {a: obs[i] for i, a in enumerate(self.possible_agents)}
+
+    def _make_infos(
+        self, health, share, hover, cruise, failed, distance
+    ) -> dict[str, dict[str, Any]]:
+        return {
+            a: {
+                "health": health[i].copy(),
+                "share": float(share[i]),
+                "hover_distance": float(hover[i]),
+                "cruise_distance": float(cruise[i]),
+                "failed_component": int(failed[i]),
+                "mission_distance": float(distance),
+            }
+            for i, a in enumerate(self.possible_agents)
+        }
+
+    def _weights(self, actions: dict[str, Any]) -> np.ndarray:
+        if actions.keys() != self._agent_set:
+            keys = set(actions)
+            unknown = sorted(map(str, keys - self._agent_set))
+            missing = sorted(self._agent_set - keys, key=self.possible_agents.index)
+            parts = []
+            if unknown:
+                parts.append(f"unknown agent(s) {unknown}")
+            if missing:
+                parts.append(f"missing action(s) for {missing}")
+            raise ValueError("step(): " + " and ".join(parts) + "; every live agent must act")
+        try:
+            w = np.array([actions[a] for a in self.possible_agents], dtype=float)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"step(): actions must be numbers or length-1 arrays ({e})") from None
+        if w.shape != (self.n_uavs,) and w.shape != (self.n_uavs, 1):
+            bad = next(a for a in self.possible_agents if np.size(actions[a]) != 1)
+            raise ValueError(
+                f"step(): action of {bad} has shape {np.shape(actions[bad])}; "
+                "expected (1,) or a scalar"
+            )
+        return w.reshape(self.n_uavs)
+
+    def step(self, actions: dict[str, Any]):
+        if not self._started:
+            raise RuntimeError("step() called before reset()")
+        if not self.agents:
+            if actions:
+                raise ValueError(
+                    "step(): the episode has ended (all agents are done); call reset() first"
+                )
+            # SuperSuit and the AEC conversion step a finished env with no actions.
+            return {}, {}, {}, {}, {}
+        alloc = weights_to_allocation(self._weights(actions), self.possible_agents)
+        out = self.sim.step(alloc[None, :])
+        self.num_moves += 1
+        failed = bool(out.failed[0])
+        truncated = not failed and self.num_moves >= self.max_cycles
+        reward = float(out.reward[0])
+        obs = self._observations()
+        self._infos = self._make_infos(
+            self.sim.health[0],
+            alloc,
+            out.hover[0],
+            out.cruise[0],
+            out.failed_component[0],
+            out.distance[0],
+        )
+        agents = self.possible_agents
+        rewards = dict.fromkeys(agents, reward)
+        terms = dict.fromkeys(agents, failed)
+        truncs = dict.fromkeys(agents, truncated)
+        if failed or truncated:
+            self.agents = []
+        return obs, rewards, terms, truncs, self._infos
+
+    def state(self) -> np.ndarray:
+        if not self._started:
+            raise RuntimeError("state() called before reset()")
+        s = self.sim
+        return fleet_state(
+            s.health, s.mission_hover, s.mission_cruise, s.mission_params.max_distance
+        )[0]
+
+    # -- rendering ---------------------------------------------------------------------------
+    def render(self, mode: str | None = None):
+        """Render in ``render_mode``; RLlib passes the mode positionally, which is accepted."""
+        mode = check_render_mode(mode) if mode is not None else self.render_mode
+        if mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; nothing to render")
+            return None
+        if not self._started:
+            raise RuntimeError("render() called before reset()")
+        health = self.sim.health[0]
+        title = f"mission {self.num_moves}: next D={self.sim.mission_distance[0]:.1f}"
+        if mode == "rgb_array":
+            return rgb_array(health, self.component_names, title)
+        text = ansi_table(health, self.component_names, title)
+        if mode == "human":
+            print(text, end="")
+            return None
+        return text
+
+    def close(self) -> None:
+        pass

@@ -264,14 +264,22 @@ class UAVFleetParallelEnv(ParallelEnv):
             raise ValueError("step(): " + " and ".join(parts) + "; every live agent must act")
         try:
             w = np.array([actions[a] for a in self.possible_agents], dtype=float)
-        except (TypeError, ValueError) as e:
-            raise ValueError(f"step(): actions must be numbers or length-1 arrays ({e})") from None
-        if w.shape != (self.n_uavs,) and w.shape != (self.n_uavs, 1):
-            bad = next(a for a in self.possible_agents if np.size(actions[a]) != 1)
-            raise ValueError(
-                f"step(): action of {bad} has shape {np.shape(actions[bad])}; "
-                "expected (1,) or a scalar"
-            )
+            ok = w.shape in ((self.n_uavs,), (self.n_uavs, 1))
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:  # find and name the offending agent
+            for a in self.possible_agents:
+                try:
+                    v = np.asarray(actions[a], dtype=float)
+                except (TypeError, ValueError):
+                    raise ValueError(
+                        f"step(): action of {a} is {actions[a]!r}; expected numbers: a scalar or "
+                        "a length-1 array"
+                    ) from None
+                if v.size != 1:
+                    raise ValueError(
+                        f"step(): action of {a} has shape {v.shape}; expected (1,) or a scalar"
+                    )
         return w.reshape(self.n_uavs)
 
     def step(self, actions: dict[str, Any]):

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import numpy as np
 
-
 MIN_LOG_GROWTH = 1e-12
 """Growth logs are clamped here so ``g == 1`` (constant wear) needs no branch: at this size
 ``expm1(L eps) / eps == L`` and ``log1p(v eps) / eps == v`` to double precision."""
@@ -38,12 +37,15 @@ def inverse_growth_integral(value: np.ndarray, log_growth: np.ndarray | float) -
     return np.log1p(value * lg) / lg
 
 
+_TINY = np.finfo(float).tiny
+
+
 def lognormal_wear(mean: np.ndarray, var: np.ndarray, z: np.ndarray) -> np.ndarray:
     """A positive draw with the given mean and variance from standard normals ``z``.
 
     Zero mean (nothing flown, so zero variance too) gives exactly zero wear.
     """
-    s2 = np.log1p(var / np.maximum(mean * mean, np.finfo(float).tiny))
+    s2 = np.log1p(var / np.maximum(mean * mean, _TINY))
     return mean * np.exp(np.sqrt(s2) * z - 0.5 * s2)
 
 
@@ -88,15 +90,21 @@ def integrate_mission(
     )
     margin = health - threshold
     cross = pre & (w1 >= margin)
-    # Where the threshold is reached mid-mission, the realised path is taken proportional to
-    # its mean path, so the crossing distance x solves I_g(x) = I_g(L) * margin / w1.
-    y = margin * i1 / np.where(cross, w1, 1.0)
-    x1 = np.where(cross, np.log1p(y * lg1) / lg1, l1)
-    h1 = np.where(cross, threshold, health - w1)
-    f1 = factor * np.where(cross, 1.0 + y * lg1, 1.0 + e1)
+    h1 = health - w1
+    f1 = factor * (1.0 + e1)
+    x1 = l1
+    if cross.any():  # rare: at most once per component per episode
+        # Where the threshold is reached mid-mission, the realised path is taken proportional
+        # to its mean path, so the crossing distance x solves I_g(x) = I_g(L) * margin / w1.
+        y = np.where(cross, margin * i1 / np.where(cross, w1, 1.0), 0.0)
+        x1 = np.where(cross, np.log1p(y * lg1) / lg1, l1)
+        h1 = np.where(cross, threshold, h1)
+        f1 = np.where(cross, factor * (1.0 + y * lg1), f1)
 
     # Post-onset regime over the rest (the whole distance for components already past onset).
     l2 = np.maximum(distance - x1, 0.0)
+    if not l2.any():  # early in an episode nothing is past onset yet
+        return h1, f1, np.full_like(h1, np.inf)
     e2 = np.expm1(l2 * lg2)
     i2 = e2 / lg2
     w2 = lognormal_wear(
@@ -108,7 +116,7 @@ def integrate_mission(
     progress = np.full_like(h2, np.inf)
     crossed_zero = (h2 < 0) & (h1 >= 0)
     if crossed_zero.any():
-        y0 = h1 * i2 / np.where(crossed_zero, w2, 1.0)
+        y0 = np.where(crossed_zero, h1 * i2 / np.where(crossed_zero, w2, 1.0), 0.0)
         x0 = inverse_growth_integral(y0, log_severity)
         frac = (x1 + x0) / np.where(crossed_zero, distance, 1.0)
         progress = np.where(crossed_zero, frac, np.inf)

@@ -95,6 +95,9 @@ class FleetSimulator:
         self.initial_health = self.health.copy()
         self.done = np.zeros(len(seeds), dtype=bool)
         self.missions_flown = np.zeros(len(seeds), dtype=np.int64)
+        """(B,) missions flown, the failing one included (the paper's count)."""
+        self.missions_completed = np.zeros(len(seeds), dtype=np.int64)
+        """(B,) missions completed successfully."""
         self._streams = MissionNoiseStreams(
             gens, (self.n_uavs, self.n_components, 2), self.mission_params
         )
@@ -123,7 +126,7 @@ class FleetSimulator:
         if self._streams is None:
             raise RuntimeError("step() called before reset()")
         active = ~self.done
-        share = allocation * active[:, None]
+        share = allocation * active[:, None] if self.done.any() else allocation
         hover = share * self.mission_hover[:, None]
         cruise = share * self.mission_cruise[:, None]
         flown = np.where(self._is_hover, hover[..., None], cruise[..., None])
@@ -154,6 +157,7 @@ class FleetSimulator:
             first_failure=fleet_first,
         )
         self.missions_flown += active
+        self.missions_completed += active & ~failed
         self.done = self.done | failed
         self._draw_mission()
         return outcome
@@ -162,9 +166,8 @@ class FleetSimulator:
         """Order zero crossings on the mission's timeline (see ``MissionParams.segment_order``)."""
         crossed = np.isfinite(progress)
         b = progress.shape[0]
-        none = np.full((b, self.n_uavs), -1), np.full((b, 2), -1)
         if not crossed.any():
-            return none
+            return np.full((b, self.n_uavs), -1), np.full((b, 2), -1)
         if self.mission_params.segment_order == "hover_first":
             p = self.cruise_fraction[:, None, None]
             when = np.where(self._is_hover, (1.0 - p) * progress, (1.0 - p) + p * progress)

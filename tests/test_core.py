@@ -226,3 +226,39 @@ def test_simulator_rejects_bad_use():
         sim.step(np.full((1, 2), 0.5))
     with pytest.raises(ValueError, match="at least one"):
         sim.reset([])
+
+
+@pytest.mark.parametrize("reset_at", [0, 3, 15, 16, 17, 40])
+def test_reset_fleets_starts_exactly_the_seeded_episode(reset_at):
+    """Auto-reset of one slot mid-batch, at any point in the noise buffer's chunk."""
+    alloc = np.array([0.5, 0.3, 0.2])
+    batch = FleetSimulator(3)
+    batch.reset([1, 2])
+    for _ in range(reset_at):
+        batch.step(np.tile(alloc, (2, 1)))
+    batch.reset_fleets([1], [77])
+    fresh = FleetSimulator(3)
+    fresh.reset([77])
+    np.testing.assert_array_equal(batch.health[1], fresh.health[0])
+    for _ in range(30):
+        assert batch.mission_distance[1] == fresh.mission_distance[0]
+        batch.step(np.tile(alloc, (2, 1)))
+        fresh.step(alloc[None])
+        np.testing.assert_allclose(batch.health[1], fresh.health[0], rtol=1e-13, atol=1e-15)
+    assert batch.missions_flown[1] == fresh.missions_flown[0]
+
+
+def test_state_dict_round_trip_continues_exactly():
+    alloc = np.full((4, 2), 0.5)
+    a = FleetSimulator(2)
+    a.reset([5, 6, 7, 8])
+    for _ in range(7):
+        a.step(alloc)
+    b = FleetSimulator(2)
+    b.load_state_dict(a.state_dict())
+    for _ in range(40):
+        oa, ob = a.step(alloc), b.step(alloc)
+        np.testing.assert_array_equal(a.health, b.health)
+        np.testing.assert_array_equal(oa.reward, ob.reward)
+    with pytest.raises(ValueError, match="shape"):
+        FleetSimulator(3).load_state_dict(a.state_dict())

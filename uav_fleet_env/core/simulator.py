@@ -103,6 +103,58 @@ class FleetSimulator:
         )
         self._draw_mission()
 
+    def reset_fleets(self, indices: Sequence[int], seeds: Sequence[SeedLike]) -> None:
+        """Start new episodes in some slots of the batch only (auto-reset for trainers).
+
+        Slot ``indices[k]`` then runs exactly the episode that ``reset([seeds[k]])`` would.
+        """
+        if self._streams is None:
+            raise RuntimeError("reset_fleets() called before reset()")
+        if len(indices) != len(seeds):
+            raise ValueError(f"{len(indices)} indices but {len(seeds)} seeds")
+        for i, seed in zip(indices, seeds, strict=True):
+            fleet_rng, mission_rng, noise_rng = spawn_streams(seed)
+            fleet = draw_fleet(fleet_rng, self.n_uavs, self.layout, self.degradation)
+            for name in ("health", "factor", "threshold", "severity"):
+                getattr(self, name)[i] = fleet[name]
+            self._log_severity[i] = np.log(fleet["severity"])
+            self.initial_health[i] = fleet["health"]
+            self.done[i] = False
+            self.missions_flown[i] = 0
+            self.missions_completed[i] = 0
+            # The slot's upcoming mission must come from its new stream as well.
+            d, p, z = self._streams.replace(i, mission_rng, noise_rng)
+            self.mission_distance[i], self.cruise_fraction[i], self._noise[i] = d, p, z
+
+    _STATE_ARRAYS = (
+        "health", "factor", "threshold", "severity", "initial_health", "done", "missions_flown",
+        "missions_completed", "mission_distance", "cruise_fraction", "_noise",
+    )  # fmt: skip
+
+    def state_dict(self) -> dict:
+        """The whole batch state (numpy arrays and generator states) for exact resumption."""
+        if self._streams is None:
+            raise RuntimeError("state_dict() called before reset()")
+        state = {k.lstrip("_"): np.array(getattr(self, k)) for k in self._STATE_ARRAYS}
+        state["streams"] = self._streams.state_dict()
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore :meth:`state_dict` output into a simulator of the same configuration."""
+        b = len(state["done"])
+        shape = np.shape(state["health"])
+        if shape[1:] != (self.n_uavs, self.n_components):
+            raise ValueError(
+                f"state is for fleets of shape {shape[1:]}, this simulator has "
+                f"({self.n_uavs}, {self.n_components})"
+            )
+        self.reset([0] * b)  # allocates buffers and generators of the right shape
+        for k in self._STATE_ARRAYS:
+            setattr(self, k, np.array(state[k.lstrip("_")]))
+        self._log_severity = np.log(self.severity)
+        assert self._streams is not None
+        self._streams.load_state_dict(state["streams"])
+
     def _draw_mission(self) -> None:
         assert self._streams is not None
         self.mission_distance, self.cruise_fraction, self._noise = self._streams.next()

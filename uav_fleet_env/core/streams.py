@@ -90,6 +90,45 @@ class MissionNoiseStreams:
             self._noise[i] = n_rng.standard_normal((CHUNK, *self._noise_shape), dtype=np.float32)
         self._pos = 0
 
+    def replace(
+        self, i: int, mission_rng: np.random.Generator, noise_rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Give episode slot ``i`` new streams (auto-reset); return its first mission.
+
+        The first draw is the new episode's upcoming mission and the slot's unread buffer is
+        refilled with the draws after it, so the slot continues exactly as a fresh episode.
+        """
+        self._gens[i] = (mission_rng, noise_rng)
+        rest = CHUNK - self._pos
+        u = mission_rng.random((1 + rest, 2))
+        z = noise_rng.standard_normal((1 + rest, *self._noise_shape), dtype=np.float32)
+        self._uniform[i, self._pos :] = u[1:]
+        self._noise[i, self._pos :] = z[1:]
+        distance, fraction = self._mission_from_uniform(u[:1])
+        return distance[0], fraction[0], z[0]
+
+    def _mission_from_uniform(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        m = self._mission
+        distance = m.min_distance + (m.max_distance - m.min_distance) * u[:, 0]
+        p_lo, p_hi = m.cruise_fraction_range
+        return distance, p_lo + (p_hi - p_lo) * u[:, 1]
+
+    def state_dict(self) -> dict:
+        """Everything needed to continue the streams exactly (generator states and buffers)."""
+        return {
+            "generators": [(m.bit_generator.state, n.bit_generator.state) for m, n in self._gens],
+            "uniform": self._uniform.copy(),
+            "noise": self._noise.copy(),
+            "pos": self._pos,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        for (m, n), (ms, ns) in zip(self._gens, state["generators"], strict=True):
+            m.bit_generator.state, n.bit_generator.state = ms, ns
+        self._uniform[...] = state["uniform"]
+        self._noise[...] = state["noise"]
+        self._pos = int(state["pos"])
+
     def next(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(distance (B,), cruise_fraction (B,), noise (B, *noise_shape)) of the next mission."""
         if self._pos == CHUNK:
@@ -97,7 +136,4 @@ class MissionNoiseStreams:
         u = self._uniform[:, self._pos]
         z = self._noise[:, self._pos]
         self._pos += 1
-        m = self._mission
-        distance = m.min_distance + (m.max_distance - m.min_distance) * u[:, 0]
-        p_lo, p_hi = m.cruise_fraction_range
-        return distance, p_lo + (p_hi - p_lo) * u[:, 1], z
+        return (*self._mission_from_uniform(u), z)

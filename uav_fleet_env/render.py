@@ -16,7 +16,7 @@ def ansi_table(health: np.ndarray, component_names: Sequence[str], mission: str 
         .replace("coil", "C")
         for n in component_names
     ]
-    width = max(6, *(len(s) for s in short))
+    width = max(7, *(len(s) for s in short))
     lines = [mission] if mission else []
     lines.append("uav   " + " ".join(f"{s:>{width}}" for s in short))
     for i, row in enumerate(health):

@@ -1,0 +1,1 @@
+"""Centralized simplex-policy Soft Actor-Critic allocator for UAV fleets."""

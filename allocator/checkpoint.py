@@ -1,0 +1,260 @@
+"""Run directories and checkpoints: nothing produced is ever overwritten silently.
+
+Two kinds of checkpoint, both plain ``torch.save`` files that load with
+``torch.load(path, weights_only=True)`` (tensors, dicts, lists, numbers and strings only):
+
+- ``last.pt``: the whole training state (agent with optimisers and replay buffer, the fleets
+  mid-episode with their random streams, the feature memory, counters) for an exact resume;
+- ``best.pt`` and ``allocator/pretrained/*.pt``: a deployable policy (actor, critics, scaling,
+  feature and training config), no replay buffer.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import json
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch
+
+import uav_fleet_env
+from allocator.features import FeatureConfig
+from allocator.sac import SACAgent, SACConfig
+from allocator.scaling import Scaling
+
+if TYPE_CHECKING:
+    from allocator.train import TrainConfig, Trainer
+
+TRAIN_FORMAT = "uav-fleet-rl/train-state/1"
+SLIM_AGENT_KEYS = ("format", "obs_dim", "act_dim", "config", "actor", "scaling", "n_updates")
+"""What a slim (act-only) policy checkpoint keeps of the agent."""
+POLICY_FORMAT = "uav-fleet-rl/policy/1"
+
+
+def to_torch(tree: Any) -> Any:
+    """numpy arrays -> tensors, recursively (``weights_only`` refuses numpy arrays)."""
+    if isinstance(tree, np.ndarray):
+        return torch.from_numpy(np.ascontiguousarray(tree))
+    if isinstance(tree, dict):
+        return {k: to_torch(v) for k, v in tree.items()}
+    if isinstance(tree, list | tuple):
+        return type(tree)(to_torch(v) for v in tree)
+    return tree
+
+
+def to_numpy(tree: Any) -> Any:
+    if isinstance(tree, torch.Tensor):
+        return tree.numpy()
+    if isinstance(tree, dict):
+        return {k: to_numpy(v) for k, v in tree.items()}
+    if isinstance(tree, list | tuple):
+        return type(tree)(to_numpy(v) for v in tree)
+    return tree
+
+
+def atomic_save(obj: Any, path: Path) -> None:
+    """Write to a temporary file, then rename: a crash never leaves a half-written checkpoint."""
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def read_checkpoint(path: str | os.PathLike, expected_format: str) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint not found: {path}")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # truncated, corrupt or foreign: say which file
+        raise ValueError(f"cannot read checkpoint {path}: {err}") from err
+    if not isinstance(state, dict) or state.get("format") != expected_format:
+        found = state.get("format") if isinstance(state, dict) else type(state).__name__
+        raise ValueError(f"{path} is not a {expected_format!r} checkpoint (found {found!r})")
+    return state
+
+
+class RunDirectory:
+    """A training run's directory: config, CSV logs, checkpoints, plots."""
+
+    def __init__(self, path: Path, config: dict):
+        self.path = path
+        self.config = config
+        self._tb = None
+
+    @classmethod
+    def create(cls, path: str | os.PathLike, config: dict, command: str) -> RunDirectory:
+        path = Path(path)
+        if path.exists() and any(path.iterdir()):
+            raise FileExistsError(
+                f"run directory {path} already exists and is not empty; use --resume {path} to "
+                "continue it, or choose another --out"
+            )
+        path.mkdir(parents=True, exist_ok=True)
+        meta = {"config": config, "command": command, "version": uav_fleet_env.__version__}
+        (path / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
+        return cls(path, config)
+
+    @classmethod
+    def open(cls, path: str | os.PathLike) -> RunDirectory:
+        path = Path(path)
+        meta_path = path / "config.json"
+        if not meta_path.is_file():
+            raise FileNotFoundError(f"{path} is not a run directory (no config.json)")
+        if not (path / "last.pt").is_file():
+            raise FileNotFoundError(f"{path} has no last.pt checkpoint to resume from")
+        return cls(path, json.loads(meta_path.read_text())["config"])
+
+    @contextlib.contextmanager
+    def lock(self) -> Iterator[None]:
+        """Refuse a second process training into the same directory."""
+        lock = self.path / ".lock"
+        if lock.exists():
+            try:
+                pid = int(lock.read_text().strip())
+                os.kill(pid, 0)
+            except (ValueError, ProcessLookupError, PermissionError):
+                pass  # stale lock of a dead process
+            else:
+                if pid != os.getpid():
+                    raise RuntimeError(f"run directory {self.path} is in use by process {pid}")
+        lock.write_text(str(os.getpid()))
+        try:
+            yield
+        finally:
+            lock.unlink(missing_ok=True)
+            if self._tb:
+                self._tb.close()
+
+    def append_csv(self, name: str, header: list[str], rows: list[list]) -> None:
+        path = self.path / name
+        new = not path.exists()
+        with path.open("a", newline="") as f:
+            writer = csv.writer(f)
+            if new:
+                writer.writerow(header)
+            writer.writerows(rows)
+
+    def truncate_csvs(self, step: int) -> None:
+        """Drop log rows written after the checkpoint a resumed run restarts from."""
+        for name in ("metrics.csv", "episodes.csv", "eval.csv"):
+            path = self.path / name
+            if not path.exists():
+                continue
+            with path.open(newline="") as f:
+                rows = list(csv.reader(f))
+            kept = [rows[0]] + [r for r in rows[1:] if int(r[0]) <= step]
+            with path.open("w", newline="") as f:
+                csv.writer(f).writerows(kept)
+
+    def tensorboard(self, scalars: dict[str, float], step: int) -> None:
+        """Mirror scalars to TensorBoard when it is installed (optional dependency)."""
+        if self._tb is None:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+            except ImportError:
+                self._tb = False
+                return
+            self._tb = SummaryWriter(str(self.path / "tensorboard"))
+        if self._tb:
+            for k, v in scalars.items():
+                if k != "step" and np.isfinite(v):
+                    self._tb.add_scalar(k, v, step)
+
+    def plot_training_curve(self) -> None:
+        from allocator.plots import training_curve
+
+        episodes = self.path / "episodes.csv"
+        if episodes.exists():
+            title = f"N = {self.config['fleet_size']}, {self.config['policy']}"
+            training_curve([episodes], self.path / "training_curve.png", title=title)
+
+
+def save_training_state(trainer: Trainer) -> None:
+    prog = trainer.progress
+    state = {
+        "format": TRAIN_FORMAT,
+        "config": trainer.cfg.to_dict(),
+        "agent": trainer.agent.state_dict(include_buffer=True),
+        "sim": to_torch(trainer.sim.state_dict()),
+        "features": to_torch(trainer.features.state_dict()),
+        "ep_return": torch.from_numpy(trainer.ep_return.copy()),
+        "progress": {
+            "step": prog.step,
+            "episodes": prog.episodes,
+            "best_eval": float(prog.best_eval),
+            "episode_seed_children": prog.episode_seed_children,
+            "returns": torch.from_numpy(prog.returns.copy()),
+            "lengths": torch.from_numpy(prog.lengths.copy()),
+        },
+    }
+    atomic_save(state, trainer.run.path / "last.pt")
+
+
+def load_training_state(trainer: Trainer) -> None:
+    state = read_checkpoint(trainer.run.path / "last.pt", TRAIN_FORMAT)
+    saved = state["config"]
+    mine = trainer.cfg.to_dict()
+    differ = [k for k in saved if k != "total_steps" and saved[k] != mine.get(k)]
+    if differ:
+        raise ValueError(f"last.pt was written with a different config: {differ}")
+    trainer.agent.load_state_dict(state["agent"])
+    trainer.sim.load_state_dict(to_numpy(state["sim"]))
+    trainer.features.load_state_dict(to_numpy(state["features"]))
+    trainer.ep_return = state["ep_return"].numpy().copy()
+    p = state["progress"]
+    prog = trainer.progress
+    prog.step, prog.episodes = int(p["step"]), int(p["episodes"])
+    prog.best_eval = float(p["best_eval"])
+    prog.episode_seed_children = int(p["episode_seed_children"])
+    prog.returns, prog.lengths = p["returns"].numpy().copy(), p["lengths"].numpy().copy()
+    trainer.episode_root = np.random.SeedSequence(
+        trainer.cfg.seed, spawn_key=(7,), n_children_spawned=prog.episode_seed_children
+    )
+    trainer.run.truncate_csvs(prog.step)
+
+
+def save_policy(path: Path, agent: SACAgent, config: TrainConfig, step: int) -> None:
+    """A deployable checkpoint: the agent without its replay buffer, plus its setup.
+
+    ``python -m allocator.export`` slims it further to what acting needs (the small files of
+    ``allocator/pretrained/``).
+    """
+    state = {
+        "format": POLICY_FORMAT,
+        "agent": agent.state_dict(include_buffer=False),
+        "features": config.feature_config().to_dict(),
+        "train_config": config.to_dict(),
+        "step": step,
+        "version": uav_fleet_env.__version__,
+    }
+    atomic_save(state, Path(path))
+
+
+def load_policy(path: str | os.PathLike) -> tuple[SACAgent, FeatureConfig, dict]:
+    """(agent, feature config, training config) from a policy checkpoint (or a ``last.pt``)."""
+    path = Path(path)
+    try:
+        state = read_checkpoint(path, POLICY_FORMAT)
+        features, train_cfg = state["features"], state["train_config"]
+    except ValueError:
+        state = read_checkpoint(path, TRAIN_FORMAT)  # a run's last.pt is a policy too
+        train_cfg = state["config"]
+        features = {
+            "n_uavs": train_cfg["fleet_size"],
+            "max_distance": train_cfg["max_distance"],
+            "kind": train_cfg["features"],
+        }
+    saved = state["agent"]
+    agent = SACAgent(saved["obs_dim"], saved["act_dim"], SACConfig.from_dict(saved["config"]))
+    if state.get("slim"):
+        agent.actor.load_state_dict(saved["actor"])
+        agent.scaling = Scaling.from_state_dict(saved["scaling"])
+        agent.n_updates = saved["n_updates"]
+    else:
+        agent.load_state_dict(saved)
+    return agent, FeatureConfig(**features), train_cfg

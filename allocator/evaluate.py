@@ -1,0 +1,128 @@
+"""Evaluate trained allocators in the paired harness next to every baseline and the oracle.
+
+    python -m allocator.evaluate allocator/pretrained/uav_fleet_v0-n4.pt --episodes 1000 \\
+        --seed 0 --out results/allocator-n4.json
+
+Writes the harness's JSON format (``baselines.evaluate``) with each checkpoint as a policy
+(``allocator`` for one; ``--names`` for several, e.g. to compare policy families), and prints
+the markdown table with the paired difference to the best non-privileged baseline and the share
+of the gap to the oracle that the allocator closes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import uav_fleet_env
+from allocator.policy import AllocatorPolicy
+from allocator.sac import set_torch_threads
+from baselines.evaluate import markdown_table
+from baselines.harness import EvaluationResult, evaluate
+from baselines.policies import DEFAULT_POLICIES, make_policies
+
+NON_PRIVILEGED = tuple(p for p in DEFAULT_POLICIES if p != "oracle")
+
+
+def gap_closed(result: EvaluationResult, name: str) -> dict[str, Any]:
+    """The allocator against the best non-privileged baseline, and the share of the gap to the
+    oracle it closes (1 = as good as the oracle, 0 = no better than the best baseline)."""
+    best = max(NON_PRIVILEGED, key=lambda p: result.summary(p).mean)
+    mine, base = result.summary(name).mean, result.summary(best).mean
+    oracle = result.summary("oracle").mean
+    diff = result.paired(name, best)
+    return {
+        "policy": name,
+        "best_baseline": best,
+        "diff_mean": diff.mean,
+        "diff_ci95": list(diff.ci95),
+        "gap_closed": (mine - base) / (oracle - base) if oracle != base else None,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = argparse.ArgumentParser(
+        prog="python -m allocator.evaluate", description=__doc__.split("\n\n")[0]
+    )
+    parser.add_argument(
+        "checkpoints",
+        nargs="+",
+        type=Path,
+        help="policy checkpoints (best.pt, last.pt or pretrained)",
+    )
+    parser.add_argument(
+        "--names", nargs="+", help="policy names, one per checkpoint (default: allocator)"
+    )
+    parser.add_argument("--episodes", type=int, default=1000)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, required=True, help="JSON file to write")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    if args.out.exists() and not args.overwrite:
+        parser.error(f"{args.out} exists; pass --overwrite to replace it")
+    names = args.names or (["allocator"] if len(args.checkpoints) == 1 else None)
+    if names is None or len(names) != len(args.checkpoints):
+        parser.error("give --names, one per checkpoint")
+    set_torch_threads(1)
+
+    allocators: dict[str, AllocatorPolicy] = {}
+    for name, path in zip(names, args.checkpoints, strict=True):
+        try:
+            allocators[name] = AllocatorPolicy.from_checkpoint(path)
+        except (FileNotFoundError, ValueError) as err:
+            parser.error(str(err))
+    setups = {(p.n_uavs, p.feature_config.max_distance) for p in allocators.values()}
+    if len(setups) != 1:
+        parser.error(
+            f"checkpoints are for different fleets (fleet size, max distance): {sorted(setups)}"
+        )
+    ((fleet_size, max_distance),) = setups
+
+    t0 = time.perf_counter()
+    policies = {**allocators, **make_policies(DEFAULT_POLICIES)}
+    result = evaluate(policies, fleet_size=fleet_size, max_distance=max_distance,
+                      episodes=args.episodes, seed=args.seed)  # fmt: skip
+    doc = {
+        "config": {
+            "fleet_sizes": [fleet_size],
+            "max_distances": [max_distance],
+            "episodes": args.episodes,
+            "seed": args.seed,
+            "policies": list(policies),
+            "checkpoints": {n: str(p) for n, p in zip(names, args.checkpoints, strict=True)},
+        },
+        "version": uav_fleet_env.__version__,
+        "command": shlex.join(["python", "-m", "allocator.evaluate", *argv]),
+        "wall_seconds": round(time.perf_counter() - t0, 1),
+        "results": result.results_records(),
+        "paired": result.paired_records(),
+        "versus_best_baseline": [gap_closed(result, n) for n in allocators],
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = args.out.with_name(args.out.name + ".tmp")
+    tmp.write_text(json.dumps(doc, indent=1) + "\n")
+    os.replace(tmp, args.out)
+    print(markdown_table(doc))
+    for row in doc["versus_best_baseline"]:
+        lo, hi = row["diff_ci95"]
+        closed = "n/a" if row["gap_closed"] is None else f"{row['gap_closed']:.0%}"
+        print(f"{row['policy']} - {row['best_baseline']}: {row['diff_mean']:+.2f} "
+              f"[{lo:+.2f}, {hi:+.2f}], gap to the oracle closed: {closed}")  # fmt: skip
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

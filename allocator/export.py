@@ -1,0 +1,39 @@
+"""Export a run's best policy as a small deployable checkpoint (``allocator/pretrained/``).
+
+python -m allocator.export runs/n4-dirichlet-s0/best.pt allocator/pretrained/uav_fleet_v0-n4.pt
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from allocator.checkpoint import POLICY_FORMAT, SLIM_AGENT_KEYS, atomic_save, read_checkpoint
+
+
+def export(src: Path, dst: Path, overwrite: bool = False) -> Path:
+    if dst.exists() and not overwrite:
+        raise FileExistsError(f"{dst} exists; pass --overwrite to replace it")
+    state = read_checkpoint(src, POLICY_FORMAT)
+    state["agent"] = {k: state["agent"][k] for k in SLIM_AGENT_KEYS}
+    state["slim"] = True
+    state["exported_from"] = str(src)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    atomic_save(state, dst)
+    return dst
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m allocator.export", description=__doc__)
+    parser.add_argument("src", type=Path, help="a run's best.pt")
+    parser.add_argument("dst", type=Path, help="where to write the slim checkpoint")
+    parser.add_argument("--overwrite", action="store_true")
+    args = parser.parse_args(argv)
+    try:
+        print(f"wrote {export(args.src, args.dst, args.overwrite)}")
+    except (FileExistsError, FileNotFoundError, ValueError) as err:
+        parser.error(str(err))
+
+
+if __name__ == "__main__":
+    main()

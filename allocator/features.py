@@ -1,0 +1,169 @@
+"""What the allocator observes: the fleet's state plus observed degradation history.
+
+The PettingZoo ``state()`` (healths and the upcoming mission) says where each component is, not
+how fast it is going: two components at health 0.5, one past its hidden onset and one not, look
+the same. A maintenance engineer would also look at the recent degradation rate, which is
+observable (health indicators are monitored over time). Three feature sets (``kind``):
+
+- ``state``: exactly the env's ``state()`` (the paper's input), ``N C + 2`` values;
+- ``wear_rate``: the state plus, per component, an exponentially weighted estimate of its wear
+  per distance unit over the nominal rate (an estimate of the hidden acceleration factor),
+  ``log`` / ``LOG_SCALE``: ``2 N C + 2`` values;
+- ``prognostic`` (default): the state plus, per UAV, its estimated hover and cruise remaining
+  distance (each as a share of the fleet's total) and the capacity share for the upcoming
+  mission, from the same non-privileged Kalman wear filter ``baselines.wear_aware`` uses, and one
+  scalar: log(fleet capacity / upcoming distance) / ``LOG_SCALE``. ``N C + 2 + 3 N + 1`` values.
+
+All are built only from observed healths and the distances the allocator itself assigned.
+Layout: ``[state | extra]`` with the state first (healths UAV by UAV, then the upcoming hover and
+cruise distance over ``max_distance``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from baselines.policies import (
+    FleetObservation,
+    WearAwarePolicy,
+    capacity_shares,
+    normalise_shares,
+    uav_capacity,
+)
+from uav_fleet_env.core import ComponentLayout, DegradationParams
+from uav_fleet_env.observation import state_dim
+
+FEATURE_KINDS = ("state", "wear_rate", "prognostic")
+
+LOG_SCALE = 2.0
+"""log(rate ratio) is divided by this: a factor of e^2 ~ 7.4 (near failure) maps to 1."""
+
+
+@dataclass(frozen=True)
+class FeatureConfig:
+    """How observations are built (saved with every checkpoint)."""
+
+    n_uavs: int
+    max_distance: float = 200.0
+    n_hover_motors: int = 4
+    kind: str = "prognostic"
+    """Feature set: state, wear_rate or prognostic (see the module docstring)."""
+    memory: float = 50.0
+    """Distance units over which the wear-rate estimate forgets (exponential weighting)."""
+    prior_distance: float = 10.0
+    """Pseudo-distance of the prior estimate (the nominal rate, factor 1) at episode start."""
+
+    def __post_init__(self) -> None:
+        if self.kind not in FEATURE_KINDS:
+            raise ValueError(f"feature kind {self.kind!r} is not one of {FEATURE_KINDS}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @property
+    def obs_dim(self) -> int:
+        c = ComponentLayout(self.n_hover_motors).n_components
+        extra = {"state": 0, "wear_rate": self.n_uavs * c, "prognostic": 3 * self.n_uavs + 1}
+        return state_dim(self.n_uavs, c) + extra[self.kind]
+
+
+class FleetFeatures:
+    """Builds allocator observations for a batch of fleets and keeps the per-episode memory.
+
+    Call :meth:`reset` at episode start (all slots, or some), :meth:`observe` before every
+    decision and :meth:`record` with the allocation that was then flown.
+    """
+
+    def __init__(self, config: FeatureConfig, degradation: DegradationParams | None = None):
+        self.config = config
+        d = degradation or DegradationParams()
+        layout = ComponentLayout(config.n_hover_motors)
+        self._nominal = d.wear_scale * np.where(
+            layout.is_bearing, d.bearing_wear_moments[0], d.coil_wear_moments[0]
+        )
+        self._is_hover = layout.is_hover
+        self._decay = 1.0 / config.memory
+        self._filter = WearAwarePolicy(lookahead_weight=0.0)
+
+    # -- episode memory ------------------------------------------------------------------------
+    def reset(self, obs: FleetObservation, slots: np.ndarray | None = None) -> None:
+        """Start episodes in every slot of ``obs`` (``slots=None``), or only in ``slots``."""
+        health = obs.health
+        prior = self.config.prior_distance * self._nominal
+        if slots is None:
+            self._num = np.broadcast_to(prior, health.shape).copy()
+            self._den = self._num.copy()
+            self._last = health.copy()
+            self._flown = np.zeros(health.shape)
+            self._filter.reset(*health.shape[:2])
+            if self.config.kind == "prognostic":
+                self._filter.estimated_remaining(obs)  # starts the filter on these healths
+            return
+        self._num[slots] = prior
+        self._den[slots] = prior
+        self._last[slots] = health[slots]
+        self._flown[slots] = 0.0
+        if self.config.kind == "prognostic":
+            # A fresh filter on the new episodes' healths, written into their slots.
+            log_pre = float(np.log(obs.degradation.pre_onset_growth))
+            fresh = self._filter._start(obs, log_pre)
+            for name, value in vars(fresh).items():
+                getattr(self._filter._f, name)[slots] = value[slots]
+
+    def record(self, allocation: np.ndarray, hover: np.ndarray, cruise: np.ndarray) -> None:
+        """The allocation (B, N) flown on a mission of ``hover``, ``cruise`` (B,) distance."""
+        h = allocation * hover[:, None]
+        c = allocation * cruise[:, None]
+        self._flown = np.where(self._is_hover, h[..., None], c[..., None])
+        if self.config.kind == "prognostic":
+            self._filter._f.flown = self._flown.copy()
+
+    # -- features --------------------------------------------------------------------------------
+    def observe(self, obs: FleetObservation) -> np.ndarray:
+        """(B, obs_dim) float32 observation; folds the last recorded mission into the memory."""
+        state = obs.state()
+        kind = self.config.kind
+        if kind == "state":
+            return state
+        extra = self._wear_rate(obs.health) if kind == "wear_rate" else self._prognostic(obs)
+        return np.concatenate([state, extra.astype(np.float32)], axis=1)
+
+    def _wear_rate(self, health: np.ndarray) -> np.ndarray:
+        flown = self._flown
+        keep = np.exp(-self._decay * flown)
+        self._num = keep * self._num + np.maximum(self._last - health, 0.0)
+        self._den = keep * self._den + self._nominal * flown
+        self._last = health.copy()
+        self._flown = np.zeros_like(flown)
+        ratio = np.log(np.maximum(self._num / self._den, 1e-3)) / LOG_SCALE
+        return ratio.reshape(health.shape[0], -1)
+
+    def _prognostic(self, obs: FleetObservation) -> np.ndarray:
+        remaining = self._filter.estimated_remaining(obs)
+        self._filter._f.flown = np.zeros_like(remaining)  # consumed: record() sets the next
+        hover_cap, cruise_cap = uav_capacity(remaining, obs.layout)
+        shares = capacity_shares(hover_cap, cruise_cap, obs.hover, obs.cruise)
+        total = np.minimum(
+            hover_cap.sum(1) / np.maximum(obs.hover, 1e-9),
+            cruise_cap.sum(1) / np.maximum(obs.cruise, 1e-9),
+        )
+        horizon = np.log(np.clip(total, 1e-3, 1e6))[:, None] / LOG_SCALE
+        return np.concatenate(
+            [normalise_shares(hover_cap), normalise_shares(cruise_cap), shares, horizon], axis=1
+        )
+
+    def state_dict(self) -> dict:
+        state = {k: getattr(self, k).copy() for k in ("_num", "_den", "_last", "_flown")}
+        f = self._filter._f
+        state["filter"] = None if f is None else {k: v.copy() for k, v in vars(f).items()}
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        for k in ("_num", "_den", "_last", "_flown"):
+            setattr(self, k, np.array(state[k]))
+        if state.get("filter") is not None:
+            from baselines.policies import _WearFilter
+
+            self._filter._f = _WearFilter(**{k: np.array(v) for k, v in state["filter"].items()})

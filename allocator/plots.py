@@ -1,0 +1,61 @@
+"""Training curves in the paper's Figure 3 style: rolling mean over 10 episodes, std band."""
+
+from __future__ import annotations
+
+import csv
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+WINDOW = 10
+
+
+def rolling(values: np.ndarray, window: int = WINDOW) -> tuple[np.ndarray, np.ndarray]:
+    """Trailing rolling mean and std (shorter windows at the start)."""
+    means = np.empty(len(values))
+    stds = np.empty(len(values))
+    for i in range(len(values)):
+        chunk = values[max(0, i - window + 1) : i + 1]
+        means[i], stds[i] = chunk.mean(), chunk.std()
+    return means, stds
+
+
+def read_episodes(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
+    """(training step at episode end, missions completed) from a run's episodes.csv."""
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    return np.array([int(r["step"]) for r in rows]), np.array([float(r["missions"]) for r in rows])
+
+
+def training_curve(
+    episode_files: Sequence[str | os.PathLike],
+    out: str | os.PathLike,
+    title: str = "",
+    labels: Sequence[str] | None = None,
+) -> Path:
+    """One curve per run: missions completed vs training step, rolling mean +- std."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.4, 4.0))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    for k, path in enumerate(episode_files):
+        steps, missions = read_episodes(path)
+        if not len(steps):
+            continue
+        mean, std = rolling(missions)
+        label = labels[k] if labels else Path(path).parent.name
+        (line,) = ax.plot(steps, mean, lw=1.2, label=label)
+        ax.fill_between(steps, mean - std, mean + std, color=line.get_color(), alpha=0.2)
+    ax.set_xlabel("training step")
+    ax.set_ylabel(f"missions completed (rolling mean of {WINDOW} episodes)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    out = Path(out)
+    fig.savefig(out, dpi=120)
+    return out

@@ -1,0 +1,384 @@
+"""Train the centralized SAC allocator on the UAV fleet.
+
+    python allocator/train.py --fleet-size 4 --policy dirichlet --seed 0 --total-steps 30000 \\
+        --out runs/n4-dirichlet-s0
+    python allocator/train.py --resume runs/n4-dirichlet-s0      # continue exactly
+
+Reads top to bottom: config, environment, agent, the loop (act, step, store, update), periodic
+deterministic evaluation paired against ``proportional``, checkpoints. The environment is the
+centralized view of the PettingZoo fleet on the same core (``FleetSimulator``), ``num_envs``
+fleets stepped at once; the allocator reads the fleet state (plus the observed wear history,
+``allocator.features``) and hands each UAV its share.
+
+Writes to the run directory: ``config.json`` (resolved), ``metrics.csv`` (training),
+``episodes.csv`` (one row per finished training episode), ``eval.csv``, ``last.pt`` (everything
+to resume), ``best.pt`` (the best evaluated policy, small), ``training_curve.png`` (the paper's
+Figure 3 style) and TensorBoard events if ``tensorboard`` is installed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import shlex
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+if __package__ in (None, ""):  # `python allocator/train.py` as well as `python -m allocator.train`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np
+
+from allocator.checkpoint import RunDirectory, load_training_state, save_policy, save_training_state
+from allocator.cli import add_dataclass_arguments, dataclass_from_args
+from allocator.entropy import EntropyScheduleConfig
+from allocator.features import FeatureConfig, FleetFeatures
+from allocator.policy import paired_evaluation
+from allocator.sac import SACAgent, SACConfig, metrics_to_floats, set_torch_threads
+from allocator.scaling import Scaling
+from baselines.harness import observe as fleet_observation
+from uav_fleet_env.core import FleetSimulator, MissionParams
+
+ENV_VERSION = "uav_fleet_v0"
+
+
+@dataclass
+class TrainConfig:
+    """Everything that defines a training run (saved as ``config.json``)."""
+
+    fleet_size: int = 4
+    """Number of UAVs N (the allocation has N entries)."""
+    policy: str = "dirichlet"
+    """Policy family: dirichlet, gaussian-softmax or logistic-normal."""
+    seed: int = 0
+    """Root seed: networks, sampling, replay, warm-up and training episodes all derive from it."""
+    total_steps: int = 30_000
+    """Vector steps; each flies one mission in each of the num_envs fleets."""
+    num_envs: int = 4
+    """Fleets stepped at once (batched core); transitions per step."""
+    max_distance: float = 200.0
+    """Largest mission distance (distance units)."""
+    max_cycles: int = 1000
+    """Missions before an episode is truncated (bootstrapped, not a failure)."""
+    warmup_steps: int = 1000
+    """Steps of uniformly random (flat Dirichlet) allocations before the first update."""
+    updates_per_step: int = 1
+    """Gradient updates per vector step (the paper: 1)."""
+    hidden_sizes: tuple[int, ...] | None = None
+    """Hidden widths; default (256, 256) up to 8 UAVs, (256, 512, 256) above (the paper)."""
+    gamma: float = 0.99
+    """Discount factor."""
+    tau: float = 0.005
+    """Polyak factor of the target critics."""
+    lr: float = 1e-4
+    """Adam learning rate."""
+    batch_size: int = 256
+    """Minibatch size."""
+    buffer_size: int = 1_000_000
+    """Replay capacity (transitions)."""
+    initial_alpha: float = 0.01
+    """Initial temperature (auto-tuned)."""
+    entropy_mode: str = "anneal"
+    """Target entropy: 'anneal' (Xu et al. 2021 scheduling) or 'fixed'."""
+    initial_gap: float = 0.25
+    """Target entropy = H_max - gap * (N - 1); the starting gap in nats per free dimension."""
+    gap_step: float = 0.25
+    """Gap increase per annealing step."""
+    entropy_patience: int = 1000
+    """Updates the entropy must sit at the target (mean and std) before annealing."""
+    entropy_timeout: int = 20_000
+    """Forced annealing step after this many updates without one."""
+    features: str = "prognostic"
+    """What the allocator observes besides the state: state, wear_rate or prognostic
+    (allocator.features)."""
+    reward_scale: float | None = None
+    """Reward multiplier; default 2 / max_distance (a mean mission pays 1)."""
+    eval_every: int = 5000
+    """Steps between deterministic evaluations (paired against proportional)."""
+    eval_episodes: int = 200
+    """Episodes per evaluation (fixed seeds, the same at every evaluation)."""
+    eval_seed: int = 1_000_003
+    """Seed of the evaluation episodes (kept apart from training episodes)."""
+    checkpoint_every: int = 5000
+    """Steps between resumable checkpoints (last.pt)."""
+    log_every: int = 500
+    """Steps between rows of metrics.csv."""
+    torch_threads: int = 1
+    """Torch intra-op threads (1 is fastest for these small networks)."""
+
+    def resolved(self) -> TrainConfig:
+        """Fill the defaults that depend on other fields."""
+        hidden = self.hidden_sizes or ((256, 256) if self.fleet_size <= 8 else (256, 512, 256))
+        scale = self.reward_scale or 2.0 / self.max_distance
+        return dataclasses.replace(self, hidden_sizes=tuple(hidden), reward_scale=scale)
+
+    def validate(self) -> None:
+        for name in ("fleet_size", "total_steps", "num_envs", "updates_per_step", "eval_every",
+                     "eval_episodes", "checkpoint_every", "log_every", "max_cycles"):  # fmt: skip
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.fleet_size < 2:
+            raise ValueError("fleet_size must be >= 2: one UAV has nothing to allocate")
+        if self.warmup_steps < 0:
+            raise ValueError(f"warmup_steps must be >= 0, got {self.warmup_steps}")
+        if self.warmup_steps * self.num_envs < self.batch_size:
+            raise ValueError(
+                f"warm-up gives {self.warmup_steps * self.num_envs} transitions, fewer than "
+                f"batch_size={self.batch_size}; raise warmup_steps"
+            )
+        MissionParams(max_distance=self.max_distance)  # validates the distance
+        self.sac_config().validate()
+
+    def sac_config(self) -> SACConfig:
+        return SACConfig(
+            policy=self.policy,
+            hidden_sizes=self.hidden_sizes or (256, 256),
+            gamma=self.gamma,
+            tau=self.tau,
+            lr=self.lr,
+            batch_size=self.batch_size,
+            buffer_size=self.buffer_size,
+            initial_alpha=self.initial_alpha,
+            entropy=EntropyScheduleConfig(
+                mode=self.entropy_mode,
+                initial_gap=self.initial_gap,
+                gap_step=self.gap_step,
+                patience=self.entropy_patience,
+                timeout=self.entropy_timeout,
+            ),
+        )
+
+    def feature_config(self) -> FeatureConfig:
+        return FeatureConfig(
+            n_uavs=self.fleet_size, max_distance=self.max_distance, kind=self.features
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        out = dataclasses.asdict(self)
+        out["hidden_sizes"] = list(self.hidden_sizes) if self.hidden_sizes else None
+        return out
+
+
+@dataclass
+class Progress:
+    """Counters that a resumed run continues from."""
+
+    step: int = 0
+    episodes: int = 0
+    best_eval: float = -np.inf
+    episode_seed_children: int = 0
+    returns: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    lengths: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+
+class Trainer:
+    """Owns the environment, the agent and the run directory; ``run()`` trains to the end."""
+
+    def __init__(self, config: TrainConfig, run: RunDirectory):
+        self.cfg = cfg = config
+        self.run = run
+        set_torch_threads(cfg.torch_threads)
+        self.sim = FleetSimulator(
+            cfg.fleet_size, mission=MissionParams(max_distance=cfg.max_distance)
+        )
+        self.features = FleetFeatures(cfg.feature_config(), self.sim.degradation)
+        self.agent = SACAgent(
+            cfg.feature_config().obs_dim, cfg.fleet_size, cfg.sac_config(), cfg.seed
+        )
+        self.agent.scaling = Scaling(reward_scale=cfg.reward_scale)
+        # Training episodes get their own seed stream, apart from the agent's and evaluation's.
+        self.episode_root = np.random.SeedSequence(cfg.seed, spawn_key=(7,))
+        self.progress = Progress()
+        self.ep_return = np.zeros(cfg.num_envs)
+
+    # -- episodes ----------------------------------------------------------------------------
+    def _next_seeds(self, n: int) -> list[np.random.SeedSequence]:
+        self.progress.episode_seed_children += n
+        return self.episode_root.spawn(n)
+
+    def start(self) -> None:
+        self.sim.reset(self._next_seeds(self.cfg.num_envs))
+        self.features.reset(fleet_observation(self.sim, privileged=False))
+
+    def observe(self) -> np.ndarray:
+        """Scaled allocator observation of every fleet (updates the feature memory)."""
+        obs = self.features.observe(fleet_observation(self.sim, privileged=False))
+        return self.agent.scaling.obs(obs)
+
+    # -- the loop ----------------------------------------------------------------------------
+    def run_loop(self) -> None:
+        cfg, agent, sim, prog = self.cfg, self.agent, self.sim, self.progress
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=cfg.total_steps, initial=prog.step, desc="train", unit="step",
+                   disable=None, dynamic_ncols=True)  # fmt: skip
+        obs = self.observe()
+        metrics: dict[str, float] = {}
+        start_time = time.perf_counter()
+        while prog.step < cfg.total_steps:
+            if prog.step < cfg.warmup_steps:
+                action = agent.random_actions(cfg.num_envs)
+            else:
+                action = agent.act(obs)
+            alloc = action.astype(np.float64)
+            alloc /= alloc.sum(axis=1, keepdims=True)  # float32 rounding off the simplex
+            hover, cruise = sim.mission_hover.copy(), sim.mission_cruise.copy()
+            out = sim.step(alloc)
+            self.features.record(alloc, hover, cruise)
+            next_obs = self.observe()
+            truncated = ~out.failed & (sim.missions_flown >= cfg.max_cycles)
+            agent.buffer.add(obs, action, agent.scaling.reward(out.reward), next_obs,
+                             out.failed, truncated)  # fmt: skip
+            self.ep_return += out.reward
+            done = np.flatnonzero(out.failed | truncated)
+            if done.size:
+                self._finish_episodes(done)
+                obs = self.observe()
+            else:
+                obs = next_obs
+            prog.step += 1
+            if prog.step > cfg.warmup_steps:
+                for _ in range(cfg.updates_per_step):
+                    m = agent.update()
+                if prog.step % cfg.log_every == 0:
+                    metrics = metrics_to_floats(m)
+            if prog.step % cfg.log_every == 0:
+                self._log(metrics, time.perf_counter() - start_time)
+                bar.set_postfix(self._postfix(metrics), refresh=False)
+            if prog.step % cfg.eval_every == 0 or prog.step == cfg.total_steps:
+                self._evaluate()
+            if prog.step % cfg.checkpoint_every == 0 or prog.step == cfg.total_steps:
+                save_training_state(self)
+            bar.update(1)
+        bar.close()
+
+    def _finish_episodes(self, slots: np.ndarray) -> None:
+        prog = self.progress
+        rows = []
+        for i in slots:
+            prog.episodes += 1
+            missions = int(self.sim.missions_completed[i])
+            prog.returns = np.append(prog.returns, self.ep_return[i])
+            prog.lengths = np.append(prog.lengths, missions)
+            rows.append([prog.step, prog.episodes, self.ep_return[i], missions])
+            self.ep_return[i] = 0.0
+        self.run.append_csv("episodes.csv", ["step", "episode", "return", "missions"], rows)
+        self.sim.reset_fleets(slots.tolist(), self._next_seeds(len(slots)))
+        self.features.reset(fleet_observation(self.sim, privileged=False), slots)
+
+    def _postfix(self, metrics: dict[str, float]) -> dict[str, str]:
+        recent = self.progress.lengths[-10:]
+        out = {"missions": f"{recent.mean():.1f}" if recent.size else "-"}
+        for k in ("entropy", "alpha", "target_entropy"):
+            if k in metrics:
+                out[k] = f"{metrics[k]:.3g}"
+        return out
+
+    def _log(self, metrics: dict[str, float], elapsed: float) -> None:
+        prog = self.progress
+        recent = prog.lengths[-10:]
+        row = {
+            "step": prog.step,
+            "episodes": prog.episodes,
+            "missions_recent10": float(recent.mean()) if recent.size else float("nan"),
+            "elapsed_s": round(elapsed, 2),
+            **{k: metrics.get(k, float("nan")) for k in
+               ("critic_loss", "actor_loss", "alpha", "entropy", "target_entropy", "q_mean")},
+        }  # fmt: skip
+        self.run.append_csv("metrics.csv", list(row), [list(row.values())])
+        self.run.tensorboard(row, prog.step)
+
+    def _evaluate(self) -> None:
+        cfg, prog = self.cfg, self.progress
+        result = paired_evaluation(
+            self.agent, cfg.feature_config(), episodes=cfg.eval_episodes, seed=cfg.eval_seed
+        )
+        row = {"step": prog.step, **result}
+        self.run.append_csv("eval.csv", list(row), [list(row.values())])
+        if result["allocator_missions_mean"] > prog.best_eval:
+            prog.best_eval = result["allocator_missions_mean"]
+            save_policy(self.run.path / "best.pt", self.agent, cfg, prog.step)
+        tqdm_write(
+            f"step {prog.step}: allocator {result['allocator_missions_mean']:.2f} missions vs "
+            f"proportional {result['proportional_missions_mean']:.2f} "
+            f"(diff {result['diff_mean']:+.2f}, 95% CI [{result['diff_ci95_lo']:+.2f}, "
+            f"{result['diff_ci95_hi']:+.2f}])"
+        )
+
+
+def tqdm_write(text: str) -> None:
+    from tqdm.auto import tqdm
+
+    tqdm.write(text)
+
+
+def train(config: TrainConfig, out: str | os.PathLike) -> Path:
+    """Train from scratch into a new run directory ``out``; returns it."""
+    config = config.resolved()
+    config.validate()
+    run = RunDirectory.create(out, config.to_dict(), command=shlex.join(sys.argv))
+    with run.lock():
+        trainer = Trainer(config, run)
+        trainer.start()
+        trainer.run_loop()
+        run.plot_training_curve()
+    return run.path
+
+
+def resume(path: str | os.PathLike, total_steps: int | None = None) -> Path:
+    """Continue the run in ``path`` exactly from its last checkpoint (optionally for longer)."""
+    run = RunDirectory.open(path)
+    values = dict(run.config)
+    if total_steps is not None:
+        values["total_steps"] = total_steps
+    values["hidden_sizes"] = tuple(values["hidden_sizes"]) if values["hidden_sizes"] else None
+    config = TrainConfig(**values)
+    config.validate()
+    with run.lock():
+        trainer = Trainer(config, run)
+        load_training_state(trainer)
+        trainer.run_loop()
+        run.plot_training_curve()
+    return run.path
+
+
+def default_run_name(cfg: TrainConfig) -> str:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    return f"runs/{ENV_VERSION}-n{cfg.fleet_size}-{cfg.policy}-s{cfg.seed}-{stamp}"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="python allocator/train.py",
+        description="Train the centralized SAC allocator on the UAV fleet.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument(
+        "--out", help="new run directory (default: runs/<env>-n<N>-<policy>-s<seed>-<time>)"
+    )
+    parser.add_argument("--resume", metavar="DIR", help="continue the run in DIR exactly")
+    add_dataclass_arguments(parser, TrainConfig)
+    args = parser.parse_args(argv)
+    if args.resume:
+        extra = {k for k in vars(args) if k not in ("out", "resume", "total_steps")}
+        extra = {k for k in extra if getattr(args, k, None) is not None}
+        if extra or args.out:
+            parser.error(
+                f"--resume takes only --total-steps; the run's config is fixed ({sorted(extra)})"
+            )
+        path = resume(args.resume, getattr(args, "total_steps", None))
+    else:
+        config = dataclass_from_args(TrainConfig, args)
+        try:
+            path = train(config, args.out or default_run_name(config))
+        except (ValueError, FileExistsError) as err:
+            parser.error(str(err))
+    print(f"run directory: {path}")
+
+
+if __name__ == "__main__":
+    main()

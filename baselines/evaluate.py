@@ -1,0 +1,204 @@
+"""Command line: paired evaluation of the baselines over fleet sizes and mission distances.
+
+    python -m baselines.evaluate --fleet-sizes 4 8 12 --max-distances 200 100 \\
+        --episodes 1000 --seed 0 --out results/baselines.json [--policies ...] [--overwrite]
+        [--plots DIR]
+
+Writes one JSON file: ``config``, ``version`` (``uav_fleet_env.__version__``), ``command``, and
+``results`` (one record per fleet size x max distance x policy: ``missions_mean``,
+``missions_std``, ``missions_ci95``, the paper's count, distance, first-failure shares) and
+``paired`` (every ordered pair of policies: ``diff_mean`` = policy - vs in successful missions,
+``diff_ci95``). An existing output file is never overwritten without ``--overwrite``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import uav_fleet_env
+
+from .harness import DEFAULT_MAX_MISSIONS, EvaluationResult, evaluate
+from .policies import DEFAULT_POLICIES, POLICIES, make_policies
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"{value} must be a positive finite distance")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m baselines.evaluate",
+        description="Paired evaluation of UAV fleet allocation policies (common random numbers).",
+    )
+    p.add_argument("--fleet-sizes", type=_positive_int, nargs="+", default=[4, 8, 12])
+    p.add_argument(
+        "--max-distances",
+        type=_positive_float,
+        nargs="+",
+        default=[200.0, 100.0],
+        help="upper ends of the mission distance (distance units)",
+    )
+    p.add_argument("--episodes", type=_positive_int, default=1000, help="paired episodes")
+    p.add_argument("--seed", type=int, default=0, help="root seed of the episode seeds")
+    p.add_argument(
+        "--policies",
+        nargs="+",
+        default=list(DEFAULT_POLICIES),
+        help=f"registry names (default: %(default)s; known: {', '.join(POLICIES)})",
+    )
+    p.add_argument(
+        "--max-missions",
+        type=_positive_int,
+        default=DEFAULT_MAX_MISSIONS,
+        help="truncate episodes after this many missions (default: %(default)s)",
+    )
+    p.add_argument("--out", type=Path, required=True, help="JSON file to write")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
+    p.add_argument("--plots", type=Path, default=None, help="also write PNG figures here")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    unknown = [n for n in args.policies if n not in POLICIES]
+    if unknown:
+        parser.error(f"unknown policy name(s) {unknown}; known: {sorted(POLICIES)}")
+    if len(set(args.policies)) != len(args.policies):
+        parser.error(f"--policies lists a name twice: {args.policies}")
+    if args.out.exists() and not args.overwrite:
+        parser.error(f"{args.out} exists; pass --overwrite to replace it")
+    if args.out.exists() and args.out.is_dir():
+        parser.error(f"--out {args.out} is a directory; give a file name")
+
+
+def run(args: argparse.Namespace, command: str) -> tuple[dict[str, Any], list[EvaluationResult]]:
+    """Evaluate every configuration of ``args``: the JSON document and the full results."""
+    from tqdm.auto import tqdm
+
+    configs = [(n, d) for n in args.fleet_sizes for d in args.max_distances]
+    total = len(configs) * len(args.policies) * args.episodes
+    results: list[EvaluationResult] = []
+    t0 = time.perf_counter()
+    with tqdm(total=total, unit="episode", disable=args.no_progress) as bar:
+        for n, d in configs:
+            bar.set_description(f"N={n} D<{d:g}")
+            results.append(
+                evaluate(
+                    make_policies(args.policies),
+                    fleet_size=n,
+                    max_distance=d,
+                    episodes=args.episodes,
+                    seed=args.seed,
+                    max_missions=args.max_missions,
+                    progress=bar.update,
+                )
+            )
+    return document(results, args, command, time.perf_counter() - t0), results
+
+
+def document(
+    results: Sequence[EvaluationResult], args: argparse.Namespace, command: str, seconds: float
+) -> dict[str, Any]:
+    return {
+        "config": {
+            "fleet_sizes": list(args.fleet_sizes),
+            "max_distances": list(args.max_distances),
+            "episodes": args.episodes,
+            "seed": args.seed,
+            "policies": list(args.policies),
+            "max_missions": args.max_missions,
+            "missions": "successful missions; the paper's count (adds the failing one) is "
+            "missions_paper_*",
+        },
+        "version": uav_fleet_env.__version__,
+        "command": command,
+        "wall_seconds": round(seconds, 1),
+        **records(results),
+    }
+
+
+def records(results: Sequence[EvaluationResult]) -> dict[str, list[dict[str, Any]]]:
+    """``{"results": [...], "paired": [...]}`` of several configurations (for markdown_table)."""
+    return {
+        "results": [rec for r in results for rec in r.results_records()],
+        "paired": [rec for r in results for rec in r.paired_records()],
+    }
+
+
+def markdown_table(doc: dict[str, Any], key_pairs: Sequence[tuple[str, str]] = ()) -> str:
+    """README table: missions (successful) mean ± 95 % CI half-width per policy and config.
+
+    ``key_pairs``: ``(policy, vs)`` paired differences to add as columns, when present.
+    """
+    rows: dict[tuple[int, float], dict[str, str]] = {}
+    policies: list[str] = []
+    for r in doc["results"]:
+        lo, hi = r["missions_ci95"]
+        cell = f"{r['missions_mean']:.1f}" + ("" if lo is None else f" ± {(hi - lo) / 2:.1f}")
+        rows.setdefault((r["fleet_size"], r["max_distance"]), {})[r["policy"]] = cell
+        if r["policy"] not in policies:
+            policies.append(r["policy"])
+    diffs = {(p["fleet_size"], p["max_distance"], p["policy"], p["vs"]): p for p in doc["paired"]}
+    heads = ["fleet", "max distance", *policies, *(f"{a} − {b}" for a, b in key_pairs)]
+    lines = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+    for (n, d), cells in sorted(rows.items(), key=lambda kv: (-kv[0][1], kv[0][0])):
+        extra = []
+        for a, b in key_pairs:
+            p = diffs.get((n, d, a, b))
+            if p is None:
+                extra.append("")
+            else:
+                lo, hi = p["diff_ci95"]
+                extra.append(f"{p['diff_mean']:+.2f} [{lo:+.2f}, {hi:+.2f}]" if lo is not None
+                             else f"{p['diff_mean']:+.2f}")  # fmt: skip
+        row = [str(n), f"{d:g}", *(cells.get(p, "") for p in policies), *extra]
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    _check_args(parser, args)
+    command = shlex.join(["python", "-m", "baselines.evaluate", *argv])
+    doc, results = run(args, command)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = args.out.with_name(args.out.name + ".tmp")
+    tmp.write_text(json.dumps(doc, indent=1) + "\n")
+    os.replace(tmp, args.out)  # atomic: a crash never leaves half a file behind
+    print(f"wrote {args.out}")
+    if args.plots is not None:
+        from .plots import save_all
+
+        for path in save_all(results, args.plots):
+            print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

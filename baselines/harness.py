@@ -1,0 +1,418 @@
+"""Paired evaluation of allocation policies through the batched simulator.
+
+Every policy runs the same episode seeds (``episode_seeds(seed, episodes)``), and the simulator's
+random streams never depend on the actions, so every policy meets the same initial fleets, hidden
+parameters, missions and wear noise (common random numbers). Episode ``j`` is exactly
+``uav_fleet_v0.parallel_env(...).reset(seed=episode_seeds(seed, episodes)[j])``. Paired
+differences therefore cancel the episode-to-episode spread, and their intervals are far narrower
+than those of the per-policy means.
+
+**Metrics per episode.** ``missions``: successful missions before the first failure;
+``missions_paper``: the paper's count, which adds the failing mission (``missions + 1``, except
+for truncated episodes, which have no failing mission); ``distance``: distance of the successful
+missions (the paper's objective); the ``(uav, component)`` that crossed 0 first.
+
+**Truncation.** An episode still flying after ``max_missions`` missions is cut there
+(:data:`DEFAULT_MAX_MISSIONS`, far above the ~50-350 missions fleets of 4-12 UAVs last): it
+counts ``max_missions`` successful missions, no failing one, and is reported in ``truncated``.
+
+Every allocation a policy returns is validated (:func:`uav_fleet_env.allocation.check_allocation`
+plus the batch shape): NaN, inf, negative entries, a wrong length or rows not summing to 1 raise
+``ValueError`` naming the policy and the problem.
+
+>>> from baselines.harness import evaluate
+>>> r = evaluate(["equal", "proportional"], fleet_size=4, max_distance=200, episodes=20, seed=0)
+>>> rec = r.paired_records()[0]
+>>> rec["policy"], rec["vs"], rec["diff_mean"] < 0
+('equal', 'proportional', True)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from uav_fleet_env.allocation import check_allocation
+from uav_fleet_env.core import DegradationParams, FleetSimulator, MissionParams, episode_seeds
+from uav_fleet_env.uav_fleet import build_simulator
+
+from .policies import FleetObservation, Policy, make_policies
+from .stats import Summary, mean_ci, paired_ci
+
+DEFAULT_MAX_MISSIONS = 10_000
+"""Missions after which an episode is truncated (see the module docstring)."""
+DEFAULT_BATCH_SIZE = 1000
+"""Episodes stepped at once; results do not depend on it (policies act row by row)."""
+
+Progress = Callable[[int], None]
+"""Called with the number of episodes a policy has just finished (for progress bars)."""
+
+
+def observe(sim: FleetSimulator, privileged: bool) -> FleetObservation:
+    """What a policy sees of ``sim`` before its next mission; the simulator only if privileged."""
+    return FleetObservation(
+        health=np.clip(sim.health, 0.0, 1.0),
+        hover=sim.mission_hover,
+        cruise=sim.mission_cruise,
+        active=~sim.done,
+        mission=sim.mission_params,
+        layout=sim.layout,
+        degradation=sim.degradation,
+        sim=sim if privileged else None,
+    )
+
+
+def checked_act(policy: Policy, obs: FleetObservation, who: str) -> np.ndarray:
+    """``policy.act(obs)`` validated as (B, N) rows on the simplex; ``ValueError`` otherwise."""
+    try:
+        raw = policy.act(obs)
+    except ValueError as e:
+        raise ValueError(f"{who} failed to act: {e}") from e
+    alloc = check_allocation(raw, obs.n_uavs, who=who)
+    if alloc.shape != (obs.batch_size, obs.n_uavs):
+        raise ValueError(
+            f"{who} returned an allocation of shape {alloc.shape}; expected "
+            f"({obs.batch_size}, {obs.n_uavs}): one row per fleet of the batch"
+        )
+    return alloc
+
+
+@dataclass
+class EpisodeMetrics:
+    """Per-episode outcomes of one policy, each array of length ``episodes``."""
+
+    missions: np.ndarray
+    """int: successful missions."""
+    failed: np.ndarray
+    """bool: the episode ended with a failure (False: truncated at ``max_missions``)."""
+    distance: np.ndarray
+    """float: distance of the successful missions, distance units."""
+    failed_uav: np.ndarray
+    """int: the UAV whose component crossed 0 first, -1 if truncated."""
+    failed_component: np.ndarray
+    """int: that component's index, -1 if truncated."""
+
+    @property
+    def missions_paper(self) -> np.ndarray:
+        """The paper's count: env steps including the failing mission."""
+        return self.missions + self.failed
+
+    @property
+    def truncated(self) -> np.ndarray:
+        return ~self.failed
+
+    @staticmethod
+    def concatenate(parts: list[EpisodeMetrics]) -> EpisodeMetrics:
+        return EpisodeMetrics(
+            *(np.concatenate([getattr(p, k) for p in parts]) for k in EpisodeMetrics._fields())
+        )
+
+    @staticmethod
+    def _fields() -> tuple[str, ...]:
+        return ("missions", "failed", "distance", "failed_uav", "failed_component")
+
+
+def run_policy(
+    policy: Policy,
+    sim: FleetSimulator,
+    seeds: list[int],
+    *,
+    max_missions: int = DEFAULT_MAX_MISSIONS,
+    batch_size: int = DEFAULT_BATCH_SIZE,
+    who: str | None = None,
+    progress: Progress | None = None,
+    on_mission: Callable[[FleetSimulator, np.ndarray], None] | None = None,
+) -> EpisodeMetrics:
+    """Run ``policy`` on one episode per seed, ``batch_size`` episodes at a time.
+
+    ``on_mission(sim, allocation)``, if given, is called before every mission (for traces).
+    """
+    who = who or f"policy {policy.name!r}"
+    parts = []
+    for start in range(0, len(seeds), batch_size):
+        chunk = seeds[start : start + batch_size]
+        sim.reset(chunk)
+        policy.reset(len(chunk), sim.n_uavs)
+        distance = np.zeros(len(chunk))
+        failed_at = np.full((len(chunk), 2), -1)
+        for _ in range(max_missions):
+            if sim.done.all():
+                break
+            alloc = checked_act(policy, observe(sim, policy.privileged), who)
+            if on_mission is not None:
+                on_mission(sim, alloc)
+            out = sim.step(alloc)
+            distance += out.reward
+            failed_at[out.failed] = out.first_failure[out.failed]
+        failed = sim.done.copy()
+        parts.append(
+            EpisodeMetrics(
+                missions=sim.missions_flown - failed,
+                failed=failed,
+                distance=distance,
+                failed_uav=failed_at[:, 0],
+                failed_component=failed_at[:, 1],
+            )
+        )
+        if progress is not None:
+            progress(len(chunk))
+    return EpisodeMetrics.concatenate(parts)
+
+
+def _json_float(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def _ci(s: Summary) -> list[float | None]:
+    return [_json_float(s.ci95[0]), _json_float(s.ci95[1])]
+
+
+@dataclass
+class EvaluationResult:
+    """All policies' per-episode metrics for one (fleet size, max distance) configuration."""
+
+    fleet_size: int
+    max_distance: float
+    seed: int
+    episodes: int
+    max_missions: int
+    component_names: tuple[str, ...]
+    metrics: dict[str, EpisodeMetrics] = field(default_factory=dict)
+    privileged: dict[str, bool] = field(default_factory=dict)
+
+    @property
+    def policies(self) -> list[str]:
+        return list(self.metrics)
+
+    def summary(self, policy: str, metric: str = "missions") -> Summary:
+        """Mean, std and 95 % t interval of ``metric`` (an :class:`EpisodeMetrics` field)."""
+        return mean_ci(getattr(self._get(policy), metric))
+
+    def paired(self, policy: str, vs: str, metric: str = "missions") -> Summary:
+        """Mean paired difference ``policy - vs`` over the same episodes, with its 95 % interval."""
+        return paired_ci(getattr(self._get(policy), metric), getattr(self._get(vs), metric))
+
+    def failure_shares(self, policy: str) -> np.ndarray:
+        """(C,) fraction of failed episodes whose first failure was each component."""
+        m = self._get(policy)
+        counts = np.bincount(m.failed_component[m.failed], minlength=len(self.component_names))
+        return counts / max(int(m.failed.sum()), 1)
+
+    def _get(self, policy: str) -> EpisodeMetrics:
+        if policy not in self.metrics:
+            raise KeyError(f"no policy {policy!r} in this result; it has {self.policies}")
+        return self.metrics[policy]
+
+    def _key(self) -> dict[str, Any]:
+        return {"fleet_size": self.fleet_size, "max_distance": self.max_distance}
+
+    def results_records(self) -> list[dict[str, Any]]:
+        """One JSON-ready record per policy (the ``"results"`` list of the CLI's file)."""
+        out = []
+        for name, m in self.metrics.items():
+            s, sp, sd = (mean_ci(x) for x in (m.missions, m.missions_paper, m.distance))
+            shares = self.failure_shares(name)
+            out.append(
+                {
+                    **self._key(),
+                    "policy": name,
+                    "privileged": self.privileged.get(name, False),
+                    "episodes": s.n,
+                    "missions_mean": s.mean,
+                    "missions_std": _json_float(s.std),
+                    "missions_ci95": _ci(s),
+                    "missions_paper_mean": sp.mean,
+                    "missions_paper_ci95": _ci(sp),
+                    "distance_mean": sd.mean,
+                    "distance_std": _json_float(sd.std),
+                    "distance_ci95": _ci(sd),
+                    "truncated": int(m.truncated.sum()),
+                    "first_failure_share": {
+                        c: float(v) for c, v in zip(self.component_names, shares, strict=True)
+                    },
+                }
+            )
+        return out
+
+    def paired_records(self) -> list[dict[str, Any]]:
+        """One record per ordered pair of policies: ``policy - vs`` in successful missions."""
+        out = []
+        for a in self.metrics:
+            for b in self.metrics:
+                if a == b:
+                    continue
+                d = self.paired(a, b)
+                out.append(
+                    {
+                        **self._key(),
+                        "policy": a,
+                        "vs": b,
+                        "episodes": d.n,
+                        "diff_mean": d.mean,
+                        "diff_std": _json_float(d.std),
+                        "diff_ci95": _ci(d),
+                    }
+                )
+        return out
+
+
+def _check_int(name: str, value: Any, minimum: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise ValueError(f"{name}={value!r} must be an integer >= {minimum}")
+    return int(value)
+
+
+def _as_policies(policies: Mapping[str, Policy] | Iterable[str]) -> dict[str, Policy]:
+    if isinstance(policies, Mapping):
+        named = dict(policies)
+    elif isinstance(policies, str):
+        raise TypeError("policies must be a dict of name -> Policy or a list of names, not a str")
+    else:
+        named = make_policies(policies)
+    if not named:
+        raise ValueError("evaluate needs at least one policy")
+    for name, p in named.items():
+        if not callable(getattr(p, "act", None)) or not callable(getattr(p, "reset", None)):
+            raise TypeError(
+                f"policy {name!r} is a {type(p).__name__}: it needs act(obs) and "
+                "reset(batch, n_uavs) (subclass baselines.Policy, or wrap a function in "
+                "baselines.StatePolicy)"
+            )
+    return named
+
+
+def evaluate(
+    policies: Mapping[str, Policy] | Iterable[str],
+    fleet_size: int,
+    max_distance: float,
+    episodes: int,
+    seed: int,
+    *,
+    max_missions: int = DEFAULT_MAX_MISSIONS,
+    batch_size: int = DEFAULT_BATCH_SIZE,
+    degradation: DegradationParams | dict | None = None,
+    mission: MissionParams | dict | None = None,
+    n_hover_motors: int = 4,
+    progress: Progress | None = None,
+) -> EvaluationResult:
+    """Run every policy on the same ``episodes`` episode seeds derived from ``seed``.
+
+    Args:
+        policies: ``{name: Policy}`` (any object with ``act``/``reset``, e.g. a
+            :class:`~baselines.policies.StatePolicy` around a trained agent) or registry names.
+        fleet_size: UAVs per fleet (>= 1).
+        max_distance: upper end of the mission distance, distance units (the paper: 200, 100).
+        episodes: paired episodes per policy (>= 1).
+        seed: root seed; episode ``j`` uses ``episode_seeds(seed, episodes)[j]``.
+        max_missions: truncation (see the module docstring).
+        batch_size: episodes stepped at once (memory/speed only).
+        degradation, mission: model parameters as for the env (``max_distance`` wins).
+        n_hover_motors: hover motors per UAV.
+        progress: called with the episodes finished after each batch of each policy.
+    """
+    named = _as_policies(policies)
+    fleet_size = _check_int("fleet_size", fleet_size)
+    episodes = _check_int("episodes", episodes)
+    max_missions = _check_int("max_missions", max_missions)
+    batch_size = _check_int("batch_size", batch_size)
+    sim = build_simulator(
+        fleet_size,
+        max_distance=max_distance,
+        n_hover_motors=n_hover_motors,
+        degradation=degradation,
+        mission=mission,
+    )
+    seeds = episode_seeds(seed, episodes)
+    result = EvaluationResult(
+        fleet_size=fleet_size,
+        max_distance=float(sim.mission_params.max_distance),
+        seed=seed,
+        episodes=episodes,
+        max_missions=max_missions,
+        component_names=sim.layout.names,
+    )
+    for name, policy in named.items():
+        result.metrics[name] = run_policy(
+            policy,
+            sim,
+            seeds,
+            max_missions=max_missions,
+            batch_size=batch_size,
+            who=f"policy {name!r}",
+            progress=progress,
+        )
+        result.privileged[name] = bool(getattr(policy, "privileged", False))
+    return result
+
+
+@dataclass
+class HealthTrace:
+    """One episode, mission by mission."""
+
+    health: np.ndarray
+    """(T + 1, N, C) raw healths before each mission and after the last (negative = failed)."""
+    allocation: np.ndarray
+    """(T, N) the allocation of each mission."""
+    failed_uav: int
+    failed_component: int
+    component_names: tuple[str, ...]
+
+    @property
+    def missions(self) -> int:
+        """Missions flown, the failing one included."""
+        return self.allocation.shape[0]
+
+
+def trace_episode(
+    policy: Policy,
+    fleet_size: int,
+    max_distance: float,
+    seed: int,
+    episode: int = 0,
+    *,
+    episodes: int | None = None,
+    max_missions: int = DEFAULT_MAX_MISSIONS,
+    **sim_kwargs: Any,
+) -> HealthTrace:
+    """Health trajectories of episode ``episode`` of ``evaluate(..., seed=seed)``.
+
+    ``episodes`` is the evaluation's episode count (episode seeds depend on it only through
+    their number: ``episode_seeds(seed, n)[j]`` is the same for every ``n > j``).
+    """
+    n = (episode + 1) if episodes is None else _check_int("episodes", episodes)
+    if not 0 <= episode < n:
+        raise ValueError(f"episode={episode} must lie in [0, {n})")
+    sim = build_simulator(
+        _check_int("fleet_size", fleet_size),
+        max_distance=max_distance,
+        n_hover_motors=sim_kwargs.pop("n_hover_motors", 4),
+        degradation=sim_kwargs.pop("degradation", None),
+        mission=sim_kwargs.pop("mission", None),
+    )
+    if sim_kwargs:
+        raise TypeError(f"trace_episode got unknown keyword argument(s) {sorted(sim_kwargs)}")
+    healths, allocs = [], []
+
+    def record(s: FleetSimulator, alloc: np.ndarray) -> None:
+        healths.append(s.health[0].copy())
+        allocs.append(alloc[0].copy())
+
+    m = run_policy(
+        policy,
+        sim,
+        [episode_seeds(seed, n)[episode]],
+        max_missions=max_missions,
+        on_mission=record,
+    )
+    healths.append(sim.health[0].copy())
+    return HealthTrace(
+        health=np.stack(healths),
+        allocation=np.stack(allocs),
+        failed_uav=int(m.failed_uav[0]),
+        failed_component=int(m.failed_component[0]),
+        component_names=sim.layout.names,
+    )

@@ -1,0 +1,85 @@
+"""Stable-Baselines3 PPO with parameter sharing: one policy for every UAV, trained on SuperSuit's
+vector env (one slot per UAV per env copy) through our SB3 adapter.
+
+    python examples/sb3_ppo_shared.py --steps 2048
+
+Recipe (docs/integrations.md): ``VecMonitor(make_sb3_vec_env(env, num_vec_envs, num_cpus))``.
+SuperSuit's own ``base_class="stable_baselines3"`` merges truncation into ``dones`` without
+``TimeLimit.truncated`` (SB3 then never bootstraps the value of a truncated episode) and fails on
+``PPO(seed=...)``; :class:`uav_fleet_env.wrappers.SB3VecEnvAdapter` keeps both.
+Rewards are the mission distance (~100 per mission): ``VecNormalize`` scales them for PPO.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+from supersuit import agent_indicator_v0, clip_actions_v0
+
+from uav_fleet_env import uav_fleet_v0
+from uav_fleet_env.wrappers import make_sb3_vec_env
+
+
+def make_venv(n_uavs: int, max_cycles: int, num_vec_envs: int, num_cpus: int):
+    env = uav_fleet_v0.parallel_env(n_uavs=n_uavs, max_cycles=max_cycles)
+    env = agent_indicator_v0(clip_actions_v0(env))  # + one-hot UAV id for the shared policy
+    venv = VecMonitor(make_sb3_vec_env(env, num_vec_envs=num_vec_envs, num_cpus=num_cpus))
+    return VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=0.99)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--steps", type=int, default=20_000, help="total timesteps (slot steps)")
+    p.add_argument("--n-uavs", type=int, default=4)
+    p.add_argument("--max-cycles", type=int, default=100, help="missions before truncation")
+    p.add_argument("--num-vec-envs", type=int, default=2)
+    p.add_argument("--num-cpus", type=int, default=0, help="worker processes (0: in-process)")
+    p.add_argument("--n-steps", type=int, default=64, help="PPO rollout length per slot")
+    p.add_argument("--seed", type=int, default=0)
+    args = p.parse_args(argv)
+    torch.set_num_threads(1)
+
+    venv = make_venv(args.n_uavs, args.max_cycles, args.num_vec_envs, args.num_cpus)
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        n_steps=args.n_steps,
+        batch_size=min(256, args.n_steps * venv.num_envs),
+        n_epochs=4,
+        seed=args.seed,
+        device="cpu",
+        policy_kwargs={"net_arch": [64, 64]},
+        verbose=0,
+    )
+    model.learn(total_timesteps=args.steps)
+    # evaluate the shared policy: deterministic share weights, one episode per env copy
+    obs = venv.reset()
+    missions = np.zeros(venv.num_envs)
+    done_once = np.zeros(venv.num_envs, bool)
+    while not done_once.all():
+        action, _ = model.predict(obs, deterministic=True)
+        obs, _, dones, _ = venv.step(action)
+        missions += ~done_once
+        done_once |= dones
+    logs = model.logger.name_to_value
+    out = {
+        "num_slots": int(venv.num_envs),
+        "timesteps": int(model.num_timesteps),
+        "ep_info_buffer": len(model.ep_info_buffer),
+        "ep_len_mean": float(np.mean([e["l"] for e in model.ep_info_buffer]))
+        if model.ep_info_buffer
+        else None,
+        "eval_missions_mean": float(missions.mean()),
+        "value_loss": float(logs.get("train/value_loss", np.nan)),
+    }
+    venv.close()
+    return out
+
+
+if __name__ == "__main__":
+    print(json.dumps(main(), indent=2))

@@ -1,0 +1,48 @@
+"""The baseline comparison notebook runs end to end (small episode count) and ships stripped."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import nbformat
+import pytest
+
+NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "baseline_comparison.ipynb"
+EPISODES = 8
+"""Paired episodes per configuration in the test run: enough to fill every table and plot."""
+TIMEOUT_SECONDS = 120
+
+
+def test_notebook_is_committed_without_outputs():
+    nb = nbformat.read(NOTEBOOK, as_version=4)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert code, "the notebook has no code cells"
+    assert all(not c.outputs and c.execution_count is None for c in code), "strip the outputs"
+
+
+def test_notebook_episode_count_is_a_top_cell_parameter():
+    nb = nbformat.read(NOTEBOOK, as_version=4)
+    first_code = next(c for c in nb.cells if c.cell_type == "code")
+    assert "EPISODES" in first_code.source and "BASELINE_NOTEBOOK_EPISODES" in first_code.source
+
+
+@pytest.mark.notebook
+def test_notebook_executes(monkeypatch):
+    nbclient = pytest.importorskip("nbclient")
+    repo = NOTEBOOK.parents[1]
+    monkeypatch.setenv("BASELINE_NOTEBOOK_EPISODES", str(EPISODES))
+    # The kernel inherits the environment: make the repository importable from it.
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [str(repo), os.environ.get(
+        "PYTHONPATH")])))  # fmt: skip
+    nb = nbformat.read(NOTEBOOK, as_version=4)
+    client = nbclient.NotebookClient(
+        nb, timeout=TIMEOUT_SECONDS, kernel_name="python3", resources={"metadata": {"path": repo}}
+    )
+    client.execute()
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
+    assert not [o for o in outputs if o.output_type == "error"]
+    text = "".join(str(o.get("data", {}).get("text/markdown", "")) for o in outputs)
+    assert "| 4 | 200 |" in text and "wear_aware − proportional" in text
+    images = [o for o in outputs if "image/png" in o.get("data", {})]
+    assert len(images) == 3, f"expected 3 figures, got {len(images)}"

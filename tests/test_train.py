@@ -1,0 +1,160 @@
+"""allocator/train.py and allocator/evaluate.py: smoke, determinism, exact resume, bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from allocator import evaluate as evaluate_cli
+from allocator import train as train_mod
+from allocator.checkpoint import load_policy
+from allocator.policy import AllocatorPolicy
+from baselines.harness import evaluate
+from baselines.policies import make_policy
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = [
+    "--fleet-size", "2", "--warmup-steps", "20", "--batch-size", "32", "--num-envs", "2",
+    "--eval-every", "20", "--eval-episodes", "4", "--checkpoint-every", "20", "--log-every", "10",
+    "--hidden-sizes", "32", "32", "--buffer-size", "5000",
+]  # fmt: skip
+
+
+def run(out: Path, steps: int, *extra: str) -> Path:
+    train_mod.main([*TINY, "--total-steps", str(steps), "--out", str(out), *extra])
+    return out
+
+
+def actor_weights(path: Path) -> dict[str, torch.Tensor]:
+    state = torch.load(path / "last.pt", weights_only=True)
+    return state["agent"]["actor"]
+
+
+def assert_same_weights(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys()
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
+
+
+def test_cli_smoke_run_writes_everything(tmp_path):
+    out = run(tmp_path / "run", 40)
+    for name in ("config.json", "metrics.csv", "episodes.csv", "eval.csv", "last.pt", "best.pt",
+                 "training_curve.png"):  # fmt: skip
+        assert (out / name).is_file(), name
+    meta = json.loads((out / "config.json").read_text())
+    assert meta["config"]["fleet_size"] == 2 and meta["config"]["hidden_sizes"] == [32, 32]
+    assert meta["config"]["reward_scale"] == pytest.approx(0.01)
+    assert len((out / "eval.csv").read_text().splitlines()) == 3  # header + steps 20 and 40
+    agent, features, cfg = load_policy(out / "best.pt")
+    assert agent.act_dim == 2 and features.n_uavs == 2 and cfg["policy"] == "dirichlet"
+
+
+def test_script_entry_point_runs_as_a_file(tmp_path):
+    """`python allocator/train.py ...` works as well as `python -m allocator.train`."""
+    cmd = [sys.executable, str(REPO / "allocator" / "train.py"), *TINY, "--total-steps", "20",
+           "--out", str(tmp_path / "r")]  # fmt: skip
+    done = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (tmp_path / "r" / "last.pt").is_file()
+
+
+def test_two_seeded_runs_are_identical(tmp_path):
+    a = run(tmp_path / "a", 40)
+    b = run(tmp_path / "b", 40)
+    assert_same_weights(actor_weights(a), actor_weights(b))
+    assert (a / "eval.csv").read_text() == (b / "eval.csv").read_text()
+    assert (a / "episodes.csv").read_text() == (b / "episodes.csv").read_text()
+    c = run(tmp_path / "c", 40, "--seed", "1")
+    assert (a / "episodes.csv").read_text() != (c / "episodes.csv").read_text()
+
+
+def test_resume_equals_an_uninterrupted_run(tmp_path):
+    whole = run(tmp_path / "whole", 60)
+    part = run(tmp_path / "part", 40)
+    train_mod.main(["--resume", str(part), "--total-steps", "60"])
+    assert_same_weights(actor_weights(whole), actor_weights(part))
+    for name in ("eval.csv", "episodes.csv"):
+        assert (whole / name).read_text() == (part / name).read_text(), name
+
+
+def test_existing_run_directory_is_never_overwritten(tmp_path):
+    out = run(tmp_path / "run", 20)
+    before = (out / "last.pt").read_bytes()
+    with pytest.raises(SystemExit):
+        run(out, 20)
+    assert (out / "last.pt").read_bytes() == before
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["--batch-size", "64", "--buffer-size", "32"], "batch_size"),
+        (["--tau", "0"], "tau"),
+        (["--tau", "1.5"], "tau"),
+        (["--lr", "-0.001"], "lr"),
+        (["--policy", "beta"], "policy"),
+        (["--fleet-size", "1"], "fleet_size"),
+        (["--warmup-steps", "5"], "warm-up"),
+    ],
+)
+def test_invalid_hyperparameters_are_rejected(tmp_path, capsys, args, match):
+    with pytest.raises(SystemExit):
+        run(tmp_path / "bad", 20, *args)
+    assert match in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
+
+
+def test_resume_rejects_a_missing_or_foreign_directory(tmp_path):
+    with pytest.raises(FileNotFoundError, match="run directory"):
+        train_mod.resume(tmp_path)
+
+
+def test_checkpoint_errors_name_the_problem(tmp_path):
+    out = run(tmp_path / "run", 20)
+    with pytest.raises(ValueError, match="fleet of 2 UAVs, not 3"):
+        AllocatorPolicy.from_checkpoint(out / "best.pt", fleet_size=3)
+    with pytest.raises(FileNotFoundError):
+        AllocatorPolicy.from_checkpoint(tmp_path / "nope.pt")
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes((out / "best.pt").read_bytes()[:1000])
+    with pytest.raises(ValueError, match="cannot read checkpoint"):
+        AllocatorPolicy.from_checkpoint(corrupt)
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"weights": torch.zeros(3)}, foreign)
+    with pytest.raises(ValueError, match="not a"):
+        AllocatorPolicy.from_checkpoint(foreign)
+    policy = AllocatorPolicy.from_checkpoint(out / "best.pt")
+    with pytest.raises(ValueError, match="2 UAVs"):
+        evaluate({"allocator": policy}, fleet_size=3, max_distance=200, episodes=2, seed=0)
+
+
+def test_evaluate_cli_writes_harness_json(tmp_path, capsys):
+    out = run(tmp_path / "run", 20)
+    target = tmp_path / "eval.json"
+    evaluate_cli.main([str(out / "best.pt"), "--episodes", "8", "--out", str(target)])
+    doc = json.loads(target.read_text())
+    policies = {r["policy"] for r in doc["results"]}
+    assert {"allocator", "equal", "proportional", "wear_aware", "oracle"} <= policies
+    assert any(p["policy"] == "allocator" and p["vs"] == "oracle" for p in doc["paired"])
+    with pytest.raises(SystemExit):  # refuses to overwrite
+        evaluate_cli.main([str(out / "best.pt"), "--episodes", "8", "--out", str(target)])
+    assert "exists" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_two_uav_allocator_beats_equal_split(tmp_path):
+    """A short real training run: the 2-UAV allocator beats the equal split, paired CI > 0."""
+    out = tmp_path / "n2"
+    args = ["--fleet-size", "2", "--total-steps", "6000", "--eval-every", "2000",
+            "--eval-episodes", "100", "--hidden-sizes", "64", "64", "--out", str(out)]  # fmt: skip
+    train_mod.main(args)
+    policy = AllocatorPolicy.from_checkpoint(out / "best.pt")
+    policies = {"allocator": policy, "equal": make_policy("equal")}
+    result = evaluate(policies, fleet_size=2, max_distance=200, episodes=500, seed=99)
+    diff = result.paired("allocator", "equal")
+    assert diff.ci95[0] > 0, f"allocator - equal = {diff.mean:+.2f} {diff.ci95}"

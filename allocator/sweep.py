@@ -489,6 +489,8 @@ def train_trial(config: dict[str, Any], fail_once_dir: str | None = None) -> Non
     else:
         load_training_state(trainer)  # refuses a checkpoint of another config
 
+    total = cfg.total_steps  # train_in_periods moves cfg.total_steps to each period's end
+
     def report(evaluation: dict[str, float]) -> None:
         prog = trainer.progress
         recent = prog.lengths[-10:]
@@ -496,12 +498,12 @@ def train_trial(config: dict[str, Any], fail_once_dir: str | None = None) -> Non
             **evaluation,
             "episodes": prog.episodes,
             "missions_recent10": float(recent.mean()) if recent.size else float("nan"),
-            "complete": prog.step >= cfg.total_steps,
+            "complete": prog.step >= total,
         }
         with tempfile.TemporaryDirectory(prefix="uav-ckpt-") as tmp:
             _copy_run(run_path, Path(tmp) / RUN_DIR)
             tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(tmp))
-        if fail_once_dir and prog.step < cfg.total_steps:
+        if fail_once_dir and prog.step < total:
             marker = Path(fail_once_dir) / f"{trial_id}.failed"
             if not marker.exists():
                 marker.parent.mkdir(parents=True, exist_ok=True)

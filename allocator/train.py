@@ -84,9 +84,10 @@ class TrainConfig:
     """Initial temperature (auto-tuned)."""
     entropy_mode: str = "anneal"
     """Target entropy: 'anneal' (Xu et al. 2021 scheduling) or 'fixed'."""
-    initial_gap: float = 0.25
-    """Target entropy = H_max - gap * (N - 1); the starting gap in nats per free dimension."""
-    gap_step: float = 0.25
+    initial_gap: float = 1.0
+    """Target entropy = H_max - gap * (N - 1); the starting gap in nats per free dimension
+    (1.0 ~ a symmetric Dirichlet of concentration 16; 0.25 ~ 2.9 gave noisier training)."""
+    gap_step: float = 0.5
     """Gap increase per annealing step."""
     entropy_patience: int = 1000
     """Updates the entropy must sit at the target (mean and std) before annealing."""
@@ -320,7 +321,8 @@ def train(config: TrainConfig, out: str | os.PathLike) -> Path:
     """Train from scratch into a new run directory ``out``; returns it."""
     config = config.resolved()
     config.validate()
-    run = RunDirectory.create(out, config.to_dict(), command=shlex.join(sys.argv))
+    command = shlex.join(["python", "allocator/train.py", *sys.argv[1:]])
+    run = RunDirectory.create(out, config.to_dict(), command=command)
     with run.lock():
         trainer = Trainer(config, run)
         trainer.start()

@@ -135,7 +135,7 @@ class FleetSimulator:
         """The whole batch state (numpy arrays and generator states) for exact resumption."""
         if self._streams is None:
             raise RuntimeError("state_dict() called before reset()")
-        state = {k.lstrip("_"): np.array(getattr(self, k)) for k in self._STATE_ARRAYS}
+        state: dict = {k.lstrip("_"): np.array(getattr(self, k)) for k in self._STATE_ARRAYS}
         state["streams"] = self._streams.state_dict()
         return state
 

@@ -63,6 +63,13 @@ class FeatureConfig:
         return asdict(self)
 
     @property
+    def shares_slice(self) -> slice:
+        """Where the prognostic capacity shares for the upcoming mission sit (``prognostic``)."""
+        if self.kind != "prognostic":
+            raise ValueError(f"feature kind {self.kind!r} has no prognostic shares")
+        return slice(self.obs_dim - 1 - self.n_uavs, self.obs_dim - 1)
+
+    @property
     def obs_dim(self) -> int:
         c = ComponentLayout(self.n_hover_motors).n_components
         extra = {"state": 0, "wear_rate": self.n_uavs * c, "prognostic": 3 * self.n_uavs + 1}

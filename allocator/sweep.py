@@ -548,7 +548,7 @@ def run_sweep(
 ) -> SweepOutcome:
     """Run (or continue) the sweep in ``out``; ``spec=None`` continues the saved one.
 
-    Local by default (``ray.init(num_cpus=...)``, all cores unless given); ``address`` (or
+    Local by default (a new ``ray.init(address="local")``, all cores unless ``num_cpus``); ``address`` (or
     ``RAY_ADDRESS``) connects to a running cluster instead. A Ray instance that is already
     initialised (e.g. by a test or a notebook) is used as it is.
     """
@@ -562,7 +562,9 @@ def run_sweep(
                 raise SweepError("--num-cpus is for a local Ray instance; a cluster has its own")
             ray.init(address=address)
         else:
-            ray.init(num_cpus=num_cpus, include_dashboard=False)
+            # address="local": a new instance of our own, never a cluster that `ray start`
+            # left running on this machine (plain ray.init() would join that one).
+            ray.init(address="local", num_cpus=num_cpus, include_dashboard=False)
     fail_once = os.environ.get(FAIL_ONCE_ENV)
     trainable = tune.with_resources(
         tune.with_parameters(train_trial, fail_once_dir=fail_once), {"cpu": spec.cpus_per_trial}

@@ -44,6 +44,7 @@ from baselines.harness import observe as fleet_observation
 from uav_fleet_env.core import FleetSimulator, MissionParams
 
 ENV_VERSION = "uav_fleet_v0"
+WARMUP_POLICIES = ("random", "prognostic")
 
 
 @dataclass
@@ -65,7 +66,17 @@ class TrainConfig:
     max_cycles: int = 1000
     """Missions before an episode is truncated (bootstrapped, not a failure)."""
     warmup_steps: int = 1000
-    """Steps of uniformly random (flat Dirichlet) allocations before the first update."""
+    """Steps of warm-up allocations (warmup_policy) before the first update."""
+    warmup_policy: str = "random"
+    """Warm-up allocations: 'random' (flat Dirichlet, the paper) or 'prognostic' (a Dirichlet
+    around the prognostic capacity shares of the features, concentration warmup_concentration
+    per UAV)."""
+    warmup_concentration: float = 50.0
+    """Concentration per UAV of the prognostic warm-up Dirichlet (higher: closer to the shares)."""
+    bc_updates: int = 0
+    """Actor updates that regress its deterministic action on the warm-up actions before SAC
+    starts (behaviour cloning from the warm-up policy); 0 disables. An experiment: SAC drifts
+    away from the cloned start within a few thousand updates (see the README)."""
     updates_per_step: int = 1
     """Gradient updates per vector step (the paper: 1)."""
     hidden_sizes: tuple[int, ...] | None = None
@@ -124,8 +135,16 @@ class TrainConfig:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.fleet_size < 2:
             raise ValueError("fleet_size must be >= 2: one UAV has nothing to allocate")
-        if self.warmup_steps < 0:
-            raise ValueError(f"warmup_steps must be >= 0, got {self.warmup_steps}")
+        if self.warmup_steps < 0 or self.bc_updates < 0:
+            raise ValueError("warmup_steps and bc_updates must be >= 0")
+        if self.warmup_policy not in WARMUP_POLICIES:
+            raise ValueError(
+                f"warmup_policy {self.warmup_policy!r} is not one of {WARMUP_POLICIES}"
+            )
+        if self.warmup_policy == "prognostic" and self.features != "prognostic":
+            raise ValueError("warmup_policy 'prognostic' needs features 'prognostic'")
+        if not self.warmup_concentration > 0:
+            raise ValueError(f"warmup_concentration must be > 0, got {self.warmup_concentration}")
         if self.warmup_steps * self.num_envs < self.batch_size:
             raise ValueError(
                 f"warm-up gives {self.warmup_steps * self.num_envs} transitions, fewer than "
@@ -221,10 +240,8 @@ class Trainer:
         metrics: dict[str, float] = {}
         start_time = time.perf_counter()
         while prog.step < cfg.total_steps:
-            if prog.step < cfg.warmup_steps:
-                action = agent.random_actions(cfg.num_envs)
-            else:
-                action = agent.act(obs)
+            warm = prog.step < cfg.warmup_steps
+            action = self._warmup_actions(obs) if warm else agent.act(obs)
             alloc = action.astype(np.float64)
             alloc /= alloc.sum(axis=1, keepdims=True)  # float32 rounding off the simplex
             hover, cruise = sim.mission_hover.copy(), sim.mission_cruise.copy()
@@ -242,6 +259,8 @@ class Trainer:
             else:
                 obs = next_obs
             prog.step += 1
+            if prog.step == cfg.warmup_steps + 1:
+                self._behaviour_cloning()
             if prog.step > cfg.warmup_steps:
                 for _ in range(cfg.updates_per_step):
                     m = agent.update()
@@ -256,6 +275,27 @@ class Trainer:
                 save_training_state(self)
             bar.update(1)
         bar.close()
+
+    def _warmup_actions(self, obs: np.ndarray) -> np.ndarray:
+        cfg, agent = self.cfg, self.agent
+        if cfg.warmup_policy == "random":
+            return agent.random_actions(cfg.num_envs)
+        shares = obs[:, cfg.feature_config().shares_slice].astype(np.float64)
+        alpha = cfg.warmup_concentration * cfg.fleet_size * shares + 1e-3
+        g = agent.warmup_rng.gamma(alpha)
+        return (g / g.sum(axis=1, keepdims=True)).astype(np.float32)
+
+    def _behaviour_cloning(self) -> None:
+        """Regress the actor's deterministic action on the warm-up actions (their mean is the
+        warm-up policy), so SAC starts from it instead of from an arbitrary allocation."""
+        agent = self.agent
+        for _ in range(self.cfg.bc_updates):
+            batch = agent.buffer.sample(self.cfg.batch_size)
+            pred = agent.actor(batch.obs.to(agent.device)).deterministic
+            loss = (pred - batch.action.to(agent.device)).square().sum(-1).mean()
+            agent.actor_opt.zero_grad(set_to_none=True)
+            loss.backward()
+            agent.actor_opt.step()
 
     def _finish_episodes(self, slots: np.ndarray) -> None:
         prog = self.progress

@@ -1,35 +1,39 @@
 #!/usr/bin/env bash
-# Reproduces allocator/pretrained/ and the README's allocator tables (hours on 2 cores).
-#   bash scripts/train_allocators.sh [RUNS_DIR]
-# Two trainings run at once (one torch thread each); then the best seed per fleet size is
-# exported and every checkpoint is evaluated in the paired harness over 1000 episodes.
+# Reproduces allocator/pretrained/ and the README's allocator table (about 1.5 h on 2 cores).
+#   bash scripts/train_allocators.sh [RUNS_DIR] [JOB_NAME ...]
+# Runs the trainings below, PARALLEL at a time (default 2, one torch thread each), resumes any
+# that a previous call left unfinished, then exports the best seed per fleet size and policy.
+# Evaluate afterwards with scripts/evaluate_allocators.sh.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 runs=${1:-runs/allocators}
-steps=${STEPS:-30000}
-mkdir -p "$runs" results
-
-train() {  # name, then train.py arguments
-  local name=$1; shift
-  [ -f "$runs/$name/last.pt" ] && { python allocator/train.py --resume "$runs/$name"; return; }
-  python allocator/train.py --total-steps "$steps" --out "$runs/$name" "$@"
-}
-
-jobs=(
-  "n4-dirichlet-s0 --fleet-size 4 --policy dirichlet --seed 0"
-  "n4-dirichlet-s1 --fleet-size 4 --policy dirichlet --seed 1"
-  "n4-gaussian-softmax-s0 --fleet-size 4 --policy gaussian-softmax --seed 0"
-  "n4-logistic-normal-s0 --fleet-size 4 --policy logistic-normal --seed 0"
-  "n8-dirichlet-s0 --fleet-size 8 --policy dirichlet --seed 0"
-  "n8-dirichlet-s1 --fleet-size 8 --policy dirichlet --seed 1"
-  "n12-dirichlet-s0 --fleet-size 12 --policy dirichlet --seed 0"
-  "n12-dirichlet-s1 --fleet-size 12 --policy dirichlet --seed 1"
+shift || true
+parallel=${PARALLEL:-2}
+common=(--total-steps 10000 --eval-every 2000 --initial-gap 1.0 --gap-step 0.5)
+declare -A jobs=(
+  [n4-dirichlet-s0]="--fleet-size 4 --policy dirichlet --seed 0"
+  [n4-dirichlet-s1]="--fleet-size 4 --policy dirichlet --seed 1"
+  [n4-gaussian-softmax-s0]="--fleet-size 4 --policy gaussian-softmax --seed 0"
+  [n4-logistic-normal-s0]="--fleet-size 4 --policy logistic-normal --seed 0"
+  [n8-dirichlet-s0]="--fleet-size 8 --policy dirichlet --seed 0"
+  [n8-dirichlet-s1]="--fleet-size 8 --policy dirichlet --seed 1"
+  [n12-dirichlet-s0]="--fleet-size 12 --policy dirichlet --seed 0"
+  [n12-dirichlet-s1]="--fleet-size 12 --policy dirichlet --seed 1"
 )
-for job in "${jobs[@]}"; do
-  # shellcheck disable=SC2086
-  train $job > "$runs/${job%% *}.log" 2>&1 &
-  while [ "$(jobs -rp | wc -l)" -ge 2 ]; do sleep 5; done
+names=("$@")
+[ ${#names[@]} -gt 0 ] || names=(n12-dirichlet-s0 n12-dirichlet-s1 n8-dirichlet-s0 n8-dirichlet-s1
+  n4-dirichlet-s0 n4-dirichlet-s1 n4-gaussian-softmax-s0 n4-logistic-normal-s0)
+mkdir -p "$runs"
+for name in "${names[@]}"; do
+  if [ -f "$runs/$name/last.pt" ]; then
+    cmd=(python allocator/train.py --resume "$runs/$name")
+  else
+    # shellcheck disable=SC2206  # the job's arguments are words
+    cmd=(python allocator/train.py "${common[@]}" ${jobs[$name]} --out "$runs/$name")
+  fi
+  echo "${cmd[*]}"
+  "${cmd[@]}" > "$runs/$name.log" 2>&1 &
+  while [ "$(jobs -rp | wc -l)" -ge "$parallel" ]; do sleep 5; done
 done
 wait
-
 python scripts/select_pretrained.py "$runs" --out allocator/pretrained

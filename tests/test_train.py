@@ -7,12 +7,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
 from allocator import evaluate as evaluate_cli
 from allocator import train as train_mod
-from allocator.checkpoint import load_policy
+from allocator.checkpoint import RunDirectory, load_policy
 from allocator.policy import AllocatorPolicy
 from baselines.harness import evaluate
 from baselines.policies import make_policy
@@ -21,7 +22,7 @@ REPO = Path(__file__).resolve().parents[1]
 TINY = [
     "--fleet-size", "2", "--warmup-steps", "20", "--batch-size", "32", "--num-envs", "2",
     "--eval-every", "20", "--eval-episodes", "4", "--checkpoint-every", "20", "--log-every", "10",
-    "--hidden-sizes", "32", "32", "--buffer-size", "5000",
+    "--hidden-sizes", "32", "32", "--buffer-size", "5000", "--bc-updates", "20",
 ]  # fmt: skip
 
 
@@ -63,6 +64,37 @@ def test_script_entry_point_runs_as_a_file(tmp_path):
     assert (tmp_path / "r" / "last.pt").is_file()
 
 
+def test_behaviour_cloning_starts_sac_from_the_warmup_policy(tmp_path):
+    """Cloning the warm-up actions makes the actor's deterministic action the prognostic shares."""
+    cfg = train_mod.TrainConfig(fleet_size=3, total_steps=1, warmup_steps=50, batch_size=64,
+                                hidden_sizes=(64, 64), buffer_size=1000, bc_updates=2000,
+                                warmup_policy="prognostic")  # fmt: skip
+    cfg = cfg.resolved()
+    trainer = train_mod.Trainer(cfg, RunDirectory.create(tmp_path / "r", cfg.to_dict(), "test"))
+    trainer.start()
+    obs = trainer.observe()
+    for _ in range(cfg.warmup_steps):  # fill the buffer the way run_loop's warm-up does
+        action = trainer._warmup_actions(obs)
+        alloc = action.astype(float) / action.sum(1, keepdims=True)
+        hover, cruise = trainer.sim.mission_hover.copy(), trainer.sim.mission_cruise.copy()
+        trainer.sim.step(alloc)
+        trainer.features.record(alloc, hover, cruise)
+        nxt = trainer.observe()
+        flags = np.zeros(len(obs), bool)
+        trainer.agent.buffer.add(obs, action, np.ones(len(obs)), nxt, flags, flags)
+        obs = nxt
+    shares = torch.as_tensor(obs[:, cfg.feature_config().shares_slice])
+
+    def error() -> float:
+        with torch.no_grad():
+            pred = trainer.agent.actor(torch.as_tensor(obs)).deterministic
+        return float((pred - shares).abs().mean())
+
+    before = error()
+    trainer._behaviour_cloning()
+    assert error() < 0.6 * before, (before, error())
+
+
 def test_two_seeded_runs_are_identical(tmp_path):
     a = run(tmp_path / "a", 40)
     b = run(tmp_path / "b", 40)
@@ -100,6 +132,9 @@ def test_existing_run_directory_is_never_overwritten(tmp_path):
         (["--policy", "beta"], "policy"),
         (["--fleet-size", "1"], "fleet_size"),
         (["--warmup-steps", "5"], "warm-up"),
+        (["--warmup-policy", "expert"], "warmup_policy"),
+        (["--features", "state", "--warmup-policy", "prognostic"], "needs features"),
+        (["--features", "state", "--warmup-policy", "random", "--bc-updates", "-1"], "bc_updates"),
     ],
 )
 def test_invalid_hyperparameters_are_rejected(tmp_path, capsys, args, match):

@@ -50,6 +50,7 @@ import json
 import os
 import shlex
 import shutil
+import signal
 import sys
 import tempfile
 import time
@@ -83,8 +84,10 @@ EVAL_KEYS = (
     "diff_ci95_hi",
 )
 FAIL_ONCE_ENV = "UAV_SWEEP_FAIL_ONCE"
-"""Fault-tolerance drill: a directory; each trial raises once after its first checkpoint (a
-marker file per trial there records it) and must resume from that checkpoint."""
+"""Fault-tolerance drill: ``DIR`` or ``kill:DIR``. Each trial fails once, at the end of the
+period after its first checkpoint, before reporting it: it raises, or (``kill:``) its worker
+process kills itself with SIGKILL. A marker file per trial in DIR (holding the step of the
+checkpoint it must resume from) makes it once."""
 CHECKPOINTS_KEPT = 2
 """Checkpoints kept per trial (the newest); each holds a copy of the run directory."""
 SAMPLERS = ("uniform", "loguniform", "randint", "choice")
@@ -491,8 +494,13 @@ def train_trial(config: dict[str, Any], fail_once_dir: str | None = None) -> Non
 
     total = cfg.total_steps  # train_in_periods moves cfg.total_steps to each period's end
 
+    # The step of the newest checkpoint Tune has of this trial (None: none yet).
+    last_checkpoint = [trainer.progress.step if checkpoint is not None else None]
+
     def report(evaluation: dict[str, float]) -> None:
         prog = trainer.progress
+        if fail_once_dir and last_checkpoint[0] is not None:
+            _fail_once(fail_once_dir, trial_id, last_checkpoint[0])
         recent = prog.lengths[-10:]
         metrics = {
             **evaluation,
@@ -503,19 +511,27 @@ def train_trial(config: dict[str, Any], fail_once_dir: str | None = None) -> Non
         with tempfile.TemporaryDirectory(prefix="uav-ckpt-") as tmp:
             _copy_run(run_path, Path(tmp) / RUN_DIR)
             tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(tmp))
-        if fail_once_dir and prog.step < total:
-            marker = Path(fail_once_dir) / f"{trial_id}.failed"
-            if not marker.exists():
-                marker.parent.mkdir(parents=True, exist_ok=True)
-                marker.write_text(f"{prog.step}\n")
-                raise RuntimeError(
-                    f"{FAIL_ONCE_ENV}: injected failure of trial {trial_id} after "
-                    f"the checkpoint of step {prog.step}"
-                )
+        last_checkpoint[0] = prog.step
 
     with run.lock():
         train_in_periods(trainer, report)
     shutil.rmtree(run_path, ignore_errors=True)
+
+
+def _fail_once(spec: str, trial_id: str, checkpoint_step: int) -> None:
+    """The ``UAV_SWEEP_FAIL_ONCE`` drill: fail unless this trial has failed before."""
+    kill = spec.startswith("kill:")
+    marker = Path(spec.removeprefix("kill:")) / f"{trial_id}.failed"
+    if marker.exists():
+        return
+    marker.parent.mkdir(parents=True, exist_ok=True)
+    marker.write_text(f"{checkpoint_step}\n")
+    if kill:
+        os.kill(os.getpid(), signal.SIGKILL)
+    raise RuntimeError(
+        f"{FAIL_ONCE_ENV}: injected failure of trial {trial_id}, to resume from the checkpoint "
+        f"of step {checkpoint_step}"
+    )
 
 
 def trial_dirname(trial: Any) -> str:
@@ -548,9 +564,9 @@ def run_sweep(
 ) -> SweepOutcome:
     """Run (or continue) the sweep in ``out``; ``spec=None`` continues the saved one.
 
-    Local by default (a new ``ray.init(address="local")``, all cores unless ``num_cpus``); ``address`` (or
-    ``RAY_ADDRESS``) connects to a running cluster instead. A Ray instance that is already
-    initialised (e.g. by a test or a notebook) is used as it is.
+    Local by default (a new ``ray.init(address="local")``, all cores unless ``num_cpus``);
+    ``address`` (or ``RAY_ADDRESS``) connects to a running cluster instead. A Ray instance
+    that is already initialised (e.g. by a test or a notebook) is used as it is.
     """
     ray, tune = import_ray()
     out = Path(out).resolve()
@@ -565,9 +581,14 @@ def run_sweep(
             # address="local": a new instance of our own, never a cluster that `ray start`
             # left running on this machine (plain ray.init() would join that one).
             ray.init(address="local", num_cpus=num_cpus, include_dashboard=False)
+    # The importable module's functions, also under `python -m allocator.sweep` (where this
+    # module is __main__): Ray then pickles them by reference, and workers import them.
+    from allocator import sweep as this
+
     fail_once = os.environ.get(FAIL_ONCE_ENV)
     trainable = tune.with_resources(
-        tune.with_parameters(train_trial, fail_once_dir=fail_once), {"cpu": spec.cpus_per_trial}
+        tune.with_parameters(this.train_trial, fail_once_dir=fail_once),
+        {"cpu": spec.cpus_per_trial},
     )
     if tune.Tuner.can_restore(str(out)):
         print(f"continuing the sweep in {out} ({trials} trials)", flush=True)
@@ -588,8 +609,8 @@ def run_sweep(
                 mode="max",
                 num_samples=spec.num_samples,
                 max_concurrent_trials=max_concurrent,
-                trial_dirname_creator=trial_dirname,
-                trial_name_creator=trial_dirname,
+                trial_dirname_creator=this.trial_dirname,
+                trial_name_creator=this.trial_dirname,
             ),
             run_config=tune.RunConfig(
                 name=out.name,

@@ -1,6 +1,6 @@
 """Train the centralized SAC allocator on the UAV fleet.
 
-    python allocator/train.py --fleet-size 4 --policy dirichlet --seed 0 --total-steps 30000 \\
+    python allocator/train.py --fleet-size 4 --policy dirichlet --seed 0 --total-steps 10000 \\
         --out runs/n4-dirichlet-s0
     python allocator/train.py --resume runs/n4-dirichlet-s0      # continue exactly
 
@@ -57,7 +57,7 @@ class TrainConfig:
     """Policy family: dirichlet, gaussian-softmax or logistic-normal."""
     seed: int = 0
     """Root seed: networks, sampling, replay, warm-up and training episodes all derive from it."""
-    total_steps: int = 30_000
+    total_steps: int = 10_000
     """Vector steps; each flies one mission in each of the num_envs fleets."""
     num_envs: int = 4
     """Fleets stepped at once (batched core); transitions per step."""
@@ -109,7 +109,7 @@ class TrainConfig:
     (allocator.features)."""
     reward_scale: float | None = None
     """Reward multiplier; default 2 / max_distance (a mean mission pays 1)."""
-    eval_every: int = 5000
+    eval_every: int = 2000
     """Steps between deterministic evaluations (paired against proportional)."""
     eval_episodes: int = 200
     """Episodes per evaluation (fixed seeds, the same at every evaluation)."""

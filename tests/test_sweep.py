@@ -387,10 +387,15 @@ def test_training_band_is_the_interval_over_seeds(tmp_path):
 
 
 # -- real sweeps on a local Ray instance ----------------------------------------------------------
+# One Ray instance for all of them: with pytest-xdist, `--dist loadgroup` keeps them on one worker.
+ray_group = pytest.mark.xdist_group("ray")
+
+
 @pytest.fixture(scope="module")
 def ray_local():
     ray = pytest.importorskip("ray", reason='needs the ray extra: pip install "uav-fleet-rl[ray]"')
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    # address="local": our own instance, never a cluster that `ray start` left on this machine
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield ray
     ray.shutdown()
 
@@ -418,6 +423,7 @@ def finished_sweep(ray_local, tmp_path_factory):
     return out, outcome
 
 
+@ray_group
 def test_sweep_completes_and_aggregates(finished_sweep, tmp_path):
     out, outcome = finished_sweep
     assert outcome.finished == 4 and outcome.errored == []
@@ -438,6 +444,7 @@ def test_sweep_completes_and_aggregates(finished_sweep, tmp_path):
     assert_same_run(plain, run)
 
 
+@ray_group
 def test_restarted_finished_sweep_trains_nothing(finished_sweep):
     out, _ = finished_sweep
     before = {t.name: (t / "result.json").read_text() for t in trial_dirs(out)}
@@ -446,21 +453,24 @@ def test_restarted_finished_sweep_trains_nothing(finished_sweep):
     assert {t.name: (t / "result.json").read_text() for t in trial_dirs(out)} == before
 
 
+@ray_group
 def test_killed_trial_resumes_from_its_checkpoint(ray_local, tmp_path, monkeypatch):
+    """Its worker process is SIGKILLed during the period after the step-20 checkpoint."""
     marks = tmp_path / "marks"
-    monkeypatch.setenv(sweep.FAIL_ONCE_ENV, str(marks))
+    monkeypatch.setenv(sweep.FAIL_ONCE_ENV, f"kill:{marks}")
     spec = sweep.SweepSpec.from_dict(
         {"grid": {"seed": [0]}, "fixed": {**TINY, "total_steps": 60}, "max_failures": 1}
     )
     outcome = sweep.run_sweep(tmp_path / "sw", spec, aggregate=False, verbose=0)
     assert outcome.finished == 1 and outcome.errored == []
-    assert [m.read_text().strip() for m in marks.iterdir()] == ["20"]  # it did fail, at step 20
+    assert [m.read_text().strip() for m in marks.iterdir()] == ["20"]  # it was killed
     (trial,) = trial_dirs(tmp_path / "sw")
-    assert reported_steps(trial) == [20, 40, 60]  # resumed at 40: step 20 was not retrained
+    assert reported_steps(trial) == [20, 40, 60]  # not [20, 20, 40, 60]: resumed from step 20
     plain = train(tiny_config(total_steps=60), tmp_path / "plain")
     assert_same_run(plain, agg.find_runs([tmp_path / "sw"])[0])
 
 
+@ray_group
 def test_restarted_sweep_keeps_finished_trials_and_resumes_the_rest(ray_local, tmp_path,
                                                                     monkeypatch):  # fmt: skip
     """The trial of 20 steps finishes; the one of 60 fails after step 20 with no retries left.

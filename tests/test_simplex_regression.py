@@ -32,7 +32,7 @@ def test_check_env_passes(k, episode_length):
 @pytest.mark.parametrize("k", (2, 4, 9))
 def test_reward_is_exactly_zero_for_the_answer_and_negative_otherwise(k):
     env = SimplexRegressionEnv(k)
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(10_000)  # a stream unrelated to the env seeds 0..19 below
     for seed in range(20):
         _, info = env.reset(seed=seed)
         answer = np.sort(info["simplex"])
@@ -42,6 +42,7 @@ def test_reward_is_exactly_zero_for_the_answer_and_negative_otherwise(k):
         np.testing.assert_array_equal(step_info["answer"], answer)
         _, info = env.reset(seed=seed)
         wrong = rng.dirichlet(np.ones(k))
+        assert not np.array_equal(wrong, np.sort(info["simplex"]))
         _, reward, _, _, step_info = env.step(wrong)
         assert reward < 0.0
         assert reward == pytest.approx(-np.mean(np.abs(wrong - np.sort(info["simplex"]))))

@@ -1,0 +1,28 @@
+"""The README's Python snippets run as written (those whose libraries are installed)."""
+
+from __future__ import annotations
+
+import importlib.util
+import re
+from pathlib import Path
+
+import pytest
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+BLOCKS = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+
+
+@pytest.mark.parametrize("code", BLOCKS, ids=[f"block{i}" for i in range(len(BLOCKS))])
+def test_readme_snippet_runs(code, monkeypatch, tmp_path):
+    for lib in ("stable_baselines3", "torchrl", "tianshou", "ray"):
+        used = f"import {lib}" in code or f"from {lib}" in code
+        if used and importlib.util.find_spec(lib) is None:
+            pytest.skip(f"{lib} is not installed (see docs/integrations.md)")
+    monkeypatch.chdir(tmp_path)
+    # The budget, not the API, is shortened.
+    code = code.replace("seed=0).learn(10_000)", "seed=0, n_steps=16).learn(256)")
+    exec(compile(code, str(README), "exec"), {"__name__": "readme"})
+
+
+def test_readme_has_snippets():
+    assert len(BLOCKS) >= 2

@@ -24,6 +24,11 @@ def best_score(run: Path) -> float:
         return max(float(r["allocator_missions_mean"]) for r in csv.DictReader(f))
 
 
+def last_step(run: Path) -> int:
+    with (run / "eval.csv").open(newline="") as f:
+        return max(int(r["step"]) for r in csv.DictReader(f))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("runs", type=Path)
@@ -53,6 +58,9 @@ def main() -> None:
         command = json.loads((best / "config.json").read_text())["command"]
         if not command.startswith("python"):
             command = f"python {command}"
+        trained, planned = last_step(best), json.loads((best / "config.json").read_text())
+        if trained > planned["config"]["total_steps"]:  # the run was resumed for longer
+            command += f" && python allocator/train.py --resume {best} --total-steps {trained}"
         lines.append(f"| `{name}` | `{command}` | {len(runs)} | {best_score(best):.2f} |")
         print(f"{name}: {best} ({best_score(best):.2f})")
     (args.out / "README.md").write_text("\n".join(lines) + "\n")

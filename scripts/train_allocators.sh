@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Reproduces allocator/pretrained/ and the README's allocator table (about 1.5 h on 2 cores).
+# Reproduces allocator/pretrained/ and the README's allocator table (about 2 h on 2 cores).
 #   bash scripts/train_allocators.sh [RUNS_DIR] [JOB_NAME ...]
 # Runs the trainings below, PARALLEL at a time (default 2, one torch thread each), resumes any
 # that a previous call left unfinished, then exports the best seed per fleet size and policy.
@@ -34,6 +34,15 @@ for name in "${names[@]}"; do
   echo "${cmd[*]}"
   "${cmd[@]}" > "$runs/$name.log" 2>&1 &
   while [ "$(jobs -rp | wc -l)" -ge "$parallel" ]; do sleep 5; done
+done
+wait
+# 8 and 12 UAVs were still improving at 10,000 steps (longer episodes: slower value propagation):
+# they continue, exactly, to 30,000.
+for name in "${names[@]}"; do
+  case "$name" in n8-*|n12-*)
+    python allocator/train.py --resume "$runs/$name" --total-steps 30000 > "$runs/$name.resume.log" 2>&1 &
+    while [ "$(jobs -rp | wc -l)" -ge "$parallel" ]; do sleep 5; done ;;
+  esac
 done
 wait
 python scripts/select_pretrained.py "$runs" --out allocator/pretrained

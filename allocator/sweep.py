@@ -64,6 +64,7 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import uav_fleet_env
+from allocator.aggregate import EVAL_KEYS
 from allocator.cli import add_dataclass_arguments
 from allocator.train import TrainConfig
 
@@ -76,13 +77,6 @@ RUN_DIR = "run"
 """The run directory's name inside each checkpoint (``<trial>/checkpoint_NNNNNN/run``)."""
 METRIC = "allocator_missions_mean"
 """Tune's metric (mode max): the deterministic allocator's mean missions at an evaluation."""
-EVAL_KEYS = (
-    "allocator_missions_mean",
-    "proportional_missions_mean",
-    "diff_mean",
-    "diff_ci95_lo",
-    "diff_ci95_hi",
-)
 FAIL_ONCE_ENV = "UAV_SWEEP_FAIL_ONCE"
 """Fault-tolerance drill: ``DIR`` or ``kill:DIR``. Each trial fails once, at the end of the
 period after its first checkpoint, before reporting it: it raises, or (``kill:``) its worker

@@ -117,7 +117,8 @@ def main(argv: list[str] | None = None) -> int:
     print(markdown_table(doc))
     for row in doc["versus_best_baseline"]:
         lo, hi = row["diff_ci95"]
-        closed = "n/a" if row["gap_closed"] is None else f"{row['gap_closed']:.0%}"
+        gap = row["gap_closed"]
+        closed = "n/a" if gap is None else ("none (below it)" if gap < 0 else f"{gap:.0%}")
         print(f"{row['policy']} - {row['best_baseline']}: {row['diff_mean']:+.2f} "
               f"[{lo:+.2f}, {hi:+.2f}], gap to the oracle closed: {closed}")  # fmt: skip
     print(f"wrote {args.out}")

@@ -113,11 +113,7 @@ class FleetFeatures:
         self._last[slots] = health[slots]
         self._flown[slots] = 0.0
         if self.config.kind == "prognostic":
-            # A fresh filter on the new episodes' healths, written into their slots.
-            log_pre = float(np.log(obs.degradation.pre_onset_growth))
-            fresh = self._filter._start(obs, log_pre)
-            for name, value in vars(fresh).items():
-                getattr(self._filter._f, name)[slots] = value[slots]
+            self._filter.restart(obs, slots)
 
     def record(self, allocation: np.ndarray, hover: np.ndarray, cruise: np.ndarray) -> None:
         """The allocation (B, N) flown on a mission of ``hover``, ``cruise`` (B,) distance."""
@@ -125,7 +121,7 @@ class FleetFeatures:
         c = allocation * cruise[:, None]
         self._flown = np.where(self._is_hover, h[..., None], c[..., None])
         if self.config.kind == "prognostic":
-            self._filter._f.flown = self._flown.copy()
+            self._filter.record_flown(self._flown)
 
     # -- features --------------------------------------------------------------------------------
     def observe(self, obs: FleetObservation) -> np.ndarray:
@@ -149,7 +145,7 @@ class FleetFeatures:
 
     def _prognostic(self, obs: FleetObservation) -> np.ndarray:
         remaining = self._filter.estimated_remaining(obs)
-        self._filter._f.flown = np.zeros_like(remaining)  # consumed: record() sets the next
+        self._filter.record_flown(np.zeros_like(remaining))  # consumed: record() sets the next
         hover_cap, cruise_cap = uav_capacity(remaining, obs.layout)
         shares = capacity_shares(hover_cap, cruise_cap, obs.hover, obs.cruise)
         total = np.minimum(
@@ -163,14 +159,10 @@ class FleetFeatures:
 
     def state_dict(self) -> dict:
         state = {k: getattr(self, k).copy() for k in ("_num", "_den", "_last", "_flown")}
-        f = self._filter._f
-        state["filter"] = None if f is None else {k: v.copy() for k, v in vars(f).items()}
+        state["filter"] = self._filter.filter_state()
         return state
 
     def load_state_dict(self, state: dict) -> None:
         for k in ("_num", "_den", "_last", "_flown"):
             setattr(self, k, np.array(state[k]))
-        if state.get("filter") is not None:
-            from baselines.policies import _WearFilter
-
-            self._filter._f = _WearFilter(**{k: np.array(v) for k, v in state["filter"].items()})
+        self._filter.load_filter_state(state.get("filter"))

@@ -541,6 +541,30 @@ class WearAwarePolicy(Policy):
             h, np.exp(f.log_factor), theta, log_sev, m["wear_mean"], m["log_pre"]
         )
 
+    def restart(self, obs: FleetObservation, slots: np.ndarray) -> None:
+        """Start new episodes in some rows of the batch only (trainers that auto-reset)."""
+        if self._f is None:
+            self._f = self._start(obs, float(np.log(obs.degradation.pre_onset_growth)))
+            return
+        fresh = self._start(obs, float(np.log(obs.degradation.pre_onset_growth)))
+        for name, value in vars(fresh).items():
+            getattr(self._f, name)[slots] = value[slots]
+
+    def record_flown(self, flown: np.ndarray) -> None:
+        """(B, N, C) distance each component flew on the mission just decided, whoever decided
+        it: the next observation's wear is read against it."""
+        assert self._f is not None, "record_flown() before the first estimate"
+        self._f.flown = np.asarray(flown, dtype=float).copy()
+
+    def filter_state(self) -> dict[str, np.ndarray] | None:
+        """The filter's arrays (for checkpoints), or None before the first observation."""
+        return None if self._f is None else {k: v.copy() for k, v in vars(self._f).items()}
+
+    def load_filter_state(self, state: dict[str, np.ndarray] | None) -> None:
+        self._f = (
+            None if state is None else _WearFilter(**{k: np.array(v) for k, v in state.items()})
+        )
+
     def act(self, obs: FleetObservation) -> np.ndarray:
         hover_cap, cruise_cap = uav_capacity(self.estimated_remaining(obs), obs.layout)
         shares = capacity_shares(hover_cap, cruise_cap, obs.hover, obs.cruise)
@@ -548,11 +572,10 @@ class WearAwarePolicy(Policy):
             p_mean = obs.mean_cruise_fraction
             look = lookahead_shares(hover_cap, cruise_cap, obs.hover, obs.cruise, p_mean)
             shares = (1 - self.lookahead_weight) * shares + self.lookahead_weight * look
-        assert self._f is not None
         # Remember what each component will fly, to read its wear off the next observation.
         flown_share = shares * obs.active[:, None]
         hover_d, cruise_d = flown_share * obs.hover[:, None], flown_share * obs.cruise[:, None]
-        self._f.flown = np.where(obs.layout.is_hover, hover_d[..., None], cruise_d[..., None])
+        self.record_flown(np.where(obs.layout.is_hover, hover_d[..., None], cruise_d[..., None]))
         return shares
 
 

@@ -84,7 +84,7 @@ class RunDirectory:
     def __init__(self, path: Path, config: dict):
         self.path = path
         self.config = config
-        self._tb = None
+        self._tb: Any = None  # None: not tried yet; False: tensorboard missing; else a writer
 
     @classmethod
     def create(cls, path: str | os.PathLike, config: dict, command: str) -> RunDirectory:

@@ -317,7 +317,7 @@ class PolicyFamily:
 
     def __call__(self, params: Tensor) -> SimplexDistribution:
         """Distribution from raw network output ``params`` of shape ``(*batch, param_dim)``."""
-        return self._cls(params)
+        return self._cls(params)  # type: ignore[call-arg]  # concrete subclasses take params
 
     def __repr__(self) -> str:
         return f"PolicyFamily({self.name!r}, k={self.k})"

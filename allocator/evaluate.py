@@ -94,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     policies = {**allocators, **make_policies(DEFAULT_POLICIES)}
     result = evaluate(policies, fleet_size=fleet_size, max_distance=max_distance,
                       episodes=args.episodes, seed=args.seed)  # fmt: skip
-    doc = {
+    doc: dict[str, Any] = {
         "config": {
             "fleet_sizes": [fleet_size],
             "max_distances": [max_distance],

@@ -131,4 +131,4 @@ class ReplayBuffer:
 
     def rng_state_dict(self) -> dict:
         """Only the generator state (for checkpoints saved without the buffer contents)."""
-        return self.rng.bit_generator.state
+        return dict(self.rng.bit_generator.state)

@@ -294,7 +294,7 @@ class SACAgent:
         self.entropy_schedule.update(entropy if analytic is None else analytic.mean())
 
         with torch.no_grad():  # Polyak: target <- (1 - tau) target + tau online
-            torch._foreach_lerp_(self._target_params, self._critic_params, cfg.tau)
+            torch._foreach_lerp_(self._target_params, self._critic_params, cfg.tau)  # type: ignore[arg-type]
         self.n_updates += 1
         return {
             "critic_loss": critic_loss.detach(),

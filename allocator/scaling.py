@@ -37,7 +37,7 @@ class Scaling:
 
     def obs(self, obs: np.ndarray) -> np.ndarray:
         """Scale raw observations of shape ``(..., obs_dim)`` (float32 out)."""
-        out = np.asarray(obs, np.float32)
+        out: np.ndarray = np.asarray(obs, np.float32)
         if self.obs_shift is not None:
             out = out - np.asarray(self.obs_shift, np.float32)
         if self.obs_scale is not None:

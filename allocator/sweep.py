@@ -165,7 +165,7 @@ def train_config(values: dict[str, Any]) -> TrainConfig:
     for name in values:
         if name not in FIELD_TYPES:
             raise _unknown(name)
-    kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+    kwargs: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
     config = TrainConfig(**kwargs).resolved()
     config.validate()
     return config
@@ -717,7 +717,7 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec | None:
     nothing = not (args.spec or axes or given_fixed or args.num_samples or args.max_failures)
     if nothing:
         return None
-    doc = {"grid": {}, "fixed": {}, "sample": {}}
+    doc: dict[str, Any] = {"grid": {}, "fixed": {}, "sample": {}}
     if args.spec:
         doc = load_spec_file(args.spec).to_dict()
     for name, values in axes.items():

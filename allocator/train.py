@@ -209,6 +209,7 @@ class Trainer:
         self.agent = SACAgent(
             cfg.feature_config().obs_dim, cfg.fleet_size, cfg.sac_config(), cfg.seed
         )
+        assert cfg.reward_scale is not None, "call TrainConfig.resolved() first"
         self.agent.scaling = Scaling(reward_scale=cfg.reward_scale)
         # Training episodes get their own seed stream, apart from the agent's and evaluation's.
         self.episode_root = np.random.SeedSequence(cfg.seed, spawn_key=(7,))

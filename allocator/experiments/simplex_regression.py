@@ -211,10 +211,10 @@ def mean_ci95(values: Sequence[float]) -> tuple[float, float]:
 def bootstrap_ratio(num: Sequence[float], den: Sequence[float], seed: int = 0) -> list[float]:
     """95 % percentile-bootstrap interval of mean(num) / mean(den), resampling seeds."""
     rng = np.random.default_rng(seed)
-    num, den = np.asarray(num), np.asarray(den)
-    i = rng.integers(0, len(num), (BOOTSTRAP_SAMPLES, len(num)))
-    j = rng.integers(0, len(den), (BOOTSTRAP_SAMPLES, len(den)))
-    ratios = num[i].mean(1) / den[j].mean(1)
+    n, d = np.asarray(num), np.asarray(den)
+    i = rng.integers(0, len(n), (BOOTSTRAP_SAMPLES, len(n)))
+    j = rng.integers(0, len(d), (BOOTSTRAP_SAMPLES, len(d)))
+    ratios = n[i].mean(1) / d[j].mean(1)
     return [float(v) for v in np.percentile(ratios, [2.5, 97.5])]
 
 

@@ -58,6 +58,10 @@ class FeatureConfig:
     def __post_init__(self) -> None:
         if self.kind not in FEATURE_KINDS:
             raise ValueError(f"feature kind {self.kind!r} is not one of {FEATURE_KINDS}")
+        if not (self.memory > 0 and self.prior_distance > 0):
+            raise ValueError(
+                f"memory={self.memory} and prior_distance={self.prior_distance} must be > 0"
+            )
 
     def to_dict(self) -> dict:
         return asdict(self)

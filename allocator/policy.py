@@ -39,6 +39,7 @@ class AllocatorPolicy(Policy):
         self.features = FleetFeatures(features)
         self.deterministic = deterministic
         self.n_uavs = features.n_uavs
+        self._fresh = True  # the feature memory starts from the first observed healths
 
     @classmethod
     def from_checkpoint(
@@ -60,7 +61,7 @@ class AllocatorPolicy(Policy):
 
     def act(self, obs: FleetObservation) -> np.ndarray:
         """(B, N) allocation for the upcoming mission of every fleet."""
-        if getattr(self, "_fresh", True):
+        if self._fresh:
             self.features.reset(obs)
             self._fresh = False
         features = self.agent.scaling.obs(self.features.observe(obs))

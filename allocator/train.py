@@ -152,6 +152,7 @@ class TrainConfig:
             )
         MissionParams(max_distance=self.max_distance)  # validates the distance
         self.sac_config().validate()
+        self.feature_config()  # validates the feature kind before anything is written
 
     def sac_config(self) -> SACConfig:
         return SACConfig(
@@ -406,20 +407,18 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--resume", metavar="DIR", help="continue the run in DIR exactly")
     add_dataclass_arguments(parser, TrainConfig)
     args = parser.parse_args(argv)
-    if args.resume:
-        extra = {k for k in vars(args) if k not in ("out", "resume", "total_steps")}
-        extra = {k for k in extra if getattr(args, k, None) is not None}
-        if extra or args.out:
-            parser.error(
-                f"--resume takes only --total-steps; the run's config is fixed ({sorted(extra)})"
-            )
-        path = resume(args.resume, getattr(args, "total_steps", None))
-    else:
-        config = dataclass_from_args(TrainConfig, args)
-        try:
+    # Options given on the command line (the dataclass ones are absent unless given).
+    extra = sorted(k for k in vars(args) if k not in ("out", "resume", "total_steps"))
+    if args.resume and (extra or args.out):
+        parser.error(f"--resume takes only --total-steps; the run's config is fixed ({extra})")
+    try:
+        if args.resume:
+            path = resume(args.resume, getattr(args, "total_steps", None))
+        else:
+            config = dataclass_from_args(TrainConfig, args)
             path = train(config, args.out or default_run_name(config))
-        except (ValueError, FileExistsError) as err:
-            parser.error(str(err))
+    except (ValueError, FileExistsError, FileNotFoundError, RuntimeError) as err:
+        parser.error(str(err))
     print(f"run directory: {path}")
 
 

@@ -133,6 +133,7 @@ def test_existing_run_directory_is_never_overwritten(tmp_path):
         (["--fleet-size", "1"], "fleet_size"),
         (["--warmup-steps", "5"], "warm-up"),
         (["--warmup-policy", "expert"], "warmup_policy"),
+        (["--features", "hidden_state", "--warmup-policy", "random"], "feature kind"),
         (["--features", "state", "--warmup-policy", "prognostic"], "needs features"),
         (["--features", "state", "--warmup-policy", "random", "--bc-updates", "-1"], "bc_updates"),
     ],
@@ -144,9 +145,19 @@ def test_invalid_hyperparameters_are_rejected(tmp_path, capsys, args, match):
     assert not (tmp_path / "bad").exists()
 
 
-def test_resume_rejects_a_missing_or_foreign_directory(tmp_path):
+def test_resume_rejects_a_missing_or_foreign_directory(tmp_path, capsys):
     with pytest.raises(FileNotFoundError, match="run directory"):
         train_mod.resume(tmp_path)
+    with pytest.raises(SystemExit):  # the CLI says so instead of a traceback
+        train_mod.main(["--resume", str(tmp_path)])
+    assert "not a run directory" in capsys.readouterr().err
+
+
+def test_resume_refuses_to_change_the_config(tmp_path, capsys):
+    out = run(tmp_path / "run", 20)
+    with pytest.raises(SystemExit):
+        train_mod.main(["--resume", str(out), "--lr", "0.1"])
+    assert "--resume takes only --total-steps" in capsys.readouterr().err
 
 
 def test_checkpoint_errors_name_the_problem(tmp_path):

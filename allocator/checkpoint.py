@@ -248,6 +248,7 @@ def load_policy(path: str | os.PathLike) -> tuple[SACAgent, FeatureConfig, dict]
             "n_uavs": train_cfg["fleet_size"],
             "max_distance": train_cfg["max_distance"],
             "kind": train_cfg["features"],
+            "action": train_cfg.get("action", "direct"),
         }
     saved = state["agent"]
     agent = SACAgent(saved["obs_dim"], saved["act_dim"], SACConfig.from_dict(saved["config"]))

@@ -169,10 +169,14 @@ class DirichletPolicy(SimplexDistribution):
         return action, self._log_prob_inside(action)
 
     def entropy(self) -> Tensor:
-        c = self.concentration
-        c0 = c.sum(-1)
+        return self.entropy_of(self.concentration)
+
+    @staticmethod
+    def entropy_of(c: Tensor) -> Tensor:
+        """Entropy of Dirichlet(c), c of shape ``(*batch, K)``."""
+        c0, k = c.sum(-1), c.shape[-1]
         log_beta = torch.lgamma(c).sum(-1) - torch.lgamma(c0)
-        return log_beta + (c0 - self.k) * torch.digamma(c0) - ((c - 1.0) * torch.digamma(c)).sum(-1)
+        return log_beta + (c0 - k) * torch.digamma(c0) - ((c - 1.0) * torch.digamma(c)).sum(-1)
 
     @property
     def deterministic(self) -> Tensor:
@@ -315,12 +319,50 @@ class PolicyFamily:
         self.max_entropy: float | None = None if name == "gaussian-softmax" else simplex_log_volume
         self.reference_entropy = float(-k) if name == "gaussian-softmax" else simplex_log_volume
 
+    def symmetric_params(self, entropy: float) -> Tensor:
+        """Raw params ``(param_dim,)`` of the symmetric member (deterministic action: uniform)
+        whose entropy is ``entropy`` (Dirichlet: the equal concentration, solved by bisection;
+        gaussian-softmax: zero means and the matching std; logistic-normal, whose simplex
+        entropy has no closed form: zero means, unit std)."""
+        if self.name == "dirichlet":
+            c = symmetric_dirichlet_concentration(self.k, entropy)
+            return torch.full((self.k,), math.log(math.expm1(c - DIRICHLET_CONCENTRATION_OFFSET)))
+        params = torch.zeros(self.param_dim)
+        if self.name == "gaussian-softmax":  # H = K (log std + log(2 pi e) / 2)
+            log_std = entropy / self.k - 0.5 * math.log(2 * math.pi * math.e)
+            half_range = 0.5 * (LOG_STD_MAX - LOG_STD_MIN)
+            u = min(max((log_std - LOG_STD_MIN) / half_range - 1.0, -0.999999), 0.999999)
+            params[self.k :] = math.atanh(u)  # the inverse of _DiagonalGaussian's squashing
+        return params
+
     def __call__(self, params: Tensor) -> SimplexDistribution:
         """Distribution from raw network output ``params`` of shape ``(*batch, param_dim)``."""
         return self._cls(params)  # type: ignore[call-arg]  # concrete subclasses take params
 
     def __repr__(self) -> str:
         return f"PolicyFamily({self.name!r}, k={self.k})"
+
+
+def symmetric_dirichlet_concentration(k: int, entropy: float) -> float:
+    """The concentration ``c > 1`` of the symmetric K-entry Dirichlet with this entropy.
+
+    The entropy falls monotonically from ``-lgamma(K)`` (flat, c = 1) as c grows; bisection on
+    log(c - 1) to float precision. Raises ``ValueError`` outside ``(-inf, -lgamma(K))``.
+    """
+    if not entropy < -math.lgamma(k):
+        raise ValueError(
+            f"entropy {entropy} is not below the flat Dirichlet's maximum {-math.lgamma(k)}"
+        )
+
+    def h(c: float) -> float:
+        t = torch.tensor([c] * k, dtype=torch.float64)
+        return float(DirichletPolicy.entropy_of(t))
+
+    lo, hi = -30.0, 30.0  # log(c - 1)
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if h(1.0 + math.exp(mid)) > entropy else (lo, mid)
+    return 1.0 + math.exp(0.5 * (lo + hi))
 
 
 #: name -> (distribution class, raw parameter count as a function of K)

@@ -17,6 +17,19 @@ observable (health indicators are monitored over time). Three feature sets (``ki
 All are built only from observed healths and the distances the allocator itself assigned.
 Layout: ``[state | extra]`` with the state first (healths UAV by UAV, then the upcoming hover and
 cruise distance over ``max_distance``).
+
+How the policy's simplex action ``a`` becomes the allocation (``action``):
+
+- ``direct`` (the paper): the allocation is ``a``;
+- ``residual``: the allocation is ``s * a / sum(s * a)`` with ``s`` the allocation of
+  ``baselines.wear_aware`` (capacity shares blended with the lookahead, from the same filter;
+  ``prognostic`` features only). The uniform action flies the best non-privileged baseline, so
+  SAC learns a multiplicative correction to it instead of the whole allocation from scratch
+  (residual policy learning, Silver et al. 2018; Johannink et al. 2019), and what SAC adds is
+  measured directly against its prior.
+  Any interior allocation stays reachable (``a`` proportional to ``allocation / s``). The
+  mapping depends only on the observation, so it is part of the environment the agent sees:
+  the critic's ``Q(obs, a)`` and the entropy of ``a`` are unchanged in meaning.
 """
 
 from __future__ import annotations
@@ -29,6 +42,7 @@ from baselines.policies import (
     FleetObservation,
     WearAwarePolicy,
     capacity_shares,
+    lookahead_shares,
     normalise_shares,
     uav_capacity,
 )
@@ -36,6 +50,7 @@ from uav_fleet_env.core import ComponentLayout, DegradationParams
 from uav_fleet_env.observation import state_dim
 
 FEATURE_KINDS = ("state", "wear_rate", "prognostic")
+ACTION_KINDS = ("direct", "residual")
 
 LOG_SCALE = 2.0
 """log(rate ratio) is divided by this: a factor of e^2 ~ 7.4 (near failure) maps to 1."""
@@ -54,10 +69,19 @@ class FeatureConfig:
     """Distance units over which the wear-rate estimate forgets (exponential weighting)."""
     prior_distance: float = 10.0
     """Pseudo-distance of the prior estimate (the nominal rate, factor 1) at episode start."""
+    action: str = "direct"
+    """Action to allocation: direct or residual on the prognostic shares (module docstring)."""
 
     def __post_init__(self) -> None:
         if self.kind not in FEATURE_KINDS:
             raise ValueError(f"feature kind {self.kind!r} is not one of {FEATURE_KINDS}")
+        if self.action not in ACTION_KINDS:
+            raise ValueError(f"action {self.action!r} is not one of {ACTION_KINDS}")
+        if self.action == "residual" and self.kind != "prognostic":
+            raise ValueError(
+                f"action 'residual' needs the prognostic shares: features must be 'prognostic', "
+                f"not {self.kind!r}"
+            )
         if not (self.memory > 0 and self.prior_distance > 0):
             raise ValueError(
                 f"memory={self.memory} and prior_distance={self.prior_distance} must be > 0"
@@ -97,6 +121,8 @@ class FleetFeatures:
         self._is_hover = layout.is_hover
         self._decay = 1.0 / config.memory
         self._filter = WearAwarePolicy(lookahead_weight=0.0)
+        self._lookahead_weight = WearAwarePolicy().lookahead_weight
+        self._shares: np.ndarray | None = None  # the residual prior of the last observe()
 
     # -- episode memory ------------------------------------------------------------------------
     def reset(self, obs: FleetObservation, slots: np.ndarray | None = None) -> None:
@@ -137,6 +163,17 @@ class FleetFeatures:
         extra = self._wear_rate(obs.health) if kind == "wear_rate" else self._prognostic(obs)
         return np.concatenate([state, extra.astype(np.float32)], axis=1)
 
+    def allocation(self, action: np.ndarray) -> np.ndarray:
+        """(B, N) float64 allocation for the policy's simplex ``action`` on the last observation."""
+        a = action.astype(np.float64)
+        if self.config.action == "residual":
+            if self._shares is None or self._shares.shape != a.shape:
+                raise RuntimeError("residual actions need observe() on the same batch first")
+            a = a * self._shares
+        total = a.sum(axis=1, keepdims=True)
+        # float32 rounding off the simplex; a residual action can only vanish where s does
+        return np.where(total > 0, a / np.where(total > 0, total, 1.0), 1.0 / a.shape[1])
+
     def _wear_rate(self, health: np.ndarray) -> np.ndarray:
         flown = self._flown
         keep = np.exp(-self._decay * flown)
@@ -152,6 +189,12 @@ class FleetFeatures:
         self._filter.record_flown(np.zeros_like(remaining))  # consumed: record() sets the next
         hover_cap, cruise_cap = uav_capacity(remaining, obs.layout)
         shares = capacity_shares(hover_cap, cruise_cap, obs.hover, obs.cruise)
+        if self.config.action == "residual":  # the prior: exactly what wear_aware would fly
+            w = self._lookahead_weight
+            look = lookahead_shares(
+                hover_cap, cruise_cap, obs.hover, obs.cruise, obs.mean_cruise_fraction
+            )
+            self._shares = (1 - w) * shares + w * look
         total = np.minimum(
             hover_cap.sum(1) / np.maximum(obs.hover, 1e-9),
             cruise_cap.sum(1) / np.maximum(obs.cruise, 1e-9),

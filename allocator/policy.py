@@ -66,8 +66,7 @@ class AllocatorPolicy(Policy):
             self._fresh = False
         features = self.agent.scaling.obs(self.features.observe(obs))
         action = self.agent.act(features, deterministic=self.deterministic)
-        alloc = action.astype(np.float64)
-        alloc /= alloc.sum(axis=1, keepdims=True)
+        alloc = self.features.allocation(action)
         self.features.record(alloc * obs.active[:, None], obs.hover, obs.cruise)
         return alloc
 
@@ -94,3 +93,56 @@ def paired_evaluation(agent: SACAgent, features: FeatureConfig, episodes: int, s
         "diff_ci95_lo": diff.ci95[0],
         "diff_ci95_hi": diff.ci95[1],
     }
+
+
+class FleetController:
+    """A trained allocator as the centralized controller of a ``uav_fleet_v0`` ParallelEnv.
+
+    Reads only ``env.state()`` (every component's health and the upcoming mission), keeps the
+    allocator's observed-wear memory across the episode and hands each UAV agent its share::
+
+        env = uav_fleet_v0.parallel_env(n_uavs=4)
+        controller = FleetController("allocator/pretrained/uav_fleet_v0-n4.pt", env)
+        env.reset(seed=0)
+        while env.agents:
+            env.step(controller(env))
+
+    The memory restarts by itself at the first mission of an episode (``env.num_moves == 0``).
+    """
+
+    def __init__(self, policy: AllocatorPolicy | str | os.PathLike, env) -> None:
+        if not isinstance(policy, AllocatorPolicy):
+            policy = AllocatorPolicy.from_checkpoint(policy)
+        sim = env.unwrapped.sim
+        if sim.n_uavs != policy.n_uavs:
+            raise ValueError(f"the allocator is for {policy.n_uavs} UAVs, the env has {sim.n_uavs}")
+        trained, flown = policy.feature_config.max_distance, sim.mission_params.max_distance
+        if trained != flown:
+            raise ValueError(
+                f"the allocator was trained at max_distance={trained}, env has {flown}"
+            )
+        self.policy = policy
+        # Published configuration only (the model's ranges and the layout), no hidden draws.
+        self._mission, self._layout, self._degradation = (
+            sim.mission_params,
+            sim.layout,
+            sim.degradation,
+        )
+
+    def __call__(self, env) -> dict[str, np.ndarray]:
+        """``{agent: share}`` actions for the env's upcoming mission."""
+        if env.unwrapped.num_moves == 0:
+            self.policy.reset(1, self.policy.n_uavs)
+        state = np.asarray(env.state(), np.float64)
+        n, max_distance = self.policy.n_uavs, self._mission.max_distance
+        obs = FleetObservation(
+            health=state[:-2].reshape(1, n, -1),
+            hover=state[-2:-1] * max_distance,
+            cruise=state[-1:] * max_distance,
+            active=np.ones(1, bool),
+            mission=self._mission,
+            layout=self._layout,
+            degradation=self._degradation,
+        )
+        alloc = self.policy.act(obs)[0]
+        return {a: np.array([alloc[i]], np.float32) for i, a in enumerate(env.possible_agents)}

@@ -78,6 +78,8 @@ class SACConfig:
     """Polyak factor of the target critics, in (0, 1] (1 = hard copy every update)."""
     lr: float = 1e-4
     """Adam learning rate of actor and critics (> 0)."""
+    actor_lr: float | None = None
+    """Adam learning rate of the actor; ``None`` = ``lr``."""
     alpha_lr: float | None = None
     """Adam learning rate of log-alpha; ``None`` = ``lr``."""
     batch_size: int = 256
@@ -90,6 +92,11 @@ class SACConfig:
     """Auto-tune the temperature towards the target entropy; ``False`` keeps initial_alpha."""
     entropy: EntropyScheduleConfig = field(default_factory=EntropyScheduleConfig)
     """Target entropy: per-dimension gap below the reference and its annealing."""
+    symmetric_start: bool = False
+    """Start the actor's output layer with zero weights and the bias of the family's symmetric
+    member at the initial target entropy (``PolicyFamily.symmetric_params``): the first policy
+    is the same for every observation, its deterministic action the uniform point (with
+    residual actions, ``allocator.features``, exactly the prior allocation)."""
     device: str = "cpu"
     """Torch device of networks and update."""
 
@@ -110,7 +117,7 @@ class SACConfig:
             raise ValueError(f"gamma must be in [0, 1], got {self.gamma}")
         if not 0.0 < self.tau <= 1.0:
             raise ValueError(f"tau must be in (0, 1], got {self.tau}")
-        for name in ("lr", "alpha_lr", "initial_alpha"):
+        for name in ("lr", "actor_lr", "alpha_lr", "initial_alpha"):
             value = getattr(self, name)
             if value is not None and not value > 0:  # also rejects NaN
                 raise ValueError(f"{name} must be > 0, got {value}")
@@ -190,13 +197,21 @@ class SACAgent:
         self.log_alpha = torch.tensor(
             float(np.log(config.initial_alpha)), device=self.device, requires_grad=True
         )
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.lr)
+        actor_lr = config.actor_lr if config.actor_lr is not None else config.lr
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=actor_lr)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.lr)
         alpha_lr = config.alpha_lr if config.alpha_lr is not None else config.lr
         self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=alpha_lr)
         self.entropy_schedule = TargetEntropySchedule(
             config.entropy, act_dim, self.family.reference_entropy, self.family.max_entropy
         )
+        if config.symmetric_start:
+            head = self.actor.net[-1]
+            assert isinstance(head, torch.nn.Linear)
+            with torch.no_grad():
+                head.weight.zero_()
+                target = float(self.entropy_schedule.target)
+                head.bias.copy_(self.family.symmetric_params(target))
         self.buffer = ReplayBuffer(
             config.buffer_size, obs_dim, act_dim, np.random.default_rng(buffer_seq)
         )
@@ -232,8 +247,11 @@ class SACAgent:
         return self.warmup_rng.dirichlet(np.ones(self.act_dim), size=n).astype(np.float32)
 
     # --------------------------------------------------------------------------------- learning
-    def update(self) -> dict[str, Tensor]:
+    def update(self, update_actor: bool = True) -> dict[str, Tensor]:
         """One SAC update from a replay minibatch; returns detached 0-d tensor metrics.
+
+        ``update_actor=False`` updates the critics alone (a burn-in: actor, temperature and
+        target-entropy schedule stay as they are; the metrics are still measured).
 
         Metrics: ``critic_loss``, ``actor_loss``, ``alpha`` (used in this update), ``entropy``
         (batch estimate ``-mean log pi``), ``target_entropy`` (before this update's schedule step),
@@ -269,29 +287,30 @@ class SACAgent:
 
         # Actor: minimise alpha log pi(a|s) - min Q(s, a) with a reparameterised; gradients only
         # into the actor's parameters (the critic's are not accumulated, not even as a waste).
-        dist = self.actor(obs)
-        new_action, logp = dist.rsample_with_log_prob(self.generator)
-        q1_pi, q2_pi = self.critic(obs, new_action)
-        actor_loss = (alpha * logp - torch.minimum(q1_pi, q2_pi)).mean()
-        grads = torch.autograd.grad(actor_loss, self._actor_params)
-        for param, grad in zip(self._actor_params, grads, strict=True):
-            param.grad = grad
-        self.actor_opt.step()
-
-        # Temperature: gradient of -log_alpha * (log pi + target) is (entropy - target).
-        logp = logp.detach()
-        entropy = -logp.mean()
+        with torch.set_grad_enabled(update_actor):
+            dist = self.actor(obs)
+            new_action, logp = dist.rsample_with_log_prob(self.generator)
+            q1_pi, q2_pi = self.critic(obs, new_action)
+            actor_loss = (alpha * logp - torch.minimum(q1_pi, q2_pi)).mean()
+        logp_detached = logp.detach()
+        entropy = -logp_detached.mean()
         target_entropy = self.entropy_schedule.target
-        if cfg.learn_alpha:
-            alpha_loss = -(self.log_alpha * (logp.mean() + target_entropy))
-            self.alpha_opt.zero_grad(set_to_none=True)
-            alpha_loss.backward()
-            self.alpha_opt.step()
-        # The schedule watches the analytic entropy where one exists (far less noisy than a
-        # batch of -log pi, so Xu et al.'s std condition can be met); else the batch estimate.
-        with torch.no_grad():
-            analytic = dist.entropy()
-        self.entropy_schedule.update(entropy if analytic is None else analytic.mean())
+        if update_actor:
+            grads = torch.autograd.grad(actor_loss, self._actor_params)
+            for param, grad in zip(self._actor_params, grads, strict=True):
+                param.grad = grad
+            self.actor_opt.step()
+            # Temperature: gradient of -log_alpha * (log pi + target) is (entropy - target).
+            if cfg.learn_alpha:
+                alpha_loss = -(self.log_alpha * (logp_detached.mean() + target_entropy))
+                self.alpha_opt.zero_grad(set_to_none=True)
+                alpha_loss.backward()
+                self.alpha_opt.step()
+            # The schedule watches the analytic entropy where one exists (far less noisy than a
+            # batch of -log pi, so Xu et al.'s std condition can be met); else the batch estimate.
+            with torch.no_grad():
+                analytic = dist.entropy()
+            self.entropy_schedule.update(entropy if analytic is None else analytic.mean())
 
         with torch.no_grad():  # Polyak: target <- (1 - tau) target + tau online
             torch._foreach_lerp_(self._target_params, self._critic_params, cfg.tau)  # type: ignore[arg-type]

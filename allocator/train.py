@@ -44,7 +44,7 @@ from baselines.harness import observe as fleet_observation
 from uav_fleet_env.core import FleetSimulator, MissionParams
 
 ENV_VERSION = "uav_fleet_v0"
-WARMUP_POLICIES = ("random", "prognostic")
+WARMUP_POLICIES = ("random", "prognostic", "policy")
 
 
 @dataclass
@@ -67,16 +67,20 @@ class TrainConfig:
     """Missions before an episode is truncated (bootstrapped, not a failure)."""
     warmup_steps: int = 1000
     """Steps of warm-up allocations (warmup_policy) before the first update."""
-    warmup_policy: str = "random"
-    """Warm-up allocations: 'random' (flat Dirichlet, the paper) or 'prognostic' (a Dirichlet
-    around the prognostic capacity shares of the features, concentration warmup_concentration
-    per UAV)."""
+    warmup_policy: str = "policy"
+    """Warm-up allocations: 'policy' (samples of the initial actor; with residual actions a
+    Dirichlet around the prior at the initial target entropy), 'random' (flat Dirichlet, the
+    paper) or 'prognostic' (a Dirichlet whose allocation is centred on the prognostic capacity
+    shares of the features, concentration warmup_concentration per UAV)."""
     warmup_concentration: float = 50.0
     """Concentration per UAV of the prognostic warm-up Dirichlet (higher: closer to the shares)."""
     bc_updates: int = 0
     """Actor updates that regress its deterministic action on the warm-up actions before SAC
     starts (behaviour cloning from the warm-up policy); 0 disables. An experiment: SAC drifts
     away from the cloned start within a few thousand updates (see the README)."""
+    actor_delay: int = 3000
+    """Updates of the critics alone after the warm-up before the actor and the temperature
+    learn (a critic burn-in, as in residual policy learning, Silver et al. 2018); 0: none."""
     updates_per_step: int = 1
     """Gradient updates per vector step (the paper: 1)."""
     hidden_sizes: tuple[int, ...] | None = None
@@ -85,8 +89,13 @@ class TrainConfig:
     """Discount factor."""
     tau: float = 0.005
     """Polyak factor of the target critics."""
-    lr: float = 1e-4
-    """Adam learning rate."""
+    lr: float = 3e-4
+    """Adam learning rate of critics and temperature (and of the actor if actor_lr is None).
+    The paper's Table 1 has 1e-4 for all; see actor_lr."""
+    actor_lr: float | None = 3e-5
+    """Adam learning rate of the actor (None: lr). A slow actor on a faster critic: the action's
+    effect on the return is smaller than the critic's error, and at 1e-4 the residual actor
+    random-walks away from its prior (measured, README)."""
     batch_size: int = 256
     """Minibatch size."""
     buffer_size: int = 1_000_000
@@ -107,6 +116,10 @@ class TrainConfig:
     features: str = "prognostic"
     """What the allocator observes besides the state: state, wear_rate or prognostic
     (allocator.features)."""
+    action: str = "residual"
+    """Action to allocation: 'residual', a multiplicative correction of the wear_aware
+    allocation that starts exactly at it, or 'direct', the allocation itself (the paper; with
+    --lr 1e-4 --actor-lr 1e-4 the paper's setup) (allocator.features)."""
     reward_scale: float | None = None
     """Reward multiplier; default 2 / max_distance (a mean mission pays 1)."""
     eval_every: int = 2000
@@ -135,8 +148,8 @@ class TrainConfig:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.fleet_size < 2:
             raise ValueError("fleet_size must be >= 2: one UAV has nothing to allocate")
-        if self.warmup_steps < 0 or self.bc_updates < 0:
-            raise ValueError("warmup_steps and bc_updates must be >= 0")
+        if self.warmup_steps < 0 or self.bc_updates < 0 or self.actor_delay < 0:
+            raise ValueError("warmup_steps, bc_updates and actor_delay must be >= 0")
         if self.warmup_policy not in WARMUP_POLICIES:
             raise ValueError(
                 f"warmup_policy {self.warmup_policy!r} is not one of {WARMUP_POLICIES}"
@@ -161,9 +174,11 @@ class TrainConfig:
             gamma=self.gamma,
             tau=self.tau,
             lr=self.lr,
+            actor_lr=self.actor_lr,
             batch_size=self.batch_size,
             buffer_size=self.buffer_size,
             initial_alpha=self.initial_alpha,
+            symmetric_start=self.action == "residual",  # start exactly at the prior
             entropy=EntropyScheduleConfig(
                 mode=self.entropy_mode,
                 initial_gap=self.initial_gap,
@@ -175,7 +190,10 @@ class TrainConfig:
 
     def feature_config(self) -> FeatureConfig:
         return FeatureConfig(
-            n_uavs=self.fleet_size, max_distance=self.max_distance, kind=self.features
+            n_uavs=self.fleet_size,
+            max_distance=self.max_distance,
+            kind=self.features,
+            action=self.action,
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -244,8 +262,7 @@ class Trainer:
         while prog.step < cfg.total_steps:
             warm = prog.step < cfg.warmup_steps
             action = self._warmup_actions(obs) if warm else agent.act(obs)
-            alloc = action.astype(np.float64)
-            alloc /= alloc.sum(axis=1, keepdims=True)  # float32 rounding off the simplex
+            alloc = self.features.allocation(action)
             hover, cruise = sim.mission_hover.copy(), sim.mission_cruise.copy()
             out = sim.step(alloc)
             self.features.record(alloc, hover, cruise)
@@ -265,7 +282,7 @@ class Trainer:
                 self._behaviour_cloning()
             if prog.step > cfg.warmup_steps:
                 for _ in range(cfg.updates_per_step):
-                    m = agent.update()
+                    m = agent.update(update_actor=agent.n_updates >= cfg.actor_delay)
                 if prog.step % cfg.log_every == 0:
                     metrics = metrics_to_floats(m)
             if prog.step % cfg.log_every == 0:
@@ -282,7 +299,11 @@ class Trainer:
         cfg, agent = self.cfg, self.agent
         if cfg.warmup_policy == "random":
             return agent.random_actions(cfg.num_envs)
+        if cfg.warmup_policy == "policy":
+            return agent.act(obs)
         shares = obs[:, cfg.feature_config().shares_slice].astype(np.float64)
+        if cfg.action == "residual":  # the uniform action already flies the shares
+            shares = np.full_like(shares, 1.0 / cfg.fleet_size)
         alpha = cfg.warmup_concentration * cfg.fleet_size * shares + 1e-3
         g = agent.warmup_rng.gamma(alpha)
         return (g / g.sum(axis=1, keepdims=True)).astype(np.float32)
@@ -342,14 +363,17 @@ class Trainer:
         )
         row = {"step": prog.step, **result}
         self.run.append_csv("eval.csv", list(row), [list(row.values())])
-        if result["allocator_missions_mean"] > prog.best_eval:
+        # best.pt is the best policy the actor has learned: during the critic burn-in the actor
+        # is still its initial self (with residual actions: exactly the prior baseline).
+        learned = self.agent.n_updates > cfg.actor_delay
+        if learned and result["allocator_missions_mean"] > prog.best_eval:
             prog.best_eval = result["allocator_missions_mean"]
             save_policy(self.run.path / "best.pt", self.agent, cfg, prog.step)
         tqdm_write(
             f"step {prog.step}: allocator {result['allocator_missions_mean']:.2f} missions vs "
             f"proportional {result['proportional_missions_mean']:.2f} "
             f"(diff {result['diff_mean']:+.2f}, 95% CI [{result['diff_ci95_lo']:+.2f}, "
-            f"{result['diff_ci95_hi']:+.2f}])"
+            f"{result['diff_ci95_hi']:+.2f}])" + ("" if learned else " [critic burn-in]")
         )
 
 

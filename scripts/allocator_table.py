@@ -23,23 +23,32 @@ def diff(doc: dict, a: str, b: str) -> str:
     return f"{p['diff_mean']:+.2f} [{lo:+.2f}, {hi:+.2f}]"
 
 
-def main() -> None:
+def fleet_table(prefix: str) -> None:
     head = ["fleet", "allocator", *POLICIES, "allocator − best baseline", "allocator − equal",
             "gap to the oracle closed"]  # fmt: skip
     print("| " + " | ".join(head) + " |\n|" + "---|" * len(head))
     for n in (4, 8, 12):
-        doc = json.loads((RESULTS / f"allocator-n{n}.json").read_text())
+        doc = json.loads((RESULTS / f"{prefix}-n{n}.json").read_text())
         by = {r["policy"]: r for r in doc["results"]}
         vs = doc["versus_best_baseline"][0]
-        closed = vs["gap_closed"]
-        below = closed is not None and closed < 0
-        share = "below the best baseline" if below else f"{closed:.0%}"
+        p = next(p for p in doc["paired"]
+                 if p["policy"] == "allocator" and p["vs"] == vs["best_baseline"])  # fmt: skip
+        lo, hi = p["diff_ci95"]
+        if hi < 0:
+            share = "below the best baseline"
+        elif lo <= 0:
+            share = "none: a tie (the CI includes 0)"
+        else:
+            share = f"{vs['gap_closed']:.0%}"
         row = [str(n), cell(by["allocator"]), *(cell(by[p]) for p in POLICIES),
                f"{diff(doc, 'allocator', vs['best_baseline'])} (vs {vs['best_baseline']})",
                diff(doc, "allocator", "equal"),
                share]  # fmt: skip
         print("| " + " | ".join(row) + " |")
-    doc = json.loads((RESULTS / "allocator-n4-families.json").read_text())
+
+
+def family_table(name: str) -> None:
+    doc = json.loads((RESULTS / name).read_text())
     by = {r["policy"]: r for r in doc["results"]}
     print("\n| policy family (N = 4) | missions | − proportional | − wear_aware | − dirichlet |")
     print("|---|---|---|---|---|")
@@ -47,6 +56,40 @@ def main() -> None:
         vs_d = "" if fam == "dirichlet" else diff(doc, fam, "dirichlet")
         print(f"| {fam} | {cell(by[fam])} | {diff(doc, fam, 'proportional')} | "
               f"{diff(doc, fam, 'wear_aware')} | {vs_d} |")  # fmt: skip
+
+
+def seeds_table() -> None:
+    print("\n| fleet | " + " | ".join(f"seed {k} − wear_aware" for k in range(3)) + " |")
+    print("|---|---|---|---|")
+    for n in (4, 8, 12):
+        doc = json.loads((RESULTS / f"allocator-seeds-n{n}.json").read_text())
+        print(f"| {n} | " + " | ".join(diff(doc, f"s{k}", "wear_aware") for k in range(3)) + " |")
+
+
+def critic_table() -> None:
+    print("\n| fleet | point of the episode | mean true effect | RMS true effect | "
+          "RMS critic effect | RMS critic error | correlation | true effect ≠ 0 | "
+          "sign agreement where ≠ 0 |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|")
+    for n in (4, 8, 12):
+        doc = json.loads((RESULTS / f"critic_resolution-n{n}.json").read_text())
+        for r in doc["points"]:
+            print(f"| {n} | {r['episode_fraction']:.0%} | {r['mean_true_effect']:+.3f} | "
+                  f"{r['rms_true_effect']:.3f} | {r['rms_critic_effect']:.3f} | "
+                  f"{r['rms_critic_error']:.3f} | {r['correlation']:+.2f} | "
+                  f"{r['nonzero_share']:.1%} | {r['sign_agreement']:.0%} |")  # fmt: skip
+
+
+def main() -> None:
+    for title, prefix in (("residual actions (the default)", "allocator"),
+                          ("direct actions (the paper)", "allocator-direct")):  # fmt: skip
+        print(f"\n### {title}\n")
+        fleet_table(prefix)
+        family_table(f"{prefix}-n4-families.json")
+    print("\n### every seed of the default runs (its best.pt)")
+    seeds_table()
+    print("\n### the critics' resolution (seed 0)")
+    critic_table()
 
 
 if __name__ == "__main__":

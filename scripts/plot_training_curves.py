@@ -2,7 +2,9 @@
 
     python scripts/plot_training_curves.py runs/allocators --out results/training_curves.png
 
-Each run's missions per training episode, rolling mean over 10 episodes with a std band.
+Each run's missions per training episode, rolling mean over 10 episodes with a std band; one row
+per action mode (residual, the default, and the paper's direct actions). Training episodes fly
+the stochastic policy, so they sit below the deterministic evaluations.
 """
 
 from __future__ import annotations
@@ -22,21 +24,25 @@ def main() -> None:
     parser.add_argument("runs", type=Path)
     parser.add_argument("--out", type=Path, default=Path("results/training_curves.png"))
     args = parser.parse_args()
-    groups: dict[int, list[tuple[str, Path]]] = {}
+    groups: dict[tuple[str, int], list[tuple[str, Path]]] = {}
     for run in sorted(p for p in args.runs.iterdir() if (p / "episodes.csv").is_file()):
         cfg = json.loads((run / "config.json").read_text())["config"]
         label = f"{cfg['policy']} seed {cfg['seed']}"
-        groups.setdefault(cfg["fleet_size"], []).append((label, run / "episodes.csv"))
-    fig = Figure(figsize=(4.2 * len(groups), 3.6))
+        action = cfg.get("action", "direct")  # runs from before residual actions were direct
+        groups.setdefault((action, cfg["fleet_size"]), []).append((label, run / "episodes.csv"))
+    actions = sorted({a for a, _ in groups}, reverse=True)  # residual (the default) on top
+    sizes = sorted({n for _, n in groups})
+    fig = Figure(figsize=(4.2 * len(sizes), 3.4 * len(actions)))
     FigureCanvasAgg(fig)
-    for k, (n, runs) in enumerate(sorted(groups.items())):
-        ax = fig.add_subplot(1, len(groups), k + 1)
+    for (action, n), runs in sorted(groups.items()):
+        ax = fig.add_subplot(len(actions), len(sizes), actions.index(action) * len(sizes)
+                             + sizes.index(n) + 1)  # fmt: skip
         for label, path in runs:
             steps, missions = read_episodes(path)
             mean, std = rolling(missions)
             (line,) = ax.plot(steps, mean, lw=1, label=label)
             ax.fill_between(steps, mean - std, mean + std, color=line.get_color(), alpha=0.15)
-        ax.set_title(f"{n} UAVs")
+        ax.set_title(f"{n} UAVs, {action} actions")
         ax.set_xlabel("training step")
         ax.set_ylabel("missions per episode (rolling 10)")
         ax.grid(alpha=0.3)

@@ -5,8 +5,9 @@
 "Best" is the highest evaluation score during training, measured on the training evaluation
 episodes (``eval_seed``), which are disjoint from the seed-0 episodes the README reports: the
 selection does not leak into the reported numbers. Writes ``uav_fleet_v0-n{N}.pt`` for the
-Dirichlet policy, ``uav_fleet_v0-n{N}-{policy}.pt`` for the others, and a README with the exact
-command that trained each one.
+default (Dirichlet, residual actions), ``uav_fleet_v0-n{N}-{policy}.pt`` for the other families,
+with ``-direct`` appended for the paper's direct actions, and a README with the exact command
+that trained each one.
 """
 
 from __future__ import annotations
@@ -20,8 +21,17 @@ from allocator.export import export
 
 
 def best_score(run: Path) -> float:
+    """The best evaluation of a policy the actor learned (what best.pt holds): evaluations
+    during the critic burn-in score the untouched initial policy."""
+    cfg = json.loads((run / "config.json").read_text())["config"]
+    delay = cfg.get("actor_delay", 0)  # runs from before the burn-in had none
+
+    def learned(step: int) -> bool:
+        return (step - cfg["warmup_steps"]) * cfg["updates_per_step"] > delay
+
     with (run / "eval.csv").open(newline="") as f:
-        return max(float(r["allocator_missions_mean"]) for r in csv.DictReader(f))
+        rows = [r for r in csv.DictReader(f) if learned(int(r["step"]))]
+    return max(float(r["allocator_missions_mean"]) for r in rows)
 
 
 def last_step(run: Path) -> int:
@@ -29,15 +39,28 @@ def last_step(run: Path) -> int:
         return max(int(r["step"]) for r in csv.DictReader(f))
 
 
+PAPER_DEFAULTS = "--action direct --lr 1e-4 --actor-lr 1e-4 --warmup-policy random --actor-delay 0"
+"""The defaults of train.py before residual actions: runs without ``action`` in their config
+were trained with them, and their commands need them spelled out today."""
+
+
+def _suffix(policy: str, action: str) -> str:
+    """'' for the default (residual Dirichlet); else the policy and/or '-direct'."""
+    return ("" if policy == "dirichlet" else f"-{policy}") + (
+        "" if action == "residual" else "-direct"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("runs", type=Path)
     parser.add_argument("--out", type=Path, default=Path("allocator/pretrained"))
     args = parser.parse_args()
-    groups: dict[tuple[int, str], list[Path]] = {}
+    groups: dict[tuple[int, str, str], list[Path]] = {}
     for run in sorted(p for p in args.runs.iterdir() if (p / "best.pt").is_file()):
         cfg = json.loads((run / "config.json").read_text())["config"]
-        groups.setdefault((cfg["fleet_size"], cfg["policy"]), []).append(run)
+        action = cfg.get("action", "direct")  # runs from before residual actions were direct
+        groups.setdefault((cfg["fleet_size"], cfg["policy"], action), []).append(run)
     lines = [
         "# Pretrained allocators",
         "",
@@ -49,15 +72,16 @@ def main() -> None:
         "| file | trained by | seeds compared | best training eval (missions) |",
         "|---|---|---|---|",
     ]
-    for (n, policy), runs in sorted(groups.items()):
+    for (n, policy, action), runs in sorted(groups.items()):
         best = max(runs, key=best_score)
-        name = (
-            f"uav_fleet_v0-n{n}.pt" if policy == "dirichlet" else f"uav_fleet_v0-n{n}-{policy}.pt"
-        )
+        name = f"uav_fleet_v0-n{n}{_suffix(policy, action)}.pt"
         export(best / "best.pt", args.out / name, overwrite=True)
-        command = json.loads((best / "config.json").read_text())["command"]
+        meta = json.loads((best / "config.json").read_text())
+        command = meta["command"]
         if not command.startswith("python"):
             command = f"python {command}"
+        if "action" not in meta["config"]:  # trained when these were the defaults
+            command = command.replace(" --out ", f" {PAPER_DEFAULTS} --out ")
         trained, planned = last_step(best), json.loads((best / "config.json").read_text())
         if trained > planned["config"]["total_steps"]:  # the run was resumed for longer
             command += f" && python allocator/train.py --resume {best} --total-steps {trained}"

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Reproduces allocator/pretrained/ and the README's allocator table (about 2 h on 2 cores).
+# Reproduces allocator/pretrained/ and the README's allocator table (about 3 h on 2 cores: 25 min for the 15 residual runs).
 #   bash scripts/train_allocators.sh [RUNS_DIR] [JOB_NAME ...]
 # Runs the trainings below, PARALLEL at a time (default 2, one torch thread each), resumes any
 # that a previous call left unfinished, then exports the best seed per fleet size and policy.
@@ -10,19 +10,33 @@ runs=${1:-runs/allocators}
 shift || true
 parallel=${PARALLEL:-2}
 common=(--total-steps 10000 --eval-every 2000 --initial-gap 1.0 --gap-step 0.5)
-declare -A jobs=(
-  [n4-dirichlet-s0]="--fleet-size 4 --policy dirichlet --seed 0"
-  [n4-dirichlet-s1]="--fleet-size 4 --policy dirichlet --seed 1"
-  [n4-gaussian-softmax-s0]="--fleet-size 4 --policy gaussian-softmax --seed 0"
-  [n4-logistic-normal-s0]="--fleet-size 4 --policy logistic-normal --seed 0"
-  [n8-dirichlet-s0]="--fleet-size 8 --policy dirichlet --seed 0"
-  [n8-dirichlet-s1]="--fleet-size 8 --policy dirichlet --seed 1"
-  [n12-dirichlet-s0]="--fleet-size 12 --policy dirichlet --seed 0"
-  [n12-dirichlet-s1]="--fleet-size 12 --policy dirichlet --seed 1"
+# The paper's setup: the policy flies its action directly, one learning rate 1e-4 (Table 1),
+# flat random warm-up, no critic burn-in.
+paper=(--action direct --lr 1e-4 --actor-lr 1e-4 --warmup-policy random --actor-delay 0)
+declare -A jobs=()
+for seed in 0 1 2; do  # the default: residual actions on the wear_aware prior
+  for n in 4 8 12; do jobs[n$n-dirichlet-s$seed]="--fleet-size $n --policy dirichlet --seed $seed"; done
+  for policy in gaussian-softmax logistic-normal; do
+    jobs[n4-$policy-s$seed]="--fleet-size 4 --policy $policy --seed $seed"
+  done
+done
+jobs+=(
+  [direct-n4-dirichlet-s0]="${paper[*]} --fleet-size 4 --policy dirichlet --seed 0"
+  [direct-n4-dirichlet-s1]="${paper[*]} --fleet-size 4 --policy dirichlet --seed 1"
+  [direct-n4-gaussian-softmax-s0]="${paper[*]} --fleet-size 4 --policy gaussian-softmax --seed 0"
+  [direct-n4-logistic-normal-s0]="${paper[*]} --fleet-size 4 --policy logistic-normal --seed 0"
+  [direct-n8-dirichlet-s0]="${paper[*]} --fleet-size 8 --policy dirichlet --seed 0"
+  [direct-n8-dirichlet-s1]="${paper[*]} --fleet-size 8 --policy dirichlet --seed 1"
+  [direct-n12-dirichlet-s0]="${paper[*]} --fleet-size 12 --policy dirichlet --seed 0"
+  [direct-n12-dirichlet-s1]="${paper[*]} --fleet-size 12 --policy dirichlet --seed 1"
 )
 names=("$@")
-[ ${#names[@]} -gt 0 ] || names=(n12-dirichlet-s0 n12-dirichlet-s1 n8-dirichlet-s0 n8-dirichlet-s1
-  n4-dirichlet-s0 n4-dirichlet-s1 n4-gaussian-softmax-s0 n4-logistic-normal-s0)
+[ ${#names[@]} -gt 0 ] || names=(
+  n12-dirichlet-s{0,1,2} n8-dirichlet-s{0,1,2} n4-dirichlet-s{0,1,2}
+  n4-gaussian-softmax-s{0,1,2} n4-logistic-normal-s{0,1,2}
+  direct-n12-dirichlet-s0 direct-n12-dirichlet-s1 direct-n8-dirichlet-s0 direct-n8-dirichlet-s1
+  direct-n4-dirichlet-s0 direct-n4-dirichlet-s1 direct-n4-gaussian-softmax-s0
+  direct-n4-logistic-normal-s0)
 mkdir -p "$runs"
 for name in "${names[@]}"; do
   if [ -f "$runs/$name/last.pt" ]; then
@@ -36,10 +50,10 @@ for name in "${names[@]}"; do
   while [ "$(jobs -rp | wc -l)" -ge "$parallel" ]; do sleep 5; done
 done
 wait
-# 8 and 12 UAVs were still improving at 10,000 steps (longer episodes: slower value propagation):
-# they continue, exactly, to 30,000.
+# With direct actions, 8 and 12 UAVs were still improving at 10,000 steps (longer episodes:
+# slower value propagation): they continue, exactly, to 30,000.
 for name in "${names[@]}"; do
-  case "$name" in n8-*|n12-*)
+  case "$name" in direct-n8-*|direct-n12-*)
     python allocator/train.py --resume "$runs/$name" --total-steps 30000 > "$runs/$name.resume.log" 2>&1 &
     while [ "$(jobs -rp | wc -l)" -ge "$parallel" ]; do sleep 5; done ;;
   esac

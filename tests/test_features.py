@@ -91,3 +91,48 @@ def test_slot_reset_equals_a_fresh_episode(kind):
         fresh.record(alloc[None], os_.hover, os_.cruise)
         batch.step(np.tile(alloc, (2, 1)))
         single.step(alloc[None])
+
+
+def test_residual_action_needs_prognostic_features_and_a_known_mode():
+    with pytest.raises(ValueError, match="features must be 'prognostic'"):
+        FeatureConfig(n_uavs=2, kind="state", action="residual")
+    with pytest.raises(ValueError, match="action 'relative'"):
+        FeatureConfig(n_uavs=2, action="relative")
+
+
+def test_residual_uniform_action_flies_exactly_wear_aware():
+    """The uniform action maps to wear_aware's allocation, step after step of an episode."""
+    sim = _sim(4)
+    feats = FleetFeatures(FeatureConfig(n_uavs=4, action="residual"))
+    reference = make_policy("wear_aware")
+    reference.reset(3, 4)
+    feats.reset(observe(sim, privileged=False))
+    uniform = np.full((3, 4), 0.25, np.float32)
+    for _ in range(20):
+        obs = observe(sim, privileged=False)
+        feats.observe(obs)
+        alloc = feats.allocation(uniform)
+        np.testing.assert_allclose(alloc, reference.act(obs), rtol=1e-12, atol=1e-12)
+        feats.record(alloc, obs.hover, obs.cruise)
+        sim.step(alloc)
+
+
+def test_residual_action_reweights_the_prior_and_stays_on_the_simplex():
+    sim = _sim(3)
+    feats = FleetFeatures(FeatureConfig(n_uavs=3, action="residual"))
+    obs = observe(sim, privileged=False)
+    feats.reset(obs)
+    feats.observe(obs)
+    prior = feats.allocation(np.full((3, 3), 1 / 3))
+    action = np.array([[0.6, 0.2, 0.2]] * 3)
+    alloc = feats.allocation(action)
+    np.testing.assert_allclose(alloc.sum(1), 1.0)
+    expected = prior * action / (prior * action).sum(1, keepdims=True)
+    np.testing.assert_allclose(alloc, expected)
+    assert (alloc[:, 0] > prior[:, 0]).all()
+
+
+def test_residual_allocation_before_any_observation_raises():
+    feats = FleetFeatures(FeatureConfig(n_uavs=3, action="residual"))
+    with pytest.raises(RuntimeError, match="observe"):
+        feats.allocation(np.full((2, 3), 1 / 3))

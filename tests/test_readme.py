@@ -18,7 +18,9 @@ def test_readme_snippet_runs(code, monkeypatch, tmp_path):
         used = f"import {lib}" in code or f"from {lib}" in code
         if used and importlib.util.find_spec(lib) is None:
             pytest.skip(f"{lib} is not installed (see docs/integrations.md)")
-    monkeypatch.chdir(tmp_path)
+    # Snippets that load the committed checkpoints run from the repository, like a user's
+    # checkout; the others in a scratch directory.
+    monkeypatch.chdir(README.parent if "allocator/pretrained/" in code else tmp_path)
     # The budget, not the API, is shortened.
     code = code.replace("seed=0).learn(10_000)", "seed=0, n_steps=16).learn(256)")
     exec(compile(code, str(README), "exec"), {"__name__": "readme"})

@@ -129,6 +129,7 @@ def test_loading_a_mismatched_or_corrupt_checkpoint_raises(tmp_path):
         ({"lr": -1e-3}, "lr"),
         ({"lr": 0.0}, "lr"),
         ({"lr": float("nan")}, "lr"),
+        ({"actor_lr": -1e-5}, "actor_lr"),
         ({"policy": "beta"}, "unknown policy 'beta'"),
         ({"gamma": 1.2}, "gamma"),
         ({"initial_alpha": 0.0}, "initial_alpha"),
@@ -140,6 +141,34 @@ def test_loading_a_mismatched_or_corrupt_checkpoint_raises(tmp_path):
 def test_bad_hyperparameters_raise(kwargs, match):
     with pytest.raises(ValueError, match=match):
         SACAgent(OBS_DIM, K, SACConfig(**{**SMALL, **kwargs}))
+
+
+@pytest.mark.parametrize("policy", ["dirichlet", "gaussian-softmax", "logistic-normal"])
+def test_symmetric_start_is_uniform_for_every_observation_at_the_target_entropy(policy):
+    agent = SACAgent(OBS_DIM, K, SACConfig(**SMALL, policy=policy, symmetric_start=True), 0)
+    obs = np.random.default_rng(0).normal(size=(16, OBS_DIM)).astype(np.float32)
+    np.testing.assert_allclose(agent.act(obs, deterministic=True), 1.0 / K, rtol=1e-6)
+    assert np.ptp(agent.act(obs), axis=0).min() > 0  # still a stochastic policy
+    entropy = agent.actor(torch.as_tensor(obs)).entropy()
+    if entropy is not None:  # logistic-normal has no analytic entropy
+        target = float(agent.entropy_schedule.target)
+        np.testing.assert_allclose(entropy.detach().numpy(), target, rtol=1e-4)
+
+
+def test_critic_burn_in_leaves_actor_and_temperature_alone():
+    agent = SACAgent(OBS_DIM, K, SACConfig(**SMALL), seed=0)
+    _fill(agent)
+    actor = [p.clone() for p in agent.actor.parameters()]
+    critic = [p.clone() for p in agent.critic.parameters()]
+    alpha = float(agent.alpha)
+    metrics = agent.update(update_actor=False)
+    assert all(torch.equal(a, b) for a, b in zip(actor, agent.actor.parameters(), strict=True))
+    assert not all(
+        torch.equal(a, b) for a, b in zip(critic, agent.critic.parameters(), strict=True)
+    )
+    assert float(agent.alpha) == alpha and torch.isfinite(metrics["entropy"])
+    agent.update()
+    assert not all(torch.equal(a, b) for a, b in zip(actor, agent.actor.parameters(), strict=True))
 
 
 def test_unknown_config_field_raises():

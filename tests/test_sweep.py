@@ -24,12 +24,12 @@ REPO = Path(__file__).resolve().parents[1]
 TINY = {
     "fleet_size": 2, "total_steps": 40, "warmup_steps": 20, "batch_size": 32,
     "hidden_sizes": [32, 32], "eval_every": 20, "eval_episodes": 4, "num_envs": 2,
-    "buffer_size": 5000,
+    "buffer_size": 5000, "actor_delay": 10,
 }  # fmt: skip
 TINY_ARGS = [
     "--fleet-size", "2", "--total-steps", "40", "--warmup-steps", "20", "--batch-size", "32",
     "--hidden-sizes", "32", "32", "--eval-every", "20", "--eval-episodes", "4", "--num-envs", "2",
-    "--buffer-size", "5000",
+    "--buffer-size", "5000", "--actor-delay", "10",
 ]  # fmt: skip
 
 

@@ -23,7 +23,12 @@ TINY = [
     "--fleet-size", "2", "--warmup-steps", "20", "--batch-size", "32", "--num-envs", "2",
     "--eval-every", "20", "--eval-episodes", "4", "--checkpoint-every", "20", "--log-every", "10",
     "--hidden-sizes", "32", "32", "--buffer-size", "5000", "--bc-updates", "20",
+    "--actor-delay", "10",
 ]  # fmt: skip
+
+
+PAPER_SETUP = ["--action", "direct", "--lr", "1e-4", "--actor-lr", "1e-4", "--warmup-policy",
+               "random", "--actor-delay", "0"]  # fmt: skip
 
 
 def run(out: Path, steps: int, *extra: str) -> Path:
@@ -53,6 +58,8 @@ def test_cli_smoke_run_writes_everything(tmp_path):
     assert len((out / "eval.csv").read_text().splitlines()) == 3  # header + steps 20 and 40
     agent, features, cfg = load_policy(out / "best.pt")
     assert agent.act_dim == 2 and features.n_uavs == 2 and cfg["policy"] == "dirichlet"
+    # step 20 is still the critic burn-in (0 updates): best.pt is the policy the actor learned
+    assert torch.load(out / "best.pt", weights_only=True)["step"] == 40
 
 
 def test_script_entry_point_runs_as_a_file(tmp_path):
@@ -68,7 +75,8 @@ def test_behaviour_cloning_starts_sac_from_the_warmup_policy(tmp_path):
     """Cloning the warm-up actions makes the actor's deterministic action the prognostic shares."""
     cfg = train_mod.TrainConfig(fleet_size=3, total_steps=1, warmup_steps=50, batch_size=64,
                                 hidden_sizes=(64, 64), buffer_size=1000, bc_updates=2000,
-                                warmup_policy="prognostic")  # fmt: skip
+                                warmup_policy="prognostic", action="direct", lr=1e-4,
+                                actor_lr=None)  # fmt: skip
     cfg = cfg.resolved()
     trainer = train_mod.Trainer(cfg, RunDirectory.create(tmp_path / "r", cfg.to_dict(), "test"))
     trainer.start()
@@ -136,6 +144,10 @@ def test_existing_run_directory_is_never_overwritten(tmp_path):
         (["--features", "hidden_state", "--warmup-policy", "random"], "feature kind"),
         (["--features", "state", "--warmup-policy", "prognostic"], "needs features"),
         (["--features", "state", "--warmup-policy", "random", "--bc-updates", "-1"], "bc_updates"),
+        (["--action", "relative"], "action 'relative'"),
+        (["--features", "state"], "features must be 'prognostic'"),
+        (["--actor-delay", "-1"], "actor_delay"),
+        (["--actor-lr", "-0.00001"], "actor_lr"),
     ],
 )
 def test_invalid_hyperparameters_are_rejected(tmp_path, capsys, args, match):
@@ -161,7 +173,7 @@ def test_resume_refuses_to_change_the_config(tmp_path, capsys):
 
 
 def test_checkpoint_errors_name_the_problem(tmp_path):
-    out = run(tmp_path / "run", 20)
+    out = run(tmp_path / "run", 40)
     with pytest.raises(ValueError, match="fleet of 2 UAVs, not 3"):
         AllocatorPolicy.from_checkpoint(out / "best.pt", fleet_size=3)
     with pytest.raises(FileNotFoundError):
@@ -180,7 +192,7 @@ def test_checkpoint_errors_name_the_problem(tmp_path):
 
 
 def test_evaluate_cli_writes_harness_json(tmp_path, capsys):
-    out = run(tmp_path / "run", 20)
+    out = run(tmp_path / "run", 40)
     target = tmp_path / "eval.json"
     evaluate_cli.main([str(out / "best.pt"), "--episodes", "8", "--out", str(target)])
     doc = json.loads(target.read_text())
@@ -194,13 +206,36 @@ def test_evaluate_cli_writes_harness_json(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_two_uav_allocator_beats_equal_split(tmp_path):
-    """A short real training run: the 2-UAV allocator beats the equal split, paired CI > 0."""
+    """A short real training run of the paper's method (direct actions, no prior to lean on):
+    the 2-UAV allocator beats the equal split, paired CI > 0."""
     out = tmp_path / "n2"
     args = ["--fleet-size", "2", "--total-steps", "6000", "--eval-every", "2000",
-            "--eval-episodes", "100", "--hidden-sizes", "64", "64", "--out", str(out)]  # fmt: skip
+            "--eval-episodes", "100", "--hidden-sizes", "64", "64", "--out", str(out),
+            *PAPER_SETUP]  # fmt: skip
     train_mod.main(args)
     policy = AllocatorPolicy.from_checkpoint(out / "best.pt")
     policies = {"allocator": policy, "equal": make_policy("equal")}
     result = evaluate(policies, fleet_size=2, max_distance=200, episodes=500, seed=99)
     diff = result.paired("allocator", "equal")
     assert diff.ci95[0] > 0, f"allocator - equal = {diff.mean:+.2f} {diff.ci95}"
+
+
+def test_critic_resolution_script_compares_critic_and_true_action_effects(tmp_path):
+    sys.path.insert(0, str(REPO / "scripts"))
+    try:
+        import critic_resolution
+    finally:
+        sys.path.pop(0)
+    out = run(tmp_path / "run", 40)
+    doc = critic_resolution.measure(out / "last.pt", episodes=3, actions=3, seed=0,
+                                    fractions=[0.0, 0.5])  # fmt: skip
+    assert [r["episode_fraction"] for r in doc["points"]] == [0.0, 0.5]
+    first = doc["points"][0]
+    assert first["states"] == 3  # every episode is still flying at its start
+    for r in doc["points"]:
+        assert r["rms_true_effect"] >= 0 and r["rms_critic_effect"] > 0  # samples differ
+        assert np.isfinite(r["rms_critic_error"])
+    direct = run(tmp_path / "direct", 40, "--action", "direct")
+    with pytest.raises(ValueError, match="not residual"):
+        critic_resolution.measure(direct / "last.pt", episodes=2, actions=2, seed=0,
+                                  fractions=[0.0])  # fmt: skip

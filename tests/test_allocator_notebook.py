@@ -1,0 +1,42 @@
+"""The allocator comparison notebook runs end to end on the committed checkpoints."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import nbformat
+import pytest
+
+NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "allocator_comparison.ipynb"
+EPISODES = 6
+TIMEOUT_SECONDS = 300
+
+
+def test_notebook_is_committed_without_outputs():
+    nb = nbformat.read(NOTEBOOK, as_version=4)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert code and all(not c.outputs and c.execution_count is None for c in code)
+
+
+@pytest.mark.notebook
+def test_notebook_executes(monkeypatch):
+    nbclient = pytest.importorskip("nbclient")
+    repo = NOTEBOOK.parents[1]
+    monkeypatch.setenv("ALLOCATOR_NOTEBOOK_EPISODES", str(EPISODES))
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [str(repo), os.environ.get(
+        "PYTHONPATH")])))  # fmt: skip
+    nb = nbformat.read(NOTEBOOK, as_version=4)
+    client = nbclient.NotebookClient(
+        nb, timeout=TIMEOUT_SECONDS, kernel_name="python3", resources={"metadata": {"path": repo}}
+    )
+    client.execute()
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
+    assert not [o for o in outputs if o.output_type == "error"]
+    text = "".join(str(o.get("data", {}).get("text/markdown", "")) for o in outputs)
+    assert "| 12 | 200 |" in text and "allocator (residual) − wear_aware" in text
+    assert "| 12 | 95% |" in text  # the critic-resolution table
+    images = [o for o in outputs if "image/png" in o.get("data", {})]
+    assert len(images) == 2, (
+        f"expected the difference plot and the training curves, got {len(images)}"
+    )

@@ -1,0 +1,40 @@
+"""The trained allocator as the centralized controller of the PettingZoo fleet."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from allocator.policy import AllocatorPolicy, FleetController
+from baselines.harness import evaluate
+from uav_fleet_env import uav_fleet_v0
+from uav_fleet_env.core import episode_seeds
+
+PRETRAINED = Path(__file__).resolve().parents[1] / "allocator" / "pretrained"
+
+
+def test_controller_on_the_parallel_env_flies_the_harness_episodes():
+    """Reading only env.state(), the controller completes exactly the harness's missions."""
+    checkpoint = PRETRAINED / "uav_fleet_v0-n4.pt"
+    env = uav_fleet_v0.parallel_env(n_uavs=4, max_distance=200)
+    controller = FleetController(checkpoint, env)
+    flown = []
+    for seed in episode_seeds(7, 6):
+        env.reset(seed=seed)
+        while env.agents:
+            actions = controller(env)
+            assert set(actions) == set(env.agents)
+            env.step(actions)
+        flown.append(env.num_moves - 1)  # num_moves counts the failing mission too
+    policy = AllocatorPolicy.from_checkpoint(checkpoint)
+    result = evaluate({"allocator": policy}, fleet_size=4, max_distance=200, episodes=6, seed=7)
+    assert flown == result.metrics["allocator"].missions.tolist()
+
+
+def test_controller_rejects_another_fleet_or_mission_range():
+    checkpoint = PRETRAINED / "uav_fleet_v0-n4.pt"
+    with pytest.raises(ValueError, match="for 4 UAVs, the env has 8"):
+        FleetController(checkpoint, uav_fleet_v0.parallel_env(n_uavs=8))
+    with pytest.raises(ValueError, match=r"max_distance=200\.0, env has 100"):
+        FleetController(checkpoint, uav_fleet_v0.parallel_env(n_uavs=4, max_distance=100))

@@ -197,9 +197,12 @@ def save_training_state(trainer: Trainer) -> None:
 
 def load_training_state(trainer: Trainer) -> None:
     state = read_checkpoint(trainer.run.path / "last.pt", TRAIN_FORMAT)
-    saved = state["config"]
+    from allocator.train import LEGACY_CONFIG_DEFAULTS
+
+    saved = {**LEGACY_CONFIG_DEFAULTS, **state["config"]}
     mine = trainer.cfg.to_dict()
-    differ = [k for k in saved if k != "total_steps" and saved[k] != mine.get(k)]
+    keys = sorted(set(saved) | set(mine))
+    differ = [k for k in keys if k != "total_steps" and saved.get(k) != mine.get(k)]
     if differ:
         raise ValueError(f"last.pt was written with a different config: {differ}")
     trainer.agent.load_state_dict(state["agent"])

@@ -323,7 +323,8 @@ class PolicyFamily:
         """Raw params ``(param_dim,)`` of the symmetric member (deterministic action: uniform)
         whose entropy is ``entropy`` (Dirichlet: the equal concentration, solved by bisection;
         gaussian-softmax: zero means and the matching std; logistic-normal, whose simplex
-        entropy has no closed form: zero means, unit std)."""
+        entropy has no closed form: zero raw parameters, i.e. zero means and the log-std at the
+        middle of its range, not at ``entropy``)."""
         if self.name == "dirichlet":
             c = symmetric_dirichlet_concentration(self.k, entropy)
             return torch.full((self.k,), math.log(math.expm1(c - DIRICHLET_CONCENTRATION_OFFSET)))

@@ -70,7 +70,7 @@ class FeatureConfig:
     prior_distance: float = 10.0
     """Pseudo-distance of the prior estimate (the nominal rate, factor 1) at episode start."""
     action: str = "direct"
-    """Action to allocation: direct or residual on the prognostic shares (module docstring)."""
+    """Action to allocation: direct, or residual on wear_aware's allocation (module docstring)."""
 
     def __post_init__(self) -> None:
         if self.kind not in FEATURE_KINDS:
@@ -79,8 +79,8 @@ class FeatureConfig:
             raise ValueError(f"action {self.action!r} is not one of {ACTION_KINDS}")
         if self.action == "residual" and self.kind != "prognostic":
             raise ValueError(
-                f"action 'residual' needs the prognostic shares: features must be 'prognostic', "
-                f"not {self.kind!r}"
+                f"action 'residual' needs the prognostic filter: features must be 'prognostic', "
+                f"not {self.kind!r} (or pass --action direct)"
             )
         if not (self.memory > 0 and self.prior_distance > 0):
             raise ValueError(

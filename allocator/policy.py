@@ -1,7 +1,9 @@
 """A trained allocator as a deployable policy: observation features + the actor, deterministic.
 
-``AllocatorPolicy`` keeps the per-episode feature memory (the observed wear history) and returns
-the Dirichlet mean (or the family's deterministic action) as the allocation.
+``AllocatorPolicy`` keeps the per-episode feature memory (the observed wear history) and turns
+the family's deterministic action (the Dirichlet mean) into the allocation: the action itself
+(direct) or its reweighting of wear_aware's allocation (residual, ``allocator.features``).
+``FleetController`` drives a ``uav_fleet_v0`` ParallelEnv with it.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import numpy as np
 from allocator.features import FeatureConfig, FleetFeatures
 from allocator.sac import SACAgent
 from baselines.policies import FleetObservation, Policy
+from uav_fleet_env.core import DegradationParams
 
 
 class AllocatorPolicy(Policy):
@@ -107,7 +110,8 @@ class FleetController:
         while env.agents:
             env.step(controller(env))
 
-    The memory restarts by itself at the first mission of an episode (``env.num_moves == 0``).
+    Call it once per step: each call records its allocation as flown. The memory restarts by
+    itself at the first mission of an episode (``env.num_moves == 0``).
     """
 
     def __init__(self, policy: AllocatorPolicy | str | os.PathLike, env) -> None:
@@ -116,6 +120,16 @@ class FleetController:
         sim = env.unwrapped.sim
         if sim.n_uavs != policy.n_uavs:
             raise ValueError(f"the allocator is for {policy.n_uavs} UAVs, the env has {sim.n_uavs}")
+        if sim.layout.n_hover_motors != policy.feature_config.n_hover_motors:
+            raise ValueError(
+                f"the allocator is for UAVs with {policy.feature_config.n_hover_motors} hover "
+                f"motors, the env's have {sim.layout.n_hover_motors}"
+            )
+        if sim.degradation != DegradationParams():
+            raise ValueError(
+                "the allocator was trained on the published degradation model; the env uses "
+                f"another one ({sim.degradation})"
+            )
         trained, flown = policy.feature_config.max_distance, sim.mission_params.max_distance
         if trained != flown:
             raise ValueError(

@@ -77,7 +77,7 @@ class SACConfig:
     tau: float = 0.005
     """Polyak factor of the target critics, in (0, 1] (1 = hard copy every update)."""
     lr: float = 1e-4
-    """Adam learning rate of actor and critics (> 0)."""
+    """Adam learning rate of the critics, and of the actor unless ``actor_lr`` is set (> 0)."""
     actor_lr: float | None = None
     """Adam learning rate of the actor; ``None`` = ``lr``."""
     alpha_lr: float | None = None

@@ -44,6 +44,9 @@ from baselines.harness import observe as fleet_observation
 from uav_fleet_env.core import FleetSimulator, MissionParams
 
 ENV_VERSION = "uav_fleet_v0"
+LEGACY_CONFIG_DEFAULTS: dict[str, Any] = {"action": "direct", "actor_lr": None, "actor_delay": 0}
+"""What a run config without these (newer) fields was trained with: resuming such a run must not
+silently pick up today's defaults."""
 WARMUP_POLICIES = ("random", "prognostic", "policy")
 
 
@@ -68,10 +71,11 @@ class TrainConfig:
     warmup_steps: int = 1000
     """Steps of warm-up allocations (warmup_policy) before the first update."""
     warmup_policy: str = "policy"
-    """Warm-up allocations: 'policy' (samples of the initial actor; with residual actions a
-    Dirichlet around the prior at the initial target entropy), 'random' (flat Dirichlet, the
-    paper) or 'prognostic' (a Dirichlet whose allocation is centred on the prognostic capacity
-    shares of the features, concentration warmup_concentration per UAV)."""
+    """Warm-up allocations: 'policy' (samples of the initial actor; with residual actions and
+    the Dirichlet a symmetric Dirichlet around the prior at the initial target entropy),
+    'random' (flat Dirichlet, the paper) or 'prognostic' (a Dirichlet with concentration
+    warmup_concentration per UAV whose allocation is centred on the prognostic capacity shares
+    with direct actions, on the prior with residual ones)."""
     warmup_concentration: float = 50.0
     """Concentration per UAV of the prognostic warm-up Dirichlet (higher: closer to the shares)."""
     bc_updates: int = 0
@@ -119,7 +123,8 @@ class TrainConfig:
     action: str = "residual"
     """Action to allocation: 'residual', a multiplicative correction of the wear_aware
     allocation that starts exactly at it, or 'direct', the allocation itself (the paper; with
-    --lr 1e-4 --actor-lr 1e-4 the paper's setup) (allocator.features)."""
+    --lr 1e-4 --actor-lr 1e-4 --warmup-policy random --actor-delay 0 the paper's setup)
+    (allocator.features)."""
     reward_scale: float | None = None
     """Reward multiplier; default 2 / max_distance (a mean mission pays 1)."""
     eval_every: int = 2000
@@ -162,6 +167,13 @@ class TrainConfig:
             raise ValueError(
                 f"warm-up gives {self.warmup_steps * self.num_envs} transitions, fewer than "
                 f"batch_size={self.batch_size}; raise warmup_steps"
+            )
+        if (self.total_steps - self.warmup_steps) * self.updates_per_step <= self.actor_delay:
+            first = self.warmup_steps + self.actor_delay // self.updates_per_step + 1
+            raise ValueError(
+                f"total_steps={self.total_steps} ends before the actor learns (warm-up and "
+                f"critic burn-in last to step {first - 1}): no policy would be trained; raise "
+                f"total_steps or lower warmup_steps / actor_delay"
             )
         MissionParams(max_distance=self.max_distance)  # validates the distance
         self.sac_config().validate()
@@ -400,7 +412,7 @@ def train(config: TrainConfig, out: str | os.PathLike) -> Path:
 def resume(path: str | os.PathLike, total_steps: int | None = None) -> Path:
     """Continue the run in ``path`` exactly from its last checkpoint (optionally for longer)."""
     run = RunDirectory.open(path)
-    values = dict(run.config)
+    values = {**LEGACY_CONFIG_DEFAULTS, **run.config}
     if total_steps is not None:
         values["total_steps"] = total_steps
     values["hidden_sizes"] = tuple(values["hidden_sizes"]) if values["hidden_sizes"] else None

@@ -38,7 +38,18 @@ from baselines.harness import observe
 from uav_fleet_env.core import FleetSimulator, MissionParams, episode_seeds
 
 
-def measure(path: Path, episodes: int, actions: int, seed: int, fractions: list[float]) -> dict:
+def measure(
+    path: Path,
+    episodes: int,
+    actions: int,
+    seed: int,
+    fractions: list[float],
+    sample: bool = True,
+) -> dict:
+    """The comparison at each ``fractions`` point of the prior's episodes. ``sample=False``
+    makes every candidate the uniform action (a check: every effect is then exactly zero)."""
+    if torch.load(path, weights_only=True).get("slim"):
+        raise ValueError(f"{path} is a slim checkpoint without critics: pass a run's last.pt")
     agent, features, train_cfg = load_policy(path)
     if features.action != "residual":
         raise ValueError(f"{path} was trained with {features.action!r} actions, not residual")
@@ -58,14 +69,18 @@ def measure(path: Path, episodes: int, actions: int, seed: int, fractions: list[
         ret = np.zeros(len(seeds))
         live = ~sim.done
         q = np.full(len(seeds), np.nan)
-        for t in range(int(lengths.max()) + 2):
+        t = 0
+        while live.any():
             x = agent.scaling.obs(feats.observe(observe(sim, privileged=False)))
             act = uniform.copy()
             now = (snap == t) & ~sim.done
             if now.any():
                 with torch.no_grad():
                     xt = torch.as_tensor(x[now], dtype=torch.float32)
-                    sampled = agent.actor(xt).rsample(gen)
+                    if sample:
+                        sampled = agent.actor(xt).rsample(gen)
+                    else:
+                        sampled = torch.full((len(xt), n), 1.0 / n)
                     j = np.flatnonzero(now) % m
                     a = torch.where(torch.as_tensor(j == 0)[:, None], 1.0 / n, sampled)
                     q1, q2 = agent.critic(xt, a.float())
@@ -79,8 +94,7 @@ def measure(path: Path, episodes: int, actions: int, seed: int, fractions: list[
             after = t >= snap
             ret += np.where(live & after, discount * agent.scaling.reward(out.reward), 0.0)
             live &= ~sim.done
-            if not live.any():
-                break
+            t += 1
         ok = ~np.isnan(q).reshape(-1, m).any(axis=1)  # episodes still flying at the point
         true = (ret.reshape(-1, m) - ret.reshape(-1, m)[:, :1])[ok, 1:].ravel()
         crit = (q.reshape(-1, m) - q.reshape(-1, m)[:, :1])[ok, 1:].ravel()

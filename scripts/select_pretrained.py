@@ -81,10 +81,13 @@ def main() -> None:
         if not command.startswith("python"):
             command = f"python {command}"
         if "action" not in meta["config"]:  # trained when these were the defaults
+            if " --out " not in command:
+                raise ValueError(f"{best}: cannot spell out the old defaults in {command!r}")
             command = command.replace(" --out ", f" {PAPER_DEFAULTS} --out ")
         trained, planned = last_step(best), json.loads((best / "config.json").read_text())
         if trained > planned["config"]["total_steps"]:  # the run was resumed for longer
-            command += f" && python allocator/train.py --resume {best} --total-steps {trained}"
+            resumed = best.resolve()  # the directory the command's --out made
+            command += f" && python allocator/train.py --resume {resumed} --total-steps {trained}"
         lines.append(f"| `{name}` | `{command}` | {len(runs)} | {best_score(best):.2f} |")
         print(f"{name}: {best} ({best_score(best):.2f})")
     (args.out / "README.md").write_text("\n".join(lines) + "\n")

@@ -40,6 +40,13 @@ names=("$@")
 mkdir -p "$runs"
 for name in "${names[@]}"; do
   if [ -f "$runs/$name/last.pt" ]; then
+    # A directory of an older version of this script holds direct runs under the default names.
+    want=residual; case "$name" in direct-*) want=direct ;; esac
+    have=$(python -c 'import json, sys; print(json.load(open(sys.argv[1]))["config"].get("action", "direct"))' "$runs/$name/config.json")
+    if [ "$have" != "$want" ]; then
+      echo "$runs/$name holds a run with $have actions, the job $name wants $want: use another RUNS_DIR" >&2
+      exit 1
+    fi
     cmd=(python allocator/train.py --resume "$runs/$name")
   else
     # shellcheck disable=SC2206  # the job's arguments are words

@@ -38,3 +38,9 @@ def test_controller_rejects_another_fleet_or_mission_range():
         FleetController(checkpoint, uav_fleet_v0.parallel_env(n_uavs=8))
     with pytest.raises(ValueError, match=r"max_distance=200\.0, env has 100"):
         FleetController(checkpoint, uav_fleet_v0.parallel_env(n_uavs=4, max_distance=100))
+    with pytest.raises(ValueError, match="4 hover motors, the env's have 6"):
+        FleetController(checkpoint, uav_fleet_v0.parallel_env(n_uavs=4, n_hover_motors=6))
+    with pytest.raises(ValueError, match="published degradation model"):
+        FleetController(
+            checkpoint, uav_fleet_v0.parallel_env(n_uavs=4, degradation={"wear_scale": 3e-4})
+        )

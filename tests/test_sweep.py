@@ -479,6 +479,8 @@ def test_restarted_sweep_keeps_finished_trials_and_resumes_the_rest(ray_local, t
     monkeypatch.setenv(sweep.FAIL_ONCE_ENV, str(tmp_path / "marks"))
     out = tmp_path / "sw"
     tiny = [a for a in TINY_ARGS if a not in ("--total-steps", "40")]
+    # A 20-step trial that learns (the actor starts after the warm-up and burn-in)
+    tiny += ["--warmup-steps", "16", "--actor-delay", "2"]
     args = ["--out", str(out), "--seeds", "0", "--grid", "total_steps=20,60", *tiny,
             "--max-failures", "0"]  # fmt: skip
     spec = sweep.spec_from_args(sweep.build_parser().parse_args(args))

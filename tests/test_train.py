@@ -14,7 +14,9 @@ import torch
 from allocator import evaluate as evaluate_cli
 from allocator import train as train_mod
 from allocator.checkpoint import RunDirectory, load_policy
+from allocator.export import export
 from allocator.policy import AllocatorPolicy
+from allocator.sac import SACAgent
 from baselines.harness import evaluate
 from baselines.policies import make_policy
 
@@ -64,7 +66,7 @@ def test_cli_smoke_run_writes_everything(tmp_path):
 
 def test_script_entry_point_runs_as_a_file(tmp_path):
     """`python allocator/train.py ...` works as well as `python -m allocator.train`."""
-    cmd = [sys.executable, str(REPO / "allocator" / "train.py"), *TINY, "--total-steps", "20",
+    cmd = [sys.executable, str(REPO / "allocator" / "train.py"), *TINY, "--total-steps", "40",
            "--out", str(tmp_path / "r")]  # fmt: skip
     done = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
@@ -122,11 +124,29 @@ def test_resume_equals_an_uninterrupted_run(tmp_path):
         assert (whole / name).read_text() == (part / name).read_text(), name
 
 
+def test_a_run_from_before_residual_actions_resumes_as_it_was_trained(tmp_path):
+    """Configs without the newer fields resume with the values they were trained with
+    (direct actions, one learning rate, no burn-in), not with today's defaults."""
+    legacy = PAPER_SETUP  # actor_lr 1e-4 = lr: what the stripped actor_lr (None) means
+    whole = run(tmp_path / "whole", 60, *legacy)
+    part = run(tmp_path / "part", 40, *legacy)
+    for key in train_mod.LEGACY_CONFIG_DEFAULTS:  # what an old run directory lacks
+        meta = json.loads((part / "config.json").read_text())
+        del meta["config"][key]
+        (part / "config.json").write_text(json.dumps(meta))
+        state = torch.load(part / "last.pt", weights_only=True)
+        del state["config"][key]
+        torch.save(state, part / "last.pt")
+    train_mod.main(["--resume", str(part), "--total-steps", "60"])
+    assert_same_weights(actor_weights(whole), actor_weights(part))
+    assert (whole / "eval.csv").read_text() == (part / "eval.csv").read_text()
+
+
 def test_existing_run_directory_is_never_overwritten(tmp_path):
-    out = run(tmp_path / "run", 20)
+    out = run(tmp_path / "run", 40)
     before = (out / "last.pt").read_bytes()
     with pytest.raises(SystemExit):
-        run(out, 20)
+        run(out, 40)
     assert (out / "last.pt").read_bytes() == before
 
 
@@ -152,7 +172,7 @@ def test_existing_run_directory_is_never_overwritten(tmp_path):
 )
 def test_invalid_hyperparameters_are_rejected(tmp_path, capsys, args, match):
     with pytest.raises(SystemExit):
-        run(tmp_path / "bad", 20, *args)
+        run(tmp_path / "bad", 40, *args)
     assert match in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
 
@@ -166,7 +186,7 @@ def test_resume_rejects_a_missing_or_foreign_directory(tmp_path, capsys):
 
 
 def test_resume_refuses_to_change_the_config(tmp_path, capsys):
-    out = run(tmp_path / "run", 20)
+    out = run(tmp_path / "run", 40)
     with pytest.raises(SystemExit):
         train_mod.main(["--resume", str(out), "--lr", "0.1"])
     assert "--resume takes only --total-steps" in capsys.readouterr().err
@@ -233,9 +253,32 @@ def test_critic_resolution_script_compares_critic_and_true_action_effects(tmp_pa
     first = doc["points"][0]
     assert first["states"] == 3  # every episode is still flying at its start
     for r in doc["points"]:
-        assert r["rms_true_effect"] >= 0 and r["rms_critic_effect"] > 0  # samples differ
-        assert np.isfinite(r["rms_critic_error"])
+        assert r["rms_critic_effect"] > 0 and np.isfinite(r["rms_critic_error"])  # samples differ
+    # Every candidate the uniform action: replicas of an episode fly identical futures, so every
+    # true and every critic effect is exactly zero (common random numbers, exact accounting).
+    same = critic_resolution.measure(out / "last.pt", episodes=3, actions=3, seed=0,
+                                     fractions=[0.0, 0.5], sample=False)  # fmt: skip
+    for r in same["points"]:
+        assert r["rms_true_effect"] == 0, r  # exact: the same futures
+        assert r["rms_critic_effect"] < 1e-6, r  # the same inputs, up to batched float32 matmul
+    slim = tmp_path / "slim.pt"
+    export(out / "best.pt", slim)
+    with pytest.raises(ValueError, match="slim checkpoint"):
+        critic_resolution.measure(slim, episodes=2, actions=2, seed=0, fractions=[0.0])
     direct = run(tmp_path / "direct", 40, "--action", "direct")
     with pytest.raises(ValueError, match="not residual"):
         critic_resolution.measure(direct / "last.pt", episodes=2, actions=2, seed=0,
                                   fractions=[0.0])  # fmt: skip
+
+
+def test_an_untrained_residual_allocator_flies_exactly_wear_aware():
+    """Symmetric start + residual actions: before any update the allocator is its prior."""
+    cfg = train_mod.TrainConfig(fleet_size=3, hidden_sizes=(16,)).resolved()
+    agent = SACAgent(cfg.feature_config().obs_dim, 3, cfg.sac_config(), seed=0)
+    policies = {"allocator": AllocatorPolicy(agent, cfg.feature_config()),
+                "wear_aware": make_policy("wear_aware")}  # fmt: skip
+    result = evaluate(policies, fleet_size=3, max_distance=200, episodes=20, seed=3)
+    np.testing.assert_array_equal(result.metrics["allocator"].missions,
+                                  result.metrics["wear_aware"].missions)  # fmt: skip
+    np.testing.assert_allclose(result.metrics["allocator"].distance,
+                               result.metrics["wear_aware"].distance, rtol=1e-12)  # fmt: skip

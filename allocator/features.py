@@ -41,8 +41,8 @@ import numpy as np
 from baselines.policies import (
     FleetObservation,
     WearAwarePolicy,
+    blend_lookahead,
     capacity_shares,
-    lookahead_shares,
     normalise_shares,
     uav_capacity,
 )
@@ -121,7 +121,6 @@ class FleetFeatures:
         self._is_hover = layout.is_hover
         self._decay = 1.0 / config.memory
         self._filter = WearAwarePolicy(lookahead_weight=0.0)
-        self._lookahead_weight = WearAwarePolicy().lookahead_weight
         self._shares: np.ndarray | None = None  # the residual prior of the last observe()
 
     # -- episode memory ------------------------------------------------------------------------
@@ -190,11 +189,7 @@ class FleetFeatures:
         hover_cap, cruise_cap = uav_capacity(remaining, obs.layout)
         shares = capacity_shares(hover_cap, cruise_cap, obs.hover, obs.cruise)
         if self.config.action == "residual":  # the prior: exactly what wear_aware would fly
-            w = self._lookahead_weight
-            look = lookahead_shares(
-                hover_cap, cruise_cap, obs.hover, obs.cruise, obs.mean_cruise_fraction
-            )
-            self._shares = (1 - w) * shares + w * look
+            self._shares = blend_lookahead(shares, hover_cap, cruise_cap, obs)
         total = np.minimum(
             hover_cap.sum(1) / np.maximum(obs.hover, 1e-9),
             cruise_cap.sum(1) / np.maximum(obs.cruise, 1e-9),

@@ -416,6 +416,21 @@ LOOKAHEAD_WEIGHT = 0.3
 the estimated capacities too much (measured: 0.3 beats 0 and 0.6 at N = 12)."""
 
 
+def blend_lookahead(
+    shares: np.ndarray,
+    hover_cap: np.ndarray,
+    cruise_cap: np.ndarray,
+    obs: FleetObservation,
+    weight: float = LOOKAHEAD_WEIGHT,
+) -> np.ndarray:
+    """``wear_aware``'s allocation: its capacity ``shares`` blended with ``weight`` of the
+    lookahead (:func:`lookahead_shares`) for ``obs``'s upcoming mission."""
+    if weight <= 0:
+        return shares
+    look = lookahead_shares(hover_cap, cruise_cap, obs.hover, obs.cruise, obs.mean_cruise_fraction)
+    return (1 - weight) * shares + weight * look
+
+
 @dataclass
 class _WearFilter:
     """Per-component Kalman filter on ``(log factor, slope)``, arrays (B, N, C)."""
@@ -568,10 +583,7 @@ class WearAwarePolicy(Policy):
     def act(self, obs: FleetObservation) -> np.ndarray:
         hover_cap, cruise_cap = uav_capacity(self.estimated_remaining(obs), obs.layout)
         shares = capacity_shares(hover_cap, cruise_cap, obs.hover, obs.cruise)
-        if self.lookahead_weight > 0:
-            p_mean = obs.mean_cruise_fraction
-            look = lookahead_shares(hover_cap, cruise_cap, obs.hover, obs.cruise, p_mean)
-            shares = (1 - self.lookahead_weight) * shares + self.lookahead_weight * look
+        shares = blend_lookahead(shares, hover_cap, cruise_cap, obs, self.lookahead_weight)
         # Remember what each component will fly, to read its wear off the next observation.
         flown_share = shares * obs.active[:, None]
         hover_d, cruise_d = flown_share * obs.hover[:, None], flown_share * obs.cruise[:, None]

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import nbformat
 import pytest
+from notebook_runner import run_notebook
 
 NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "allocator_comparison.ipynb"
 EPISODES = 6
@@ -20,19 +20,9 @@ def test_notebook_is_committed_without_outputs():
 
 
 @pytest.mark.notebook
-def test_notebook_executes(monkeypatch):
-    nbclient = pytest.importorskip("nbclient")
-    repo = NOTEBOOK.parents[1]
-    monkeypatch.setenv("ALLOCATOR_NOTEBOOK_EPISODES", str(EPISODES))
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [str(repo), os.environ.get(
-        "PYTHONPATH")])))  # fmt: skip
-    nb = nbformat.read(NOTEBOOK, as_version=4)
-    client = nbclient.NotebookClient(
-        nb, timeout=TIMEOUT_SECONDS, kernel_name="python3", resources={"metadata": {"path": repo}}
-    )
-    client.execute()
-    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
-    assert not [o for o in outputs if o.output_type == "error"]
+def test_notebook_executes():
+    env = {"ALLOCATOR_NOTEBOOK_EPISODES": str(EPISODES)}
+    outputs = run_notebook(NOTEBOOK, env, timeout=TIMEOUT_SECONDS)
     text = "".join(str(o.get("data", {}).get("text/markdown", "")) for o in outputs)
     assert "| 12 | 200 |" in text and "allocator (residual) − wear_aware" in text
     assert "| 12 | 95% |" in text  # the critic-resolution table

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import nbformat
 import pytest
+from notebook_runner import run_notebook
 
 NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "baseline_comparison.ipynb"
 EPISODES = 8
@@ -28,20 +28,9 @@ def test_notebook_episode_count_is_a_top_cell_parameter():
 
 
 @pytest.mark.notebook
-def test_notebook_executes(monkeypatch):
-    nbclient = pytest.importorskip("nbclient")
-    repo = NOTEBOOK.parents[1]
-    monkeypatch.setenv("BASELINE_NOTEBOOK_EPISODES", str(EPISODES))
-    # The kernel inherits the environment: make the repository importable from it.
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [str(repo), os.environ.get(
-        "PYTHONPATH")])))  # fmt: skip
-    nb = nbformat.read(NOTEBOOK, as_version=4)
-    client = nbclient.NotebookClient(
-        nb, timeout=TIMEOUT_SECONDS, kernel_name="python3", resources={"metadata": {"path": repo}}
-    )
-    client.execute()
-    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
-    assert not [o for o in outputs if o.output_type == "error"]
+def test_notebook_executes():
+    env = {"BASELINE_NOTEBOOK_EPISODES": str(EPISODES)}
+    outputs = run_notebook(NOTEBOOK, env, timeout=TIMEOUT_SECONDS)
     text = "".join(str(o.get("data", {}).get("text/markdown", "")) for o in outputs)
     assert "| 4 | 200 |" in text and "wear_aware − proportional" in text
     images = [o for o in outputs if "image/png" in o.get("data", {})]

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 from collections import Counter
 from pathlib import Path
 
@@ -11,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from notebook_runner import run_notebook
 
 from uav_fleet_env.simplex_regression import (
     SimplexBox,
@@ -186,20 +186,7 @@ def test_experiment_is_reproducible(tiny_results, tmp_path):
 
 @pytest.mark.notebook
 def test_notebook_executes_on_a_tiny_run(tiny_results):
-    nbformat = pytest.importorskip("nbformat")
-    nbclient = pytest.importorskip("nbclient")
-    nb = nbformat.read(REPO / "notebooks" / "simplex_regression.ipynb", as_version=4)
-    env_before = os.environ.get("SIMPLEX_RESULTS")
-    os.environ["SIMPLEX_RESULTS"] = str(tiny_results)
-    try:
-        nbclient.NotebookClient(
-            nb, timeout=120, kernel_name="python3", resources={"metadata": {"path": str(REPO)}}
-        ).execute()
-    finally:
-        if env_before is None:
-            os.environ.pop("SIMPLEX_RESULTS")
-        else:
-            os.environ["SIMPLEX_RESULTS"] = env_before
-    outputs = [o for cell in nb.cells if cell.cell_type == "code" for o in cell.outputs]
+    notebook = REPO / "notebooks" / "simplex_regression.ipynb"
+    outputs = run_notebook(notebook, {"SIMPLEX_RESULTS": str(tiny_results)}, timeout=120)
     assert any("image/png" in o.get("data", {}) for o in outputs), "the plot must be shown"
     assert any("gaussian-softmax" in str(o) for o in outputs), "the table must be shown"

@@ -164,10 +164,17 @@ class FleetFeatures:
 
     def allocation(self, action: np.ndarray) -> np.ndarray:
         """(B, N) float64 allocation for the policy's simplex ``action`` on the last observation."""
-        a = action.astype(np.float64)
+        a = np.asarray(action, dtype=np.float64)
+        if a.ndim != 2 or a.shape[1] != self.config.n_uavs:
+            raise ValueError(f"actions must have shape (B, {self.config.n_uavs}), got {a.shape}")
+        if not np.isfinite(a).all() or (a < 0).any():
+            raise ValueError("actions must be finite and non-negative (a diverged policy?)")
         if self.config.action == "residual":
             if self._shares is None or self._shares.shape != a.shape:
-                raise RuntimeError("residual actions need observe() on the same batch first")
+                raise RuntimeError(
+                    f"residual actions of shape {a.shape} need observe() on a batch of "
+                    f"{a.shape[0]} fleets first"
+                )
             a = a * self._shares
         total = a.sum(axis=1, keepdims=True)
         # float32 rounding off the simplex; a residual action can only vanish where s does

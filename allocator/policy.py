@@ -136,6 +136,7 @@ class FleetController:
                 f"the allocator was trained at max_distance={trained}, env has {flown}"
             )
         self.policy = policy
+        self._sim = sim
         # Published configuration only (the model's ranges and the layout), no hidden draws.
         self._mission, self._layout, self._degradation = (
             sim.mission_params,
@@ -145,6 +146,8 @@ class FleetController:
 
     def __call__(self, env) -> dict[str, np.ndarray]:
         """``{agent: share}`` actions for the env's upcoming mission."""
+        if env.unwrapped.sim is not self._sim:
+            raise ValueError("the controller was built for another env: make one per env")
         if env.unwrapped.num_moves == 0:
             self.policy.reset(1, self.policy.n_uavs)
         state = np.asarray(env.state(), np.float64)

@@ -48,9 +48,9 @@ def measure(
 ) -> dict:
     """The comparison at each ``fractions`` point of the prior's episodes. ``sample=False``
     makes every candidate the uniform action (a check: every effect is then exactly zero)."""
+    agent, features, train_cfg = load_policy(path)  # clear errors: missing, corrupt, foreign
     if torch.load(path, weights_only=True).get("slim"):
         raise ValueError(f"{path} is a slim checkpoint without critics: pass a run's last.pt")
-    agent, features, train_cfg = load_policy(path)
     if features.action != "residual":
         raise ValueError(f"{path} was trained with {features.action!r} actions, not residual")
     gamma, scale = train_cfg["gamma"], agent.scaling.reward_scale

@@ -56,11 +56,15 @@ def main() -> None:
     parser.add_argument("runs", type=Path)
     parser.add_argument("--out", type=Path, default=Path("allocator/pretrained"))
     args = parser.parse_args()
+    if not args.runs.is_dir():
+        parser.error(f"{args.runs} is not a directory of training runs")
     groups: dict[tuple[int, str, str], list[Path]] = {}
     for run in sorted(p for p in args.runs.iterdir() if (p / "best.pt").is_file()):
         cfg = json.loads((run / "config.json").read_text())["config"]
         action = cfg.get("action", "direct")  # runs from before residual actions were direct
         groups.setdefault((cfg["fleet_size"], cfg["policy"], action), []).append(run)
+    if not groups:  # never replace the committed checkpoints' README with an empty one
+        parser.error(f"no run in {args.runs} has a best.pt")
     lines = [
         "# Pretrained allocators",
         "",

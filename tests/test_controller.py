@@ -30,6 +30,10 @@ def test_controller_on_the_parallel_env_flies_the_harness_episodes():
     policy = AllocatorPolicy.from_checkpoint(checkpoint)
     result = evaluate({"allocator": policy}, fleet_size=4, max_distance=200, episodes=6, seed=7)
     assert flown == result.metrics["allocator"].missions.tolist()
+    other = uav_fleet_v0.parallel_env(n_uavs=4, max_distance=200)
+    other.reset(seed=0)
+    with pytest.raises(ValueError, match="another env"):
+        controller(other)
 
 
 def test_controller_rejects_another_fleet_or_mission_range():

@@ -136,3 +136,14 @@ def test_residual_allocation_before_any_observation_raises():
     feats = FleetFeatures(FeatureConfig(n_uavs=3, action="residual"))
     with pytest.raises(RuntimeError, match="observe"):
         feats.allocation(np.full((2, 3), 1 / 3))
+
+
+@pytest.mark.parametrize("action", ["direct", "residual"])
+def test_bad_actions_are_refused_not_mapped_to_an_allocation(action):
+    feats = FleetFeatures(FeatureConfig(n_uavs=3, action=action))
+    with pytest.raises(ValueError, match="finite"):
+        feats.allocation(np.array([[0.5, np.nan, 0.5]]))
+    with pytest.raises(ValueError, match="non-negative"):
+        feats.allocation(np.array([[0.5, -0.1, 0.6]]))
+    with pytest.raises(ValueError, match=r"shape \(B, 3\)"):
+        feats.allocation(np.full((2, 4), 0.25))

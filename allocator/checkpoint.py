@@ -247,11 +247,14 @@ def load_policy(path: str | os.PathLike) -> tuple[SACAgent, FeatureConfig, dict]
     except ValueError:
         state = read_checkpoint(path, TRAIN_FORMAT)  # a run's last.pt is a policy too
         train_cfg = state["config"]
+        from allocator.train import LEGACY_CONFIG_DEFAULTS as legacy  # train imports this module
+
         features = {
             "n_uavs": train_cfg["fleet_size"],
             "max_distance": train_cfg["max_distance"],
             "kind": train_cfg["features"],
-            "action": train_cfg.get("action", "direct"),
+            "action": train_cfg.get("action", legacy["action"]),
+            "prior": train_cfg.get("prior", legacy["prior"]),
         }
     saved = state["agent"]
     agent = SACAgent(saved["obs_dim"], saved["act_dim"], SACConfig.from_dict(saved["config"]))

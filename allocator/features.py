@@ -21,12 +21,13 @@ cruise distance over ``max_distance``).
 How the policy's simplex action ``a`` becomes the allocation (``action``):
 
 - ``direct`` (the paper): the allocation is ``a``;
-- ``residual``: the allocation is ``s * a / sum(s * a)`` with ``s`` the allocation of
-  ``baselines.wear_aware`` (capacity shares blended with the lookahead, from the same filter;
-  ``prognostic`` features only). The uniform action flies the best non-privileged baseline, so
-  SAC learns a multiplicative correction to it instead of the whole allocation from scratch
-  (residual policy learning, Silver et al. 2018; Johannink et al. 2019), and what SAC adds is
-  measured directly against its prior.
+- ``residual``: the allocation is ``s * a / sum(s * a)`` with ``s`` the allocation of the
+  ``prior`` baseline, ``wear_aware`` or ``wear_aware_tuned`` (capacity shares blended with the
+  lookahead and sharpened, from the same filter; ``prognostic`` features only). The uniform
+  action flies the prior, by default the best non-privileged baseline, so SAC learns a
+  multiplicative correction to it instead of the whole allocation from scratch (residual
+  policy learning, Silver et al. 2018; Johannink et al. 2019), and what SAC adds is measured
+  directly against its prior.
   Any interior allocation stays reachable (``a`` proportional to ``allocation / s``). The
   mapping depends only on the observation, so it is part of the environment the agent sees:
   the critic's ``Q(obs, a)`` and the entropy of ``a`` are unchanged in meaning.
@@ -39,11 +40,15 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from baselines.policies import (
+    LOOKAHEAD_WEIGHT,
+    TUNED_LOOKAHEAD_WEIGHT,
+    TUNED_SHARPNESS,
     FleetObservation,
     WearAwarePolicy,
     blend_lookahead,
     capacity_shares,
     normalise_shares,
+    sharpen,
     uav_capacity,
 )
 from uav_fleet_env.core import ComponentLayout, DegradationParams
@@ -51,6 +56,11 @@ from uav_fleet_env.observation import state_dim
 
 FEATURE_KINDS = ("state", "wear_rate", "prognostic")
 ACTION_KINDS = ("direct", "residual")
+PRIORS = {
+    "wear_aware": (LOOKAHEAD_WEIGHT, 1.0),
+    "wear_aware_tuned": (TUNED_LOOKAHEAD_WEIGHT, TUNED_SHARPNESS),
+}
+"""Residual priors: baseline name -> (lookahead weight, sharpness) of its allocation."""
 
 LOG_SCALE = 2.0
 """log(rate ratio) is divided by this: a factor of e^2 ~ 7.4 (near failure) maps to 1."""
@@ -70,7 +80,11 @@ class FeatureConfig:
     prior_distance: float = 10.0
     """Pseudo-distance of the prior estimate (the nominal rate, factor 1) at episode start."""
     action: str = "direct"
-    """Action to allocation: direct, or residual on wear_aware's allocation (module docstring)."""
+    """Action to allocation: direct, or residual on the prior's allocation (module docstring)."""
+    prior: str = "wear_aware"
+    """The baseline whose allocation residual actions correct (``PRIORS``). The default is what
+    checkpoints from before ``wear_aware_tuned`` were trained on; training defaults to the tuned
+    one (``TrainConfig.prior``)."""
 
     def __post_init__(self) -> None:
         if self.kind not in FEATURE_KINDS:
@@ -82,6 +96,8 @@ class FeatureConfig:
                 f"action 'residual' needs the prognostic filter: features must be 'prognostic', "
                 f"not {self.kind!r} (or pass --action direct)"
             )
+        if self.prior not in PRIORS:
+            raise ValueError(f"prior {self.prior!r} is not one of {tuple(PRIORS)}")
         if not (self.memory > 0 and self.prior_distance > 0):
             raise ValueError(
                 f"memory={self.memory} and prior_distance={self.prior_distance} must be > 0"
@@ -195,8 +211,10 @@ class FleetFeatures:
         self._filter.record_flown(np.zeros_like(remaining))  # consumed: record() sets the next
         hover_cap, cruise_cap = uav_capacity(remaining, obs.layout)
         shares = capacity_shares(hover_cap, cruise_cap, obs.hover, obs.cruise)
-        if self.config.action == "residual":  # the prior: exactly what wear_aware would fly
-            self._shares = blend_lookahead(shares, hover_cap, cruise_cap, obs)
+        if self.config.action == "residual":  # the prior: exactly what its baseline would fly
+            weight, sharpness = PRIORS[self.config.prior]
+            look = blend_lookahead(shares, hover_cap, cruise_cap, obs, weight)
+            self._shares = sharpen(look, sharpness)
         total = np.minimum(
             hover_cap.sum(1) / np.maximum(obs.hover, 1e-9),
             cruise_cap.sum(1) / np.maximum(obs.cruise, 1e-9),

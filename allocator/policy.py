@@ -2,7 +2,7 @@
 
 ``AllocatorPolicy`` keeps the per-episode feature memory (the observed wear history) and turns
 the family's deterministic action (the Dirichlet mean) into the allocation: the action itself
-(direct) or its reweighting of wear_aware's allocation (residual, ``allocator.features``).
+(direct) or its reweighting of a baseline's allocation (residual, ``allocator.features``).
 ``FleetController`` drives a ``uav_fleet_v0`` ParallelEnv with it.
 """
 

@@ -44,7 +44,12 @@ from baselines.harness import observe as fleet_observation
 from uav_fleet_env.core import FleetSimulator, MissionParams
 
 ENV_VERSION = "uav_fleet_v0"
-LEGACY_CONFIG_DEFAULTS: dict[str, Any] = {"action": "direct", "actor_lr": None, "actor_delay": 0}
+LEGACY_CONFIG_DEFAULTS: dict[str, Any] = {
+    "action": "direct",
+    "actor_lr": None,
+    "actor_delay": 0,
+    "prior": "wear_aware",
+}
 """What a run config without these (newer) fields was trained with: resuming such a run must not
 silently pick up today's defaults."""
 WARMUP_POLICIES = ("random", "prognostic", "policy")
@@ -121,10 +126,13 @@ class TrainConfig:
     """What the allocator observes besides the state: state, wear_rate or prognostic
     (allocator.features)."""
     action: str = "residual"
-    """Action to allocation: 'residual', a multiplicative correction of the wear_aware
+    """Action to allocation: 'residual', a multiplicative correction of the prior's
     allocation that starts exactly at it, or 'direct', the allocation itself (the paper; with
     --lr 1e-4 --actor-lr 1e-4 --warmup-policy random --actor-delay 0 the paper's setup)
     (allocator.features)."""
+    prior: str = "wear_aware_tuned"
+    """The baseline residual actions correct: wear_aware_tuned (the best non-privileged one) or
+    wear_aware (allocator.features.PRIORS); unused with direct actions."""
     reward_scale: float | None = None
     """Reward multiplier; default 2 / max_distance (a mean mission pays 1)."""
     eval_every: int = 2000
@@ -206,6 +214,7 @@ class TrainConfig:
             max_distance=self.max_distance,
             kind=self.features,
             action=self.action,
+            prior=self.prior,
         )
 
     def to_dict(self) -> dict[str, Any]:

@@ -1,8 +1,9 @@
 """Baseline allocation policies, the privileged oracle, and the paired evaluation harness.
 
 - :mod:`baselines.policies`: the :class:`Policy` interface, the baselines (``equal``,
-  ``proportional``, ``softmax_min``, ``wear_aware``), the privileged ``oracle`` ceiling, the
-  :class:`StatePolicy` adapter for trained allocators, and the registry (:func:`make_policy`).
+  ``proportional``, ``softmax_min``, ``wear_aware``, ``wear_aware_tuned``), the privileged
+  ``oracle`` ceiling, the :class:`StatePolicy` adapter for trained allocators, and the
+  registry (:func:`make_policy`).
 - :mod:`baselines.harness`: :func:`evaluate` runs policies on the same episode seeds through the
   batched simulator (common random numbers) and summarises them with paired 95 % intervals.
 - :mod:`baselines.stats`: Student-t confidence intervals.

@@ -12,6 +12,8 @@ Name                          Privileged  Share of UAV ``i``
 ``softmax_min``               no          ``softmax(min_c health[i, c])`` (the paper's code)
 ``wear_aware``                no          ``∝`` estimated remaining distance, from the wear
                                           observed so far this episode (+ a lookahead)
+``wear_aware_tuned``          no          ``wear_aware`` with more lookahead, sharpened
+                                          (``∝ share**1.2``); tuned on held-out episodes
 ``oracle``                    **yes**     expected remaining distance from the hidden state,
                                           with a one-step lookahead (a *ceiling*)
 ``oracle_proportional``       **yes**     ``∝`` expected remaining distance (no lookahead)
@@ -414,6 +416,24 @@ deviations plus ONSET_MIN_EXCESS (per distance unit)."""
 LOOKAHEAD_WEIGHT = 0.3
 """wear_aware blends capacity shares with this much of the lookahead: the lookahead alone trusts
 the estimated capacities too much (measured: 0.3 beats 0 and 0.6 at N = 12)."""
+TUNED_LOOKAHEAD_WEIGHT = 0.4
+TUNED_SHARPNESS = 1.2
+"""``wear_aware_tuned``'s two knobs: the pair of a paired grid search (lookahead weight x
+sharpness, 2000 episodes of seed 1 per fleet size, disjoint from the seed-0 episodes every table
+reports) with the largest smallest gain over ``wear_aware`` across 4, 8 and 12 UAVs:
+``python scripts/tune_wear_aware.py --out results/wear_aware_tuning.json``."""
+
+
+def sharpen(shares: np.ndarray, sharpness: float) -> np.ndarray:
+    """``shares ** sharpness``, renormalised; 1 returns ``shares`` itself.
+
+    Above 1 it moves share from the UAVs with the least estimated remaining distance to those
+    with the most: the episode ends at the *first* failure, and the weakest UAVs' estimates are
+    the least certain (fast, accelerating wear past onset), so a margin on them pays.
+    """
+    if sharpness == 1.0:
+        return shares
+    return normalise_shares(np.maximum(shares, 0.0) ** sharpness)
 
 
 def blend_lookahead(
@@ -458,15 +478,19 @@ class WearAwarePolicy(Policy):
     growth model with the estimates: onset at the expected threshold given that it has not been
     crossed yet (or now, if detected), post-onset growth as estimated (clipped to the published
     severity range) or the published mean. Allocation: capacity shares blended with the
-    lookahead (:data:`LOOKAHEAD_WEIGHT`).
+    lookahead (:data:`LOOKAHEAD_WEIGHT`), then :func:`sharpen`-ed by ``sharpness`` (1: not at
+    all; ``wear_aware_tuned``: :data:`TUNED_SHARPNESS`).
     """
 
     name = "wear_aware"
 
-    def __init__(self, lookahead_weight: float = LOOKAHEAD_WEIGHT) -> None:
+    def __init__(self, lookahead_weight: float = LOOKAHEAD_WEIGHT, sharpness: float = 1.0) -> None:
         if not 0.0 <= lookahead_weight <= 1.0:
             raise ValueError(f"lookahead_weight={lookahead_weight!r} must lie in [0, 1]")
+        if not (np.isfinite(sharpness) and sharpness > 0):
+            raise ValueError(f"sharpness={sharpness!r} must be a finite number > 0")
         self.lookahead_weight = float(lookahead_weight)
+        self.sharpness = float(sharpness)
         self._f: _WearFilter | None = None
 
     def reset(self, batch: int, n_uavs: int) -> None:
@@ -584,6 +608,7 @@ class WearAwarePolicy(Policy):
         hover_cap, cruise_cap = uav_capacity(self.estimated_remaining(obs), obs.layout)
         shares = capacity_shares(hover_cap, cruise_cap, obs.hover, obs.cruise)
         shares = blend_lookahead(shares, hover_cap, cruise_cap, obs, self.lookahead_weight)
+        shares = sharpen(shares, self.sharpness)
         # Remember what each component will fly, to read its wear off the next observation.
         flown_share = shares * obs.active[:, None]
         hover_d, cruise_d = flown_share * obs.hover[:, None], flown_share * obs.cruise[:, None]
@@ -600,12 +625,22 @@ POLICIES: dict[str, Callable[..., Policy]] = {
     "proportional": ProportionalPolicy,
     "softmax_min": SoftmaxMinPolicy,
     "wear_aware": WearAwarePolicy,
+    "wear_aware_tuned": partial(
+        WearAwarePolicy, lookahead_weight=TUNED_LOOKAHEAD_WEIGHT, sharpness=TUNED_SHARPNESS
+    ),
     "oracle": OraclePolicy,
     "oracle_proportional": partial(OraclePolicy, lookahead=False),
 }
 """Every named policy: name -> factory taking the policy's keyword arguments."""
 
-DEFAULT_POLICIES = ("equal", "proportional", "softmax_min", "wear_aware", "oracle")
+DEFAULT_POLICIES = (
+    "equal",
+    "proportional",
+    "softmax_min",
+    "wear_aware",
+    "wear_aware_tuned",
+    "oracle",
+)
 """The policies the CLI and the README table compare."""
 
 

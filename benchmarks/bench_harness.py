@@ -1,4 +1,4 @@
-"""Benchmark: 1000 paired episodes x 3 fleet sizes x 5 policies through the harness.
+"""Benchmark: 1000 paired episodes x 3 fleet sizes x every default policy through the harness.
 
     python benchmarks/bench_harness.py [--episodes 1000] [--repeats 3] [--max-distance 200]
 

@@ -9,7 +9,9 @@ import json
 from pathlib import Path
 
 RESULTS = Path("results")
-POLICIES = ("equal", "proportional", "softmax_min", "wear_aware", "oracle")
+POLICIES = ("equal", "proportional", "softmax_min", "wear_aware", "wear_aware_tuned", "oracle")
+PRIOR = "wear_aware_tuned"
+"""The residual allocators' prior and the best non-privileged baseline."""
 
 
 def cell(r: dict) -> str:
@@ -50,20 +52,21 @@ def fleet_table(prefix: str) -> None:
 def family_table(name: str) -> None:
     doc = json.loads((RESULTS / name).read_text())
     by = {r["policy"]: r for r in doc["results"]}
-    print("\n| policy family (N = 4) | missions | − proportional | − wear_aware | − dirichlet |")
-    print("|---|---|---|---|---|")
+    print("\n| policy family (N = 4) | missions | − proportional | − wear_aware | "
+          f"− {PRIOR} | − dirichlet |")  # fmt: skip
+    print("|---|---|---|---|---|---|")
     for fam in ("dirichlet", "gaussian-softmax", "logistic-normal"):
         vs_d = "" if fam == "dirichlet" else diff(doc, fam, "dirichlet")
         print(f"| {fam} | {cell(by[fam])} | {diff(doc, fam, 'proportional')} | "
-              f"{diff(doc, fam, 'wear_aware')} | {vs_d} |")  # fmt: skip
+              f"{diff(doc, fam, 'wear_aware')} | {diff(doc, fam, PRIOR)} | {vs_d} |")  # fmt: skip
 
 
 def seeds_table() -> None:
-    print("\n| fleet | " + " | ".join(f"seed {k} − wear_aware" for k in range(3)) + " |")
+    print("\n| fleet | " + " | ".join(f"seed {k} − {PRIOR}" for k in range(3)) + " |")
     print("|---|---|---|---|")
     for n in (4, 8, 12):
         doc = json.loads((RESULTS / f"allocator-seeds-n{n}.json").read_text())
-        print(f"| {n} | " + " | ".join(diff(doc, f"s{k}", "wear_aware") for k in range(3)) + " |")
+        print(f"| {n} | " + " | ".join(diff(doc, f"s{k}", PRIOR) for k in range(3)) + " |")
 
 
 def critic_table() -> None:

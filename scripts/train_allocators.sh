@@ -14,7 +14,7 @@ common=(--total-steps 10000 --eval-every 2000 --initial-gap 1.0 --gap-step 0.5)
 # flat random warm-up, no critic burn-in.
 paper=(--action direct --lr 1e-4 --actor-lr 1e-4 --warmup-policy random --actor-delay 0)
 declare -A jobs=()
-for seed in 0 1 2; do  # the default: residual actions on the wear_aware prior
+for seed in 0 1 2; do  # the default: residual actions on the wear_aware_tuned prior
   for n in 4 8 12; do jobs[n$n-dirichlet-s$seed]="--fleet-size $n --policy dirichlet --seed $seed"; done
   for policy in gaussian-softmax logistic-normal; do
     jobs[n4-$policy-s$seed]="--fleet-size 4 --policy $policy --seed $seed"
@@ -40,9 +40,13 @@ names=("$@")
 mkdir -p "$runs"
 for name in "${names[@]}"; do
   if [ -f "$runs/$name/last.pt" ]; then
-    # A directory of an older version of this script holds direct runs under the default names.
-    want=residual; case "$name" in direct-*) want=direct ;; esac
-    have=$(python -c 'import json, sys; print(json.load(open(sys.argv[1]))["config"].get("action", "direct"))' "$runs/$name/config.json")
+    # A directory of an older version of this script holds direct runs under the default names,
+    # or residual runs on the untuned wear_aware prior.
+    want="residual on wear_aware_tuned"; case "$name" in direct-*) want="direct" ;; esac
+    have=$(python -c 'import json, sys
+c = json.load(open(sys.argv[1]))["config"]
+a = c.get("action", "direct")
+print(a if a == "direct" else a + " on " + c.get("prior", "wear_aware"))' "$runs/$name/config.json")
     if [ "$have" != "$want" ]; then
       echo "$runs/$name holds a run with $have actions, the job $name wants $want: use another RUNS_DIR" >&2
       exit 1

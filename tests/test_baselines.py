@@ -21,6 +21,7 @@ from baselines.policies import (
     make_policies,
     make_policy,
     remaining_distance,
+    sharpen,
     uav_capacity,
 )
 from uav_fleet_env.core import (
@@ -256,3 +257,41 @@ def test_oracle_beats_equal_and_proportional_over_500_paired_episodes():
 def test_wear_aware_beats_proportional_over_500_paired_episodes():
     r = evaluate(["proportional", "wear_aware"], 4, 200.0, episodes=500, seed=12)
     assert r.paired("wear_aware", "proportional").ci95[0] > 0
+
+
+def test_sharpen_one_is_the_identity_and_above_one_favours_the_larger_shares():
+    rng = np.random.default_rng(3)
+    shares = rng.dirichlet(np.ones(5), size=50)
+    assert sharpen(shares, 1.0) is shares
+    sharp = sharpen(shares, 1.2)
+    assert_simplex(sharp, shares.shape)
+    # order kept, and the largest share grows while the smallest shrinks
+    np.testing.assert_array_equal(np.argsort(sharp, 1), np.argsort(shares, 1))
+    assert (sharp.max(1) > shares.max(1)).all() and (sharp.min(1) < shares.min(1)).all()
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf")])
+def test_wear_aware_rejects_a_bad_sharpness(bad):
+    with pytest.raises(ValueError, match="sharpness"):
+        WearAwarePolicy(sharpness=bad)
+
+
+def test_wear_aware_tuned_is_wear_aware_with_its_two_knobs():
+    from baselines.policies import TUNED_LOOKAHEAD_WEIGHT, TUNED_SHARPNESS
+
+    tuned = make_policy("wear_aware_tuned")
+    assert (tuned.name, tuned.lookahead_weight, tuned.sharpness) == (
+        "wear_aware_tuned",
+        TUNED_LOOKAHEAD_WEIGHT,
+        TUNED_SHARPNESS,
+    )
+    assert not tuned.privileged and "wear_aware_tuned" in DEFAULT_POLICIES
+    mine = WearAwarePolicy(TUNED_LOOKAHEAD_WEIGHT, TUNED_SHARPNESS)
+    r = evaluate({"tuned": tuned, "mine": mine}, 3, 200.0, episodes=8, seed=4)
+    np.testing.assert_array_equal(r.metrics["tuned"].missions, r.metrics["mine"].missions)
+
+
+def test_wear_aware_tuned_beats_wear_aware_on_episodes_it_was_not_tuned_on():
+    """Tuned on seed 1 (scripts/tune_wear_aware.py); the gain holds on other episodes."""
+    r = evaluate(["wear_aware", "wear_aware_tuned"], 4, 200.0, episodes=1000, seed=12)
+    assert r.paired("wear_aware_tuned", "wear_aware").ci95[0] > 0

@@ -98,13 +98,16 @@ def test_residual_action_needs_prognostic_features_and_a_known_mode():
         FeatureConfig(n_uavs=2, kind="state", action="residual")
     with pytest.raises(ValueError, match="action 'relative'"):
         FeatureConfig(n_uavs=2, action="relative")
+    with pytest.raises(ValueError, match="prior 'oracle'"):
+        FeatureConfig(n_uavs=2, action="residual", prior="oracle")
 
 
-def test_residual_uniform_action_flies_exactly_wear_aware():
-    """The uniform action maps to wear_aware's allocation, step after step of an episode."""
+@pytest.mark.parametrize("prior", ["wear_aware", "wear_aware_tuned"])
+def test_residual_uniform_action_flies_exactly_its_prior(prior):
+    """The uniform action maps to the prior baseline's allocation, step after step."""
     sim = _sim(4)
-    feats = FleetFeatures(FeatureConfig(n_uavs=4, action="residual"))
-    reference = make_policy("wear_aware")
+    feats = FleetFeatures(FeatureConfig(n_uavs=4, action="residual", prior=prior))
+    reference = make_policy(prior)
     reference.reset(3, 4)
     feats.reset(observe(sim, privileged=False))
     uniform = np.full((3, 4), 0.25, np.float32)

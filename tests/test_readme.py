@@ -28,3 +28,29 @@ def test_readme_snippet_runs(code, monkeypatch, tmp_path):
 
 def test_readme_has_snippets():
     assert len(BLOCKS) >= 2
+
+
+def test_readme_tables_are_the_committed_results(monkeypatch, capsys):
+    """Every row of the README's baseline and allocator tables is what the scripts print from
+    results/*.json: a figure edited by hand, or results re-run without the README, fails."""
+    import json
+    import sys
+
+    from baselines.evaluate import markdown_table
+
+    text = README.read_text()
+    doc = json.loads((README.parent / "results" / "baselines.json").read_text())
+    table = markdown_table(doc, [("wear_aware", "proportional"),
+                                 ("wear_aware_tuned", "wear_aware"),
+                                 ("oracle", "wear_aware_tuned")])  # fmt: skip
+    monkeypatch.chdir(README.parent)
+    monkeypatch.syspath_prepend(str(README.parent / "scripts"))
+    sys.modules.pop("allocator_table", None)
+    import allocator_table
+
+    allocator_table.main()
+    out = table + "\n" + capsys.readouterr().out
+    rows = [line for line in out.splitlines() if line.startswith("| ")]
+    assert len(rows) > 20
+    missing = [row for row in rows if row not in text]
+    assert not missing, f"README rows that the results do not reproduce: {missing[:3]}"

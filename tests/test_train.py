@@ -62,6 +62,10 @@ def test_cli_smoke_run_writes_everything(tmp_path):
     assert agent.act_dim == 2 and features.n_uavs == 2 and cfg["policy"] == "dirichlet"
     # step 20 is still the critic burn-in (0 updates): best.pt is the policy the actor learned
     assert torch.load(out / "best.pt", weights_only=True)["step"] == 40
+    # last.pt is a policy too, with the same action mapping (prior included) as best.pt
+    _, last_features, _ = load_policy(out / "last.pt")
+    assert last_features == features
+    assert (features.action, features.prior) == ("residual", "wear_aware_tuned")
 
 
 def test_script_entry_point_runs_as_a_file(tmp_path):

@@ -46,10 +46,10 @@ def main() -> None:
         cpu_totals.append(time.process_time() - cpu0)
     print(f"{args.episodes} paired episodes, max_distance {args.max_distance:g}, "
           f"median of {args.repeats} repeats (s):")  # fmt: skip
-    print("policy        " + "".join(f"   N={n:<4}" for n in FLEET_SIZES))
+    print("policy           " + "".join(f"   N={n:<4}" for n in FLEET_SIZES))
     for name in DEFAULT_POLICIES:
         cells = "".join(f"{statistics.median(times[(n, name)]):9.2f}" for n in FLEET_SIZES)
-        print(f"{name:<14}{cells}")
+        print(f"{name:<17}{cells}")
     med = statistics.median(totals)
     verdict = "OK" if med < TARGET_SECONDS else "OVER TARGET"
     print(f"whole grid: median {med:.1f} s (min {min(totals):.1f}, max {max(totals):.1f}); "

@@ -2,25 +2,16 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+from script_modules import load_script
 
 from baselines.harness import evaluate
-
-SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 
 
 @pytest.fixture(scope="module")
 def ceiling():
-    sys.path.insert(0, str(SCRIPTS))
-    try:
-        import rollout_ceiling
-    finally:
-        sys.path.pop(0)
-    return rollout_ceiling
+    return load_script("rollout_ceiling")
 
 
 def test_rollout_is_never_worse_than_the_oracle_episode_by_episode(ceiling):

@@ -34,7 +34,8 @@ def test_readme_tables_are_the_committed_results(monkeypatch, capsys):
     """Every row of the README's baseline and allocator tables is what the scripts print from
     results/*.json: a figure edited by hand, or results re-run without the README, fails."""
     import json
-    import sys
+
+    from script_modules import load_script
 
     from baselines.evaluate import markdown_table
 
@@ -44,11 +45,7 @@ def test_readme_tables_are_the_committed_results(monkeypatch, capsys):
                                  ("wear_aware_tuned", "wear_aware"),
                                  ("oracle", "wear_aware_tuned")])  # fmt: skip
     monkeypatch.chdir(README.parent)
-    monkeypatch.syspath_prepend(str(README.parent / "scripts"))
-    sys.modules.pop("allocator_table", None)
-    import allocator_table
-
-    allocator_table.main()
+    load_script("allocator_table").main()
     out = table + "\n" + capsys.readouterr().out
     rows = [line for line in out.splitlines() if line.startswith("| ")]
     assert len(rows) > 20

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from script_modules import load_script
 
 from allocator import evaluate as evaluate_cli
 from allocator import train as train_mod
@@ -245,11 +246,7 @@ def test_two_uav_allocator_beats_equal_split(tmp_path):
 
 
 def test_critic_resolution_script_compares_critic_and_true_action_effects(tmp_path):
-    sys.path.insert(0, str(REPO / "scripts"))
-    try:
-        import critic_resolution
-    finally:
-        sys.path.pop(0)
+    critic_resolution = load_script("critic_resolution")
     out = run(tmp_path / "run", 40)
     doc = critic_resolution.measure(out / "last.pt", episodes=3, actions=3, seed=0,
                                     fractions=[0.0, 0.5])  # fmt: skip

@@ -3,22 +3,14 @@
 from __future__ import annotations
 
 import json
-import sys
-from pathlib import Path
 
 import pytest
-
-SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+from script_modules import load_script
 
 
 @pytest.fixture(scope="module")
 def tuner():
-    sys.path.insert(0, str(SCRIPTS))
-    try:
-        import tune_wear_aware
-    finally:
-        sys.path.pop(0)
-    return tune_wear_aware
+    return load_script("tune_wear_aware")
 
 
 def test_pick_is_the_pair_with_the_largest_smallest_gain(tuner, tmp_path):

@@ -196,6 +196,13 @@ class FleetFeatures:
         # float32 rounding off the simplex; a residual action can only vanish where s does
         return np.where(total > 0, a / np.where(total > 0, total, 1.0), 1.0 / a.shape[1])
 
+    @property
+    def prior_shares(self) -> np.ndarray:
+        """(B, N) the residual prior's allocation on the last observation (residual only)."""
+        if self._shares is None:
+            raise RuntimeError("prior_shares needs residual actions and an observe() first")
+        return self._shares
+
     def _wear_rate(self, health: np.ndarray) -> np.ndarray:
         flown = self._flown
         keep = np.exp(-self._decay * flown)

@@ -466,7 +466,8 @@ class _WearFilter:
 
 class WearAwarePolicy(Policy):
     """Estimate each component's wear rate from this episode's observations; share ∝ the
-    estimated remaining distance (non-privileged: the bar a learned allocator must beat).
+    estimated remaining distance (non-privileged; with ``wear_aware_tuned``'s two knobs, the
+    bar a learned allocator must beat).
 
     Per component it tracks ``log f`` (the acceleration factor) and its growth per distance
     unit with a Kalman filter: each mission's observed wear ``w`` over the distance ``L`` it

@@ -4,7 +4,8 @@
         --out results/critic_resolution-n4.json
 
 For a trained residual run (``last.pt`` holds the critics), at several points of an episode flown
-by the prior (``wear_aware``, the uniform residual action), compare for M candidate actions:
+by the checkpoint's prior (``wear_aware_tuned`` or ``wear_aware``: the uniform residual action),
+compare for M candidate actions:
 
 - the critic's effect ``min Q(s, a_j) - min Q(s, uniform)``, and
 - the true effect: the discounted scaled return of flying ``a_j`` once and then the prior to the

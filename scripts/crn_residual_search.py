@@ -133,6 +133,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--sigma and --lr must be > 0, got {args.sigma} and {args.lr}")
     if not 0 <= args.seed < 1000 or args.iters > 1000:
         parser.error("--seed must lie in [0, 1000) and --iters be <= 1000 (disjoint seeds)")
+    if any(not 0 <= s < TRAIN_SEED_BASE for s in args.eval_seeds):
+        parser.error(f"--eval-seeds must lie in [0, {TRAIN_SEED_BASE}): the training episodes "
+                     "use the seeds above")  # fmt: skip
     if args.out.exists() and not args.overwrite:
         parser.error(f"{args.out} exists; pass --overwrite to replace it")
     doc = {

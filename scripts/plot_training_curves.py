@@ -29,6 +29,9 @@ def main() -> None:
         cfg = json.loads((run / "config.json").read_text())["config"]
         label = f"{cfg['policy']} seed {cfg['seed']}"
         action = cfg.get("action", "direct")  # runs from before residual actions were direct
+        # residual runs from before the tuned prior were on wear_aware
+        action = ("direct actions" if action == "direct"
+                  else f"residual actions on {cfg.get('prior', 'wear_aware')}")  # fmt: skip
         groups.setdefault((action, cfg["fleet_size"]), []).append((label, run / "episodes.csv"))
     actions = sorted({a for a, _ in groups}, reverse=True)  # residual (the default) on top
     sizes = sorted({n for _, n in groups})
@@ -42,7 +45,7 @@ def main() -> None:
             mean, std = rolling(missions)
             (line,) = ax.plot(steps, mean, lw=1, label=label)
             ax.fill_between(steps, mean - std, mean + std, color=line.get_color(), alpha=0.15)
-        ax.set_title(f"{n} UAVs, {action} actions")
+        ax.set_title(f"{n} UAVs, {action}")
         ax.set_xlabel("training step")
         ax.set_ylabel("missions per episode (rolling 10)")
         ax.grid(alpha=0.3)

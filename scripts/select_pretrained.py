@@ -40,6 +40,9 @@ def last_step(run: Path) -> int:
 
 
 PAPER_DEFAULTS = "--action direct --lr 1e-4 --actor-lr 1e-4 --warmup-policy random --actor-delay 0"
+LEGACY_PRIOR = "wear_aware"
+"""The prior of residual runs whose config predates ``prior`` (training now defaults to the
+tuned one, so their commands need it spelled out)."""
 """The defaults of train.py before residual actions: runs without ``action`` in their config
 were trained with them, and their commands need them spelled out today."""
 
@@ -51,20 +54,26 @@ def _suffix(policy: str, action: str) -> str:
     )
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("runs", type=Path)
     parser.add_argument("--out", type=Path, default=Path("allocator/pretrained"))
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     if not args.runs.is_dir():
         parser.error(f"{args.runs} is not a directory of training runs")
     groups: dict[tuple[int, str, str], list[Path]] = {}
+    priors: dict[str, list[str]] = {}
     for run in sorted(p for p in args.runs.iterdir() if (p / "best.pt").is_file()):
         cfg = json.loads((run / "config.json").read_text())["config"]
         action = cfg.get("action", "direct")  # runs from before residual actions were direct
         groups.setdefault((cfg["fleet_size"], cfg["policy"], action), []).append(run)
+        if action == "residual":
+            priors.setdefault(cfg.get("prior", LEGACY_PRIOR), []).append(run.name)
     if not groups:  # never replace the committed checkpoints' README with an empty one
         parser.error(f"no run in {args.runs} has a best.pt")
+    if len(priors) > 1:  # the file names do not say the prior: one prior per export
+        parser.error(f"{args.runs} holds residual runs on several priors ({priors}); "
+                     "select from a directory of one")  # fmt: skip
     lines = [
         "# Pretrained allocators",
         "",
@@ -88,6 +97,8 @@ def main() -> None:
             if " --out " not in command:
                 raise ValueError(f"{best}: cannot spell out the old defaults in {command!r}")
             command = command.replace(" --out ", f" {PAPER_DEFAULTS} --out ")
+        elif action == "residual" and "prior" not in meta["config"]:
+            command = command.replace(" --out ", f" --prior {LEGACY_PRIOR} --out ")
         trained, planned = last_step(best), json.loads((best / "config.json").read_text())
         if trained > planned["config"]["total_steps"]:  # the run was resumed for longer
             resumed = best.resolve()  # the directory the command's --out made

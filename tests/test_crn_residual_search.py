@@ -6,9 +6,9 @@ import json
 
 import numpy as np
 import pytest
+from policy_checks import assert_flies_exactly
 from script_modules import load_script
 
-from baselines.harness import evaluate
 from baselines.policies import make_policy
 
 
@@ -20,10 +20,8 @@ def crn():
 def test_a_zero_output_layer_flies_exactly_wear_aware_tuned(crn):
     theta = np.random.default_rng(0).normal(size=crn.n_params(4))
     theta[-4:] = 0.0  # the output weights: every logit 0, the uniform residual
-    policies = {"zero": crn.SharedResidual(3, theta, 4), "tuned": make_policy("wear_aware_tuned")}
-    r = evaluate(policies, 3, 200.0, episodes=12, seed=3)
-    np.testing.assert_array_equal(r.metrics["zero"].missions, r.metrics["tuned"].missions)
-    np.testing.assert_array_equal(r.metrics["zero"].distance, r.metrics["tuned"].distance)
+    zero = crn.SharedResidual(3, theta, 4)
+    assert_flies_exactly(zero, make_policy("wear_aware_tuned"), 3, unlike=make_policy("wear_aware"))
 
 
 def test_same_seed_same_search(crn, tmp_path):
@@ -42,7 +40,12 @@ def test_same_seed_same_search(crn, tmp_path):
 
 @pytest.mark.parametrize(
     ("extra", "message"),
-    [(["--sigma", "0"], "--sigma"), (["--iters", "0"], "--iters"), (["--seed", "1000"], "--seed")],
+    [
+        (["--sigma", "0"], "--sigma"),
+        (["--iters", "0"], "--iters"),
+        (["--seed", "1000"], "--seed"),
+        (["--eval-seeds", "10000"], "--eval-seeds"),
+    ],
 )
 def test_bad_arguments_are_rejected(crn, tmp_path, capsys, extra, message):
     with pytest.raises(SystemExit):

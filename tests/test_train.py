@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -10,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from policy_checks import assert_flies_exactly
 from script_modules import load_script
 
 from allocator import evaluate as evaluate_cli
@@ -147,6 +149,23 @@ def test_a_run_from_before_residual_actions_resumes_as_it_was_trained(tmp_path):
     assert (whole / "eval.csv").read_text() == (part / "eval.csv").read_text()
 
 
+def test_a_residual_run_from_before_the_tuned_prior_resumes_on_its_prior(tmp_path):
+    """A residual run whose config predates ``prior`` was trained on wear_aware: resuming it
+    (and loading its last.pt) must keep that prior, not pick up wear_aware_tuned."""
+    whole = run(tmp_path / "whole", 60, "--prior", "wear_aware")
+    part = run(tmp_path / "part", 40, "--prior", "wear_aware")
+    meta = json.loads((part / "config.json").read_text())
+    del meta["config"]["prior"]
+    (part / "config.json").write_text(json.dumps(meta))
+    state = torch.load(part / "last.pt", weights_only=True)
+    del state["config"]["prior"]
+    torch.save(state, part / "last.pt")
+    assert load_policy(part / "last.pt")[1].prior == "wear_aware"
+    train_mod.main(["--resume", str(part), "--total-steps", "60"])
+    assert_same_weights(actor_weights(whole), actor_weights(part))
+    assert (whole / "eval.csv").read_text() == (part / "eval.csv").read_text()
+
+
 def test_existing_run_directory_is_never_overwritten(tmp_path):
     out = run(tmp_path / "run", 40)
     before = (out / "last.pt").read_bytes()
@@ -272,14 +291,32 @@ def test_critic_resolution_script_compares_critic_and_true_action_effects(tmp_pa
                                   fractions=[0.0])  # fmt: skip
 
 
-def test_an_untrained_residual_allocator_flies_exactly_wear_aware():
+@pytest.mark.parametrize(("prior", "other"), [("wear_aware_tuned", "wear_aware"),
+                                              ("wear_aware", "wear_aware_tuned")])  # fmt: skip
+def test_an_untrained_residual_allocator_flies_exactly_its_prior(prior, other):
     """Symmetric start + residual actions: before any update the allocator is its prior."""
-    cfg = train_mod.TrainConfig(fleet_size=3, hidden_sizes=(16,)).resolved()
+    cfg = train_mod.TrainConfig(fleet_size=3, hidden_sizes=(16,), prior=prior).resolved()
     agent = SACAgent(cfg.feature_config().obs_dim, 3, cfg.sac_config(), seed=0)
-    policies = {"allocator": AllocatorPolicy(agent, cfg.feature_config()),
-                "wear_aware": make_policy("wear_aware")}  # fmt: skip
-    result = evaluate(policies, fleet_size=3, max_distance=200, episodes=20, seed=3)
-    np.testing.assert_array_equal(result.metrics["allocator"].missions,
-                                  result.metrics["wear_aware"].missions)  # fmt: skip
-    np.testing.assert_allclose(result.metrics["allocator"].distance,
-                               result.metrics["wear_aware"].distance, rtol=1e-12)  # fmt: skip
+    allocator = AllocatorPolicy(agent, cfg.feature_config())
+    assert_flies_exactly(allocator, make_policy(prior), 3, unlike=make_policy(other))
+
+
+def test_select_pretrained_keeps_priors_apart_and_spells_out_the_legacy_one(tmp_path, capsys):
+    select = load_script("select_pretrained")
+    runs = tmp_path / "runs"
+    run(runs / "tuned", 40)
+    legacy = run(runs / "legacy", 40, "--prior", "wear_aware", "--seed", "1")
+    with pytest.raises(SystemExit):  # one file name per fleet size: which prior would it be?
+        select.main([str(runs), "--out", str(tmp_path / "out")])
+    assert "several priors" in capsys.readouterr().err
+    shutil.rmtree(runs / "tuned")
+    meta = json.loads((legacy / "config.json").read_text())
+    del meta["config"]["prior"]  # a run from before the tuned prior, made by this command:
+    meta["command"] = "python allocator/train.py --fleet-size 2 --seed 1 --out runs/legacy"
+    (legacy / "config.json").write_text(json.dumps(meta))
+    select.main([str(runs), "--out", str(tmp_path / "out")])
+    readme = (tmp_path / "out" / "README.md").read_text()
+    assert (
+        "--seed 1 --prior wear_aware --out runs/legacy" in readme
+        and (tmp_path / "out" / "uav_fleet_v0-n2.pt").is_file()
+    )

@@ -102,6 +102,8 @@ def main(argv: list[str] | None = None) -> int:
             "seed": args.seed,
             "policies": list(policies),
             "checkpoints": {n: str(p) for n, p in zip(names, args.checkpoints, strict=True)},
+            # what each allocator observes and how its action becomes the allocation (prior)
+            "features": {n: p.feature_config.to_dict() for n, p in allocators.items()},
         },
         "version": uav_fleet_env.__version__,
         "command": shlex.join(["python", "-m", "allocator.evaluate", *argv]),
@@ -118,7 +120,12 @@ def main(argv: list[str] | None = None) -> int:
     for row in doc["versus_best_baseline"]:
         lo, hi = row["diff_ci95"]
         gap = row["gap_closed"]
-        closed = "n/a" if gap is None else ("none (below it)" if gap < 0 else f"{gap:.0%}")
+        if hi < 0:
+            closed = "none (below it)"
+        elif lo <= 0:  # the share of a gap that may be zero is not a result
+            closed = "none: a tie (the CI includes 0)"
+        else:
+            closed = "n/a" if gap is None else f"{gap:.0%}"
         print(f"{row['policy']} - {row['best_baseline']}: {row['diff_mean']:+.2f} "
               f"[{lo:+.2f}, {hi:+.2f}], gap to the oracle closed: {closed}")  # fmt: skip
     print(f"wrote {args.out}")

@@ -243,6 +243,10 @@ def test_evaluate_cli_writes_harness_json(tmp_path, capsys):
     policies = {r["policy"] for r in doc["results"]}
     assert {"allocator", "equal", "proportional", "wear_aware", "oracle"} <= policies
     assert any(p["policy"] == "allocator" and p["vs"] == "oracle" for p in doc["paired"])
+    features = doc["config"]["features"]["allocator"]
+    assert (features["action"], features["prior"]) == ("residual", "wear_aware_tuned")
+    printed = capsys.readouterr().out
+    assert "allocator - " in printed and "gap to the oracle closed" in printed
     with pytest.raises(SystemExit):  # refuses to overwrite
         evaluate_cli.main([str(out / "best.pt"), "--episodes", "8", "--out", str(target)])
     assert "exists" in capsys.readouterr().err

@@ -49,6 +49,16 @@ def gap_closed(result: EvaluationResult, name: str) -> dict[str, Any]:
     }
 
 
+def describe_gap(row: dict[str, Any]) -> str:
+    """How much of the gap to the oracle a :func:`gap_closed` row closes, in words."""
+    lo, hi = row["diff_ci95"]
+    if hi < 0:
+        return "none (below it)"
+    if lo <= 0:  # the share of a gap that may be zero is not a result
+        return "none: a tie (the CI includes 0)"
+    return "n/a" if row["gap_closed"] is None else f"{row['gap_closed']:.0%}"
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(
@@ -119,15 +129,8 @@ def main(argv: list[str] | None = None) -> int:
     print(markdown_table(doc))
     for row in doc["versus_best_baseline"]:
         lo, hi = row["diff_ci95"]
-        gap = row["gap_closed"]
-        if hi < 0:
-            closed = "none (below it)"
-        elif lo <= 0:  # the share of a gap that may be zero is not a result
-            closed = "none: a tie (the CI includes 0)"
-        else:
-            closed = "n/a" if gap is None else f"{gap:.0%}"
         print(f"{row['policy']} - {row['best_baseline']}: {row['diff_mean']:+.2f} "
-              f"[{lo:+.2f}, {hi:+.2f}], gap to the oracle closed: {closed}")  # fmt: skip
+              f"[{lo:+.2f}, {hi:+.2f}], gap to the oracle closed: {describe_gap(row)}")  # fmt: skip
     print(f"wrote {args.out}")
     return 0
 

@@ -40,26 +40,20 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from baselines.policies import (
-    LOOKAHEAD_WEIGHT,
-    TUNED_LOOKAHEAD_WEIGHT,
-    TUNED_SHARPNESS,
+    WEAR_AWARE_KNOBS,
     FleetObservation,
     WearAwarePolicy,
-    blend_lookahead,
     capacity_shares,
     normalise_shares,
-    sharpen,
     uav_capacity,
+    wear_aware_shares,
 )
 from uav_fleet_env.core import ComponentLayout, DegradationParams
 from uav_fleet_env.observation import state_dim
 
 FEATURE_KINDS = ("state", "wear_rate", "prognostic")
 ACTION_KINDS = ("direct", "residual")
-PRIORS = {
-    "wear_aware": (LOOKAHEAD_WEIGHT, 1.0),
-    "wear_aware_tuned": (TUNED_LOOKAHEAD_WEIGHT, TUNED_SHARPNESS),
-}
+PRIORS = WEAR_AWARE_KNOBS
 """Residual priors: baseline name -> (lookahead weight, sharpness) of its allocation."""
 
 LOG_SCALE = 2.0
@@ -219,9 +213,8 @@ class FleetFeatures:
         hover_cap, cruise_cap = uav_capacity(remaining, obs.layout)
         shares = capacity_shares(hover_cap, cruise_cap, obs.hover, obs.cruise)
         if self.config.action == "residual":  # the prior: exactly what its baseline would fly
-            weight, sharpness = PRIORS[self.config.prior]
-            look = blend_lookahead(shares, hover_cap, cruise_cap, obs, weight)
-            self._shares = sharpen(look, sharpness)
+            knobs = PRIORS[self.config.prior]
+            self._shares = wear_aware_shares(shares, hover_cap, cruise_cap, obs, *knobs)
         total = np.minimum(
             hover_cap.sum(1) / np.maximum(obs.hover, 1e-9),
             cruise_cap.sum(1) / np.maximum(obs.cruise, 1e-9),

@@ -436,6 +436,28 @@ def sharpen(shares: np.ndarray, sharpness: float) -> np.ndarray:
     return normalise_shares(np.maximum(shares, 0.0) ** sharpness)
 
 
+WEAR_AWARE_KNOBS: dict[str, tuple[float, float]] = {
+    "wear_aware": (LOOKAHEAD_WEIGHT, 1.0),
+    "wear_aware_tuned": (TUNED_LOOKAHEAD_WEIGHT, TUNED_SHARPNESS),
+}
+"""The registered configurations of :class:`WearAwarePolicy`: name -> (lookahead weight,
+sharpness). The residual allocator's priors are these too (``allocator.features.PRIORS``)."""
+
+
+def wear_aware_shares(
+    shares: np.ndarray,
+    hover_cap: np.ndarray,
+    cruise_cap: np.ndarray,
+    obs: FleetObservation,
+    lookahead_weight: float,
+    sharpness: float,
+) -> np.ndarray:
+    """``wear_aware``'s allocation from its capacity ``shares``: blended with the lookahead,
+    then sharpened (what the policy flies, and what a residual allocator corrects)."""
+    blended = blend_lookahead(shares, hover_cap, cruise_cap, obs, lookahead_weight)
+    return sharpen(blended, sharpness)
+
+
 def blend_lookahead(
     shares: np.ndarray,
     hover_cap: np.ndarray,
@@ -608,8 +630,9 @@ class WearAwarePolicy(Policy):
     def act(self, obs: FleetObservation) -> np.ndarray:
         hover_cap, cruise_cap = uav_capacity(self.estimated_remaining(obs), obs.layout)
         shares = capacity_shares(hover_cap, cruise_cap, obs.hover, obs.cruise)
-        shares = blend_lookahead(shares, hover_cap, cruise_cap, obs, self.lookahead_weight)
-        shares = sharpen(shares, self.sharpness)
+        shares = wear_aware_shares(
+            shares, hover_cap, cruise_cap, obs, self.lookahead_weight, self.sharpness
+        )
         # Remember what each component will fly, to read its wear off the next observation.
         flown_share = shares * obs.active[:, None]
         hover_d, cruise_d = flown_share * obs.hover[:, None], flown_share * obs.cruise[:, None]
@@ -625,10 +648,10 @@ POLICIES: dict[str, Callable[..., Policy]] = {
     "equal": EqualPolicy,
     "proportional": ProportionalPolicy,
     "softmax_min": SoftmaxMinPolicy,
-    "wear_aware": WearAwarePolicy,
-    "wear_aware_tuned": partial(
-        WearAwarePolicy, lookahead_weight=TUNED_LOOKAHEAD_WEIGHT, sharpness=TUNED_SHARPNESS
-    ),
+    **{
+        name: partial(WearAwarePolicy, lookahead_weight=weight, sharpness=sharpness)
+        for name, (weight, sharpness) in WEAR_AWARE_KNOBS.items()
+    },
     "oracle": OraclePolicy,
     "oracle_proportional": partial(OraclePolicy, lookahead=False),
 }

@@ -129,7 +129,9 @@ def main(argv: list[str] | None = None) -> int:
     for name in ("iters", "pairs", "episodes", "hidden", "eval_episodes"):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
-    if not (args.sigma > 0 and args.lr > 0):
+    if min(args.fleet_sizes) < 1:
+        parser.error(f"--fleet-sizes must be >= 1, got {args.fleet_sizes}")
+    if not (args.sigma > 0 and args.lr > 0):  # False for NaN as well
         parser.error(f"--sigma and --lr must be > 0, got {args.sigma} and {args.lr}")
     if not 0 <= args.seed < 1000 or args.iters > 1000:
         parser.error("--seed must lie in [0, 1000) and --iters be <= 1000 (disjoint seeds)")

@@ -67,9 +67,16 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--episodes must be >= 2 (a paired CI needs two), got {args.episodes}")
     if args.out.exists() and not args.overwrite:
         parser.error(f"{args.out} exists; pass --overwrite to replace it")
-    try:
-        WearAwarePolicy(min(args.lookahead_weights), min(args.sharpness))
-        WearAwarePolicy(max(args.lookahead_weights), max(args.sharpness))
+    if min(args.fleet_sizes) < 1:
+        parser.error(f"--fleet-sizes must be >= 1, got {args.fleet_sizes}")
+    for name in ("fleet_sizes", "lookahead_weights", "sharpness"):
+        values = getattr(args, name)
+        if len(set(values)) != len(values):
+            parser.error(f"--{name.replace('_', '-')} lists a value twice: {values}")
+    try:  # every grid value, so a NaN anywhere is caught (min/max would skip it)
+        for w in args.lookahead_weights:
+            for b in args.sharpness:
+                WearAwarePolicy(w, b)
     except ValueError as err:
         parser.error(str(err))
     out = tune(args.fleet_sizes, args.lookahead_weights, args.sharpness, args.episodes,

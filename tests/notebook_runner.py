@@ -36,3 +36,11 @@ def run_notebook(path: Path, env: dict[str, str], timeout: int = 120) -> list[An
     errors = [o for o in outputs if o.output_type == "error"]
     assert not errors, errors
     return outputs
+
+
+def assert_committed_without_outputs(path: Path) -> None:
+    """Notebooks ship stripped: outputs belong to a run, not to the repository."""
+    nbformat = pytest.importorskip("nbformat")
+    code = [c for c in nbformat.read(path, as_version=4).cells if c.cell_type == "code"]
+    assert code, f"{path.name} has no code cells"
+    assert all(not c.outputs and c.execution_count is None for c in code), "strip the outputs"

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import nbformat
 import pytest
-from notebook_runner import run_notebook
+from notebook_runner import assert_committed_without_outputs, run_notebook
 
 NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "allocator_comparison.ipynb"
 EPISODES = 6
@@ -14,9 +13,7 @@ TIMEOUT_SECONDS = 300
 
 
 def test_notebook_is_committed_without_outputs():
-    nb = nbformat.read(NOTEBOOK, as_version=4)
-    code = [c for c in nb.cells if c.cell_type == "code"]
-    assert code and all(not c.outputs and c.execution_count is None for c in code)
+    assert_committed_without_outputs(NOTEBOOK)
 
 
 @pytest.mark.notebook

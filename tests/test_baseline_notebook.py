@@ -6,7 +6,7 @@ from pathlib import Path
 
 import nbformat
 import pytest
-from notebook_runner import run_notebook
+from notebook_runner import assert_committed_without_outputs, run_notebook
 
 NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "baseline_comparison.ipynb"
 EPISODES = 8
@@ -15,10 +15,7 @@ TIMEOUT_SECONDS = 120
 
 
 def test_notebook_is_committed_without_outputs():
-    nb = nbformat.read(NOTEBOOK, as_version=4)
-    code = [c for c in nb.cells if c.cell_type == "code"]
-    assert code, "the notebook has no code cells"
-    assert all(not c.outputs and c.execution_count is None for c in code), "strip the outputs"
+    assert_committed_without_outputs(NOTEBOOK)
 
 
 def test_notebook_episode_count_is_a_top_cell_parameter():

@@ -45,6 +45,8 @@ def test_same_seed_same_search(crn, tmp_path):
         (["--iters", "0"], "--iters"),
         (["--seed", "1000"], "--seed"),
         (["--eval-seeds", "10000"], "--eval-seeds"),
+        (["--sigma", "nan"], "--sigma"),
+        (["--fleet-sizes", "0"], "--fleet-sizes"),
     ],
 )
 def test_bad_arguments_are_rejected(crn, tmp_path, capsys, extra, message):

@@ -246,7 +246,10 @@ def test_evaluate_cli_writes_harness_json(tmp_path, capsys):
     features = doc["config"]["features"]["allocator"]
     assert (features["action"], features["prior"]) == ("residual", "wear_aware_tuned")
     printed = capsys.readouterr().out
-    assert "allocator - " in printed and "gap to the oracle closed" in printed
+    assert (
+        f"gap to the oracle closed: {evaluate_cli.describe_gap(doc['versus_best_baseline'][0])}"
+        in printed
+    )
     with pytest.raises(SystemExit):  # refuses to overwrite
         evaluate_cli.main([str(out / "best.pt"), "--episodes", "8", "--out", str(target)])
     assert "exists" in capsys.readouterr().err
@@ -324,3 +327,12 @@ def test_select_pretrained_keeps_priors_apart_and_spells_out_the_legacy_one(tmp_
         "--seed 1 --prior wear_aware --out runs/legacy" in readme
         and (tmp_path / "out" / "uav_fleet_v0-n2.pt").is_file()
     )
+
+
+@pytest.mark.parametrize(
+    ("ci", "gap", "words"),
+    [((-0.3, -0.1), -2.0, "none (below it)"), ((-0.01, 0.03), 0.16, "a tie"),
+     ((0.02, 0.06), 0.4, "40%"), ((0.02, 0.06), None, "n/a")],
+)  # fmt: skip
+def test_a_tie_is_never_reported_as_a_share_of_the_gap(ci, gap, words):
+    assert words in evaluate_cli.describe_gap({"diff_ci95": list(ci), "gap_closed": gap})

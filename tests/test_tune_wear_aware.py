@@ -35,7 +35,9 @@ def test_pick_is_the_pair_with_the_largest_smallest_gain(tuner, tmp_path):
 @pytest.mark.parametrize(
     ("extra", "message"),
     [(["--seed", "0"], "seed 0"), (["--sharpness", "0"], "sharpness"),
-     (["--lookahead-weights", "1.5"], "lookahead_weight"), (["--episodes", "1"], "episodes")],
+     (["--lookahead-weights", "1.5"], "lookahead_weight"), (["--episodes", "1"], "episodes"),
+     (["--sharpness", "1", "nan"], "sharpness"), (["--fleet-sizes", "0"], "--fleet-sizes"),
+     (["--sharpness", "1", "1"], "twice")],
 )  # fmt: skip
 def test_bad_arguments_are_rejected(tuner, tmp_path, capsys, extra, message):
     with pytest.raises(SystemExit):

@@ -165,6 +165,41 @@ class RunDirectory:
                 if k != "step" and np.isfinite(v):
                     self._tb.add_scalar(k, v, step)
 
+    def evaluations(self) -> tuple[float | None, tuple[int, float] | None]:
+        """From ``eval.csv``: the starting policy's score (evaluations before the actor learns,
+        i.e. during the critic burn-in; with residual actions that policy is the prior), and
+        (step, score) of the best evaluation of a policy the actor learned, which is what
+        ``best.pt`` holds. ``None`` where there is no such evaluation."""
+        path = self.path / "eval.csv"
+        if not path.is_file():
+            return None, None
+        cfg = self.config
+        delay = cfg.get("actor_delay", 0)  # runs from before the burn-in had none
+        start, best = None, None
+        with path.open(newline="") as f:
+            for row in csv.DictReader(f):
+                step, score = int(row["step"]), float(row["allocator_missions_mean"])
+                if (step - cfg["warmup_steps"]) * cfg["updates_per_step"] > delay:
+                    if best is None or score > best[1]:
+                        best = (step, score)
+                elif start is None:
+                    start = score
+        return start, best
+
+    def selection_report(self) -> str:
+        """One line on best.pt against the starting policy, for the end of a run."""
+        start, best = self.evaluations()
+        if best is None:
+            return "no evaluation of a learned policy yet: no best.pt"
+        text = f"best.pt: step {best[0]}, {best[1]:.2f} missions on the evaluation episodes"
+        if start is None:
+            return text
+        start_name = "its prior" if self.config.get("action") == "residual" else "its start"
+        if best[1] < start:
+            return (f"{text}; BELOW {start_name} ({start:.2f}): the actor never improved on "
+                    "where it started, fly the starting policy instead")  # fmt: skip
+        return f"{text} ({best[1] - start:+.2f} against {start_name}, {start:.2f})"
+
     def plot_training_curve(self) -> None:
         from allocator.plots import training_curve
 

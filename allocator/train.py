@@ -67,8 +67,11 @@ class TrainConfig:
     """Root seed: networks, sampling, replay, warm-up and training episodes all derive from it."""
     total_steps: int = 10_000
     """Vector steps; each flies one mission in each of the num_envs fleets."""
-    num_envs: int = 4
-    """Fleets stepped at once (batched core); transitions per step."""
+    num_envs: int = 32
+    """Fleets stepped at once (batched core); transitions per step. The batched simulator is
+    cheap next to an update: 32 fleets give the critic 8x the transitions of 4 in about the same
+    time, and with 4 every residual actor at 8 UAVs had drifted below its prior by 10,000 steps
+    (README)."""
     max_distance: float = 200.0
     """Largest mission distance (distance units)."""
     max_cycles: int = 1000
@@ -415,6 +418,7 @@ def train(config: TrainConfig, out: str | os.PathLike) -> Path:
         trainer.start()
         trainer.run_loop()
         run.plot_training_curve()
+    print(run.selection_report())
     return run.path
 
 
@@ -432,6 +436,7 @@ def resume(path: str | os.PathLike, total_steps: int | None = None) -> Path:
         load_training_state(trainer)
         trainer.run_loop()
         run.plot_training_curve()
+    print(run.selection_report())
     return run.path
 
 

@@ -14,24 +14,23 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 from pathlib import Path
 
+from allocator.checkpoint import RunDirectory
 from allocator.export import export
+from allocator.train import LEGACY_CONFIG_DEFAULTS, TrainConfig
 
 
 def best_score(run: Path) -> float:
     """The best evaluation of a policy the actor learned (what best.pt holds): evaluations
     during the critic burn-in score the untouched initial policy."""
-    cfg = json.loads((run / "config.json").read_text())["config"]
-    delay = cfg.get("actor_delay", 0)  # runs from before the burn-in had none
-
-    def learned(step: int) -> bool:
-        return (step - cfg["warmup_steps"]) * cfg["updates_per_step"] > delay
-
-    with (run / "eval.csv").open(newline="") as f:
-        rows = [r for r in csv.DictReader(f) if learned(int(r["step"]))]
-    return max(float(r["allocator_missions_mean"]) for r in rows)
+    config = json.loads((run / "config.json").read_text())["config"]
+    _, best = RunDirectory(run, config).evaluations()
+    if best is None:
+        raise ValueError(f"{run} has no evaluation of a learned policy")
+    return best[1]
 
 
 def last_step(run: Path) -> int:
@@ -39,12 +38,42 @@ def last_step(run: Path) -> int:
         return max(int(r["step"]) for r in csv.DictReader(f))
 
 
-PAPER_DEFAULTS = "--action direct --lr 1e-4 --actor-lr 1e-4 --warmup-policy random --actor-delay 0"
-LEGACY_PRIOR = "wear_aware"
-"""The prior of residual runs whose config predates ``prior`` (training now defaults to the
-tuned one, so their commands need it spelled out)."""
-"""The defaults of train.py before residual actions: runs without ``action`` in their config
-were trained with them, and their commands need them spelled out today."""
+LEGACY_PRIOR = LEGACY_CONFIG_DEFAULTS["prior"]
+"""The prior of residual runs whose config predates ``prior``."""
+
+
+def reproducing_command(meta: dict) -> str:
+    """The run's command with every setting it relied on spelled out: a value the command left
+    to a default that has changed since (or to a field that did not exist yet, whose value is
+    in ``LEGACY_CONFIG_DEFAULTS``) is written in, so the command still trains this run today."""
+    command = meta["command"]
+    if not command.startswith("python"):
+        command = f"python {command}"
+    if " --out " not in command:
+        raise ValueError(f"cannot spell out the settings of {command!r}: it has no --out")
+    given = set(command.split())
+    values = {**LEGACY_CONFIG_DEFAULTS, **meta["config"]}
+    # today's defaults, with those that follow from other fields (hidden sizes, reward scale)
+    # resolved as they would be for this run
+    today = TrainConfig(fleet_size=values["fleet_size"], max_distance=values["max_distance"])
+    today = today.resolved()
+    missing = []
+    for f in dataclasses.fields(TrainConfig):
+        flag = "--" + f.name.replace("_", "-")
+        value, default = values[f.name], getattr(today, f.name)
+        if isinstance(value, list):
+            value = tuple(value)
+        if flag in given or value == default:
+            continue
+        if f.name == "prior" and values["action"] == "direct":
+            continue  # unused: a direct action is the allocation
+        if value is None and f.name == "actor_lr":  # None: the actor learned at lr
+            value = values["lr"]
+        if value is None:
+            raise ValueError(f"cannot spell out {f.name}=None in {command!r}")
+        text = " ".join(map(str, value)) if isinstance(value, tuple) else str(value)
+        missing += [flag, text]
+    return command.replace(" --out ", f" {' '.join(missing)} --out ") if missing else command
 
 
 def _suffix(policy: str, action: str) -> str:
@@ -90,17 +119,9 @@ def main(argv: list[str] | None = None) -> None:
         name = f"uav_fleet_v0-n{n}{_suffix(policy, action)}.pt"
         export(best / "best.pt", args.out / name, overwrite=True)
         meta = json.loads((best / "config.json").read_text())
-        command = meta["command"]
-        if not command.startswith("python"):
-            command = f"python {command}"
-        if "action" not in meta["config"]:  # trained when these were the defaults
-            if " --out " not in command:
-                raise ValueError(f"{best}: cannot spell out the old defaults in {command!r}")
-            command = command.replace(" --out ", f" {PAPER_DEFAULTS} --out ")
-        elif action == "residual" and "prior" not in meta["config"]:
-            command = command.replace(" --out ", f" --prior {LEGACY_PRIOR} --out ")
-        trained, planned = last_step(best), json.loads((best / "config.json").read_text())
-        if trained > planned["config"]["total_steps"]:  # the run was resumed for longer
+        command = reproducing_command(meta)
+        trained = last_step(best)
+        if trained > meta["config"]["total_steps"]:  # the run was resumed for longer
             resumed = best.resolve()  # the directory the command's --out made
             command += f" && python allocator/train.py --resume {resumed} --total-steps {trained}"
         lines.append(f"| `{name}` | `{command}` | {len(runs)} | {best_score(best):.2f} |")

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Reproduces allocator/pretrained/ and the README's allocator table (about 3 h on 2 cores: 25 min for the 15 residual runs).
+# Reproduces allocator/pretrained/ and the README's allocator table (about 3 h on 2 cores: 30 min for the 15 residual runs).
 #   bash scripts/train_allocators.sh [RUNS_DIR] [JOB_NAME ...]
 # Runs the trainings below, PARALLEL at a time (default 2, one torch thread each), resumes any
 # that a previous call left unfinished, then exports the best seed per fleet size and policy.
@@ -11,8 +11,8 @@ shift || true
 parallel=${PARALLEL:-2}
 common=(--total-steps 10000 --eval-every 2000 --initial-gap 1.0 --gap-step 0.5)
 # The paper's setup: the policy flies its action directly, one learning rate 1e-4 (Table 1),
-# flat random warm-up, no critic burn-in.
-paper=(--action direct --lr 1e-4 --actor-lr 1e-4 --warmup-policy random --actor-delay 0)
+# flat random warm-up, no critic burn-in; 4 fleets per step, as the reported direct runs had.
+paper=(--action direct --lr 1e-4 --actor-lr 1e-4 --warmup-policy random --actor-delay 0 --num-envs 4)
 declare -A jobs=()
 for seed in 0 1 2; do  # the default: residual actions on the wear_aware_tuned prior
   for n in 4 8 12; do jobs[n$n-dirichlet-s$seed]="--fleet-size $n --policy dirichlet --seed $seed"; done
@@ -20,11 +20,12 @@ for seed in 0 1 2; do  # the default: residual actions on the wear_aware_tuned p
     jobs[n4-$policy-s$seed]="--fleet-size 4 --policy $policy --seed $seed"
   done
 done
+for seed in 0 1 2; do  # the paper's direct actions: every family with the same seeds at N = 4
+  for policy in dirichlet gaussian-softmax logistic-normal; do
+    jobs[direct-n4-$policy-s$seed]="${paper[*]} --fleet-size 4 --policy $policy --seed $seed"
+  done
+done
 jobs+=(
-  [direct-n4-dirichlet-s0]="${paper[*]} --fleet-size 4 --policy dirichlet --seed 0"
-  [direct-n4-dirichlet-s1]="${paper[*]} --fleet-size 4 --policy dirichlet --seed 1"
-  [direct-n4-gaussian-softmax-s0]="${paper[*]} --fleet-size 4 --policy gaussian-softmax --seed 0"
-  [direct-n4-logistic-normal-s0]="${paper[*]} --fleet-size 4 --policy logistic-normal --seed 0"
   [direct-n8-dirichlet-s0]="${paper[*]} --fleet-size 8 --policy dirichlet --seed 0"
   [direct-n8-dirichlet-s1]="${paper[*]} --fleet-size 8 --policy dirichlet --seed 1"
   [direct-n12-dirichlet-s0]="${paper[*]} --fleet-size 12 --policy dirichlet --seed 0"
@@ -35,18 +36,18 @@ names=("$@")
   n12-dirichlet-s{0,1,2} n8-dirichlet-s{0,1,2} n4-dirichlet-s{0,1,2}
   n4-gaussian-softmax-s{0,1,2} n4-logistic-normal-s{0,1,2}
   direct-n12-dirichlet-s0 direct-n12-dirichlet-s1 direct-n8-dirichlet-s0 direct-n8-dirichlet-s1
-  direct-n4-dirichlet-s0 direct-n4-dirichlet-s1 direct-n4-gaussian-softmax-s0
-  direct-n4-logistic-normal-s0)
+  direct-n4-dirichlet-s{0,1,2} direct-n4-gaussian-softmax-s{0,1,2}
+  direct-n4-logistic-normal-s{0,1,2})
 mkdir -p "$runs"
 for name in "${names[@]}"; do
   if [ -f "$runs/$name/last.pt" ]; then
     # A directory of an older version of this script holds direct runs under the default names,
-    # or residual runs on the untuned wear_aware prior.
-    want="residual on wear_aware_tuned"; case "$name" in direct-*) want="direct" ;; esac
+    # residual runs on the untuned wear_aware prior, or residual runs on 4 fleets per step.
+    want="residual on wear_aware_tuned, 32 fleets"; case "$name" in direct-*) want="direct, 4 fleets" ;; esac
     have=$(python -c 'import json, sys
 c = json.load(open(sys.argv[1]))["config"]
 a = c.get("action", "direct")
-print(a if a == "direct" else a + " on " + c.get("prior", "wear_aware"))' "$runs/$name/config.json")
+print((a if a == "direct" else a + " on " + c.get("prior", "wear_aware")) + ", " + str(c["num_envs"]) + " fleets")' "$runs/$name/config.json")
     if [ "$have" != "$want" ]; then
       echo "$runs/$name holds a run with $have actions, the job $name wants $want: use another RUNS_DIR" >&2
       exit 1

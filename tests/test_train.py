@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import argparse
 import json
+import shlex
 import shutil
 import subprocess
 import sys
@@ -17,6 +19,7 @@ from script_modules import load_script
 from allocator import evaluate as evaluate_cli
 from allocator import train as train_mod
 from allocator.checkpoint import RunDirectory, load_policy
+from allocator.cli import add_dataclass_arguments, dataclass_from_args
 from allocator.export import export
 from allocator.policy import AllocatorPolicy
 from allocator.sac import SACAgent
@@ -69,6 +72,23 @@ def test_cli_smoke_run_writes_everything(tmp_path):
     _, last_features, _ = load_policy(out / "last.pt")
     assert last_features == features
     assert (features.action, features.prior) == ("residual", "wear_aware_tuned")
+    start, best = RunDirectory.open(out).evaluations()
+    assert start is not None and best is not None and best[0] == 40
+
+
+def test_the_end_of_a_run_says_when_best_pt_is_below_its_starting_policy(tmp_path):
+    config = {"warmup_steps": 1000, "updates_per_step": 1, "actor_delay": 3000,
+              "action": "residual"}  # fmt: skip
+    run_dir = RunDirectory(tmp_path, config)
+    # steps 2000 and 4000 are the critic burn-in (the prior); 6000 on is the learned actor
+    run_dir.append_csv("eval.csv", ["step", "allocator_missions_mean"],
+                       [[2000, 101.97], [4000, 101.97], [6000, 97.5], [8000, 101.3]])  # fmt: skip
+    assert run_dir.evaluations() == (101.97, (8000, 101.3))
+    assert "BELOW its prior (101.97)" in run_dir.selection_report()
+    run_dir.append_csv("eval.csv", [], [[10000, 102.5]])
+    report = run_dir.selection_report()
+    assert "step 10000" in report and "+0.53 against its prior" in report
+    assert "no best.pt" in RunDirectory(tmp_path / "empty", config).selection_report()
 
 
 def test_script_entry_point_runs_as_a_file(tmp_path):
@@ -323,10 +343,18 @@ def test_select_pretrained_keeps_priors_apart_and_spells_out_the_legacy_one(tmp_
     (legacy / "config.json").write_text(json.dumps(meta))
     select.main([str(runs), "--out", str(tmp_path / "out")])
     readme = (tmp_path / "out" / "README.md").read_text()
-    assert (
-        "--seed 1 --prior wear_aware --out runs/legacy" in readme
-        and (tmp_path / "out" / "uav_fleet_v0-n2.pt").is_file()
-    )
+    assert (tmp_path / "out" / "uav_fleet_v0-n2.pt").is_file()
+    command = next(line for line in readme.splitlines() if "uav_fleet_v0-n2.pt" in line)
+    command = command.split("`")[3]
+    assert "--prior wear_aware " in command and command.endswith("--out runs/legacy")
+    # the spelled-out command trains this very run today: every setting it left to a default
+    # that has changed since (or that did not exist yet) is written in
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--out")
+    add_dataclass_arguments(parser, train_mod.TrainConfig)
+    args = parser.parse_args(shlex.split(command)[2:])
+    rebuilt = dataclass_from_args(train_mod.TrainConfig, args).resolved().to_dict()
+    assert rebuilt == {**meta["config"], "prior": "wear_aware"}
 
 
 @pytest.mark.parametrize(

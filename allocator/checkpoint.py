@@ -167,7 +167,8 @@ class RunDirectory:
 
     def evaluations(self) -> tuple[float | None, tuple[int, float] | None]:
         """From ``eval.csv``: the starting policy's score (evaluations before the actor learns,
-        i.e. during the critic burn-in; with residual actions that policy is the prior), and
+        i.e. during the critic burn-in; with residual actions and no behaviour cloning that
+        policy is the prior), and
         (step, score) of the best evaluation of a policy the actor learned, which is what
         ``best.pt`` holds. ``None`` where there is no such evaluation."""
         path = self.path / "eval.csv"
@@ -194,7 +195,8 @@ class RunDirectory:
         text = f"best.pt: step {best[0]}, {best[1]:.2f} missions on the evaluation episodes"
         if start is None:
             return text
-        start_name = "its prior" if self.config.get("action") == "residual" else "its start"
+        prior = self.config.get("action") == "residual" and not self.config.get("bc_updates")
+        start_name = "its prior" if prior else "its start"  # behaviour cloning moves the start
         if best[1] < start:
             return (f"{text}; BELOW {start_name} ({start:.2f}): the actor never improved on "
                     "where it started, fly the starting policy instead")  # fmt: skip

@@ -45,6 +45,9 @@ from uav_fleet_env.core import FleetSimulator, MissionParams
 
 ENV_VERSION = "uav_fleet_v0"
 LEGACY_CONFIG_DEFAULTS: dict[str, Any] = {
+    "warmup_policy": "random",
+    "warmup_concentration": 50.0,
+    "bc_updates": 0,
     "action": "direct",
     "actor_lr": None,
     "actor_delay": 0,

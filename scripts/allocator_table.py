@@ -69,6 +69,25 @@ def seeds_table() -> None:
         print(f"| {n} | " + " | ".join(diff(doc, f"s{k}", PRIOR) for k in range(3)) + " |")
 
 
+def family_seeds_table() -> None:
+    """Every seed of every family at N = 4, so the family comparison does not rest on the
+    selected seeds alone; the mean of the three paired differences (on the same 1000 episodes)
+    is what a training run of the family gains on average, seed to seed."""
+    print("\n| family (N = 4) | actions | " + " | ".join(f"seed {k} − {PRIOR}" for k in range(3))
+          + " | mean over seeds |")  # fmt: skip
+    print("|---|---|---|---|---|---|")
+    for actions, name in (("residual", "allocator-seeds-n4-families.json"),
+                          ("direct", "allocator-direct-seeds-n4-families.json")):  # fmt: skip
+        doc = json.loads((RESULTS / name).read_text())
+        for fam in ("dirichlet", "gaussian-softmax", "logistic-normal"):
+            cells = [diff(doc, f"{fam}-s{k}", PRIOR) for k in range(3)]
+            mean = sum(
+                p["diff_mean"] for p in doc["paired"]
+                if p["vs"] == PRIOR and p["policy"].startswith(f"{fam}-s")
+            ) / 3  # fmt: skip
+            print(f"| {fam} | {actions} | " + " | ".join(cells) + f" | {mean:+.2f} |")
+
+
 def critic_table() -> None:
     print("\n| fleet | point of the episode | mean true effect | RMS true effect | "
           "RMS critic effect | RMS critic error | correlation | true effect ≠ 0 | "
@@ -91,6 +110,8 @@ def main() -> None:
         family_table(f"{prefix}-n4-families.json")
     print("\n### every seed of the default runs (its best.pt)")
     seeds_table()
+    print("\n### every seed of every family at N = 4 (its best.pt)")
+    family_seeds_table()
     print("\n### the critics' resolution (seed 0)")
     critic_table()
 

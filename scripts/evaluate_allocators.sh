@@ -3,8 +3,9 @@
 # baseline and the oracle, 1000 episodes, seed 0 (disjoint from the training-time evaluation).
 #   bash scripts/evaluate_allocators.sh [RUNS_DIR]   (about 20 minutes on one core)
 # With RUNS_DIR (the runs of scripts/train_allocators.sh) it also evaluates every seed's best.pt
-# of the default runs (results/allocator-seeds-n{N}.json) and measures the critics' resolution
-# (results/critic_resolution-n{N}.json, scripts/critic_resolution.py).
+# of the default runs (results/allocator-seeds-n{N}.json) and of every family at N = 4, residual
+# and direct (results/allocator[-direct]-seeds-n4-families.json), and measures the critics'
+# resolution (results/critic_resolution-n{N}.json, scripts/critic_resolution.py).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 p=allocator/pretrained
@@ -20,6 +21,16 @@ for mode in "" -direct; do  # residual actions (the default), then the paper's d
 done
 runs=${1:-}
 [ -n "$runs" ] || exit 0
+for mode in "" direct-; do  # every seed of every family at N = 4
+  ckpts=() names=()
+  for family in dirichlet gaussian-softmax logistic-normal; do
+    for seed in 0 1 2; do
+      ckpts+=("$runs/${mode}n4-$family-s$seed/best.pt") names+=("$family-s$seed")
+    done
+  done
+  python -m allocator.evaluate "${ckpts[@]}" --names "${names[@]}" --episodes 1000 --seed 0 \
+    --out "results/allocator-${mode}seeds-n4-families.json" --overwrite
+done
 for n in 4 8 12; do
   python -m allocator.evaluate "$runs"/n$n-dirichlet-s{0,1,2}/best.pt --names s0 s1 s2 \
     --episodes 1000 --seed 0 --out "results/allocator-seeds-n$n.json" --overwrite

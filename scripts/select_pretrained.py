@@ -16,6 +16,7 @@ import argparse
 import csv
 import dataclasses
 import json
+import shlex
 from pathlib import Path
 
 from allocator.checkpoint import RunDirectory
@@ -45,13 +46,11 @@ LEGACY_PRIOR = LEGACY_CONFIG_DEFAULTS["prior"]
 def reproducing_command(meta: dict) -> str:
     """The run's command with every setting it relied on spelled out: a value the command left
     to a default that has changed since (or to a field that did not exist yet, whose value is
-    in ``LEGACY_CONFIG_DEFAULTS``) is written in, so the command still trains this run today."""
+    in ``LEGACY_CONFIG_DEFAULTS``) is appended, so the command still trains this run today."""
     command = meta["command"]
     if not command.startswith("python"):
         command = f"python {command}"
-    if " --out " not in command:
-        raise ValueError(f"cannot spell out the settings of {command!r}: it has no --out")
-    given = set(command.split())
+    given = {t.split("=")[0] for t in shlex.split(command) if t.startswith("--")}
     values = {**LEGACY_CONFIG_DEFAULTS, **meta["config"]}
     # today's defaults, with those that follow from other fields (hidden sizes, reward scale)
     # resolved as they would be for this run
@@ -60,6 +59,8 @@ def reproducing_command(meta: dict) -> str:
     missing = []
     for f in dataclasses.fields(TrainConfig):
         flag = "--" + f.name.replace("_", "-")
+        if f.name not in values:
+            raise ValueError(f"the config of {command!r} has no {f.name} and no legacy default")
         value, default = values[f.name], getattr(today, f.name)
         if isinstance(value, list):
             value = tuple(value)
@@ -71,9 +72,9 @@ def reproducing_command(meta: dict) -> str:
             value = values["lr"]
         if value is None:
             raise ValueError(f"cannot spell out {f.name}=None in {command!r}")
-        text = " ".join(map(str, value)) if isinstance(value, tuple) else str(value)
-        missing += [flag, text]
-    return command.replace(" --out ", f" {' '.join(missing)} --out ") if missing else command
+        missing += [flag, *(map(str, value) if isinstance(value, tuple) else [str(value)])]
+    # argparse does not mind the order: appended, the recorded command stays as it was typed
+    return " ".join([command, *map(shlex.quote, missing)])
 
 
 def _suffix(policy: str, action: str) -> str:

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Reproduces allocator/pretrained/ and the README's allocator table (about 3 h on 2 cores: 30 min for the 15 residual runs).
+# Reproduces allocator/pretrained/ and the README's allocator table (about 4 h on 2 cores: 30 min for the 15 residual runs).
 #   bash scripts/train_allocators.sh [RUNS_DIR] [JOB_NAME ...]
 # Runs the trainings below, PARALLEL at a time (default 2, one torch thread each), resumes any
 # that a previous call left unfinished, then exports the best seed per fleet size and policy.
@@ -25,17 +25,14 @@ for seed in 0 1 2; do  # the paper's direct actions: every family with the same 
     jobs[direct-n4-$policy-s$seed]="${paper[*]} --fleet-size 4 --policy $policy --seed $seed"
   done
 done
-jobs+=(
-  [direct-n8-dirichlet-s0]="${paper[*]} --fleet-size 8 --policy dirichlet --seed 0"
-  [direct-n8-dirichlet-s1]="${paper[*]} --fleet-size 8 --policy dirichlet --seed 1"
-  [direct-n12-dirichlet-s0]="${paper[*]} --fleet-size 12 --policy dirichlet --seed 0"
-  [direct-n12-dirichlet-s1]="${paper[*]} --fleet-size 12 --policy dirichlet --seed 1"
-)
+for seed in 0 1 2; do
+  for n in 8 12; do jobs[direct-n$n-dirichlet-s$seed]="${paper[*]} --fleet-size $n --policy dirichlet --seed $seed"; done
+done
 names=("$@")
 [ ${#names[@]} -gt 0 ] || names=(
   n12-dirichlet-s{0,1,2} n8-dirichlet-s{0,1,2} n4-dirichlet-s{0,1,2}
   n4-gaussian-softmax-s{0,1,2} n4-logistic-normal-s{0,1,2}
-  direct-n12-dirichlet-s0 direct-n12-dirichlet-s1 direct-n8-dirichlet-s0 direct-n8-dirichlet-s1
+  direct-n12-dirichlet-s{0,1,2} direct-n8-dirichlet-s{0,1,2}
   direct-n4-dirichlet-s{0,1,2} direct-n4-gaussian-softmax-s{0,1,2}
   direct-n4-logistic-normal-s{0,1,2})
 mkdir -p "$runs"
@@ -49,7 +46,7 @@ c = json.load(open(sys.argv[1]))["config"]
 a = c.get("action", "direct")
 print((a if a == "direct" else a + " on " + c.get("prior", "wear_aware")) + ", " + str(c["num_envs"]) + " fleets")' "$runs/$name/config.json")
     if [ "$have" != "$want" ]; then
-      echo "$runs/$name holds a run with $have actions, the job $name wants $want: use another RUNS_DIR" >&2
+      echo "$runs/$name holds a run of $have, the job $name wants $want: use another RUNS_DIR" >&2
       exit 1
     fi
     cmd=(python allocator/train.py --resume "$runs/$name")

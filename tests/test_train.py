@@ -346,15 +346,44 @@ def test_select_pretrained_keeps_priors_apart_and_spells_out_the_legacy_one(tmp_
     assert (tmp_path / "out" / "uav_fleet_v0-n2.pt").is_file()
     command = next(line for line in readme.splitlines() if "uav_fleet_v0-n2.pt" in line)
     command = command.split("`")[3]
-    assert "--prior wear_aware " in command and command.endswith("--out runs/legacy")
+    assert command.startswith("python allocator/train.py --fleet-size 2 --seed 1 --out runs/legacy")
+    assert "--prior wear_aware " in command
     # the spelled-out command trains this very run today: every setting it left to a default
     # that has changed since (or that did not exist yet) is written in
+    assert config_of(command) == {**meta["config"], "prior": "wear_aware"}
+
+
+def config_of(command: str) -> dict:
+    """The resolved TrainConfig that ``python allocator/train.py ...`` would train today."""
     parser = argparse.ArgumentParser()
     parser.add_argument("--out")
     add_dataclass_arguments(parser, train_mod.TrainConfig)
     args = parser.parse_args(shlex.split(command)[2:])
-    rebuilt = dataclass_from_args(train_mod.TrainConfig, args).resolved().to_dict()
-    assert rebuilt == {**meta["config"], "prior": "wear_aware"}
+    return dataclass_from_args(train_mod.TrainConfig, args).resolved().to_dict()
+
+
+def test_the_command_of_a_run_from_before_residual_actions_is_spelled_out(tmp_path):
+    select = load_script("select_pretrained")
+    config = json.loads((run(tmp_path / "r", 40) / "config.json").read_text())["config"]
+    for name in ("warmup_policy", "warmup_concentration", "bc_updates", "action", "actor_lr",
+                 "actor_delay", "prior"):  # fmt: skip
+        del config[name]  # fields that came later: the run had LEGACY_CONFIG_DEFAULTS
+    config["lr"] = 1e-4
+    want = {**train_mod.LEGACY_CONFIG_DEFAULTS, **config, "actor_lr": 1e-4}
+    want["prior"] = "wear_aware_tuned"  # unused by direct actions, so not spelled out
+    # an --out whose path holds words that look like options, then no --out (a default name)
+    for given in ("allocator/train.py --fleet-size 2 --out 'runs/a --out b --lr 3'",
+                  "allocator/train.py --fleet-size 2"):  # fmt: skip
+        meta = {"config": config, "command": given}
+        command = select.reproducing_command(meta)
+        assert shlex.split(command)[: len(shlex.split(given)) + 1] == [
+            "python",
+            *shlex.split(given),
+        ]
+        assert "--prior" not in command and config_of(command) == want
+    del config["seed"]
+    with pytest.raises(ValueError, match="no seed"):
+        select.reproducing_command(meta)
 
 
 @pytest.mark.parametrize(

@@ -227,6 +227,7 @@ def save_training_state(trainer: Trainer) -> None:
             "episode_seed_children": prog.episode_seed_children,
             "returns": torch.from_numpy(prog.returns.copy()),
             "lengths": torch.from_numpy(prog.lengths.copy()),
+            "elapsed_s": float(prog.elapsed_s),
         },
     }
     atomic_save(state, trainer.run.path / "last.pt")
@@ -252,6 +253,7 @@ def load_training_state(trainer: Trainer) -> None:
     prog.best_eval = float(p["best_eval"])
     prog.episode_seed_children = int(p["episode_seed_children"])
     prog.returns, prog.lengths = p["returns"].numpy().copy(), p["lengths"].numpy().copy()
+    prog.elapsed_s = float(p.get("elapsed_s", 0.0))  # checkpoints before it: time restarts
     trainer.episode_root = np.random.SeedSequence(
         trainer.cfg.seed, spawn_key=(7,), n_children_spawned=prog.episode_seed_children
     )

@@ -239,6 +239,8 @@ class Progress:
     episode_seed_children: int = 0
     returns: np.ndarray = field(default_factory=lambda: np.zeros(0))
     lengths: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    elapsed_s: float = 0.0
+    """Training time so far (a resumed run's metrics.csv continues its clock)."""
 
 
 class Trainer:
@@ -285,7 +287,7 @@ class Trainer:
                    disable=None, dynamic_ncols=True)  # fmt: skip
         obs = self.observe()
         metrics: dict[str, float] = {}
-        start_time = time.perf_counter()
+        start_time = time.perf_counter() - prog.elapsed_s
         while prog.step < cfg.total_steps:
             warm = prog.step < cfg.warmup_steps
             action = self._warmup_actions(obs) if warm else agent.act(obs)
@@ -312,8 +314,9 @@ class Trainer:
                     m = agent.update(update_actor=agent.n_updates >= cfg.actor_delay)
                 if prog.step % cfg.log_every == 0:
                     metrics = metrics_to_floats(m)
+            prog.elapsed_s = time.perf_counter() - start_time
             if prog.step % cfg.log_every == 0:
-                self._log(metrics, time.perf_counter() - start_time)
+                self._log(metrics, prog.elapsed_s)
                 bar.set_postfix(self._postfix(metrics), refresh=False)
             if prog.step % cfg.eval_every == 0 or prog.step == cfg.total_steps:
                 self._evaluate()

@@ -62,17 +62,31 @@ def family_table(name: str) -> None:
 
 
 def seeds_table() -> None:
-    print("\n| fleet | " + " | ".join(f"seed {k} − {PRIOR}" for k in range(3)) + " |")
-    print("|---|---|---|---|")
-    for n in (4, 8, 12):
-        doc = json.loads((RESULTS / f"allocator-seeds-n{n}.json").read_text())
-        print(f"| {n} | " + " | ".join(diff(doc, f"s{k}", PRIOR) for k in range(3)) + " |")
+    print("\n| fleet | actions | " + " | ".join(f"seed {k} − {PRIOR}" for k in range(3))
+          + " | mean over seeds |")  # fmt: skip
+    print("|---|---|---|---|---|---|")
+    rows = [(n, "residual", f"allocator-seeds-n{n}.json", "s") for n in (4, 8, 12)]
+    rows += [(4, "direct", "allocator-direct-seeds-n4-families.json", "dirichlet-s")]
+    rows += [(n, "direct", f"allocator-direct-seeds-n{n}.json", "s") for n in (8, 12)]
+    for n, actions, name, prefix in rows:
+        doc = json.loads((RESULTS / name).read_text())
+        cells = [diff(doc, f"{prefix}{k}", PRIOR) for k in range(3)]
+        mean = seed_mean(doc, prefix)
+        print(f"| {n} | {actions} | " + " | ".join(cells) + f" | {mean:+.2f} |")
+
+
+def seed_mean(doc: dict, prefix: str) -> float:
+    """The mean of the seeds' paired differences to the prior (the same episodes for all): what
+    a training run gains on average, seed to seed."""
+    d = [p["diff_mean"] for p in doc["paired"]
+         if p["vs"] == PRIOR and p["policy"] in {f"{prefix}{k}" for k in range(3)}]  # fmt: skip
+    assert len(d) == 3, f"{prefix}0-2 not all in the results"
+    return sum(d) / 3
 
 
 def family_seeds_table() -> None:
     """Every seed of every family at N = 4, so the family comparison does not rest on the
-    selected seeds alone; the mean of the three paired differences (on the same 1000 episodes)
-    is what a training run of the family gains on average, seed to seed."""
+    selected seeds alone."""
     print("\n| family (N = 4) | actions | " + " | ".join(f"seed {k} − {PRIOR}" for k in range(3))
           + " | mean over seeds |")  # fmt: skip
     print("|---|---|---|---|---|---|")
@@ -81,10 +95,7 @@ def family_seeds_table() -> None:
         doc = json.loads((RESULTS / name).read_text())
         for fam in ("dirichlet", "gaussian-softmax", "logistic-normal"):
             cells = [diff(doc, f"{fam}-s{k}", PRIOR) for k in range(3)]
-            mean = sum(
-                p["diff_mean"] for p in doc["paired"]
-                if p["vs"] == PRIOR and p["policy"].startswith(f"{fam}-s")
-            ) / 3  # fmt: skip
+            mean = seed_mean(doc, f"{fam}-s")
             print(f"| {fam} | {actions} | " + " | ".join(cells) + f" | {mean:+.2f} |")
 
 
@@ -108,7 +119,7 @@ def main() -> None:
         print(f"\n### {title}\n")
         fleet_table(prefix)
         family_table(f"{prefix}-n4-families.json")
-    print("\n### every seed of the default runs (its best.pt)")
+    print("\n### every seed of the Dirichlet runs (its best.pt)")
     seeds_table()
     print("\n### every seed of every family at N = 4 (its best.pt)")
     family_seeds_table()

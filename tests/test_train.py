@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import shlex
 import shutil
@@ -149,6 +150,10 @@ def test_resume_equals_an_uninterrupted_run(tmp_path):
     assert_same_weights(actor_weights(whole), actor_weights(part))
     for name in ("eval.csv", "episodes.csv"):
         assert (whole / name).read_text() == (part / name).read_text(), name
+    # the resumed run's clock goes on from its checkpoint instead of starting again at 0
+    with (part / "metrics.csv").open() as f:
+        elapsed = [float(r["elapsed_s"]) for r in csv.DictReader(f)]
+    assert len(elapsed) == 6 and elapsed == sorted(elapsed) and elapsed[0] > 0
 
 
 def test_a_run_from_before_residual_actions_resumes_as_it_was_trained(tmp_path):

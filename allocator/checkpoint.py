@@ -78,6 +78,12 @@ def read_checkpoint(path: str | os.PathLike, expected_format: str) -> dict:
     return state
 
 
+def actor_learned(step: int, warmup_steps: int, updates_per_step: int, actor_delay: int) -> bool:
+    """Whether the policy at vector step ``step`` is one the actor has learned: after the warm-up
+    and past the critic burn-in of ``actor_delay`` updates (before it, the initial policy)."""
+    return (step - warmup_steps) * updates_per_step > actor_delay
+
+
 class RunDirectory:
     """A training run's directory: config, CSV logs, checkpoints, plots."""
 
@@ -168,19 +174,22 @@ class RunDirectory:
     def evaluations(self) -> tuple[float | None, tuple[int, float] | None]:
         """From ``eval.csv``: the starting policy's score (evaluations before the actor learns,
         i.e. during the critic burn-in; with residual actions and no behaviour cloning that
-        policy is the prior), and
-        (step, score) of the best evaluation of a policy the actor learned, which is what
-        ``best.pt`` holds. ``None`` where there is no such evaluation."""
+        policy is the prior), and (step, score) of the best evaluation of a policy the actor
+        learned, which is what ``best.pt`` holds. ``None`` where there is no such evaluation."""
         path = self.path / "eval.csv"
         if not path.is_file():
             return None, None
         cfg = self.config
-        delay = cfg.get("actor_delay", 0)  # runs from before the burn-in had none
         start, best = None, None
         with path.open(newline="") as f:
             for row in csv.DictReader(f):
-                step, score = int(row["step"]), float(row["allocator_missions_mean"])
-                if (step - cfg["warmup_steps"]) * cfg["updates_per_step"] > delay:
+                try:
+                    step, score = int(row["step"]), float(row["allocator_missions_mean"])
+                except (KeyError, TypeError, ValueError) as err:
+                    raise ValueError(f"{path} is not an eval.csv of train.py: {err!r}") from err
+                # runs from before the burn-in had no actor_delay
+                if actor_learned(step, cfg["warmup_steps"], cfg["updates_per_step"],
+                                 cfg.get("actor_delay", 0)):  # fmt: skip
                     if best is None or score > best[1]:
                         best = (step, score)
                 elif start is None:

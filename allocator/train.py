@@ -33,7 +33,13 @@ if __package__ in (None, ""):  # `python allocator/train.py` as well as `python 
 
 import numpy as np
 
-from allocator.checkpoint import RunDirectory, load_training_state, save_policy, save_training_state
+from allocator.checkpoint import (
+    RunDirectory,
+    actor_learned,
+    load_training_state,
+    save_policy,
+    save_training_state,
+)
 from allocator.cli import add_dataclass_arguments, dataclass_from_args
 from allocator.entropy import EntropyScheduleConfig
 from allocator.features import FeatureConfig, FleetFeatures
@@ -73,7 +79,7 @@ class TrainConfig:
     num_envs: int = 32
     """Fleets stepped at once (batched core); transitions per step. The batched simulator is
     cheap next to an update: 32 fleets give the critic 8x the transitions of 4 in about the same
-    time, and with 4 every residual actor at 8 UAVs had drifted below its prior by 10,000 steps
+    time, and with 4 every 8-UAV residual run's best.pt was below its prior at 10,000 steps
     (README)."""
     max_distance: float = 200.0
     """Largest mission distance (distance units)."""
@@ -395,7 +401,7 @@ class Trainer:
         self.run.append_csv("eval.csv", list(row), [list(row.values())])
         # best.pt is the best policy the actor has learned: during the critic burn-in the actor
         # is still its initial self (with residual actions: exactly the prior baseline).
-        learned = self.agent.n_updates > cfg.actor_delay
+        learned = actor_learned(prog.step, cfg.warmup_steps, cfg.updates_per_step, cfg.actor_delay)
         if learned and result["allocator_missions_mean"] > prog.best_eval:
             prog.best_eval = result["allocator_missions_mean"]
             save_policy(self.run.path / "best.pt", self.agent, cfg, prog.step)

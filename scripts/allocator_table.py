@@ -20,7 +20,9 @@ def cell(r: dict) -> str:
 
 
 def diff(doc: dict, a: str, b: str) -> str:
-    p = next(p for p in doc["paired"] if p["policy"] == a and p["vs"] == b)
+    p = next((p for p in doc["paired"] if p["policy"] == a and p["vs"] == b), None)
+    if p is None:
+        raise ValueError(f"{doc['command']!r} has no paired difference {a} - {b}")
     lo, hi = p["diff_ci95"]
     return f"{p['diff_mean']:+.2f} [{lo:+.2f}, {hi:+.2f}]"
 
@@ -33,9 +35,7 @@ def fleet_table(prefix: str) -> None:
         doc = json.loads((RESULTS / f"{prefix}-n{n}.json").read_text())
         by = {r["policy"]: r for r in doc["results"]}
         vs = doc["versus_best_baseline"][0]
-        p = next(p for p in doc["paired"]
-                 if p["policy"] == "allocator" and p["vs"] == vs["best_baseline"])  # fmt: skip
-        lo, hi = p["diff_ci95"]
+        lo, hi = vs["diff_ci95"]
         if hi < 0:
             share = "below the best baseline"
         elif lo <= 0:
@@ -80,7 +80,8 @@ def seed_mean(doc: dict, prefix: str) -> float:
     a training run gains on average, seed to seed."""
     d = [p["diff_mean"] for p in doc["paired"]
          if p["vs"] == PRIOR and p["policy"] in {f"{prefix}{k}" for k in range(3)}]  # fmt: skip
-    assert len(d) == 3, f"{prefix}0-2 not all in the results"
+    if len(d) != 3:
+        raise ValueError(f"{doc['command']!r} lacks some of {prefix}0-2")
     return sum(d) / 3
 
 

@@ -92,6 +92,14 @@ def test_the_end_of_a_run_says_when_best_pt_is_below_its_starting_policy(tmp_pat
     assert "no best.pt" in RunDirectory(tmp_path / "empty", config).selection_report()
 
 
+def test_an_eval_csv_that_is_not_train_pys_is_named(tmp_path):
+    config = {"warmup_steps": 10, "updates_per_step": 1, "actor_delay": 0}
+    run_dir = RunDirectory(tmp_path, config)
+    run_dir.append_csv("eval.csv", ["step", "missions"], [[20, 50.1]])
+    with pytest.raises(ValueError, match="eval.csv is not an eval.csv of train.py"):
+        run_dir.evaluations()
+
+
 def test_script_entry_point_runs_as_a_file(tmp_path):
     """`python allocator/train.py ...` works as well as `python -m allocator.train`."""
     cmd = [sys.executable, str(REPO / "allocator" / "train.py"), *TINY, "--total-steps", "40",

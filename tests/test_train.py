@@ -96,7 +96,7 @@ def test_an_eval_csv_that_is_not_train_pys_is_named(tmp_path):
     config = {"warmup_steps": 10, "updates_per_step": 1, "actor_delay": 0}
     run_dir = RunDirectory(tmp_path, config)
     run_dir.append_csv("eval.csv", ["step", "missions"], [[20, 50.1]])
-    with pytest.raises(ValueError, match="eval.csv is not an eval.csv of train.py"):
+    with pytest.raises(ValueError, match=r"eval\.csv is not an eval\.csv of train\.py"):
         run_dir.evaluations()
 
 

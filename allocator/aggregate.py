@@ -43,7 +43,7 @@ if __package__ in (None, ""):
 import numpy as np
 
 import uav_fleet_env
-from allocator.plots import WINDOW, read_episodes, rolling
+from allocator.plots import WINDOW, rolling
 from baselines.stats import mean_ci
 
 RESULTS_FORMAT = "uav-fleet-rl/sweep-results/1"
@@ -90,11 +90,13 @@ def _latest_checkpoint_run(trial: Path) -> Path | None:
 
 def find_runs(paths: Sequence[str | os.PathLike]) -> list[Path]:
     """Run directories: each path is a run directory, or a sweep directory whose trials' newest
-    checkpoints hold them."""
+    checkpoints hold them. A run reached twice (the same path given twice, through a sweep and
+    directly, or through a symlink) raises ``ValueError``: it is one seed, not two."""
     runs: list[Path] = []
+    given: dict[Path, str] = {}  # resolved run -> where it was found
     for p in map(Path, paths):
         if (p / "config.json").is_file():
-            runs.append(p)
+            found = [p]
         elif p.is_dir():
             trials = [_latest_checkpoint_run(t) for t in sorted(p.iterdir()) if t.is_dir()]
             found = [t for t in trials if t is not None]
@@ -102,22 +104,100 @@ def find_runs(paths: Sequence[str | os.PathLike]) -> list[Path]:
                 raise FileNotFoundError(
                     f"{p} holds no run directory (no config.json, no trial checkpoints)"
                 )
-            runs.extend(found)
         else:
             raise FileNotFoundError(f"no such run or sweep directory: {p}")
+        for r in found:
+            real = r.resolve()  # symlinks, '..' and relative paths: one run, one key
+            if real in given:
+                raise ValueError(
+                    f"the same run directory is given twice, {given[real]} and {_origin(r, p)}: "
+                    "it would count as two seeds"
+                )
+            given[real] = _origin(r, p)
+            runs.append(r)
     return runs
+
+
+def _origin(run: Path, arg: Path) -> str:
+    return str(run) if run == arg else f"{run} (in {arg})"
+
+
+def _read_csv(path: Path, columns: Sequence[str]) -> list[tuple[int, dict[str, float]]]:
+    """(line number, {column: number}) of every row of a CSV log; a missing column, a short
+    row or a cell that is not a number raises ``ValueError`` naming the file and line."""
+    with path.open(newline="") as f:
+        reader = csv.reader(f)
+        header = next(reader, None)
+        if header is None:
+            raise ValueError(f"{path} is empty (no header)")
+        missing = [c for c in columns if c not in header]
+        if missing:
+            raise ValueError(f"{path}: header has no column {', '.join(missing)}")
+        index = [header.index(c) for c in columns]
+        rows = []
+        for row in reader:
+            line = reader.line_num
+            if not row:  # a blank line, as csv.DictReader skips it
+                continue
+            if len(row) != len(header):
+                raise ValueError(
+                    f"{path}, line {line}: {len(row)} cells, the header has {len(header)}"
+                )
+            values = {}
+            for c, i in zip(columns, index, strict=True):
+                try:
+                    values[c] = float(row[i])
+                except ValueError:
+                    raise ValueError(
+                        f"{path}, line {line}: {c} is {row[i]!r}, not a number"
+                    ) from None
+            rows.append((line, values))
+    return rows
+
+
+def _read_steps(path: Path, columns: Sequence[str]) -> list[dict[str, float]]:
+    rows = []
+    for line, values in _read_csv(path, ("step", *columns)):
+        if not values["step"].is_integer():
+            raise ValueError(f"{path}, line {line}: step is {values['step']!r}, not an integer")
+        rows.append({**values, "step": int(values["step"])})
+    return rows
+
+
+def read_episodes(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
+    """(step, missions) of a run's ``episodes.csv``, garbage named (``_read_csv``)."""
+    rows = _read_steps(Path(path), ("missions",))
+    return np.array([r["step"] for r in rows], dtype=int), np.array([r["missions"] for r in rows])
 
 
 def load_run(path: str | os.PathLike) -> Run:
     path = Path(path)
-    meta = json.loads((path / "config.json").read_text())
-    evals: list[dict[str, float]] = []
+    meta_path = path / "config.json"
+    try:
+        config = json.loads(meta_path.read_text())["config"]
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ValueError(f"cannot read the run config {meta_path}: {err!r}") from err
+    if not isinstance(config, dict):
+        raise ValueError(f"{meta_path} is malformed: its 'config' is not a dict")
+    for key in ("fleet_size", "policy", "seed", "total_steps"):
+        if key not in config:
+            raise ValueError(f"{meta_path} is malformed: its config has no {key!r}")
     eval_csv = path / "eval.csv"
-    if eval_csv.is_file():
-        with eval_csv.open(newline="") as f:
-            for row in csv.DictReader(f):
-                evals.append({"step": int(row["step"]), **{k: float(row[k]) for k in EVAL_KEYS}})
-    return Run(path, meta["config"], evals)
+    evals = _read_steps(eval_csv, EVAL_KEYS) if eval_csv.is_file() else []
+    return Run(path, config, evals)
+
+
+def check_distinct(runs: Sequence[Run]) -> None:
+    """Two runs with the same config, seed included, are one seed trained twice, not two."""
+    seen: dict[str, Run] = {}
+    for r in runs:
+        key = json.dumps(r.config, sort_keys=True)
+        if key in seen:
+            raise ValueError(
+                f"{seen[key].path} and {r.path} have the same config, seed included: the same "
+                "seed trained twice is not two seeds; leave one out"
+            )
+        seen[key] = r
 
 
 def _hashable(value: Any) -> Any:
@@ -367,6 +447,7 @@ def write_results(
     if (out / "results.json").exists() and not overwrite:
         raise FileExistsError(f"{out}/results.json exists; pass --overwrite to replace it")
     runs = [load_run(p) for p in find_runs(paths)]
+    check_distinct(runs)
     doc = {
         "format": RESULTS_FORMAT,
         "version": uav_fleet_env.__version__,

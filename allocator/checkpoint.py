@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import fcntl
 import json
 import os
+import shutil
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -30,7 +32,7 @@ from allocator.scaling import Scaling
 if TYPE_CHECKING:
     from allocator.train import TrainConfig, Trainer
 
-TRAIN_FORMAT = "uav-fleet-rl/train-state/1"
+TRAIN_FORMAT = "uav-fleet-rl/train-state/2"
 SLIM_AGENT_KEYS = ("format", "obs_dim", "act_dim", "config", "actor", "scaling", "n_updates")
 """What a slim (act-only) policy checkpoint keeps of the agent."""
 POLICY_FORMAT = "uav-fleet-rl/policy/1"
@@ -64,18 +66,34 @@ def atomic_save(obj: Any, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def read_checkpoint(path: str | os.PathLike, expected_format: str) -> dict:
+def read_checkpoint(path: str | os.PathLike, expected_format: str | tuple[str, ...]) -> dict:
+    """The checkpoint dict in ``path``, of ``expected_format`` (or one of several)."""
     path = Path(path)
+    formats = (expected_format,) if isinstance(expected_format, str) else expected_format
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint not found: {path}")
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # truncated, corrupt or foreign: say which file
         raise ValueError(f"cannot read checkpoint {path}: {err}") from err
-    if not isinstance(state, dict) or state.get("format") != expected_format:
+    if not isinstance(state, dict) or state.get("format") not in formats:
         found = state.get("format") if isinstance(state, dict) else type(state).__name__
-        raise ValueError(f"{path} is not a {expected_format!r} checkpoint (found {found!r})")
+        wanted = " or ".join(map(repr, formats))
+        raise ValueError(f"{path} is not a {wanted} checkpoint (found {found!r})")
     return state
+
+
+def checkpoint_step(path: str | os.PathLike) -> int:
+    """The vector step a ``last.pt`` was saved at, without reading its replay buffer."""
+    path = Path(path)
+    try:
+        try:  # mmap: only the few bytes of the counters are read
+            state = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
+        except RuntimeError:  # a file torch cannot map (legacy format): read it all
+            state = torch.load(path, map_location="cpu", weights_only=True)
+        return int(state["progress"]["step"])
+    except Exception as err:
+        raise ValueError(f"cannot read the step of checkpoint {path}: {err!r}") from err
 
 
 def actor_learned(step: int, warmup_steps: int, updates_per_step: int, actor_delay: int) -> bool:
@@ -94,15 +112,34 @@ class RunDirectory:
 
     @classmethod
     def create(cls, path: str | os.PathLike, config: dict, command: str) -> RunDirectory:
+        """Make the new run directory ``path``. Raises ``FileExistsError`` if it holds files, and
+        ``ValueError`` naming it if it cannot be made (a file, a read-only parent...), leaving
+        nothing behind."""
         path = Path(path)
-        if path.exists() and any(path.iterdir()):
-            raise FileExistsError(
-                f"run directory {path} already exists and is not empty; use --resume {path} to "
-                "continue it, or choose another --out"
-            )
-        path.mkdir(parents=True, exist_ok=True)
-        meta = {"config": config, "command": command, "version": uav_fleet_env.__version__}
-        (path / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
+        try:
+            if path.is_dir() and any(path.iterdir()):
+                raise FileExistsError(
+                    f"run directory {path} already exists and is not empty; use --resume {path} "
+                    "to continue it, or choose another --out"
+                )
+            if path.exists() and not path.is_dir():
+                raise ValueError(f"run directory {path} is an existing file; choose another --out")
+            made = next((p for p in [*reversed(path.parents), path] if not p.exists()), None)
+            meta = {"config": config, "command": command, "version": uav_fleet_env.__version__}
+            try:
+                path.mkdir(parents=True, exist_ok=True)
+                (path / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
+            except OSError:
+                # A directory without its config.json can be neither resumed nor reused.
+                if made is not None:
+                    shutil.rmtree(made, ignore_errors=True)
+                else:
+                    (path / "config.json").unlink(missing_ok=True)
+                raise
+        except FileExistsError:
+            raise
+        except OSError as err:
+            raise ValueError(f"cannot create run directory {path}: {err.strerror or err}") from err
         return cls(path, config)
 
     @classmethod
@@ -113,28 +150,68 @@ class RunDirectory:
             raise FileNotFoundError(f"{path} is not a run directory (no config.json)")
         if not (path / "last.pt").is_file():
             raise FileNotFoundError(f"{path} has no last.pt checkpoint to resume from")
-        return cls(path, json.loads(meta_path.read_text())["config"])
+        try:
+            config = json.loads(meta_path.read_text())["config"]
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            raise ValueError(f"cannot read the run's config {meta_path}: {err!r}") from err
+        if not isinstance(config, dict):
+            raise ValueError(f"{meta_path} is malformed: its 'config' is not a dict")
+        return cls(path, config)
 
     @contextlib.contextmanager
     def lock(self) -> Iterator[None]:
-        """Refuse a second process training into the same directory."""
-        lock = self.path / ".lock"
-        if lock.exists():
-            try:
-                pid = int(lock.read_text().strip())
-                os.kill(pid, 0)
-            except (ValueError, ProcessLookupError, PermissionError):
-                pass  # stale lock of a dead process
-            else:
-                if pid != os.getpid():
-                    raise RuntimeError(f"run directory {self.path} is in use by process {pid}")
-        lock.write_text(str(os.getpid()))
+        """Refuse a second process training into the same directory.
+
+        An exclusive ``flock`` on ``.lock``: taking it is one atomic step, and the kernel
+        releases it when its holder exits, however it dies, so no lock is ever stale. The pid in
+        the file, written once the lock is held, only names the holder in the error.
+        """
+        fd = self._take_lock()
         try:
             yield
         finally:
-            lock.unlink(missing_ok=True)
+            # Unlink while still holding it: a process that opened this file meanwhile finds,
+            # once it gets the lock, that the path is no longer its file, and tries again.
+            with contextlib.suppress(OSError):
+                (self.path / ".lock").unlink()
+            os.close(fd)
             if self._tb:
                 self._tb.close()
+
+    def _take_lock(self) -> int:
+        lock = self.path / ".lock"
+        for _ in range(100):
+            try:
+                fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+                writable = True
+            except PermissionError:  # another user's lock file: flock works on a read-only fd
+                try:
+                    fd, writable = os.open(lock, os.O_RDONLY), False
+                except OSError as err:
+                    raise RuntimeError(f"cannot lock run directory {self.path}: {err}") from err
+            except OSError as err:
+                raise RuntimeError(f"cannot lock run directory {self.path}: {err}") from err
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as err:
+                holder = _lock_holder(fd)
+                os.close(fd)
+                if isinstance(err, BlockingIOError):
+                    raise RuntimeError(f"run directory {self.path} is in use by {holder}") from None
+                raise RuntimeError(f"cannot lock run directory {self.path}: {err}") from err
+            try:
+                mine = os.fstat(fd)
+                current = os.stat(lock)
+                same = (mine.st_dev, mine.st_ino) == (current.st_dev, current.st_ino)
+            except FileNotFoundError:
+                same = False
+            if same:
+                if writable:
+                    os.ftruncate(fd, 0)
+                    os.write(fd, f"{os.getpid()}\n".encode())
+                return fd
+            os.close(fd)  # its holder released and removed it between our open and flock
+        raise RuntimeError(f"cannot lock run directory {self.path}: its .lock keeps changing")
 
     def append_csv(self, name: str, header: list[str], rows: list[list]) -> None:
         path = self.path / name
@@ -220,14 +297,19 @@ class RunDirectory:
             training_curve([episodes], self.path / "training_curve.png", title=title)
 
 
+def _lock_holder(fd: int) -> str:
+    with contextlib.suppress(OSError, ValueError):
+        return f"process {int(os.pread(fd, 32, 0).decode().strip())}"
+    return "another process"  # it holds the lock but has not written its pid yet
+
+
 def save_training_state(trainer: Trainer) -> None:
     prog = trainer.progress
     state = {
         "format": TRAIN_FORMAT,
         "config": trainer.cfg.to_dict(),
         "agent": trainer.agent.state_dict(include_buffer=True),
-        "sim": to_torch(trainer.sim.state_dict()),
-        "features": to_torch(trainer.features.state_dict()),
+        "envs": to_torch(trainer.envs.state_dict()),
         "ep_return": torch.from_numpy(trainer.ep_return.copy()),
         "progress": {
             "step": prog.step,
@@ -253,8 +335,7 @@ def load_training_state(trainer: Trainer) -> None:
     if differ:
         raise ValueError(f"last.pt was written with a different config: {differ}")
     trainer.agent.load_state_dict(state["agent"])
-    trainer.sim.load_state_dict(to_numpy(state["sim"]))
-    trainer.features.load_state_dict(to_numpy(state["features"]))
+    trainer.envs.load_state_dict(to_numpy(state["envs"]))
     trainer.ep_return = state["ep_return"].numpy().copy()
     p = state["progress"]
     prog = trainer.progress
@@ -286,15 +367,34 @@ def save_policy(path: Path, agent: SACAgent, config: TrainConfig, step: int) -> 
     atomic_save(state, Path(path))
 
 
+def _require(state: Any, keys: tuple[str, ...], path: Path, where: str = "") -> None:
+    if not isinstance(state, dict):
+        what = repr(where) if where else "it"
+        raise ValueError(f"checkpoint {path} is malformed: {what} is not a dict")
+    missing = [k for k in keys if k not in state]
+    if missing:
+        raise ValueError(
+            f"checkpoint {path} is malformed: missing {', '.join(map(repr, missing))}"
+            + (f" in {where!r}" if where else "")
+        )
+
+
 def load_policy(path: str | os.PathLike) -> tuple[SACAgent, FeatureConfig, dict]:
-    """(agent, feature config, training config) from a policy checkpoint (or a ``last.pt``)."""
+    """(agent, feature config, training config) from a policy checkpoint (or a ``last.pt``).
+
+    Raises ``FileNotFoundError``, or ``ValueError`` naming the file for anything else: not a
+    checkpoint, a checkpoint of another kind, missing or inconsistent entries, or networks
+    beyond ``allocator.sac.MAX_PARAMETERS`` (refused before anything is allocated).
+    """
     path = Path(path)
-    try:
-        state = read_checkpoint(path, POLICY_FORMAT)
+    state = read_checkpoint(path, (POLICY_FORMAT, TRAIN_FORMAT))
+    if state["format"] == POLICY_FORMAT:
+        _require(state, ("agent", "features", "train_config"), path)
         features, train_cfg = state["features"], state["train_config"]
-    except ValueError:
-        state = read_checkpoint(path, TRAIN_FORMAT)  # a run's last.pt is a policy too
+    else:  # a run's last.pt is a policy too
+        _require(state, ("agent", "config"), path)
         train_cfg = state["config"]
+        _require(train_cfg, ("fleet_size", "max_distance", "features"), path, "config")
         from allocator.train import LEGACY_CONFIG_DEFAULTS as legacy  # train imports this module
 
         features = {
@@ -305,11 +405,45 @@ def load_policy(path: str | os.PathLike) -> tuple[SACAgent, FeatureConfig, dict]
             "prior": train_cfg.get("prior", legacy["prior"]),
         }
     saved = state["agent"]
-    agent = SACAgent(saved["obs_dim"], saved["act_dim"], SACConfig.from_dict(saved["config"]))
-    if state.get("slim"):
-        agent.actor.load_state_dict(saved["actor"])
-        agent.scaling = Scaling.from_state_dict(saved["scaling"])
-        agent.n_updates = saved["n_updates"]
-    else:
-        agent.load_state_dict(saved)
-    return agent, FeatureConfig(**features), train_cfg
+    slim = bool(state.get("slim"))
+    _require(saved, SLIM_AGENT_KEYS[1:] if slim else _FULL_AGENT_KEYS, path, "agent")
+    try:
+        if not isinstance(features, dict):
+            raise TypeError("features is not a dict")
+        feature_config = FeatureConfig(**features)
+        obs_dim, act_dim = saved["obs_dim"], saved["act_dim"]
+        if (obs_dim, act_dim) != (feature_config.obs_dim, feature_config.n_uavs):
+            raise ValueError(
+                f"its agent is for obs_dim={obs_dim}, act_dim={act_dim}, its features give "
+                f"{feature_config.obs_dim}, {feature_config.n_uavs}"
+            )
+        # SACAgent refuses networks beyond MAX_PARAMETERS before building any
+        agent = SACAgent(obs_dim, act_dim, SACConfig.from_dict(saved["config"]))
+        if slim:
+            agent.actor.load_state_dict(saved["actor"])
+            agent.scaling = Scaling.from_state_dict(saved["scaling"])
+            agent.n_updates = saved["n_updates"]
+        else:
+            agent.load_state_dict(saved)
+    except KeyError as err:
+        raise ValueError(f"checkpoint {path} is malformed: missing {err.args[0]!r}") from err
+    except (TypeError, ValueError, RuntimeError, AttributeError, OverflowError) as err:
+        raise ValueError(f"checkpoint {path} is malformed: {err}") from err
+    return agent, feature_config, train_cfg
+
+
+_FULL_AGENT_KEYS = (
+    *SLIM_AGENT_KEYS[1:],
+    "critic",
+    "critic_target",
+    "log_alpha",
+    "actor_opt",
+    "critic_opt",
+    "alpha_opt",
+    "entropy_schedule",
+    "torch_generator",
+    "warmup_rng",
+    "buffer",
+    "buffer_rng",
+)
+"""What a full agent state (``SACAgent.state_dict``) holds besides its format."""

@@ -26,9 +26,9 @@ if __package__ in (None, ""):
 import uav_fleet_env
 from allocator.policy import AllocatorPolicy
 from allocator.sac import set_torch_threads
-from baselines.evaluate import markdown_table
+from baselines.evaluate import markdown_table, output_problem
 from baselines.harness import EvaluationResult, evaluate
-from baselines.policies import DEFAULT_POLICIES, make_policies
+from baselines.policies import DEFAULT_POLICIES, POLICIES, make_policies
 
 NON_PRIVILEGED = tuple(p for p in DEFAULT_POLICIES if p != "oracle")
 
@@ -71,7 +71,10 @@ def main(argv: list[str] | None = None) -> int:
         help="policy checkpoints (best.pt, last.pt or pretrained)",
     )
     parser.add_argument(
-        "--names", nargs="+", help="policy names, one per checkpoint (default: allocator)"
+        "--names",
+        nargs="+",
+        help="policy names, one per checkpoint, distinct and none a baseline's (default: "
+        "allocator)",
     )
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=0)
@@ -80,11 +83,25 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
-    if args.out.exists() and not args.overwrite:
-        parser.error(f"{args.out} exists; pass --overwrite to replace it")
+    if args.seed < 0:  # np.random.SeedSequence takes non-negative integers only
+        parser.error(f"--seed must be >= 0, got {args.seed}")
+    problem = output_problem(args.out, args.overwrite)
+    if problem:
+        parser.error(f"--out {problem}")
     names = args.names or (["allocator"] if len(args.checkpoints) == 1 else None)
     if names is None or len(names) != len(args.checkpoints):
         parser.error("give --names, one per checkpoint")
+    # One dict holds every policy: a repeated name, or a baseline's, would silently replace a
+    # checkpoint by another policy and report that policy's numbers under its name.
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        parser.error(f"--names must be distinct; repeated: {', '.join(repeated)}")
+    taken = [n for n in names if n in POLICIES]
+    if taken:
+        parser.error(
+            f"--names {', '.join(taken)}: the name of a baseline; choose another (baselines: "
+            f"{', '.join(POLICIES)})"
+        )
     set_torch_threads(1)
 
     allocators: dict[str, AllocatorPolicy] = {}
@@ -122,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
         "paired": result.paired_records(),
         "versus_best_baseline": [gap_closed(result, n) for n in allocators],
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.parent.mkdir(parents=True, exist_ok=True)  # output_problem checked it can be
     tmp = args.out.with_name(args.out.name + ".tmp")
     tmp.write_text(json.dumps(doc, indent=1) + "\n")
     os.replace(tmp, args.out)

@@ -41,7 +41,6 @@ import numpy as np
 
 from baselines.policies import (
     WEAR_AWARE_KNOBS,
-    FleetObservation,
     WearAwarePolicy,
     capacity_shares,
     normalise_shares,
@@ -49,7 +48,7 @@ from baselines.policies import (
     wear_aware_shares,
 )
 from uav_fleet_env.core import ComponentLayout, DegradationParams
-from uav_fleet_env.observation import state_dim
+from uav_fleet_env.observation import FleetObservation, state_dim
 
 FEATURE_KINDS = ("state", "wear_rate", "prognostic")
 ACTION_KINDS = ("direct", "residual")

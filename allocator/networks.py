@@ -54,6 +54,12 @@ def mlp(
     return net
 
 
+def mlp_parameters(in_dim: int, out_dim: int, hidden_sizes: Sequence[int]) -> int:
+    """Weights and biases of ``mlp(in_dim, out_dim, hidden_sizes)``, without building it."""
+    widths = [in_dim, *hidden_sizes, out_dim]
+    return sum((fan_in + 1) * fan_out for fan_in, fan_out in itertools.pairwise(widths))
+
+
 def init_linear_(module: nn.Module, generator: torch.Generator | None) -> None:
     """Re-initialise every ``nn.Linear`` in ``module`` in place, uniform in ±1/sqrt(fan_in)."""
     with torch.no_grad():

@@ -14,8 +14,9 @@ import numpy as np
 
 from allocator.features import FeatureConfig, FleetFeatures
 from allocator.sac import SACAgent
-from baselines.policies import FleetObservation, Policy
+from baselines.policies import Policy
 from uav_fleet_env.core import DegradationParams
+from uav_fleet_env.observation import FleetObservation
 
 
 class AllocatorPolicy(Policy):
@@ -148,9 +149,17 @@ class FleetController:
         """``{agent: share}`` actions for the env's upcoming mission."""
         if env.unwrapped.sim is not self._sim:
             raise ValueError("the controller was built for another env: make one per env")
-        if env.unwrapped.num_moves == 0:
+        try:  # before the first reset the env has no episode: no state, no mission count
+            state = np.asarray(env.state(), np.float64)
+            moves = env.unwrapped.num_moves
+        except (RuntimeError, AttributeError) as err:
+            raise RuntimeError(
+                "the env has no episode yet: reset the env first (env.reset())"
+            ) from err
+        if not env.unwrapped.agents:  # an allocation now would be recorded as flown
+            raise RuntimeError("the env's episode has ended: reset the env first (env.reset())")
+        if moves == 0:
             self.policy.reset(1, self.policy.n_uavs)
-        state = np.asarray(env.state(), np.float64)
         n, max_distance = self.policy.n_uavs, self._mission.max_distance
         obs = FleetObservation(
             health=state[:-2].reshape(1, n, -1),

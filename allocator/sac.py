@@ -52,11 +52,15 @@ from torch.nn import functional as F
 
 from allocator.distributions import POLICIES, make_policy_family
 from allocator.entropy import EntropyScheduleConfig, TargetEntropySchedule
-from allocator.networks import Actor, TwinQ
+from allocator.networks import Actor, TwinQ, mlp_parameters
 from allocator.replay import ReplayBuffer
 from allocator.scaling import Scaling
 
 CHECKPOINT_FORMAT = "uav-fleet-rl/sac/1"
+MAX_PARAMETERS = 100_000_000
+"""Most network parameters (actor, twin critics and their targets) an agent may have: 0.4 GB of
+float32 weights, about 1 GB with Adam's moments. The networks of the paper have below a
+million; a config (or a checkpoint's) beyond this is refused before anything is allocated."""
 
 
 def set_torch_threads(n: int = 1) -> None:
@@ -148,6 +152,27 @@ class SACConfig:
         return cls(**values)
 
 
+def parameter_count(obs_dim: int, act_dim: int, config: SACConfig) -> int:
+    """Parameters of an agent's actor, twin critics and target critics (nothing is built)."""
+    param_dim = make_policy_family(config.policy, act_dim).param_dim
+    actor = mlp_parameters(obs_dim, param_dim, config.hidden_sizes)
+    return actor + 4 * mlp_parameters(obs_dim + act_dim, 1, config.hidden_sizes)
+
+
+def check_network_size(obs_dim: int, act_dim: int, config: SACConfig) -> None:
+    """Raise ``ValueError`` if the agent's networks would exceed ``MAX_PARAMETERS``."""
+    for name, value in (("obs_dim", obs_dim), ("act_dim", act_dim)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    n = parameter_count(obs_dim, act_dim, config)
+    if n > MAX_PARAMETERS:
+        raise ValueError(
+            f"networks of obs_dim={obs_dim}, act_dim={act_dim}, hidden_sizes="
+            f"{list(config.hidden_sizes)} would have {n:.3g} parameters, more than the "
+            f"{MAX_PARAMETERS:.0e} allowed (allocator.sac.MAX_PARAMETERS)"
+        )
+
+
 def metrics_to_floats(metrics: Mapping[str, Tensor]) -> dict[str, float]:
     """Convert ``update`` metrics to Python floats (one host sync per metric; for logging)."""
     return {name: float(value) for name, value in metrics.items()}
@@ -177,8 +202,7 @@ class SACAgent:
     ):
         self.config = config = config if config is not None else SACConfig()
         config.validate()
-        if obs_dim < 1:
-            raise ValueError(f"obs_dim must be >= 1, got {obs_dim}")
+        check_network_size(obs_dim, act_dim, config)
         self.obs_dim, self.act_dim = obs_dim, act_dim
         self.family = make_policy_family(config.policy, act_dim)
         self.device = torch.device(config.device)

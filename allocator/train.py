@@ -5,13 +5,15 @@
     python allocator/train.py --resume runs/n4-dirichlet-s0      # continue exactly
 
 Reads top to bottom: config, environment, agent, the loop (act, step, store, update), periodic
-deterministic evaluation paired against ``proportional``, checkpoints. The environment is the
-centralized view of the PettingZoo fleet on the same core (``FleetSimulator``), ``num_envs``
-fleets stepped at once; the allocator reads the fleet state (plus the observed wear history,
-``allocator.features``) and hands each UAV its share.
+deterministic evaluation paired against ``proportional``, checkpoints. The environment is
+``allocator.env.AllocatorEnv``: the batched fleet every API steps
+(``uav_fleet_env.batched.FleetBatch``, ``num_envs`` fleets in one core call, auto-reset) seen
+through the allocator's features (the fleet state plus the observed wear history,
+``allocator.features``), its actions mapped to each UAV's share.
 
 Writes to the run directory: ``config.json`` (resolved), ``metrics.csv`` (training),
-``episodes.csv`` (one row per finished training episode), ``eval.csv``, ``last.pt`` (everything
+``episodes.csv`` (one row per finished training episode, labelled like every log row with the
+step count that includes the step it ended in), ``eval.csv``, ``last.pt`` (everything
 to resume), ``best.pt`` (the best evaluated policy, small), ``training_curve.png`` (the paper's
 Figure 3 style) and TensorBoard events if ``tensorboard`` is installed.
 """
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import os
 import shlex
 import sys
@@ -36,18 +39,25 @@ import numpy as np
 from allocator.checkpoint import (
     RunDirectory,
     actor_learned,
+    checkpoint_step,
     load_training_state,
     save_policy,
     save_training_state,
 )
 from allocator.cli import add_dataclass_arguments, dataclass_from_args
 from allocator.entropy import EntropyScheduleConfig
-from allocator.features import FeatureConfig, FleetFeatures
+from allocator.env import AllocatorEnv
+from allocator.features import FeatureConfig
 from allocator.policy import paired_evaluation
-from allocator.sac import SACAgent, SACConfig, metrics_to_floats, set_torch_threads
+from allocator.sac import (
+    SACAgent,
+    SACConfig,
+    check_network_size,
+    metrics_to_floats,
+    set_torch_threads,
+)
 from allocator.scaling import Scaling
-from baselines.harness import observe as fleet_observation
-from uav_fleet_env.core import FleetSimulator, MissionParams
+from uav_fleet_env.core import MissionParams
 
 ENV_VERSION = "uav_fleet_v0"
 LEGACY_CONFIG_DEFAULTS: dict[str, Any] = {
@@ -161,16 +171,40 @@ class TrainConfig:
     """Torch intra-op threads (1 is fastest for these small networks)."""
 
     def resolved(self) -> TrainConfig:
-        """Fill the defaults that depend on other fields."""
+        """Fill the defaults that depend on other fields (``validate`` names invalid ones)."""
         hidden = self.hidden_sizes or ((256, 256) if self.fleet_size <= 8 else (256, 512, 256))
-        scale = self.reward_scale or 2.0 / self.max_distance
+        scale = self.reward_scale
+        if scale is None and _finite_number(self.max_distance) and self.max_distance > 0:
+            scale = 2.0 / self.max_distance  # 0 is refused by validate, never replaced
         return dataclasses.replace(self, hidden_sizes=tuple(hidden), reward_scale=scale)
 
     def validate(self) -> None:
+        """Raise ``ValueError`` naming the first invalid field; nothing is written before it."""
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name in _INT_FIELDS and not _integer(value):
+                raise ValueError(f"{f.name} must be an integer, got {value!r}")
+            if f.name in _FLOAT_FIELDS and value is not None and not _finite_number(value):
+                raise ValueError(f"{f.name} must be a finite number, got {value!r}")
         for name in ("fleet_size", "total_steps", "num_envs", "updates_per_step", "eval_every",
-                     "eval_episodes", "checkpoint_every", "log_every", "max_cycles"):  # fmt: skip
+                     "eval_episodes", "checkpoint_every", "log_every", "max_cycles",
+                     "batch_size", "buffer_size", "entropy_patience", "entropy_timeout",
+                     "torch_threads"):  # fmt: skip
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("seed", "eval_seed"):  # SeedSequence takes non-negative integers only
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.hidden_sizes is not None and not all(map(_integer, self.hidden_sizes)):
+            raise ValueError(f"hidden_sizes must be integers, got {self.hidden_sizes}")
+        try:
+            MissionParams(max_distance=self.max_distance)
+        except ValueError as err:
+            raise ValueError(f"max_distance: {err}") from None
+        for name in ("lr", "actor_lr", "initial_alpha", "reward_scale"):
+            value = getattr(self, name)
+            if value is not None and not value > 0:
+                raise ValueError(f"{name} must be > 0, got {value}")
         if self.fleet_size < 2:
             raise ValueError("fleet_size must be >= 2: one UAV has nothing to allocate")
         if self.warmup_steps < 0 or self.bc_updates < 0 or self.actor_delay < 0:
@@ -195,9 +229,11 @@ class TrainConfig:
                 f"critic burn-in last to step {first - 1}): no policy would be trained; raise "
                 f"total_steps or lower warmup_steps / actor_delay"
             )
-        MissionParams(max_distance=self.max_distance)  # validates the distance
-        self.sac_config().validate()
-        self.feature_config()  # validates the feature kind before anything is written
+        sac = self.sac_config()
+        sac.validate()
+        features = self.feature_config()  # validates the feature kind
+        check_network_size(features.obs_dim, self.fleet_size, sac)
+        check_buffer_memory(self.buffer_size, features.obs_dim, self.fleet_size)
 
     def sac_config(self) -> SACConfig:
         return SACConfig(
@@ -235,6 +271,38 @@ class TrainConfig:
         return out
 
 
+def check_buffer_memory(capacity: int, obs_dim: int, act_dim: int) -> None:
+    """Refuse a replay buffer larger than the machine's memory before the run directory exists:
+    its arrays are zero pages until written, so it would otherwise fail (or swap) mid-run."""
+    need = capacity * (2 * obs_dim + act_dim + 3) * 4  # float32 obs, next_obs, action, 3 scalars
+    try:
+        have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # not on this platform: nothing to compare
+        return
+    if need > have:
+        raise ValueError(
+            f"buffer_size={capacity} needs {need / 2**30:.1f} GiB of replay memory for "
+            f"{obs_dim} features and {act_dim} actions, more than this machine's "
+            f"{have / 2**30:.1f} GiB; lower buffer_size"
+        )
+
+
+_INT_FIELDS = {f.name for f in dataclasses.fields(TrainConfig) if f.type in ("int", int)}
+_FLOAT_FIELDS = {
+    f.name for f in dataclasses.fields(TrainConfig) if f.type in ("float", "float | None")
+}
+
+
+def _integer(value: Any) -> bool:
+    return isinstance(value, int | np.integer) and not isinstance(value, bool)
+
+
+def _finite_number(value: Any) -> bool:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.number):
+        return False
+    return math.isfinite(value)
+
+
 @dataclass
 class Progress:
     """Counters that a resumed run continues from."""
@@ -256,17 +324,16 @@ class Trainer:
         self.cfg = cfg = config
         self.run = run
         set_torch_threads(cfg.torch_threads)
-        self.sim = FleetSimulator(
-            cfg.fleet_size, mission=MissionParams(max_distance=cfg.max_distance)
+        # Training episodes get their own seed stream, apart from the agent's and evaluation's.
+        self.episode_root = np.random.SeedSequence(cfg.seed, spawn_key=(7,))
+        self.envs = AllocatorEnv(
+            cfg.feature_config(), cfg.num_envs, cfg.max_cycles, self._next_seeds
         )
-        self.features = FleetFeatures(cfg.feature_config(), self.sim.degradation)
         self.agent = SACAgent(
             cfg.feature_config().obs_dim, cfg.fleet_size, cfg.sac_config(), cfg.seed
         )
         assert cfg.reward_scale is not None, "call TrainConfig.resolved() first"
         self.agent.scaling = Scaling(reward_scale=cfg.reward_scale)
-        # Training episodes get their own seed stream, apart from the agent's and evaluation's.
-        self.episode_root = np.random.SeedSequence(cfg.seed, spawn_key=(7,))
         self.progress = Progress()
         self.ep_return = np.zeros(cfg.num_envs)
 
@@ -276,43 +343,30 @@ class Trainer:
         return self.episode_root.spawn(n)
 
     def start(self) -> None:
-        self.sim.reset(self._next_seeds(self.cfg.num_envs))
-        self.features.reset(fleet_observation(self.sim, privileged=False))
-
-    def observe(self) -> np.ndarray:
-        """Scaled allocator observation of every fleet (updates the feature memory)."""
-        obs = self.features.observe(fleet_observation(self.sim, privileged=False))
-        return self.agent.scaling.obs(obs)
+        self.envs.reset()
 
     # -- the loop ----------------------------------------------------------------------------
     def run_loop(self) -> None:
-        cfg, agent, sim, prog = self.cfg, self.agent, self.sim, self.progress
+        cfg, agent, envs, prog = self.cfg, self.agent, self.envs, self.progress
         from tqdm.auto import tqdm
 
         bar = tqdm(total=cfg.total_steps, initial=prog.step, desc="train", unit="step",
                    disable=None, dynamic_ncols=True)  # fmt: skip
-        obs = self.observe()
+        scale = agent.scaling
+        obs = scale.obs(envs.observe())
         metrics: dict[str, float] = {}
         start_time = time.perf_counter() - prog.elapsed_s
         while prog.step < cfg.total_steps:
             warm = prog.step < cfg.warmup_steps
             action = self._warmup_actions(obs) if warm else agent.act(obs)
-            alloc = self.features.allocation(action)
-            hover, cruise = sim.mission_hover.copy(), sim.mission_cruise.copy()
-            out = sim.step(alloc)
-            self.features.record(alloc, hover, cruise)
-            next_obs = self.observe()
-            truncated = ~out.failed & (sim.missions_flown >= cfg.max_cycles)
-            agent.buffer.add(obs, action, agent.scaling.reward(out.reward), next_obs,
-                             out.failed, truncated)  # fmt: skip
-            self.ep_return += out.reward
-            done = np.flatnonzero(out.failed | truncated)
-            if done.size:
-                self._finish_episodes(done)
-                obs = self.observe()
-            else:
-                obs = next_obs
-            prog.step += 1
+            t = envs.step(action)
+            agent.buffer.add(obs, action, scale.reward(t.reward), scale.obs(t.final_obs),
+                             t.terminated, t.truncated)  # fmt: skip
+            obs = scale.obs(t.obs)
+            self.ep_return += t.reward
+            prog.step += 1  # this step's count: the label of everything it logs
+            if t.ended.size:
+                self._log_episodes(t.ended, t.missions)
             if prog.step == cfg.warmup_steps + 1:
                 self._behaviour_cloning()
             if prog.step > cfg.warmup_steps:
@@ -356,19 +410,16 @@ class Trainer:
             loss.backward()
             agent.actor_opt.step()
 
-    def _finish_episodes(self, slots: np.ndarray) -> None:
+    def _log_episodes(self, slots: np.ndarray, missions: np.ndarray) -> None:
         prog = self.progress
         rows = []
-        for i in slots:
+        for i, m in zip(slots, missions.tolist(), strict=True):
             prog.episodes += 1
-            missions = int(self.sim.missions_completed[i])
             prog.returns = np.append(prog.returns, self.ep_return[i])
-            prog.lengths = np.append(prog.lengths, missions)
-            rows.append([prog.step, prog.episodes, self.ep_return[i], missions])
+            prog.lengths = np.append(prog.lengths, m)
+            rows.append([prog.step, prog.episodes, self.ep_return[i], m])
             self.ep_return[i] = 0.0
         self.run.append_csv("episodes.csv", ["step", "episode", "return", "missions"], rows)
-        self.sim.reset_fleets(slots.tolist(), self._next_seeds(len(slots)))
-        self.features.reset(fleet_observation(self.sim, privileged=False), slots)
 
     def _postfix(self, metrics: dict[str, float]) -> dict[str, str]:
         recent = self.progress.lengths[-10:]
@@ -421,6 +472,7 @@ def tqdm_write(text: str) -> None:
 
 def train(config: TrainConfig, out: str | os.PathLike) -> Path:
     """Train from scratch into a new run directory ``out``; returns it."""
+    config.validate()  # before resolving: the defaults derive from the fields it checks
     config = config.resolved()
     config.validate()
     command = shlex.join(["python", "allocator/train.py", *sys.argv[1:]])
@@ -442,6 +494,19 @@ def resume(path: str | os.PathLike, total_steps: int | None = None) -> Path:
         values["total_steps"] = total_steps
     values["hidden_sizes"] = tuple(values["hidden_sizes"]) if values["hidden_sizes"] else None
     config = TrainConfig(**values)
+    # A run that would not take a single step must say so rather than report success.
+    step = checkpoint_step(run.path / "last.pt")
+    if config.total_steps <= step:
+        if total_steps is None:
+            raise ValueError(
+                f"run {run.path} is finished: its checkpoint is at step {step} of "
+                f"total_steps={config.total_steps}; pass --total-steps above {step} to train it "
+                "longer"
+            )
+        raise ValueError(
+            f"--total-steps {total_steps} would train nothing: the checkpoint of {run.path} is "
+            f"at step {step}; give --total-steps above {step}"
+        )
     config.validate()
     with run.lock():
         trainer = Trainer(config, run)

@@ -18,7 +18,6 @@ from .harness import EvaluationResult, trace_episode
 from .policies import (
     DEFAULT_POLICIES,
     POLICIES,
-    FleetObservation,
     Policy,
     StatePolicy,
     make_policies,
@@ -29,7 +28,6 @@ __all__ = [
     "DEFAULT_POLICIES",
     "POLICIES",
     "EvaluationResult",
-    "FleetObservation",
     "Policy",
     "StatePolicy",
     "make_policies",

@@ -18,6 +18,7 @@ import json
 import os
 import shlex
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -36,6 +37,16 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"{value} must be >= 1")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:  # np.random.SeedSequence takes non-negative integers only
+        raise argparse.ArgumentTypeError(f"{value} must be >= 0")
     return value
 
 
@@ -63,7 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="upper ends of the mission distance (distance units)",
     )
     p.add_argument("--episodes", type=_positive_int, default=1000, help="paired episodes")
-    p.add_argument("--seed", type=int, default=0, help="root seed of the episode seeds")
+    p.add_argument("--seed", type=_seed, default=0, help="root seed of the episode seeds (>= 0)")
     p.add_argument(
         "--policies",
         nargs="+",
@@ -89,10 +100,38 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
         parser.error(f"unknown policy name(s) {unknown}; known: {sorted(POLICIES)}")
     if len(set(args.policies)) != len(args.policies):
         parser.error(f"--policies lists a name twice: {args.policies}")
-    if args.out.exists() and not args.overwrite:
-        parser.error(f"{args.out} exists; pass --overwrite to replace it")
-    if args.out.exists() and args.out.is_dir():
-        parser.error(f"--out {args.out} is a directory; give a file name")
+    problem = output_problem(args.out, args.overwrite)
+    if problem:
+        parser.error(f"--out {problem}")
+    if args.plots is not None:
+        problem = output_problem(args.plots, directory=True)
+        if problem:
+            parser.error(f"--plots {problem}")
+
+
+def output_problem(path: Path, overwrite: bool = False, directory: bool = False) -> str | None:
+    """Why the output file (or with ``directory``, the output directory) ``path`` could not be
+    written, or ``None``. Checked before the work, so an evaluation never ends in an error at
+    its last line; nothing is created."""
+    try:
+        if directory:
+            if path.exists() and not path.is_dir():
+                return f"{path} is a file, not a directory"
+        elif path.is_dir():
+            return f"{path} is a directory; give a file name"
+        elif path.exists() and not overwrite:
+            return f"{path} exists; pass --overwrite to replace it"
+        # the nearest existing ancestor must be a directory we can create files in
+        base = path if directory and path.is_dir() else path.parent
+        while not base.exists() and base != base.parent:
+            base = base.parent
+        if not base.is_dir():
+            return f"{path} cannot be created: {base} is a file, not a directory"
+        with tempfile.TemporaryFile(dir=base):
+            pass
+    except OSError as err:
+        return f"{path} cannot be written: {err.strerror or err}"
+    return None
 
 
 def run(args: argparse.Namespace, command: str) -> tuple[dict[str, Any], list[EvaluationResult]]:

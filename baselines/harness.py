@@ -30,40 +30,33 @@ plus the batch shape): NaN, inf, negative entries, a wrong length or rows not su
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from uav_fleet_env.allocation import check_allocation
+from uav_fleet_env.batched import FleetBatch
 from uav_fleet_env.core import DegradationParams, FleetSimulator, MissionParams, episode_seeds
-from uav_fleet_env.uav_fleet import build_simulator
+from uav_fleet_env.observation import FleetObservation
 
-from .policies import FleetObservation, Policy, make_policies
+from .policies import Policy, make_policies
 from .stats import Summary, mean_ci, paired_ci
 
 DEFAULT_MAX_MISSIONS = 10_000
 """Missions after which an episode is truncated (see the module docstring)."""
 DEFAULT_BATCH_SIZE = 1000
 """Episodes stepped at once; results do not depend on it (policies act row by row)."""
+EPISODE_RESULT_BYTES = 33
+"""Memory one policy's :class:`EpisodeMetrics` take per episode (int64, bool, float64, 2 int64)."""
+MAX_RESULT_BYTES = 4 * 2**30
+"""Per-episode results (and seeds) :func:`evaluate` may hold; more is refused up front instead of
+failing hours later with the machine out of memory. Paired statistics need every episode's
+outcome of every policy, so a larger study is several calls with different seeds."""
 
 Progress = Callable[[int], None]
 """Called with the number of episodes a policy has just finished (for progress bars)."""
-
-
-def observe(sim: FleetSimulator, privileged: bool) -> FleetObservation:
-    """What a policy sees of ``sim`` before its next mission; the simulator only if privileged."""
-    return FleetObservation(
-        health=np.clip(sim.health, 0.0, 1.0),
-        hover=sim.mission_hover,
-        cruise=sim.mission_cruise,
-        active=~sim.done,
-        mission=sim.mission_params,
-        layout=sim.layout,
-        degradation=sim.degradation,
-        sim=sim if privileged else None,
-    )
 
 
 def checked_act(policy: Policy, obs: FleetObservation, who: str) -> np.ndarray:
@@ -116,36 +109,66 @@ class EpisodeMetrics:
         return ("missions", "failed", "distance", "failed_uav", "failed_component")
 
 
-def run_policy(
-    policy: Policy,
-    sim: FleetSimulator,
-    seeds: list[int],
+FleetFactory = Callable[[int], FleetBatch]
+"""``make_fleets(k)``: a :class:`~uav_fleet_env.batched.FleetBatch` of ``k`` slots, one per
+episode, with the evaluation's env configuration and ``max_cycles = max_missions``."""
+
+
+def fleet_factory(
+    fleet_size: int,
+    max_distance: float | None,
     *,
     max_missions: int = DEFAULT_MAX_MISSIONS,
+    degradation: DegradationParams | dict | None = None,
+    mission: MissionParams | dict | None = None,
+    n_hover_motors: int = 4,
+) -> FleetFactory:
+    """The batched env every evaluation steps, validated once here."""
+    kwargs: dict[str, Any] = dict(
+        n_uavs=fleet_size,
+        max_cycles=max_missions,
+        max_distance=max_distance,
+        n_hover_motors=n_hover_motors,
+        degradation=degradation,
+        mission=mission,
+    )
+    FleetBatch(1, **kwargs)
+    return lambda k: FleetBatch(k, **kwargs)
+
+
+def run_policy(
+    policy: Policy,
+    make_fleets: FleetFactory,
+    seeds: Sequence[int] | np.ndarray,
+    *,
     batch_size: int = DEFAULT_BATCH_SIZE,
     who: str | None = None,
     progress: Progress | None = None,
     on_mission: Callable[[FleetSimulator, np.ndarray], None] | None = None,
 ) -> EpisodeMetrics:
-    """Run ``policy`` on one episode per seed, ``batch_size`` episodes at a time.
+    """Run ``policy`` on one episode per seed, ``batch_size`` episodes at a time, each chunk in
+    one batched env without auto-reset: a fleet whose episode ended stays frozen (its rows are
+    still validated, then ignored) until the chunk's last episode ends or is truncated.
 
     ``on_mission(sim, allocation)``, if given, is called before every mission (for traces).
     """
     who = who or f"policy {policy.name!r}"
     parts = []
     for start in range(0, len(seeds), batch_size):
-        chunk = seeds[start : start + batch_size]
-        sim.reset(chunk)
+        chunk = [int(s) for s in seeds[start : start + batch_size]]
+        fleets = make_fleets(len(chunk))
+        sim = fleets.sim
+        fleets.reset(seed=chunk)
         policy.reset(len(chunk), sim.n_uavs)
         distance = np.zeros(len(chunk))
         failed_at = np.full((len(chunk), 2), -1)
-        for _ in range(max_missions):
+        for _ in range(fleets.max_cycles):
             if sim.done.all():
                 break
-            alloc = checked_act(policy, observe(sim, policy.privileged), who)
+            alloc = checked_act(policy, fleets.observation(policy.privileged), who)
             if on_mission is not None:
                 on_mission(sim, alloc)
-            out = sim.step(alloc)
+            out, _, _ = fleets.step(alloc)
             distance += out.reward
             failed_at[out.failed] = out.first_failure[out.failed]
         failed = sim.done.copy()
@@ -319,14 +342,27 @@ def evaluate(
     episodes = _check_int("episodes", episodes)
     max_missions = _check_int("max_missions", max_missions)
     batch_size = _check_int("batch_size", batch_size)
-    sim = build_simulator(
+    seed = _check_int("seed", seed, minimum=0)
+    make_fleets = fleet_factory(
         fleet_size,
-        max_distance=max_distance,
-        n_hover_motors=n_hover_motors,
+        max_distance,
+        max_missions=max_missions,
         degradation=degradation,
         mission=mission,
+        n_hover_motors=n_hover_motors,
     )
-    seeds = episode_seeds(seed, episodes)
+    sim = make_fleets(1).sim
+    need = episodes * (4 + len(named) * EPISODE_RESULT_BYTES)
+    if need > MAX_RESULT_BYTES:
+        raise ValueError(
+            f"episodes={episodes} with {len(named)} policies would hold {need / 2**30:.1f} GiB of "
+            f"per-episode results (limit {MAX_RESULT_BYTES / 2**30:.0f} GiB, "
+            "baselines.harness.MAX_RESULT_BYTES); evaluate fewer episodes per call, e.g. several "
+            "calls with different seeds"
+        )
+    # The same seeds as episode_seeds(seed, episodes), kept as uint32: a list of Python ints
+    # costs 36 bytes an episode (3.6 GB at 1e8 episodes) before any episode runs.
+    seeds = np.random.SeedSequence(seed).generate_state(episodes)
     result = EvaluationResult(
         fleet_size=fleet_size,
         max_distance=float(sim.mission_params.max_distance),
@@ -338,9 +374,8 @@ def evaluate(
     for name, policy in named.items():
         result.metrics[name] = run_policy(
             policy,
-            sim,
+            make_fleets,
             seeds,
-            max_missions=max_missions,
             batch_size=batch_size,
             who=f"policy {name!r}",
             progress=progress,
@@ -386,28 +421,27 @@ def trace_episode(
     n = (episode + 1) if episodes is None else _check_int("episodes", episodes)
     if not 0 <= episode < n:
         raise ValueError(f"episode={episode} must lie in [0, {n})")
-    sim = build_simulator(
-        _check_int("fleet_size", fleet_size),
-        max_distance=max_distance,
-        n_hover_motors=sim_kwargs.pop("n_hover_motors", 4),
-        degradation=sim_kwargs.pop("degradation", None),
-        mission=sim_kwargs.pop("mission", None),
-    )
+    kwargs = {k: sim_kwargs.pop(k) for k in ("n_hover_motors", "degradation", "mission")
+              if k in sim_kwargs}  # fmt: skip
     if sim_kwargs:
         raise TypeError(f"trace_episode got unknown keyword argument(s) {sorted(sim_kwargs)}")
+    make = fleet_factory(
+        _check_int("fleet_size", fleet_size), max_distance, max_missions=max_missions, **kwargs
+    )
     healths, allocs = [], []
+    sims = []
+
+    def make_fleets(k: int) -> FleetBatch:
+        fleets = make(k)
+        sims.append(fleets.sim)
+        return fleets
 
     def record(s: FleetSimulator, alloc: np.ndarray) -> None:
         healths.append(s.health[0].copy())
         allocs.append(alloc[0].copy())
 
-    m = run_policy(
-        policy,
-        sim,
-        [episode_seeds(seed, n)[episode]],
-        max_missions=max_missions,
-        on_mission=record,
-    )
+    m = run_policy(policy, make_fleets, [episode_seeds(seed, n)[episode]], on_mission=record)
+    sim = sims[0]
     healths.append(sim.health[0].copy())
     return HealthTrace(
         health=np.stack(healths),

@@ -31,13 +31,13 @@ A trained allocator plugs in through :class:`StatePolicy`, which builds the cent
 
 >>> import numpy as np
 >>> from baselines.policies import make_policy
->>> from baselines.harness import observe
+>>> from uav_fleet_env.observation import fleet_observation
 >>> from uav_fleet_env.core import FleetSimulator, episode_seeds
 >>> sim = FleetSimulator(3)
 >>> sim.reset(episode_seeds(0, 2))
 >>> policy = make_policy("proportional")
 >>> policy.reset(batch=2, n_uavs=3)
->>> a = policy.act(observe(sim, privileged=False))
+>>> a = policy.act(fleet_observation(sim))
 >>> a.shape, np.allclose(a.sum(axis=1), 1.0)
 ((2, 3), True)
 """
@@ -56,64 +56,13 @@ import numpy as np
 from uav_fleet_env.allocation import weights_to_allocation
 from uav_fleet_env.core import (
     ComponentLayout,
-    DegradationParams,
-    FleetSimulator,
-    MissionParams,
     inverse_growth_integral,
 )
-from uav_fleet_env.observation import fleet_state
+from uav_fleet_env.observation import FleetObservation
 
 # ------------------------------------------------------------------------------------------------
 # The interface
 # ------------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class FleetObservation:
-    """What a policy sees before one mission, for a batch of ``B`` fleets.
-
-    Fleets that are done (``active == False``) are frozen: a policy must still return a valid
-    row for them (it is validated, then ignored by the simulator).
-    """
-
-    health: np.ndarray
-    """(B, N, C) observed component healths, clipped to [0, 1] (1 = new, 0 = failed)."""
-    hover: np.ndarray
-    """(B,) hover distance of the upcoming mission, distance units."""
-    cruise: np.ndarray
-    """(B,) cruise distance of the upcoming mission, distance units."""
-    active: np.ndarray
-    """(B,) bool: the fleet is still flying."""
-    mission: MissionParams
-    """The published mission generator (distance range, cruise-fraction range)."""
-    layout: ComponentLayout
-    """Which component index is a hover/pusher bearing/coil."""
-    degradation: DegradationParams
-    """The published degradation model (population ranges), not the per-episode draws."""
-    sim: FleetSimulator | None = None
-    """The simulator itself: only handed to policies with ``privileged = True``."""
-
-    @property
-    def max_distance(self) -> float:
-        """Upper end of the mission distance, distance units (scales the centralized state)."""
-        return self.mission.max_distance
-
-    @property
-    def mean_cruise_fraction(self) -> float:
-        """Mean cruise fraction of future missions (the range's midpoint: it is uniform)."""
-        return float(np.mean(self.mission.cruise_fraction_range))
-
-    @property
-    def batch_size(self) -> int:
-        return self.health.shape[0]
-
-    @property
-    def n_uavs(self) -> int:
-        return self.health.shape[1]
-
-    def state(self) -> np.ndarray:
-        """(B, N*C + 2) float32 centralized state, exactly the env's ``state()``."""
-        return fleet_state(self.health, self.hover, self.cruise, self.max_distance)
 
 
 class Policy(ABC):

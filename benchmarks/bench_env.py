@@ -1,25 +1,52 @@
-"""Simulator speed: missions/s through the PettingZoo API and UAV-missions/s through the core.
+"""Simulator speed: missions/s through the PettingZoo API and UAV-missions/s through the core,
+side by side with the paper's public simulator; fleet-missions/s through the batched envs against
+the routes they replace.
 
-    python benchmarks/bench_env.py [--repeats 7]
+    python benchmarks/bench_env.py [--repeats 7] [--only core|batched] [--reference DIR]
 
-Medians over repeated runs (the machines are shared and noisy), single process, single thread.
-Targets (issue 2): >= 10,000 missions/s through ParallelEnv for 4 UAVs; >= 1,000,000
-UAV-missions/s through the batched core. The paper's public simulator runs ~260 missions/s for
-4 UAVs and ~80 for 12 (REFERENCE.md section 3): the speedup column divides by those.
+Medians over repeated runs (the machines are shared and noisy), single process, single thread,
+the repeats of the paths compared taken in turn so that load changes hit them all; every ratio
+is between two medians of the same run, and the machine's load average is printed with them.
+Targets: ParallelEnv, 4 UAVs: >= 20,000 missions/s on an idle machine and >= 25x the paper's
+simulator; the batched core: >= 1,000,000 UAV-missions/s.
+
+``--reference DIR``: the directory of the paper's public simulator (``UAV_gym_env.py`` and its
+modules, MIT licence; not shipped with this project). It is imported from there and stepped with
+the equal split; it imports the old ``gym`` package only for its ``Env`` base class and ``Box``
+space, so where ``gym`` is not installed this script stands in gymnasium's (the simulation code,
+where the time goes, runs unchanged). Without it the reference rows are left out.
+
+Batched envs (issue 14), each measured in the same run as its baseline, repeats interleaved so
+that load spikes hit both, and reported as the ratio of the medians: ``gym.make_vec`` of
+``uav_fleet/UAVFleetAllocation-v0`` with 256 fleets x 4 UAVs against one ``gym.make`` env
+(targets >= 300,000 fleet-missions/s and >= 30x); and, when stable-baselines3 is importable, the
+native SB3 vec env (``make_native_sb3_vec_env``) with 32 fleets x 4 UAVs against the SuperSuit
+route ``make_sb3_vec_env(uav_fleet_v0.parallel_env(n_uavs=4), num_vec_envs=32)`` (target >= 10x).
+Every env flies the equal split with the default parameters and auto-resets as it would in
+training, so the resets (one per ~50 missions per fleet) are in the timings.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
+import math
+import os
 import statistics
+import sys
 import time
+import types
+from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 
 from uav_fleet_env import uav_fleet_v0
 from uav_fleet_env.core import FleetSimulator, episode_seeds
 
-PAPER_MISSIONS_PER_S = {4: 260.0, 12: 80.0}
+ALLOCATION_ID = "uav_fleet/UAVFleetAllocation-v0"
+VEC_TARGET = (300_000.0, 30.0)  # fleet-missions/s, and x the single env
+SB3_TARGET = 10.0  # x the SuperSuit route
 
 
 def parallel_env_rate(n_uavs: int, missions: int) -> float:
@@ -30,6 +57,36 @@ def parallel_env_rate(n_uavs: int, missions: int) -> float:
     for _ in range(missions):
         env.step(actions)
         if not env.agents:
+            env.reset()
+    return missions / (time.perf_counter() - start)
+
+
+def load_reference(directory: str):
+    """The paper's ``UAVGymEnv`` class from ``directory`` (see the module docstring)."""
+    path = Path(directory)
+    if not (path / "UAV_gym_env.py").is_file():
+        raise SystemExit(f"--reference {directory}: no UAV_gym_env.py there")
+    if importlib.util.find_spec("gym") is None:
+        stand_in = types.ModuleType("gym")
+        stand_in.Env = gym.Env  # type: ignore[attr-defined]
+        stand_in.spaces = gym.spaces  # type: ignore[attr-defined]
+        stand_in.utils = gym.utils  # type: ignore[attr-defined]
+        sys.modules.update({"gym": stand_in, "gym.spaces": gym.spaces, "gym.utils": gym.utils})
+    sys.path.insert(0, str(path))
+    from UAV_gym_env import UAVGymEnv
+
+    return UAVGymEnv
+
+
+def reference_rate(env_class, n_uavs: int, missions: int) -> float:
+    """Missions/s of the paper's simulator (equal split, reset at every failure)."""
+    env = env_class(uav_number=n_uavs, max_distance=200)
+    action = np.full(n_uavs, 1.0 / n_uavs)
+    env.reset()
+    start = time.perf_counter()
+    for _ in range(missions):
+        _, _, terminated, _, _ = env.step(action)
+        if terminated:
             env.reset()
     return missions / (time.perf_counter() - start)
 
@@ -45,27 +102,148 @@ def core_rate(n_uavs: int, batch: int, missions: int) -> float:
     return missions * batch * n_uavs / (time.perf_counter() - start)
 
 
+def single_gym_rate(n_uavs: int, missions: int) -> float:
+    """Missions/s of one ``gym.make`` allocation env (with its checker wrappers), auto-reset."""
+    env = gym.make(ALLOCATION_ID, n_uavs=n_uavs)
+    action = np.ones(n_uavs, np.float32)
+    env.reset(seed=0)
+    start = time.perf_counter()
+    for _ in range(missions):
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+    return missions / (time.perf_counter() - start)
+
+
+def vector_rate(num_envs: int, n_uavs: int, steps: int) -> float:
+    """Fleet-missions/s of ``gym.make_vec`` (the native vector env), auto-resetting in place."""
+    envs = gym.make_vec(ALLOCATION_ID, num_envs=num_envs, n_uavs=n_uavs)
+    actions = np.ones((num_envs, n_uavs), np.float32)
+    envs.reset(seed=0)
+    for _ in range(16):  # past the first noise refill and into steady-state resets
+        envs.step(actions)
+    start = time.perf_counter()
+    for _ in range(steps):
+        envs.step(actions)
+    rate = steps * num_envs / (time.perf_counter() - start)
+    envs.close()
+    return rate
+
+
+def sb3_rate(venv, num_fleets: int, steps: int) -> float:
+    """Fleet-missions/s of an SB3 VecEnv with one slot per UAV (its num_envs)."""
+    actions = np.ones((venv.num_envs, 1), np.float32)
+    venv.seed(0)
+    venv.reset()
+    for _ in range(4):
+        venv.step(actions)
+    start = time.perf_counter()
+    for _ in range(steps):
+        venv.step(actions)
+    rate = steps * num_fleets / (time.perf_counter() - start)
+    venv.close()
+    return rate
+
+
+def interleaved(repeats: int, *measures) -> list[float]:
+    """Median of each measurement, the repeats taken in turn so that load changes hit them all."""
+    runs = [[m() for m in measures] for _ in range(repeats)]
+    return [statistics.median(r[i] for r in runs) for i in range(len(measures))]
+
+
+def batched_rows(repeats: int) -> list[tuple[str, str, float, str, float, str]]:
+    rows = []
+    b, n = 256, 4
+    single, vec = interleaved(
+        repeats, lambda: single_gym_rate(n, 3000), lambda: vector_rate(b, n, 200)
+    )
+    target_rate, target_ratio = VEC_TARGET
+    rows.append((f"gym.make, 1 fleet x {n} UAVs", "fleet-missions/s", single, "", 1.0, ""))
+    ok = vec >= target_rate and vec / single >= target_ratio
+    rows.append(
+        (
+            f"gym.make_vec, {b} fleets x {n} UAVs",
+            "fleet-missions/s",
+            vec,
+            "gym.make",
+            vec / single,
+            f">= {target_rate:,.0f}/s, >= {target_ratio:.0f}x: {'met' if ok else 'MISSED'}",
+        )
+    )
+    try:
+        import stable_baselines3  # noqa: F401
+    except ImportError:
+        rows.append(("native SB3 vec env", "", float("nan"), "", float("nan"), "no SB3: skipped"))
+        return rows
+    from uav_fleet_env.wrappers import make_native_sb3_vec_env, make_sb3_vec_env
+
+    fleets = 32
+    route, native = interleaved(
+        repeats,
+        lambda: sb3_rate(
+            make_sb3_vec_env(uav_fleet_v0.parallel_env(n_uavs=n), num_vec_envs=fleets), fleets, 25
+        ),
+        lambda: sb3_rate(make_native_sb3_vec_env(num_envs=fleets, n_uavs=n), fleets, 250),
+    )
+    rows.append((f"SuperSuit SB3 route, {fleets} x {n}", "fleet-missions/s", route, "", 1.0, ""))
+    ok = native / route >= SB3_TARGET
+    rows.append(
+        (
+            f"native SB3 vec env, {fleets} x {n}",
+            "fleet-missions/s",
+            native,
+            "SuperSuit route",
+            native / route,
+            f">= {SB3_TARGET:.0f}x: {'met' if ok else 'MISSED'}",
+        )
+    )
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument(
+        "--only", choices=("all", "core", "batched"), default="all", help="which table(s) to run"
+    )
+    parser.add_argument(
+        "--reference", metavar="DIR", help="the paper's public simulator, to run side by side"
+    )
     args = parser.parse_args()
+    if args.only != "core":
+        print(f"load average before the batched table: {load()}")
+        batched = batched_rows(args.repeats)
+        print(f"| batched path | unit | median of {args.repeats} | vs | ratio | target |")
+        print("|---|---|---:|---|---:|---|")
+        for name, unit, med, base, ratio, target in batched:
+            value, times = ("-", "-") if math.isnan(med) else (f"{med:,.0f}", f"{ratio:,.1f}x")
+            print(f"| {name} | {unit} | {value} | {base} | {times} | {target} |")
+        print()
+    if args.only == "batched":
+        return
 
-    rows = []
+    reference = load_reference(args.reference) if args.reference else None
+    print(f"load average before the core table: {load()}")
+    print(f"| path | unit | median of {args.repeats} | vs the paper's simulator |")
+    print("|---|---|---:|---:|")
     for n in (4, 12):
-        rates = [parallel_env_rate(n, 5000) for _ in range(args.repeats)]
-        med = statistics.median(rates)
-        rows.append((f"ParallelEnv, {n} UAVs", "missions/s", med, med / PAPER_MISSIONS_PER_S[n]))
+        measures = [lambda n=n: parallel_env_rate(n, 5000)]
+        if reference is not None:
+            measures.append(lambda n=n: reference_rate(reference, n, max(200, 2000 // n)))
+        meds = interleaved(args.repeats, *measures)
+        ratio = f"{meds[0] / meds[1]:,.1f}x" if reference is not None else "-"
+        print(f"| ParallelEnv, {n} UAVs | missions/s | {meds[0]:,.0f} | {ratio} |")
+        if reference is not None:
+            print(f"| paper's simulator, {n} UAVs | missions/s | {meds[1]:,.0f} | 1.0x |")
     for n, b in ((12, 1024), (4, 1024), (12, 64)):
         # Warm-up refills the noise buffers once before timing.
-        rates = [core_rate(n, b, 64) for _ in range(args.repeats)]
-        med = statistics.median(rates)
-        paper = PAPER_MISSIONS_PER_S[n] * n
-        rows.append((f"core, {b} fleets x {n} UAVs", "UAV-missions/s", med, med / paper))
+        med = interleaved(args.repeats, lambda n=n, b=b: core_rate(n, b, 64))[0]
+        print(f"| core, {b} fleets x {n} UAVs | UAV-missions/s | {med:,.0f} | |")
+    print(f"load average after: {load()}")
 
-    print(f"| path | unit | median of {args.repeats} | speedup vs paper's simulator |")
-    print("|---|---|---:|---:|")
-    for name, unit, med, speedup in rows:
-        print(f"| {name} | {unit} | {med:,.0f} | {speedup:,.0f}x |")
+
+def load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 if __name__ == "__main__":

@@ -35,8 +35,8 @@ import torch
 from allocator.checkpoint import load_policy
 from allocator.features import FleetFeatures
 from allocator.sac import set_torch_threads
-from baselines.harness import observe
 from uav_fleet_env.core import FleetSimulator, MissionParams, episode_seeds
+from uav_fleet_env.observation import fleet_observation
 
 
 def measure(
@@ -64,7 +64,7 @@ def measure(
         sim = FleetSimulator(n, mission=MissionParams(max_distance=features.max_distance))
         sim.reset(seeds)
         feats = FleetFeatures(features, sim.degradation)
-        feats.reset(observe(sim, privileged=False))
+        feats.reset(fleet_observation(sim))
         uniform = np.full((len(seeds), n), 1.0 / n)
         snap = np.repeat(np.floor(frac * lengths).astype(int), m)  # per replica
         ret = np.zeros(len(seeds))
@@ -72,7 +72,7 @@ def measure(
         q = np.full(len(seeds), np.nan)
         t = 0
         while live.any():
-            x = agent.scaling.obs(feats.observe(observe(sim, privileged=False)))
+            x = agent.scaling.obs(feats.observe(fleet_observation(sim)))
             act = uniform.copy()
             now = (snap == t) & ~sim.done
             if now.any():
@@ -109,10 +109,10 @@ def _prior_lengths(features, seeds) -> np.ndarray:
     sim = FleetSimulator(features.n_uavs, mission=MissionParams(max_distance=features.max_distance))
     sim.reset(seeds)
     feats = FleetFeatures(features, sim.degradation)
-    feats.reset(observe(sim, privileged=False))
+    feats.reset(fleet_observation(sim))
     uniform = np.full((len(seeds), features.n_uavs), 1.0 / features.n_uavs)
     while not sim.done.all():
-        feats.observe(observe(sim, privileged=False))
+        feats.observe(fleet_observation(sim))
         alloc = feats.allocation(uniform)
         hover, cruise = sim.mission_hover.copy(), sim.mission_cruise.copy()
         sim.step(alloc)

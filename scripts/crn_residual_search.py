@@ -27,7 +27,8 @@ import numpy as np
 
 from allocator.features import FeatureConfig, FleetFeatures
 from baselines.harness import evaluate
-from baselines.policies import FleetObservation, Policy, make_policy
+from baselines.policies import Policy, make_policy
+from uav_fleet_env.observation import FleetObservation
 
 N_INPUTS = 6
 TRAIN_SEED_BASE = 10_000

@@ -24,10 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines.harness import evaluate, observe
+from baselines.harness import evaluate
 from baselines.policies import OraclePolicy
 from baselines.stats import mean_ci
 from uav_fleet_env.core import FleetSimulator, MissionParams, episode_seeds
+from uav_fleet_env.observation import fleet_observation
 
 
 def plan(n_uavs: int, max_distance: float, episodes: int, candidates: int, seed: int,
@@ -41,7 +42,7 @@ def plan(n_uavs: int, max_distance: float, episodes: int, candidates: int, seed:
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(11,)))
     groups = np.arange(episodes)
     while not sim.done.all():
-        base = oracle.act(observe(sim, privileged=True))
+        base = oracle.act(fleet_observation(sim, privileged=True))
         pert = rng.dirichlet(np.full(n_uavs, concentration), size=len(base)) * n_uavs
         pert[::m] = 1.0  # replica 0 of every episode flies the oracle's allocation
         cand = base * pert
@@ -50,7 +51,7 @@ def plan(n_uavs: int, max_distance: float, episodes: int, candidates: int, seed:
         scratch.load_state_dict(sim.state_dict())
         scratch.step(cand)
         while not scratch.done.all():
-            scratch.step(oracle.act(observe(scratch, privileged=True)))
+            scratch.step(oracle.act(fleet_observation(scratch, privileged=True)))
         best = scratch.missions_completed.reshape(episodes, m).argmax(axis=1)  # first on ties
         chosen = cand.reshape(episodes, m, n_uavs)[groups, best]
         sim.step(np.repeat(chosen, m, axis=0))

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.harness import observe
 from baselines.policies import Policy
 from uav_fleet_env.core import FleetSimulator, MissionParams, episode_seeds
+from uav_fleet_env.observation import fleet_observation
 
 
 def assert_flies_exactly(
@@ -20,7 +20,7 @@ def assert_flies_exactly(
         p.reset(4, n_uavs)
     gap = 0.0
     for _ in range(60):
-        obs = observe(sim, privileged=False)
+        obs = fleet_observation(sim, privileged=False)
         expected = reference.act(obs)
         np.testing.assert_allclose(policy.act(obs), expected, rtol=0, atol=1e-6)
         gap = max(gap, float(np.abs(unlike.act(obs) - expected).max()))

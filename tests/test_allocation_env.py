@@ -65,6 +65,83 @@ def test_bad_actions_raise(action, match):
         env.step(action)
 
 
+@pytest.mark.parametrize(
+    "action, exc, match",
+    [
+        (["1.0", "1.0"], TypeError, "real share weights"),
+        (np.array([b"1", b"2"]), TypeError, "real share weights"),
+        (np.array([1 + 0j, 1.0]), TypeError, "real share weights"),
+        (np.array([True, False]), TypeError, "real share weights"),
+        (np.array([1.0, None]), TypeError, "real share weights"),
+        (None, TypeError, "real share weights"),
+        ("ab", TypeError, "real share weights"),
+        ([[1.0], [1.0, 2.0]], ValueError, "share weights"),
+        (1.0, ValueError, "shape"),
+        (np.ones((2, 1)), ValueError, "shape"),
+        (np.array([np.inf, 1.0]), ValueError, "inf"),
+    ],
+)
+def test_actions_that_are_not_share_weights_raise_naming_the_action(action, exc, match):
+    env = UAVFleetAllocationEnv(n_uavs=2)
+    env.reset(seed=0)
+    with pytest.raises(exc, match=match):
+        env.step(action)
+    assert env.num_moves == 0
+
+
+def test_any_numeric_dtype_is_a_weight_vector():
+    env = UAVFleetAllocationEnv(n_uavs=2)
+    env.reset(seed=0)
+    for action in ([1, 3], np.array([1, 3], np.uint8), np.array([1, 3], np.float16), (1.0, 3.0)):
+        _, _, _, _, info = env.step(action)
+        np.testing.assert_array_equal(info["allocation"], [0.25, 0.75])
+
+
+@pytest.mark.parametrize("n_uavs", [2, 4, 7])
+def test_huge_weights_still_wear_the_fleet(n_uavs):
+    """Weights whose sum overflows used to give an all-zero allocation: missions for free."""
+    env = UAVFleetAllocationEnv(n_uavs=n_uavs)
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.full(n_uavs, 4.5e307))
+    np.testing.assert_array_equal(info["allocation"], np.full(n_uavs, 1.0 / n_uavs))
+    assert (info["hover_distance"] > 0).all()
+    _, _, _, _, info = env.step(np.array([1e308] + [1.0] * (n_uavs - 1)))
+    assert info["allocation"][0] == 1.0 and info["allocation"].sum() == 1.0
+    missions, done = 2, False
+    while not done:
+        *_, term, trunc, _ = env.step(np.full(n_uavs, np.finfo(np.float32).max, np.float32))
+        missions, done = missions + 1, term or trunc
+    assert term and missions < 500
+
+
+@pytest.mark.parametrize(
+    "kwargs, exc, match",
+    [
+        ({"n_uavs": None}, TypeError, "n_uavs"),
+        ({"n_uavs": 10**9}, ValueError, "n_uavs.*GiB"),
+        ({"max_cycles": True}, TypeError, "max_cycles"),
+        ({"max_distance": "200"}, TypeError, "max_distance"),
+        ({"max_distance": 2e6}, ValueError, "MAX_DISTANCE"),
+        ({"n_hover_motors": None}, TypeError, "n_hover_motors"),
+    ],
+)
+def test_invalid_configuration_raises(kwargs, exc, match):
+    with pytest.raises(exc, match=match):
+        UAVFleetAllocationEnv(**kwargs)
+
+
+def test_missions_at_the_distance_bound_end_the_episode_with_finite_state():
+    env = UAVFleetAllocationEnv(n_uavs=1, max_distance=1e6)
+    for seed in range(30):
+        env.reset(seed=seed)
+        done = False
+        while not done:
+            obs, _, term, trunc, info = env.step(np.ones(1))
+            assert np.isfinite(info["health"]).all() and env.observation_space.contains(obs)
+            done = term or trunc
+        assert term
+
+
 def test_step_outside_an_episode_raises():
     env = UAVFleetAllocationEnv(n_uavs=2, max_cycles=1)
     with pytest.raises(RuntimeError, match="before reset"):

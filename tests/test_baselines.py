@@ -8,11 +8,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from baselines.harness import evaluate, observe
+from baselines.harness import evaluate
 from baselines.policies import (
     DEFAULT_POLICIES,
     POLICIES,
-    FleetObservation,
     OraclePolicy,
     StatePolicy,
     WearAwarePolicy,
@@ -32,7 +31,7 @@ from uav_fleet_env.core import (
     episode_seeds,
     integrate_mission,
 )
-from uav_fleet_env.observation import fleet_state
+from uav_fleet_env.observation import FleetObservation, fleet_observation, fleet_state
 
 FLEET_SIZES = (1, 2, 4, 12, 32)
 LAYOUT = ComponentLayout()
@@ -68,7 +67,7 @@ def test_every_policy_returns_a_simplex_while_flying(name, n):
     policy.reset(5, n)
     # Fly to the end of the shortest episode so done (frozen) fleets are seen too.
     for _ in range(400):
-        a = policy.act(observe(sim, policy.privileged))
+        a = policy.act(fleet_observation(sim, policy.privileged))
         assert_simplex(a, (5, n))
         sim.step(a)
         if sim.done.sum() >= 2:
@@ -198,8 +197,8 @@ def test_only_the_oracles_are_privileged():
 def test_wear_aware_never_gets_the_simulator():
     sim = FleetSimulator(3)
     sim.reset([1])
-    assert observe(sim, privileged=False).sim is None
-    assert_simplex(WearAwarePolicy().act(observe(sim, False)), (1, 3))
+    assert fleet_observation(sim, privileged=False).sim is None
+    assert_simplex(WearAwarePolicy().act(fleet_observation(sim, False)), (1, 3))
 
 
 def test_wear_aware_reset_forgets_the_episode():
@@ -211,7 +210,7 @@ def test_wear_aware_reset_forgets_the_episode():
         p.reset(3, 4)
         allocs = []
         for _ in range(30):
-            allocs.append(p.act(observe(sim, False)))
+            allocs.append(p.act(fleet_observation(sim, False)))
             sim.step(allocs[-1])
         runs.append(np.stack(allocs))
     np.testing.assert_array_equal(runs[0], runs[1])
@@ -226,7 +225,7 @@ def test_state_policy_sees_the_centralized_state_and_normalises_weights():
         seen.append(state)
         return np.tile([2.0, 1.0, 1.0], (state.shape[0], 1))
 
-    a = StatePolicy(fn, output="weights").act(observe(sim, False))
+    a = StatePolicy(fn, output="weights").act(fleet_observation(sim, False))
     np.testing.assert_allclose(a, np.tile([0.5, 0.25, 0.25], (2, 1)))
     expected = fleet_state(sim.health, sim.mission_hover, sim.mission_cruise, 200.0)
     np.testing.assert_array_equal(seen[0], expected)

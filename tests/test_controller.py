@@ -48,3 +48,17 @@ def test_controller_rejects_another_fleet_or_mission_range():
         FleetController(
             checkpoint, uav_fleet_v0.parallel_env(n_uavs=4, degradation={"wear_scale": 3e-4})
         )
+
+
+def test_controller_before_reset_or_after_the_episode_says_reset_first():
+    env = uav_fleet_v0.parallel_env(n_uavs=4, max_distance=200)
+    controller = FleetController(PRETRAINED / "uav_fleet_v0-n4.pt", env)
+    with pytest.raises(RuntimeError, match="reset the env first"):
+        controller(env)
+    env.reset(seed=3)
+    while env.agents:
+        env.step(controller(env))
+    with pytest.raises(RuntimeError, match="episode has ended: reset the env first"):
+        controller(env)
+    env.reset(seed=3)
+    assert set(controller(env)) == set(env.agents)

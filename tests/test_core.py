@@ -2,22 +2,30 @@
 
 from __future__ import annotations
 
+import math
+from fractions import Fraction
+
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from uav_fleet_env.core import (
+    ComponentLayout,
     DegradationParams,
     FleetSimulator,
     MissionParams,
+    dynamics,
     episode_seeds,
     growth_integral,
     integrate_mission,
     inverse_growth_integral,
     lognormal_wear,
+    simulator,
     streams,
 )
+from uav_fleet_env.core.dynamics import MIN_LOG_GROWTH
+from uav_fleet_env.core.params import MAX_DISTANCE, MAX_WEAR_RATE, MIN_WEAR_RATE
 
 FLEET_SIZES = [1, 2, 4, 12, 32]
 
@@ -262,3 +270,295 @@ def test_state_dict_round_trip_continues_exactly():
         np.testing.assert_array_equal(oa.reward, ob.reward)
     with pytest.raises(ValueError, match="shape"):
         FleetSimulator(3).load_state_dict(a.state_dict())
+
+
+# -- long missions: the overflow branch, and bit-for-bit equality everywhere else (issue 13) -----
+
+
+def _integrate_mission_before_cap(
+    health, factor, threshold, log_severity, distance, z, wear_mean, wear_var, log_pre_growth
+):
+    """``integrate_mission`` as it was before overflowing regimes were capped (verbatim): results
+    must not change by one bit wherever it stayed finite."""
+    lg1 = max(log_pre_growth, MIN_LOG_GROWTH)
+    lg2 = np.maximum(log_severity, MIN_LOG_GROWTH)
+    pre = health > threshold
+    l1 = np.where(pre, distance, 0.0)
+    e1 = np.expm1(l1 * lg1)
+    i1 = e1 / lg1
+    w1 = lognormal_wear(
+        wear_mean * factor * i1, wear_var * factor * factor * e1 * (e1 + 2) / (2 * lg1), z[..., 0]
+    )
+    margin = health - threshold
+    cross = pre & (w1 >= margin)
+    h1 = health - w1
+    f1 = factor * (1.0 + e1)
+    x1 = l1
+    if cross.any():
+        y = np.where(cross, margin * i1 / np.where(cross, w1, 1.0), 0.0)
+        x1 = np.where(cross, np.log1p(y * lg1) / lg1, l1)
+        h1 = np.where(cross, threshold, h1)
+        f1 = np.where(cross, factor * (1.0 + y * lg1), f1)
+    l2 = np.maximum(distance - x1, 0.0)
+    if not l2.any():
+        return h1, f1, np.full_like(h1, np.inf)
+    e2 = np.expm1(l2 * lg2)
+    i2 = e2 / lg2
+    w2 = lognormal_wear(
+        wear_mean * f1 * i2, wear_var * f1 * f1 * e2 * (e2 + 2) / (2 * lg2), z[..., 1]
+    )
+    h2 = h1 - w2
+    f2 = f1 * (1.0 + e2)
+    progress = np.full_like(h2, np.inf)
+    crossed_zero = (h2 < 0) & (h1 >= 0)
+    if crossed_zero.any():
+        y0 = np.where(crossed_zero, h1 * i2 / np.where(crossed_zero, w2, 1.0), 0.0)
+        x0 = inverse_growth_integral(y0, log_severity)
+        frac = (x1 + x0) / np.where(crossed_zero, distance, 1.0)
+        progress = np.where(crossed_zero, frac, np.inf)
+    return h2, f2, progress
+
+
+def _random_mission_inputs(rng, shape, log10_distance, max_severity, pre_growth, rate):
+    """Arbitrary states (any health, threshold, factor) and a distance per component."""
+    c = shape[-1]
+    health = rng.uniform(-0.05, 1.0, shape)
+    threshold = rng.uniform(0.01, 1.0, shape)
+    factor = np.exp(rng.uniform(0.0, 6.0, shape))
+    log_severity = np.log(rng.uniform(1.0, max_severity, shape))
+    distance = 10.0 ** rng.uniform(-3.0, log10_distance, shape) * (rng.random(shape) < 0.9)
+    z = rng.standard_normal((*shape, 2), dtype=np.float32)
+    wear_mean = rate * rng.uniform(0.2, 1.0, c)
+    wear_var = wear_mean**2 * rng.uniform(0.0, 1 / 3, c)  # a uniform u: variance <= mean**2 / 3
+    return health, factor, threshold, log_severity, distance, z, wear_mean, wear_var, pre_growth
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    log10_distance=st.floats(0.0, math.log10(MAX_DISTANCE)),
+    max_severity=st.floats(1.0, 2.0),
+    log_pre_growth=st.floats(0.0, math.log(1.999)),
+    rate=st.sampled_from([1e-9, 6e-4, 1e-2]),
+)
+def test_capping_changes_nothing_where_the_old_formulas_stay_finite(
+    seed, log10_distance, max_severity, log_pre_growth, rate
+):
+    """Batched with overflowing rows or not, every UAV whose old result involved no overflow (no
+    FloatingPointError with over/invalid raising) gets bit-identical health, factor, progress;
+    every other one now gets finite health and factor and a progress in [0, 1]."""
+    rng = np.random.default_rng(seed)
+    args = _random_mission_inputs(rng, (16, 10), log10_distance, max_severity, log_pre_growth, rate)
+    health, factor, progress = integrate_mission(*args)
+    assert np.isfinite(health).all() and np.isfinite(factor).all()
+    crossed = np.isfinite(progress)
+    assert ((progress[crossed] >= 0) & (progress[crossed] <= 1)).all()
+    for u in range(16):
+        row = tuple(a[u] if isinstance(a, np.ndarray) and a.ndim > 1 else a for a in args)
+        try:
+            with np.errstate(over="raise", invalid="raise"):
+                old = _integrate_mission_before_cap(*row)
+        except FloatingPointError:
+            continue
+        for x, y in zip(old, (health[u], factor[u], progress[u]), strict=True):
+            np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize("n_uavs, max_distance", [(1, 200.0), (4, 200.0), (12, 1000.0)])
+def test_cap_is_never_reached_in_normal_missions(monkeypatch, n_uavs, max_distance):
+    """Whole episodes: the capped recomputation is never entered, and every health equals the
+    old formula's bit for bit."""
+    calls = {"regime": 0, "wear_regime": 0}
+
+    def counting(name, fn):
+        def wrapped(*args):
+            calls[name] += 1
+            return fn(*args)
+
+        return wrapped
+
+    monkeypatch.setattr(dynamics, "_regime", counting("regime", dynamics._regime))
+    monkeypatch.setattr(dynamics, "_wear_regime", counting("wear_regime", dynamics._wear_regime))
+    seeds = episode_seeds(3, 64)
+    alloc = np.random.default_rng(0).dirichlet(np.ones(n_uavs), size=(400, len(seeds)))
+
+    def run():
+        sim = FleetSimulator(n_uavs, mission=MissionParams(max_distance=max_distance))
+        sim.reset(seeds)
+        trace = []
+        for a in alloc:
+            if sim.done.all():
+                break
+            sim.step(a)
+            trace.append((sim.health.copy(), sim.factor.copy()))
+        return trace
+
+    new = run()
+    assert calls["wear_regime"] > 0 and calls["regime"] == calls["wear_regime"]
+    monkeypatch.setattr(simulator, "integrate_mission", _integrate_mission_before_cap)
+    old = run()
+    assert len(new) == len(old) > 10
+    for x, y in zip(new, old, strict=True):
+        np.testing.assert_array_equal(x[0], y[0])
+        np.testing.assert_array_equal(x[1], y[1])
+
+
+@pytest.mark.parametrize("severity", [(1.004, 1.012), (2.0, 2.0)])
+@pytest.mark.parametrize("pre_onset_growth", [1.001, 1.999])
+def test_missions_up_to_the_distance_bound_fail_with_finite_state(severity, pre_onset_growth):
+    """The old formulas gave NaN health here (so ``health < 0`` never fired) and inf factors."""
+    params = DegradationParams(
+        bearing_severity_range=severity,
+        coil_severity_range=severity,
+        pre_onset_growth=pre_onset_growth,
+    )
+    sim = FleetSimulator(1, degradation=params, mission=MissionParams(max_distance=MAX_DISTANCE))
+    sim.reset(episode_seeds(0, 200))
+    for distance in (3e4, 1e5, MAX_DISTANCE):
+        d = np.full(sim.health.shape, distance)
+        health, factor, progress = integrate_mission(
+            sim.health, sim.factor, sim.threshold, sim._log_severity, d, sim._noise,
+            sim._wear_mean, sim._wear_var, sim._log_pre_growth,
+        )  # fmt: skip
+        assert np.isfinite(health).all() and (health < -1.0).all()
+        assert np.isfinite(factor).all() and (factor >= sim.factor).all()
+        assert ((progress > 0) & (progress <= 1)).all()
+        # No component lasts 3e4 units: the crossing lies within the first few thousand.
+        assert (progress * distance < 5e3).all()
+    # The same crossing whatever the distance once it is decided: the cap only cuts what follows.
+    at = {}
+    for distance in (2e4, MAX_DISTANCE):
+        _, _, p = integrate_mission(
+            sim.health, sim.factor, sim.threshold, sim._log_severity,
+            np.full(sim.health.shape, distance), np.zeros_like(sim._noise),
+            sim._wear_mean, sim._wear_var, sim._log_pre_growth,
+        )  # fmt: skip
+        at[distance] = p * distance
+    np.testing.assert_allclose(at[2e4], at[MAX_DISTANCE], rtol=1e-6)
+    out = sim.step(np.ones((200, 1)))
+    assert np.isfinite(sim.health).all() and np.isfinite(sim.factor).all()
+    assert out.failed[out.distance > 5e3].all()
+    assert (out.first_failure[out.failed] >= 0).all()
+
+
+def test_wear_cap_decides_the_outcome():
+    """At the cap the mean wear is WEAR_CAP and the lognormal spread is small: even a 20-sigma
+    low draw wears far more than a whole health."""
+    lg = np.array([MIN_LOG_GROWTH, math.log(1.001), math.log(2.0)])
+    for rate in (MIN_WEAR_RATE, 6e-4, MAX_WEAR_RATE):
+        cap = np.log1p(dynamics.WEAR_CAP * lg / rate) / lg
+        e = np.expm1(cap * lg)
+        mean = rate * e / lg
+        np.testing.assert_allclose(mean, dynamics.WEAR_CAP, rtol=1e-9)
+        w = lognormal_wear(mean, rate**2 / 3 * e * (e + 2) / (2 * lg), np.full(3, -20.0))
+        assert (w > 100.0).all() and np.isfinite(e * (e + 2)).all()
+
+
+# -- parameters: types, bounds, and the memory guard ---------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "kwargs, exc, match",
+    [
+        ({"wear_scale": "2e-4"}, TypeError, "wear_scale"),
+        ({"wear_scale": None}, TypeError, "wear_scale"),
+        ({"initial_factor": True}, TypeError, "initial_factor"),
+        ({"pre_onset_growth": 1 + 0j}, TypeError, "pre_onset_growth"),
+        ({"initial_health_mean": [0.9]}, TypeError, "initial_health_mean"),
+        ({"sparse_depth": float("nan")}, ValueError, "sparse_depth"),
+        ({"initial_factor": float("inf")}, ValueError, "initial_factor"),
+        ({"wear_scale": 10**400}, ValueError, "wear_scale"),
+        ({"onset_threshold_range": "ab"}, TypeError, "onset_threshold_range"),
+        ({"onset_threshold_range": 0.5}, TypeError, "onset_threshold_range"),
+        ({"onset_threshold_range": None}, TypeError, "onset_threshold_range"),
+        ({"onset_threshold_range": (0.4, "0.6")}, TypeError, r"onset_threshold_range\[1\]"),
+        ({"coil_severity_range": (True, 1.01)}, TypeError, r"coil_severity_range\[0\]"),
+        ({"bearing_wear_range": (1.0, 2.0, 3.0)}, ValueError, "bearing_wear_range"),
+        ({"initial_health_scheme": None}, TypeError, "initial_health_scheme"),
+        ({"initial_health_scheme": ["sparse"]}, TypeError, "initial_health_scheme"),
+        ({"wear_scale": 0.3}, ValueError, "MAX_WEAR_RATE"),
+        ({"initial_factor": 1e4}, ValueError, "MAX_WEAR_RATE"),
+        ({"wear_scale": 1e-13}, ValueError, "MIN_WEAR_RATE"),
+        ({"bearing_wear_range": (0.0, 1e-9)}, ValueError, "MIN_WEAR_RATE"),
+    ],
+)
+def test_degradation_params_name_the_bad_field(kwargs, exc, match):
+    with pytest.raises(exc, match=match):
+        DegradationParams(**kwargs)
+
+
+@pytest.mark.parametrize(
+    "kwargs, exc, match",
+    [
+        ({"max_distance": "200"}, TypeError, "max_distance"),
+        ({"max_distance": True}, TypeError, "max_distance"),
+        ({"max_distance": None}, TypeError, "max_distance"),
+        ({"max_distance": float("inf")}, ValueError, "max_distance"),
+        ({"max_distance": MAX_DISTANCE * 1.000001}, ValueError, "MAX_DISTANCE"),
+        ({"min_distance": b"0"}, TypeError, "min_distance"),
+        ({"cruise_fraction_range": "0.3"}, TypeError, "cruise_fraction_range"),
+        ({"cruise_fraction_range": (0.3, None)}, TypeError, "cruise_fraction_range"),
+        ({"segment_order": 1}, TypeError, "segment_order"),
+    ],
+)
+def test_mission_params_name_the_bad_field(kwargs, exc, match):
+    with pytest.raises(exc, match=match):
+        MissionParams(**kwargs)
+
+
+def test_params_store_plain_floats():
+    """A Fraction, a numpy scalar or a list computes like the float it means (no object arrays)."""
+    d = DegradationParams(wear_scale=Fraction(1, 5000), coil_wear_range=[np.float32(1.0), 4])
+    assert d.wear_scale == 2e-4 and type(d.wear_scale) is float
+    assert d.coil_wear_range == (1.0, 4.0) and d == DegradationParams()
+    m = MissionParams(max_distance=np.int64(200), cruise_fraction_range=np.array([0.3, 0.7]))
+    assert m == MissionParams() and type(m.max_distance) is float
+    assert MissionParams(max_distance=MAX_DISTANCE).max_distance == MAX_DISTANCE
+    assert ComponentLayout(np.int64(4)).n_components == 10
+    assert ComponentLayout(6.0).n_components == 14
+    sim = FleetSimulator(2, degradation=d, mission=m)
+    sim.reset([0])
+    assert sim._wear_mean.dtype == np.float64
+
+
+@pytest.mark.parametrize(
+    "n_hover_motors, exc",
+    [(True, TypeError), ("4", TypeError), (None, TypeError), (2.5, ValueError)],
+)
+def test_component_layout_needs_an_integer(n_hover_motors, exc):
+    with pytest.raises(exc, match="n_hover_motors"):
+        ComponentLayout(n_hover_motors)
+
+
+@pytest.mark.parametrize(
+    "n_uavs, exc, match",
+    [
+        (None, TypeError, "n_uavs"),
+        (True, TypeError, "n_uavs"),
+        ("4", TypeError, "n_uavs"),
+        (float("inf"), ValueError, "n_uavs"),
+        (10**9, ValueError, "n_uavs=1000000000 .* GiB .*MAX_FLEET_BYTES"),
+        (10**40, ValueError, "n_uavs=.* GiB"),
+    ],
+)
+def test_simulator_refuses_bad_or_gigantic_fleets(n_uavs, exc, match):
+    with pytest.raises(exc, match=match):
+        FleetSimulator(n_uavs)
+
+
+def test_memory_estimate_covers_a_measured_fleet():
+    """BYTES_PER_COMPONENT is an upper estimate of a reset's and a failing mission's peak."""
+    import tracemalloc
+
+    n = 2000
+    tracemalloc.start()
+    try:
+        sim = FleetSimulator(n, mission=MissionParams(max_distance=MAX_DISTANCE))
+        sim.reset([0])
+        sim.step(np.full((1, n), 1.0 / n))
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak <= simulator.fleet_bytes(n, sim.n_components)
+    with pytest.raises(ValueError, match="n_uavs"):
+        FleetSimulator(simulator.MAX_FLEET_BYTES // (10 * simulator.BYTES_PER_COMPONENT) + 1)

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from allocator.features import FeatureConfig, FleetFeatures
-from baselines.harness import observe
 from baselines.policies import make_policy
 from uav_fleet_env.core import FleetSimulator, episode_seeds
+from uav_fleet_env.observation import fleet_observation
 
 
 def _sim(n_uavs: int, batch: int = 3) -> FleetSimulator:
@@ -23,7 +23,7 @@ def test_layout_starts_with_the_state_and_has_the_declared_size(kind, n_uavs):
     sim = _sim(n_uavs)
     cfg = FeatureConfig(n_uavs=n_uavs, kind=kind)
     feats = FleetFeatures(cfg)
-    obs = observe(sim, privileged=False)
+    obs = fleet_observation(sim, privileged=False)
     feats.reset(obs)
     x = feats.observe(obs)
     assert x.shape == (3, cfg.obs_dim) and x.dtype == np.float32 and np.isfinite(x).all()
@@ -36,9 +36,9 @@ def test_prognostic_shares_follow_the_wear_aware_filter():
     feats = FleetFeatures(FeatureConfig(n_uavs=4, kind="prognostic"))
     reference = make_policy("wear_aware", lookahead_weight=0.0)
     reference.reset(3, 4)
-    feats.reset(observe(sim, privileged=False))
+    feats.reset(fleet_observation(sim, privileged=False))
     for _ in range(20):
-        obs = observe(sim, privileged=False)
+        obs = fleet_observation(sim, privileged=False)
         x = feats.observe(obs)
         shares = x[:, -5:-1]
         expected = reference.act(obs)
@@ -51,10 +51,10 @@ def test_wear_rate_estimate_rises_after_onset():
     sim = FleetSimulator(1)
     sim.reset([3])
     feats = FleetFeatures(FeatureConfig(n_uavs=1, kind="wear_rate"))
-    feats.reset(observe(sim, privileged=False))
+    feats.reset(fleet_observation(sim, privileged=False))
     first = None
     while not sim.done[0]:
-        obs = observe(sim, privileged=False)
+        obs = fleet_observation(sim, privileged=False)
         x = feats.observe(obs)[0, 12:]
         first = x if first is None else first
         feats.record(np.ones((1, 1)), obs.hover, obs.cruise)
@@ -73,19 +73,22 @@ def test_slot_reset_equals_a_fresh_episode(kind):
     alloc = np.array([0.5, 0.3, 0.2])
     cfg = FeatureConfig(n_uavs=3, kind=kind)
     batch, feats = _sim(3, batch=2), FleetFeatures(cfg)
-    feats.reset(observe(batch, privileged=False))
+    feats.reset(fleet_observation(batch, privileged=False))
     for _ in range(12):
-        obs = observe(batch, privileged=False)
+        obs = fleet_observation(batch, privileged=False)
         feats.observe(obs)
         feats.record(np.tile(alloc, (2, 1)), obs.hover, obs.cruise)
         batch.step(np.tile(alloc, (2, 1)))
     batch.reset_fleets([1], [123])
-    feats.reset(observe(batch, privileged=False), np.array([1]))
+    feats.reset(fleet_observation(batch, privileged=False), np.array([1]))
     single, fresh = FleetSimulator(3), FleetFeatures(cfg)
     single.reset([123])
-    fresh.reset(observe(single, privileged=False))
+    fresh.reset(fleet_observation(single, privileged=False))
     for _ in range(12):
-        ob, os_ = observe(batch, privileged=False), observe(single, privileged=False)
+        ob, os_ = (
+            fleet_observation(batch, privileged=False),
+            fleet_observation(single, privileged=False),
+        )
         np.testing.assert_allclose(feats.observe(ob)[1], fresh.observe(os_)[0], rtol=1e-6)
         feats.record(np.tile(alloc, (2, 1)), ob.hover, ob.cruise)
         fresh.record(alloc[None], os_.hover, os_.cruise)
@@ -109,10 +112,10 @@ def test_residual_uniform_action_flies_exactly_its_prior(prior):
     feats = FleetFeatures(FeatureConfig(n_uavs=4, action="residual", prior=prior))
     reference = make_policy(prior)
     reference.reset(3, 4)
-    feats.reset(observe(sim, privileged=False))
+    feats.reset(fleet_observation(sim, privileged=False))
     uniform = np.full((3, 4), 0.25, np.float32)
     for _ in range(20):
-        obs = observe(sim, privileged=False)
+        obs = fleet_observation(sim, privileged=False)
         feats.observe(obs)
         alloc = feats.allocation(uniform)
         np.testing.assert_allclose(alloc, reference.act(obs), rtol=1e-12, atol=1e-12)
@@ -123,7 +126,7 @@ def test_residual_uniform_action_flies_exactly_its_prior(prior):
 def test_residual_action_reweights_the_prior_and_stays_on_the_simplex():
     sim = _sim(3)
     feats = FleetFeatures(FeatureConfig(n_uavs=3, action="residual"))
-    obs = observe(sim, privileged=False)
+    obs = fleet_observation(sim, privileged=False)
     feats.reset(obs)
     feats.observe(obs)
     prior = feats.allocation(np.full((3, 3), 1 / 3))

@@ -276,3 +276,23 @@ def test_cli_rejects_bad_input(tmp_path, capsys, bad, message):
     assert e.value.code == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "r.json").exists()
+
+
+def test_evaluate_refuses_more_episodes_than_memory_allows_before_running():
+    """1e9 episodes of two policies would need ~70 GB of per-episode results: refused at once,
+    naming episodes (the old harness built a 36 GB list of seeds before the first episode)."""
+    import tracemalloc
+
+    tracemalloc.start()
+    with pytest.raises(ValueError, match=r"episodes=1000000000 with 2 policies .* GiB"):
+        evaluate(["equal", "proportional"], 2, 200.0, episodes=10**9, seed=0)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert peak < 50 * 2**20
+
+
+def test_evaluate_seeds_are_episode_seeds_and_negative_seed_is_named():
+    seeds = np.random.SeedSequence(3).generate_state(5)
+    assert [int(s) for s in seeds] == episode_seeds(3, 5)
+    with pytest.raises(ValueError, match="seed=-1"):
+        evaluate(["equal"], 2, 200.0, episodes=5, seed=-1)

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import csv
+import itertools
 import json
+import os
 import shlex
 import shutil
 import subprocess
@@ -118,22 +120,26 @@ def test_behaviour_cloning_starts_sac_from_the_warmup_policy(tmp_path):
     cfg = cfg.resolved()
     trainer = train_mod.Trainer(cfg, RunDirectory.create(tmp_path / "r", cfg.to_dict(), "test"))
     trainer.start()
-    obs = trainer.observe()
+    scale = trainer.agent.scaling
+    obs = scale.obs(trainer.envs.observe())
     for _ in range(cfg.warmup_steps):  # fill the buffer the way run_loop's warm-up does
         action = trainer._warmup_actions(obs)
-        alloc = action.astype(float) / action.sum(1, keepdims=True)
-        hover, cruise = trainer.sim.mission_hover.copy(), trainer.sim.mission_cruise.copy()
-        trainer.sim.step(alloc)
-        trainer.features.record(alloc, hover, cruise)
-        nxt = trainer.observe()
+        t = trainer.envs.step(action)
         flags = np.zeros(len(obs), bool)
-        trainer.agent.buffer.add(obs, action, np.ones(len(obs)), nxt, flags, flags)
-        obs = nxt
-    shares = torch.as_tensor(obs[:, cfg.feature_config().shares_slice])
+        trainer.agent.buffer.add(obs, action, np.ones(len(obs)), scale.obs(t.final_obs), flags,
+                                 flags)  # fmt: skip
+        obs = scale.obs(t.obs)
+    # The warm-up states whose shares are far from equal (fresh fleets are nearly equal, and so
+    # is the initial actor): there the actor has to learn them.
+    seen = trainer.agent.buffer.obs[: trainer.agent.buffer.size]
+    shares = torch.as_tensor(seen[:, cfg.feature_config().shares_slice])
+    far = (shares - 1 / 3).abs().amax(1) > 0.1
+    seen, shares = seen[far.numpy()], shares[far]
+    assert len(seen) >= 20
 
     def error() -> float:
         with torch.no_grad():
-            pred = trainer.agent.actor(torch.as_tensor(obs)).deterministic
+            pred = trainer.agent.actor(torch.as_tensor(seen)).deterministic
         return float((pred - shares).abs().mean())
 
     before = error()
@@ -151,17 +157,70 @@ def test_two_seeded_runs_are_identical(tmp_path):
     assert (a / "episodes.csv").read_text() != (c / "episodes.csv").read_text()
 
 
+LOGS = ("metrics.csv", "episodes.csv", "eval.csv")
+"""Every CSV a run writes."""
+
+
+def log_rows(path: Path, name: str) -> list[list[str]]:
+    """A CSV log's rows, header first, without metrics.csv's wall clock (elapsed_s)."""
+    with (path / name).open(newline="") as f:
+        rows = list(csv.reader(f))
+    if "elapsed_s" in rows[0]:
+        i = rows[0].index("elapsed_s")
+        rows = [r[:i] + r[i + 1 :] for r in rows]
+    return rows
+
+
+def assert_same_logs(a: Path, b: Path) -> None:
+    """Row for row the same CSV logs (metrics.csv up to its clock)."""
+    for name in LOGS:
+        rows_a, rows_b = log_rows(a, name), log_rows(b, name)
+        assert rows_a[0] == rows_b[0], name
+        for k, (row_a, row_b) in enumerate(itertools.zip_longest(rows_a, rows_b)):
+            assert row_a == row_b, f"{name} line {k + 1}: {row_a} != {row_b}"
+
+
+class Interrupted(Exception):
+    """A crash in the middle of a run."""
+
+
 def test_resume_equals_an_uninterrupted_run(tmp_path):
     whole = run(tmp_path / "whole", 60)
     part = run(tmp_path / "part", 40)
     train_mod.main(["--resume", str(part), "--total-steps", "60"])
     assert_same_weights(actor_weights(whole), actor_weights(part))
-    for name in ("eval.csv", "episodes.csv"):
-        assert (whole / name).read_text() == (part / name).read_text(), name
+    assert_same_logs(whole, part)
     # the resumed run's clock goes on from its checkpoint instead of starting again at 0
     with (part / "metrics.csv").open() as f:
         elapsed = [float(r["elapsed_s"]) for r in csv.DictReader(f)]
     assert len(elapsed) == 6 and elapsed == sorted(elapsed) and elapsed[0] > 0
+
+
+@pytest.mark.parametrize("extra", [[], ["--max-cycles", "1"]], ids=["episodes", "every-step"])
+def test_a_run_interrupted_after_its_checkpoint_resumes_to_the_same_logs(
+    tmp_path, monkeypatch, extra
+):
+    """A run that dies past its last checkpoint (step 40) has logged rows that the resumed run
+    logs again: they must be dropped, exactly. With --max-cycles 1 every step ends episodes,
+    the step right after the checkpoint (41) included."""
+    whole = run(tmp_path / "whole", 60, *extra)
+    log_episodes = train_mod.Trainer._log_episodes
+
+    def crash_after_step_44(self, slots, missions):
+        log_episodes(self, slots, missions)
+        if self.progress.step >= 45:
+            raise Interrupted
+
+    monkeypatch.setattr(train_mod.Trainer, "_log_episodes", crash_after_step_44)
+    with pytest.raises(Interrupted):
+        run(tmp_path / "part", 60, *extra)
+    part = tmp_path / "part"
+    assert torch.load(part / "last.pt", weights_only=True)["progress"]["step"] == 40
+    assert int(log_rows(part, "episodes.csv")[-1][0]) > 40  # rows past the checkpoint
+    monkeypatch.undo()
+    train_mod.main(["--resume", str(part)])
+    assert_same_weights(actor_weights(whole), actor_weights(part))
+    assert_same_logs(whole, part)
 
 
 def test_a_run_from_before_residual_actions_resumes_as_it_was_trained(tmp_path):
@@ -225,13 +284,85 @@ def test_existing_run_directory_is_never_overwritten(tmp_path):
         (["--features", "state"], "features must be 'prognostic'"),
         (["--actor-delay", "-1"], "actor_delay"),
         (["--actor-lr", "-0.00001"], "actor_lr"),
+        # refused before the run directory exists, not by the trainer inside it
+        (["--seed", "-1"], "seed must be >= 0"),
+        (["--eval-seed", "-1"], "eval_seed must be >= 0"),
+        (["--torch-threads", "0"], "torch_threads must be >= 1"),
+        (["--reward-scale", "-1"], "reward_scale must be > 0"),
+        (["--reward-scale", "nan"], "reward_scale must be a finite number"),
+        (["--reward-scale", "0"], "reward_scale must be > 0"),  # not replaced by the default
+        (["--lr", "inf"], "lr must be a finite number"),
+        (["--actor-lr", "inf"], "actor_lr must be a finite number"),
+        (["--gamma", "nan"], "gamma must be a finite number"),
+        (["--initial-alpha", "inf"], "initial_alpha must be a finite number"),
+        (["--max-distance", "0"], "max_distance"),  # was a ZeroDivisionError
+        (["--max-distance", "inf"], "max_distance"),
+        (["--warmup-concentration", "inf"], "warmup_concentration"),
+        (["--hidden-sizes", "1000000000"], "parameters"),  # refused before allocating
+        (["--buffer-size", "1000000000000"], "GiB of replay memory"),  # was a mid-run failure
     ],
 )
 def test_invalid_hyperparameters_are_rejected(tmp_path, capsys, args, match):
-    with pytest.raises(SystemExit):
+    with pytest.raises(SystemExit) as exit_:
         run(tmp_path / "bad", 40, *args)
+    assert exit_.value.code == 2
     assert match in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
+
+
+def test_an_out_that_cannot_be_a_run_directory_is_named(tmp_path, capsys, monkeypatch):
+    a_file = tmp_path / "file"
+    a_file.write_text("not a directory")
+    for out, words in ((a_file, "is an existing file"), (a_file / "run", "cannot create")):
+        with pytest.raises(SystemExit) as exit_:
+            run(out, 40)
+        assert exit_.value.code == 2
+        err = capsys.readouterr().err
+        assert str(out) in err and words in err, err
+    assert a_file.read_text() == "not a directory"
+    # a read-only parent (simulated: root may write anywhere): no half-made directory remains
+    write_text = Path.write_text
+
+    def read_only(path, *args, **kwargs):
+        if path.name == "config.json":
+            raise PermissionError(13, "Permission denied", str(path))
+        return write_text(path, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "write_text", read_only)
+    with pytest.raises(SystemExit) as exit_:
+        run(tmp_path / "new" / "run", 40)
+    assert exit_.value.code == 2
+    assert "Permission denied" in capsys.readouterr().err
+    assert not (tmp_path / "new").exists()
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() == 0, reason="root writes anyway")
+def test_an_out_under_a_read_only_directory_is_named(tmp_path, capsys):
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        with pytest.raises(SystemExit) as exit_:
+            run(locked / "run", 40)
+    finally:
+        locked.chmod(0o700)
+    assert exit_.value.code == 2
+    assert str(locked / "run") in capsys.readouterr().err
+    assert not (locked / "run").exists()
+
+
+def test_resume_refuses_a_total_that_trains_nothing(tmp_path, capsys):
+    out = run(tmp_path / "run", 40)
+    logs = {name: (out / name).read_bytes() for name in LOGS}
+    last = (out / "last.pt").read_bytes()
+    for extra in (["--total-steps", "40"], ["--total-steps", "30"], []):
+        with pytest.raises(SystemExit) as exit_:
+            train_mod.main(["--resume", str(out), *extra])
+        assert exit_.value.code == 2
+        err = capsys.readouterr().err
+        assert "checkpoint" in err and "at step 40" in err and str(out) in err, err
+    assert {name: (out / name).read_bytes() for name in LOGS} == logs
+    assert (out / "last.pt").read_bytes() == last
 
 
 def test_resume_rejects_a_missing_or_foreign_directory(tmp_path, capsys):

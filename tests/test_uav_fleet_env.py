@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pickle
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from pettingzoo.test import (
 
 from uav_fleet_env import uav_fleet_v0
 from uav_fleet_env.core import FleetSimulator, episode_seeds
+from uav_fleet_env.core.params import MAX_DISTANCE
 
 FLEET_SIZES = [1, 2, 4, 12, 32]
 
@@ -194,12 +196,83 @@ def live_env():
         ({"uav_0": [1.0, 2.0], "uav_1": [1.0], "uav_2": [1.0]}, "uav_0.*shape"),
         ({"uav_0": [1.0], "uav_1": [1.0]}, "missing.*uav_2"),
         ({"uav_0": [1.0], "uav_1": [1.0], "uav_2": [1.0], "uav_9": [1.0]}, "unknown.*uav_9"),
-        ({"uav_0": "a lot", "uav_1": [1.0], "uav_2": [1.0]}, "numbers"),
+        ({"uav_0": [1.0], "uav_1": [], "uav_2": [1.0]}, "uav_1.*shape"),
+        ({"uav_0": [1.0], "uav_1": [1.0], "uav_2": [[1.0], [2.0, 3.0]]}, "uav_2.*one number"),
+        ({"uav_0": 10**400, "uav_1": [1.0], "uav_2": [1.0]}, "uav_0.*float64"),
     ],
 )
 def test_bad_actions_raise_naming_the_problem(live_env, bad, match):
     with pytest.raises(ValueError, match=match):
         live_env.step(bad)
+
+
+@pytest.mark.parametrize(
+    "value", ["a lot", "1.0", b"1", True, np.bool_(False), [True], 1 + 0j, np.array([1j]), None,
+              [None], object(), {"w": 1.0}, np.array(["1"]), np.datetime64("2020"), Fraction(1),
+              [Fraction(1, 2)]],
+)  # fmt: skip
+def test_actions_that_are_not_real_numbers_raise_type_error(live_env, value):
+    with pytest.raises(TypeError, match=r"action of uav_1 .*expected a real number"):
+        live_env.step({"uav_0": [1.0], "uav_1": value, "uav_2": [1.0]})
+    assert live_env.num_moves == 0  # nothing was flown
+
+
+@pytest.mark.parametrize("actions", [[[1.0], [1.0], [1.0]], ([1.0],) * 3, None, 1.0, "uav_0"])
+def test_step_takes_a_dict(live_env, actions):
+    with pytest.raises(TypeError, match=r"step\(\) takes a dict \{agent: action\}"):
+        live_env.step(actions)
+
+
+def test_every_single_number_form_is_one_weight(live_env):
+    """Scalars, (1,), (1, 1), any numeric dtype, mixed in one step: the same allocation."""
+    forms = {"uav_0": 1.0, "uav_1": [1.0], "uav_2": np.array([[2]], dtype=np.int64)}
+    _, _, _, _, infos = live_env.step(forms)
+    assert [infos[a]["share"] for a in live_env.possible_agents] == [0.25, 0.25, 0.5]
+    for dtype in (np.float16, np.float32, np.float64, np.int8, np.uint64, np.int64):
+        acts = {
+            a: np.array(w, dtype=dtype) for a, w in zip(live_env.agents, (1, 1, 2), strict=True)
+        }
+        _, _, _, _, infos = live_env.step(acts)
+        assert [infos[a]["share"] for a in live_env.possible_agents] == [0.25, 0.25, 0.5]
+    _, _, _, _, infos = live_env.step({"uav_0": 1, "uav_1": np.uint64(1), "uav_2": np.float32(2)})
+    assert infos["uav_2"]["share"] == 0.5
+    _, _, _, _, infos = live_env.step({"uav_0": 2**70, "uav_1": [2**70], "uav_2": [[2**71]]})
+    assert [infos[a]["share"] for a in live_env.possible_agents] == [0.25, 0.25, 0.5]
+
+
+@pytest.mark.parametrize("n_uavs", [2, 4, 12])
+def test_huge_weights_still_wear_the_fleet(n_uavs):
+    """Weights whose sum overflows used to give every UAV share 0: missions for free."""
+    env = uav_fleet_v0.parallel_env(n_uavs=n_uavs)
+    env.reset(seed=0)
+    _, _, _, _, infos = env.step({a: [4.5e307] for a in env.agents})
+    assert [infos[a]["share"] for a in env.possible_agents] == [1.0 / n_uavs] * n_uavs
+    assert infos["uav_0"]["hover_distance"] > 0
+    _, _, _, _, infos = env.step({a: [1e308 if a == "uav_0" else 1.0] for a in env.agents})
+    assert infos["uav_0"]["share"] == 1.0 and infos["uav_1"]["share"] < 1e-300
+    missions = 2
+    while env.agents:
+        env.step({a: [np.finfo(float).max] for a in env.agents})
+        missions += 1
+    assert missions < 500  # the fleet wears out as under an equal split
+
+
+@pytest.mark.parametrize("observe_fleet", [False, True])
+def test_missions_at_the_distance_bound_end_the_episode_with_finite_state(observe_fleet):
+    """One UAV flying whole missions of up to MAX_DISTANCE: NaN healths in 49 of 50 episodes
+    before, 41 of them never terminating, observations outside their Box."""
+    env = uav_fleet_v0.parallel_env(
+        n_uavs=1, max_distance=MAX_DISTANCE, observe_fleet=observe_fleet
+    )
+    space = env.observation_space("uav_0")
+    for seed in range(50):
+        obs, _ = env.reset(seed=seed)
+        while env.agents:
+            obs, _, terms, truncs, infos = env.step({"uav_0": [1.0]})
+            assert np.isfinite(infos["uav_0"]["health"]).all()
+            assert space.contains(obs["uav_0"]) and env.state_space.contains(env.state())
+        assert terms["uav_0"] and not truncs["uav_0"]
+        assert infos["uav_0"]["health"].min() < 0 and infos["uav_0"]["failed_component"] >= 0
 
 
 def test_step_before_reset_and_after_end():
@@ -234,11 +307,46 @@ def test_unknown_agent_in_space_lookup():
         ({"degradation": {"severity": 1.0}}, TypeError, "unknown field"),
         ({"render_mode": "video"}, ValueError, "render_mode"),
         ({"n_hover_motors": 0}, ValueError, "n_hover_motors"),
+        ({"n_uavs": None}, TypeError, "n_uavs"),
+        ({"n_uavs": True}, TypeError, "n_uavs"),
+        ({"n_uavs": "4"}, TypeError, "n_uavs"),
+        ({"n_uavs": float("nan")}, ValueError, "n_uavs"),
+        ({"n_uavs": 10**9}, ValueError, "n_uavs=1000000000 .*GiB"),
+        ({"n_uavs": 5000, "observe_fleet": True}, ValueError, "n_uavs=5000 .*observe_fleet"),
+        ({"max_cycles": "5"}, TypeError, "max_cycles"),
+        ({"max_cycles": False}, TypeError, "max_cycles"),
+        ({"max_cycles": float("inf")}, ValueError, "max_cycles"),
+        ({"max_distance": "200"}, TypeError, "max_distance"),
+        ({"max_distance": True}, TypeError, "max_distance"),
+        ({"max_distance": 1e7}, ValueError, "MAX_DISTANCE"),
+        ({"max_distance": float("nan")}, ValueError, "max_distance"),
+        ({"observe_fleet": "no"}, TypeError, "observe_fleet"),
+        ({"observe_fleet": 0}, TypeError, "observe_fleet"),
+        ({"observe_fleet": None}, TypeError, "observe_fleet"),
+        ({"n_hover_motors": True}, TypeError, "n_hover_motors"),
+        ({"n_hover_motors": "4"}, TypeError, "n_hover_motors"),
+        ({"n_hover_motors": 10**12}, ValueError, "n_hover_motors"),
+        ({"mission": [200.0]}, TypeError, "mission"),
+        ({"mission": {"max_distance": "200"}}, TypeError, "max_distance"),
+        ({"mission": {1: 2}}, TypeError, "unknown field"),
+        ({"degradation": {"wear_scale": None}}, TypeError, "wear_scale"),
+        ({"degradation": {"coil_severity_range": (1.0, "2")}}, TypeError, "coil_severity_range"),
+        ({"degradation": "default"}, TypeError, "degradation"),
     ],
 )
 def test_invalid_configuration_raises(kwargs, exc, match):
     with pytest.raises(exc, match=match):
         uav_fleet_v0.parallel_env(**kwargs)
+
+
+def test_numbers_of_any_numeric_type_configure_the_same_env():
+    a = uav_fleet_v0.parallel_env(n_uavs=3, max_cycles=50, max_distance=150, n_hover_motors=4)
+    b = uav_fleet_v0.parallel_env(
+        n_uavs=np.int64(3), max_cycles=50.0, max_distance=np.float32(150), n_hover_motors=4.0,
+        observe_fleet=np.bool_(False),
+    )  # fmt: skip
+    assert type(b.n_uavs) is int and type(b.max_cycles) is int and b.observe_fleet is False
+    _assert_same(_rollout(a, seed=4), _rollout(b, seed=4))
 
 
 def test_hover_motor_count_changes_layout():

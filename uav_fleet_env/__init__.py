@@ -24,13 +24,20 @@ __all__ = [
     "uav_fleet_v0",
 ]
 
+# id: (entry_point, vector_entry_point): gym.make_vec uses the native vector env where there is one
 _GYM_IDS = {
-    "uav_fleet/UAVFleetAllocation-v0": "uav_fleet_env.allocation_env:UAVFleetAllocationEnv",
-    "uav_fleet/SimplexRegression-v0": "uav_fleet_env.simplex_regression:SimplexRegressionEnv",
+    "uav_fleet/UAVFleetAllocation-v0": (
+        "uav_fleet_env.allocation_env:UAVFleetAllocationEnv",
+        "uav_fleet_env.batched.allocation_vector:make_allocation_vec_env",
+    ),
+    "uav_fleet/SimplexRegression-v0": (
+        "uav_fleet_env.simplex_regression:SimplexRegressionEnv",
+        None,
+    ),
 }
-for _id, _entry in _GYM_IDS.items():
+for _id, (_entry, _vector_entry) in _GYM_IDS.items():
     if _id not in gymnasium.registry:
-        gymnasium.register(id=_id, entry_point=_entry)
+        gymnasium.register(id=_id, entry_point=_entry, vector_entry_point=_vector_entry)
 
 # pettingzoo.register arrived in 1.27; on 1.24-1.26 the env is imported directly.
 if hasattr(pettingzoo, "register"):

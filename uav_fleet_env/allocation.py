@@ -17,9 +17,19 @@ def _label(i: int, names: Sequence[str] | None) -> str:
 def weights_to_allocation(weights: np.ndarray, names: Sequence[str] | None = None) -> np.ndarray:
     """Normalise non-negative share weights ``(..., N)`` to the simplex; all zero: equal split.
 
-    NaN, inf and negative weights are errors (they must not silently become an equal split).
+    NaN, inf and negative weights are errors (they must not silently become an equal split), and
+    so are weights that are not real numbers (``TypeError``: bools, strings, complex, objects).
+    A row whose sum overflows float64 (weights near 1e308) is divided by its largest weight
+    first, so its allocation keeps the weights' ratios; every other row is ``w / w.sum()``.
     """
-    w = np.asarray(weights, dtype=float)
+    w = np.asarray(weights)
+    if w.dtype.kind not in "iuf":  # np.asarray(..., dtype=float) would read "1.0" or True
+        raise TypeError(
+            f"share weights must be real numbers (an integer or float dtype), got dtype {w.dtype}"
+        )
+    if w.ndim == 0 or w.shape[-1] == 0:
+        raise ValueError(f"share weights must have shape (..., N) with N >= 1, got {w.shape}")
+    w = w.astype(float, copy=False)
     bad = ~np.isfinite(w) | (w < 0)
     if bad.any():
         i = int(np.argwhere(bad)[0][-1])
@@ -29,7 +39,12 @@ def weights_to_allocation(weights: np.ndarray, names: Sequence[str] | None = Non
             f"invalid share weight for {_label(i, names)}: {v!r} is {what}; weights must be "
             "finite and >= 0"
         )
-    total = w.sum(axis=-1, keepdims=True)
+    with np.errstate(over="ignore"):
+        total = w.sum(axis=-1, keepdims=True)
+    if np.isinf(total).any():  # finite weights whose sum overflows: 1/total would be 0
+        big = np.isinf(total)
+        w = np.where(big, w / np.where(big, w.max(axis=-1, keepdims=True), 1.0), w)
+        total = np.where(big, w.sum(axis=-1, keepdims=True), total)
     n = w.shape[-1]
     return np.divide(w, total, out=np.full_like(w, 1.0 / n), where=total > 0)
 

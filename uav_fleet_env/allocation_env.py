@@ -7,12 +7,15 @@ Property                    Value
 ID                          ``uav_fleet/UAVFleetAllocation-v0``
 Observation                 the PettingZoo env's ``state()``: ``Box(0, 1, (N C + 2,), float32)``
 Action                      ``Box(0, 1, (N,), float32)``: share weights, normalised to the simplex
-                            (all zero: equal split); NaN, inf, negative or mis-shaped: ValueError
+                            (all zero: equal split); NaN, inf, negative or mis-shaped: ValueError;
+                            not real numbers (bool, str, complex, object): TypeError
 Reward                      ``D`` if the mission completed, else 0 (distance units, unscaled)
 Termination / truncation    as ``uav_fleet_v0``: failure / ``max_cycles`` missions
 ==========================  ====================================================================
 
-Arguments are those of ``uav_fleet_v0.parallel_env`` except ``observe_fleet``. The info holds the
+Arguments are those of ``uav_fleet_v0.parallel_env`` except ``observe_fleet``, validated the same
+way. The action is an array-like of exactly ``N`` real numbers, of any integer or floating dtype
+(float32 as in the action space, float64, int64, ...). The info holds the
 raw healths ``(N, C)`` (negative once failed), the allocation, the hover/cruise flown, the
 per-UAV failed component (or -1) and the mission distance, with the same keys at reset and step.
 
@@ -34,7 +37,13 @@ from .allocation import weights_to_allocation
 from .core import DegradationParams, MissionParams
 from .observation import fleet_state, state_dim
 from .render import ansi_table, rgb_array
-from .uav_fleet import RENDER_MODES, build_simulator, check_max_cycles, check_render_mode
+from .uav_fleet import (
+    RENDER_MODES,
+    build_simulator,
+    check_max_cycles,
+    check_render_mode,
+    check_seed,
+)
 
 
 class UAVFleetAllocationEnv(gymnasium.Env):
@@ -71,6 +80,7 @@ class UAVFleetAllocationEnv(gymnasium.Env):
         self._done = False
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        seed = check_seed(seed)
         super().reset(seed=seed)
         if seed is not None or self._seed_seq is None:
             self._seed_seq = np.random.SeedSequence(seed)
@@ -102,10 +112,7 @@ class UAVFleetAllocationEnv(gymnasium.Env):
             raise RuntimeError("step() called before reset()")
         if self._done:
             raise RuntimeError("step() called after the episode ended; call reset() first")
-        w = np.asarray(action, dtype=float)
-        if w.shape != (self.n_uavs,):
-            raise ValueError(f"action has shape {w.shape}; expected ({self.n_uavs},) share weights")
-        alloc = weights_to_allocation(w)
+        alloc = weights_to_allocation(self._weights(action))
         out = self.sim.step(alloc[None])
         self.num_moves += 1
         terminated = bool(out.failed[0])
@@ -115,6 +122,21 @@ class UAVFleetAllocationEnv(gymnasium.Env):
             alloc, out.hover[0], out.cruise[0], out.failed_component[0], out.distance[0]
         )
         return self._obs(), float(out.reward[0]), terminated, truncated, info
+
+    def _weights(self, action: Any) -> np.ndarray:
+        n = self.n_uavs
+        try:
+            w = np.asarray(action)
+        except (TypeError, ValueError):  # ragged nests, objects numpy cannot read
+            raise ValueError(f"action is {action!r:.80}; expected ({n},) share weights") from None
+        if w.dtype.kind not in "iuf":  # np.asarray(..., dtype=float) would read "1.0" or True
+            raise TypeError(
+                f"action is {action!r:.80} (dtype {w.dtype}); expected ({n},) real share weights "
+                "(an integer or float dtype; not bools, strings, complex numbers or objects)"
+            )
+        if w.shape != (n,):
+            raise ValueError(f"action has shape {w.shape}; expected ({n},) share weights")
+        return w
 
     def render(self):
         if self.render_mode is None:

@@ -6,7 +6,11 @@ the info); mission distances are divided by ``max_distance`` so every entry lies
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
+
+from .core import ComponentLayout, DegradationParams, FleetSimulator, MissionParams
 
 MISSION_FEATURES = ("upcoming_hover_distance", "upcoming_cruise_distance")
 
@@ -50,3 +54,65 @@ def agent_observations(
     if observe_fleet:
         out[:, :, c + 2 :] = out[:, :, :c].reshape(b, 1, n * c)
     return out
+
+
+@dataclass(frozen=True)
+class FleetObservation:
+    """What a policy sees before one mission, for a batch of ``B`` fleets.
+
+    Fleets that are done (``active == False``) are frozen: a policy must still return a valid
+    row for them (it is validated, then ignored by the simulator).
+    """
+
+    health: np.ndarray
+    """(B, N, C) observed component healths, clipped to [0, 1] (1 = new, 0 = failed)."""
+    hover: np.ndarray
+    """(B,) hover distance of the upcoming mission, distance units."""
+    cruise: np.ndarray
+    """(B,) cruise distance of the upcoming mission, distance units."""
+    active: np.ndarray
+    """(B,) bool: the fleet is still flying."""
+    mission: MissionParams
+    """The published mission generator (distance range, cruise-fraction range)."""
+    layout: ComponentLayout
+    """Which component index is a hover/pusher bearing/coil."""
+    degradation: DegradationParams
+    """The published degradation model (population ranges), not the per-episode draws."""
+    sim: FleetSimulator | None = None
+    """The simulator itself: only handed to policies with ``privileged = True``."""
+
+    @property
+    def max_distance(self) -> float:
+        """Upper end of the mission distance, distance units (scales the centralized state)."""
+        return self.mission.max_distance
+
+    @property
+    def mean_cruise_fraction(self) -> float:
+        """Mean cruise fraction of future missions (the range's midpoint: it is uniform)."""
+        return float(np.mean(self.mission.cruise_fraction_range))
+
+    @property
+    def batch_size(self) -> int:
+        return self.health.shape[0]
+
+    @property
+    def n_uavs(self) -> int:
+        return self.health.shape[1]
+
+    def state(self) -> np.ndarray:
+        """(B, N*C + 2) float32 centralized state, exactly the env's ``state()``."""
+        return fleet_state(self.health, self.hover, self.cruise, self.max_distance)
+
+
+def fleet_observation(sim: FleetSimulator, privileged: bool = False) -> FleetObservation:
+    """What a policy sees of ``sim`` before its next mission; the simulator only if privileged."""
+    return FleetObservation(
+        health=np.clip(sim.health, 0.0, 1.0),
+        hover=sim.mission_hover,
+        cruise=sim.mission_cruise,
+        active=~sim.done,
+        mission=sim.mission_params,
+        layout=sim.layout,
+        degradation=sim.degradation,
+        sim=sim if privileged else None,
+    )

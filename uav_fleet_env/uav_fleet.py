@@ -22,9 +22,15 @@ Termination                 after the first mission at whose end any component i
 Truncation                  after ``max_cycles`` missions
 ==========================  ===================================================================
 
-**Actions.** Agent ``i``'s action is its share weight ``w_i >= 0``; the allocation is
-``a = w / sum(w)`` (all zero: equal split). Weights above 1 are accepted as weights; NaN, inf and
-negative weights raise ``ValueError``.
+**Actions.** ``step`` takes a dict ``{agent: action}`` with an action for every live agent
+(any other container is a ``TypeError``). Agent ``i``'s action is its share weight ``w_i >= 0``:
+one real number of any integer or floating dtype (float16 to float64, int8 to uint64, a Python
+int or float), as a scalar or an array-like of any shape holding exactly one element (``(1,)``
+as in the action space, ``()``, ``(1, 1)``; agents may mix forms in one step). The allocation is
+``a = w / sum(w)`` (all zero: equal split; weights too large to sum in float64 are scaled down
+first, which keeps their ratios). Weights above 1 are accepted as weights; NaN, inf and negative
+weights and a size other than 1 raise ``ValueError``; bools, strings, bytes, complex numbers,
+None and other objects raise ``TypeError``, each naming the agent.
 
 **Observation of agent i** (``C = 2 * n_hover_motors + 2`` components):
 
@@ -45,28 +51,40 @@ Healths are clipped to [0, 1]; the raw values (negative once failed) are in the 
 cruise distance (``N C + 2`` values): the input of a centralized allocator.
 
 **Infos** (same keys at reset and at every step): ``health`` (raw component healths after the
-mission, float64 array), ``share`` (allocation), ``hover_distance``, ``cruise_distance`` (flown
-this mission), ``failed_component`` (index of the component that crossed 0 first, or -1),
-``mission_distance``.
+mission, float64 array; finite whatever the distance: a component that fails far into a long
+mission ends far below 0, see :mod:`uav_fleet_env.core.dynamics`), ``share`` (allocation),
+``hover_distance``, ``cruise_distance`` (flown this mission), ``failed_component`` (index of the
+component that crossed 0 first, or -1), ``mission_distance``.
 
 **Arguments.**
 
-- ``n_uavs`` (int, 4): fleet size.
-- ``max_cycles`` (int, 1000): missions before truncation.
-- ``max_distance`` (float, 200): shortcut for ``mission={"max_distance": ...}``.
+- ``n_uavs`` (int, 4): fleet size, >= 1. A fleet whose estimated memory exceeds
+  ``MAX_FLEET_BYTES`` (2 GiB, :mod:`uav_fleet_env.core.simulator`) is refused: about 400 bytes
+  per component, and per agent 4 KiB plus 20 bytes per observation entry (its spaces and
+  dicts). With ``observe_fleet=True`` every observation holds all ``N C`` healths, so memory
+  grows as ``N**2``: the limit is then about 3200 UAVs, else about 250 000.
+- ``max_cycles`` (int, 1000): missions before truncation, >= 1.
+- ``max_distance`` (float, 200): shortcut for ``mission={"max_distance": ...}``; in
+  ``(0, 1e6]`` (``MAX_DISTANCE``: no single mission is longer than a million minutes).
 - ``observe_fleet`` (bool, False): append all UAVs' healths to each observation.
-- ``n_hover_motors`` (int, 4).
+- ``n_hover_motors`` (int, 4), >= 1.
 - ``degradation`` (``DegradationParams`` | dict | None): hidden dynamics, see
-  :class:`uav_fleet_env.core.DegradationParams` (units and the paper's defaults there).
+  :class:`uav_fleet_env.core.DegradationParams` (units, the paper's defaults and the bounds on
+  a new component's wear rate, ``MIN_WEAR_RATE`` to ``MAX_WEAR_RATE``, there).
 - ``mission`` (``MissionParams`` | dict | None): mission generator.
 - ``render_mode`` (None | ``"human"`` (prints the table) | ``"ansi"`` (returns it) |
   ``"rgb_array"`` (a heat map drawn with matplotlib, headless)).
 
-Unknown keyword arguments raise ``TypeError`` (``n_uav=8`` does not silently run 4 UAVs).
+Unknown keyword arguments raise ``TypeError`` (``n_uav=8`` does not silently run 4 UAVs), and so
+does a value of the wrong type, naming the argument: the integers must be integers (an integral
+float such as ``4.0`` counts; a bool, a string or None does not), ``max_distance`` a real number
+(not a bool or a string), ``observe_fleet`` a bool (``"no"`` is not False), and every field of
+``degradation`` / ``mission`` as documented there. A value out of range is a ``ValueError``.
 
-**Seeding.** ``reset(seed=s)`` fixes the episode: the initial fleet, hidden parameters, missions
-and wear noise are drawn from streams spawned from ``s`` that never depend on the actions, so every
-policy meets the same episode. Later ``reset()`` calls without a seed continue deterministically.
+**Seeding.** ``reset(seed=s)`` (``s`` None or an int >= 0) fixes the episode: the initial fleet,
+hidden parameters, missions and wear noise are drawn from streams spawned from ``s`` that never
+depend on the actions, so every policy meets the same episode. Later ``reset()`` calls without a
+seed continue deterministically.
 
 >>> from uav_fleet_env import uav_fleet_v0
 >>> env = uav_fleet_v0.parallel_env(n_uavs=2)
@@ -86,6 +104,8 @@ policy meets the same episode. Later ``reset()`` calls without a seed continue d
 from __future__ import annotations
 
 import difflib
+import numbers
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium
@@ -94,11 +114,18 @@ from pettingzoo import ParallelEnv
 
 from .allocation import weights_to_allocation
 from .core import ComponentLayout, DegradationParams, FleetSimulator, MissionParams
-from .core.params import coerce
+from .core.params import check_int, check_real, coerce
+from .core.simulator import check_fleet_memory
 from .observation import agent_obs_dim, agent_observations, fleet_state, state_dim
 from .render import ansi_table, rgb_array
 
 RENDER_MODES = ("human", "ansi", "rgb_array")
+
+AGENT_BYTES = 4096
+"""Memory per agent beyond the simulator (measured: its spaces, dicts and info arrays)."""
+OBS_ENTRY_BYTES = 20
+"""Memory per entry of an agent's observation (measured: the float32 value and the float32 low,
+high and bool bounds of its Box space, with the temporaries of building them)."""
 
 
 def build_simulator(
@@ -110,16 +137,13 @@ def build_simulator(
     mission: Any,
 ) -> FleetSimulator:
     """The simulator an env runs on, from the env's keyword arguments (validated)."""
-    if isinstance(n_uavs, bool) or int(n_uavs) != n_uavs or n_uavs < 1:
-        raise ValueError(f"n_uavs={n_uavs!r} must be an integer >= 1")
+    n_uavs = check_int("n_uavs", n_uavs)
     mission_p = coerce(MissionParams, mission, "mission")
     if max_distance is not None:
-        if mission is not None and not isinstance(mission, MissionParams | dict):
-            raise TypeError("mission must be a MissionParams, a dict or None")
-        fields_ = {**mission_p.__dict__, "max_distance": float(max_distance)}
+        fields_ = {**mission_p.__dict__, "max_distance": check_real("max_distance", max_distance)}
         mission_p = MissionParams(**fields_)
     return FleetSimulator(
-        int(n_uavs),
+        n_uavs,
         degradation=coerce(DegradationParams, degradation, "degradation"),
         mission=mission_p,
         layout=ComponentLayout(n_hover_motors),
@@ -127,13 +151,63 @@ def build_simulator(
 
 
 def check_max_cycles(max_cycles: int) -> int:
-    if isinstance(max_cycles, bool) or int(max_cycles) != max_cycles or max_cycles < 1:
-        raise ValueError(f"max_cycles={max_cycles!r} must be an integer >= 1")
-    return int(max_cycles)
+    return check_int("max_cycles", max_cycles)
+
+
+def check_seed(seed: Any) -> int | None:
+    """``reset``'s seed: None or an int >= 0 (``SeedSequence`` would take True as 1)."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool | np.bool_) or not isinstance(seed, numbers.Integral):
+        raise TypeError(f"seed must be None or an int >= 0, got {seed!r} ({type(seed).__name__})")
+    if seed < 0:
+        raise ValueError(f"seed={seed} must be >= 0")
+    return int(seed)
+
+
+def check_bool(name: str, value: Any) -> bool:
+    # bool("no") is True: only a real bool says what it means.
+    if not isinstance(value, bool | np.bool_):
+        raise TypeError(f"{name} must be a bool, got {value!r} ({type(value).__name__})")
+    return bool(value)
+
+
+def share_weight(agent: str, value: Any) -> np.ndarray:
+    """One agent's action as a 0-d numeric array (see the module docstring for what counts)."""
+    try:
+        v = np.asarray(value)
+    except (TypeError, ValueError):  # ragged nests, objects numpy cannot read
+        raise ValueError(
+            f"step(): action of {agent} is {value!r:.80}; expected one number: a scalar or a "
+            "length-1 array"
+        ) from None
+    if v.dtype.kind == "O" and v.size == 1:
+        # numpy holds a Python int beyond 64 bits as an object: still one number
+        x = v.reshape(-1)[0]
+        if isinstance(x, int | float | np.integer | np.floating) and not isinstance(x, bool):
+            try:
+                v = np.asarray(float(x))
+            except OverflowError:
+                raise ValueError(
+                    f"step(): action of {agent} is {value!r:.80}, beyond the float64 range"
+                ) from None
+    if v.dtype.kind not in "iuf":
+        raise TypeError(
+            f"step(): action of {agent} is {value!r:.80} (dtype {v.dtype}); expected a real "
+            "number (an int or a float; not a bool, a string, a complex number or an object)"
+        )
+    if v.size != 1:
+        raise ValueError(
+            f"step(): action of {agent} has shape {v.shape}; expected one number: shape (1,), "
+            "a scalar or any other shape of size 1"
+        )
+    return v.reshape(())
 
 
 def check_render_mode(render_mode: str | None) -> str | None:
-    if render_mode is not None and render_mode not in RENDER_MODES:
+    if render_mode is not None and not (
+        isinstance(render_mode, str) and render_mode in RENDER_MODES
+    ):
         raise ValueError(f"render_mode={render_mode!r} is not one of {RENDER_MODES} or None")
     return render_mode
 
@@ -168,15 +242,20 @@ class UAVFleetParallelEnv(ParallelEnv):
             mission=mission,
         )
         self.max_cycles = check_max_cycles(max_cycles)
-        self.observe_fleet = bool(observe_fleet)
+        self.observe_fleet = check_bool("observe_fleet", observe_fleet)
         self.render_mode = check_render_mode(render_mode)
         self.n_uavs = self.sim.n_uavs
-        self.component_names = self.sim.layout.names
         n, c = self.n_uavs, self.sim.n_components
+        obs_dim = agent_obs_dim(n, c, self.observe_fleet)
+        why = f" with {n} agents observing {obs_dim} entries each"
+        if self.observe_fleet:
+            why += " (observe_fleet=True: every UAV's healths, so memory grows as n_uavs**2)"
+        check_fleet_memory(n, c, extra=n * (AGENT_BYTES + OBS_ENTRY_BYTES * obs_dim), why=why)
+        self.component_names = self.sim.layout.names
         self.possible_agents = [f"uav_{i}" for i in range(n)]
         self.agents: list[str] = []
         self._agent_set = frozenset(self.possible_agents)
-        obs_box = (agent_obs_dim(n, c, self.observe_fleet),)
+        obs_box = (obs_dim,)
         self.observation_spaces = {
             a: gymnasium.spaces.Box(0.0, 1.0, obs_box, np.float32) for a in self.possible_agents
         }
@@ -208,6 +287,7 @@ class UAVFleetParallelEnv(ParallelEnv):
     def reset(
         self, seed: int | None = None, options: dict | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        seed = check_seed(seed)
         if seed is not None or self._seed_seq is None:
             self._seed_seq = np.random.SeedSequence(seed)
         # Each reset spawns the next episode from the root: reset(seed=s) is reproducible, and
@@ -251,7 +331,7 @@ class UAVFleetParallelEnv(ParallelEnv):
             for i, a in enumerate(self.possible_agents)
         }
 
-    def _weights(self, actions: dict[str, Any]) -> np.ndarray:
+    def _weights(self, actions: Mapping[str, Any]) -> np.ndarray:
         if actions.keys() != self._agent_set:
             keys = set(actions)
             unknown = sorted(map(str, keys - self._agent_set))
@@ -262,29 +342,19 @@ class UAVFleetParallelEnv(ParallelEnv):
             if missing:
                 parts.append(f"missing action(s) for {missing}")
             raise ValueError("step(): " + " and ".join(parts) + "; every live agent must act")
-        try:
-            w = np.array([actions[a] for a in self.possible_agents], dtype=float)
-            ok = w.shape in ((self.n_uavs,), (self.n_uavs, 1))
-        except (TypeError, ValueError):
-            ok = False
-        if not ok:  # find and name the offending agent
-            for a in self.possible_agents:
-                try:
-                    v = np.asarray(actions[a], dtype=float)
-                except (TypeError, ValueError):
-                    raise ValueError(
-                        f"step(): action of {a} is {actions[a]!r}; expected numbers: a scalar or "
-                        "a length-1 array"
-                    ) from None
-                if v.size != 1:
-                    raise ValueError(
-                        f"step(): action of {a} has shape {v.shape}; expected (1,) or a scalar"
-                    )
-        return w.reshape(self.n_uavs)
+        w = np.empty(self.n_uavs)
+        for i, a in enumerate(self.possible_agents):
+            w[i] = share_weight(a, actions[a])
+        return w
 
     def step(self, actions: dict[str, Any]):
         if not self._started:
             raise RuntimeError("step() called before reset()")
+        if not isinstance(actions, Mapping):
+            raise TypeError(
+                f"step() takes a dict {{agent: action}}, got {type(actions).__name__}: "
+                f"{actions!r:.80}"
+            )
         if not self.agents:
             if actions:
                 raise ValueError(

@@ -14,6 +14,13 @@ A mission is integrated in closed form: one lognormal draw with exactly that mea
 (positive, so health never increases) per regime, the onset crossing solved analytically. Because
 mean and variance are additive in distance, splitting a flight into pieces costs nothing extra,
 and a fractional distance wears exactly its fraction.
+
+A component that crosses 0 has failed however far past it the mission goes. So where the full
+distance of a regime would overflow float64 (``g**(2 L)`` past 1e308: 3e4 to 9e4 distance units
+after onset at the default severities, 500 at severity 2), only its first stretch is integrated,
+up to the distance at which the mean wear reaches ``WEAR_CAP``, far past any health left: health
+ends finite and far below 0, the factor finite, and the zero crossing (``progress``) lies on that
+stretch. Everywhere the plain formulas stay finite they are used unchanged, bit for bit.
 """
 
 from __future__ import annotations
@@ -39,6 +46,13 @@ def inverse_growth_integral(value: np.ndarray, log_growth: np.ndarray | float) -
 
 _TINY = np.finfo(float).tiny
 
+WEAR_CAP = 1e6
+"""Mean wear (health units) of the stretch integrated where a regime's full distance overflows.
+
+A million times a new component's whole health: the draw's log-sd is below 0.6 there, so no
+standard normal a generator yields brings the wear anywhere near the health that is left, while
+``g**L`` stays below 1e18 for every wear rate the parameters allow (see ``DegradationParams``)."""
+
 
 def lognormal_wear(mean: np.ndarray, var: np.ndarray, z: np.ndarray) -> np.ndarray:
     """A positive draw with the given mean and variance from standard normals ``z``.
@@ -47,6 +61,50 @@ def lognormal_wear(mean: np.ndarray, var: np.ndarray, z: np.ndarray) -> np.ndarr
     """
     s2 = np.log1p(var / np.maximum(mean * mean, _TINY))
     return mean * np.exp(np.sqrt(s2) * z - 0.5 * s2)
+
+
+def _regime(
+    length: np.ndarray,
+    log_growth: np.ndarray | float,
+    factor: np.ndarray,
+    wear_mean: np.ndarray,
+    wear_var: np.ndarray,
+    z: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(I_g(L), wear, factor at L, wear variance)`` of one regime over ``length``."""
+    # Identities that save transcendental calls on the hot path, with e = expm1(L ln g):
+    # I_g(L) = e / ln g,  I_{g^2}(L) = e (e + 2) / (2 ln g),  g**L = 1 + e.
+    e = np.expm1(length * log_growth)
+    i = e / log_growth
+    var = wear_var * factor * factor * e * (e + 2) / (2 * log_growth)
+    w = lognormal_wear(wear_mean * factor * i, var, z)
+    return i, w, factor * (1.0 + e), var
+
+
+def _wear_regime(
+    length: np.ndarray,
+    log_growth: np.ndarray | float,
+    factor: np.ndarray,
+    wear_mean: np.ndarray,
+    wear_var: np.ndarray,
+    z: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(I_g(L), wear, factor at L)``, with ``length`` capped where the full one overflows."""
+    with np.errstate(over="ignore", invalid="ignore"):  # an overflow is repaired below
+        i, w, f, var = _regime(length, log_growth, factor, wear_mean, wear_var, z)
+        if np.isfinite(w + var + f).all():  # all three are >= 0: one check covers them
+            return i, w, f
+        # Rare (a mission tens of thousands of units long): only the overflowing entries change.
+        ok = np.isfinite(w) & np.isfinite(var) & np.isfinite(f)
+        decided = np.log1p(WEAR_CAP * log_growth / (wear_mean * factor)) / log_growth
+        capped = np.where(ok, length, np.minimum(length, decided))
+        i, w, f, var = _regime(capped, log_growth, factor, wear_mean, wear_var, z)
+    if not np.isfinite(w + var + f).all():
+        raise FloatingPointError(
+            "wear integration overflowed even over its capped distance: a wear rate or "
+            "acceleration factor outside the bounds DegradationParams enforces?"
+        )
+    return i, w, f
 
 
 def integrate_mission(
@@ -75,23 +133,16 @@ def integrate_mission(
         fraction of its mission distance flown when its health crossed 0 (``inf`` where it did
         not cross 0 in this mission).
     """
-    # Identities that save transcendental calls on the hot path, with e = expm1(L ln g):
-    # I_g(L) = e / ln g,  I_{g^2}(L) = e (e + 2) / (2 ln g),  g**L = 1 + e.
     lg1 = max(log_pre_growth, MIN_LOG_GROWTH)
     lg2 = np.maximum(log_severity, MIN_LOG_GROWTH)
 
     # Pre-onset regime, over the whole distance for components above their threshold.
     pre = health > threshold
     l1 = np.where(pre, distance, 0.0)
-    e1 = np.expm1(l1 * lg1)
-    i1 = e1 / lg1
-    w1 = lognormal_wear(
-        wear_mean * factor * i1, wear_var * factor * factor * e1 * (e1 + 2) / (2 * lg1), z[..., 0]
-    )
+    i1, w1, f1 = _wear_regime(l1, lg1, factor, wear_mean, wear_var, z[..., 0])
     margin = health - threshold
     cross = pre & (w1 >= margin)
     h1 = health - w1
-    f1 = factor * (1.0 + e1)
     x1 = l1
     if cross.any():  # rare: at most once per component per episode
         # Where the threshold is reached mid-mission, the realised path is taken proportional
@@ -105,13 +156,8 @@ def integrate_mission(
     l2 = np.maximum(distance - x1, 0.0)
     if not l2.any():  # early in an episode nothing is past onset yet
         return h1, f1, np.full_like(h1, np.inf)
-    e2 = np.expm1(l2 * lg2)
-    i2 = e2 / lg2
-    w2 = lognormal_wear(
-        wear_mean * f1 * i2, wear_var * f1 * f1 * e2 * (e2 + 2) / (2 * lg2), z[..., 1]
-    )
+    i2, w2, f2 = _wear_regime(l2, lg2, f1, wear_mean, wear_var, z[..., 1])
     h2 = h1 - w2
-    f2 = f1 * (1.0 + e2)
 
     progress = np.full_like(h2, np.inf)
     crossed_zero = (h2 < 0) & (h1 >= 0)

@@ -13,8 +13,40 @@ from dataclasses import dataclass
 import numpy as np
 
 from .dynamics import integrate_mission
-from .params import ComponentLayout, DegradationParams, MissionParams
+from .params import ComponentLayout, DegradationParams, MissionParams, check_int, coerce
 from .streams import MissionNoiseStreams, SeedLike, draw_fleet, spawn_streams
+
+MAX_FLEET_BYTES = 2 * 1024**3
+"""Memory one fleet (one episode slot) may need: larger fleets are refused with a ``ValueError``
+naming ``n_uavs`` instead of allocating until the process is killed (``n_uavs=10**9``)."""
+
+BYTES_PER_COMPONENT = 400
+"""Peak memory of a reset or a mission per component of a fleet, measured: its state and hidden
+parameters (6 float64), the noise buffer (16 missions of 2 float32) and one mission's
+temporaries (the failing mission's, which hold the most)."""
+
+
+def fleet_bytes(n_uavs: int, n_components: int) -> int:
+    """Estimated peak memory of one fleet of a :class:`FleetSimulator` (exact Python ints)."""
+    return int(n_uavs) * int(n_components) * BYTES_PER_COMPONENT
+
+
+def _show(n: int, scale: int = 1) -> str:
+    # The counts are Python ints of any size: beyond float64, or too long for str().
+    if n.bit_length() >= 1000:
+        return f"2**{n.bit_length() - 1 - (scale.bit_length() - 1)}"
+    return str(n) if scale == 1 else f"{n / scale:.4g}"
+
+
+def check_fleet_memory(n_uavs: int, n_components: int, extra: int = 0, why: str = "") -> None:
+    """Refuse a fleet whose estimated memory (plus ``extra`` bytes) exceeds ``MAX_FLEET_BYTES``."""
+    need = fleet_bytes(n_uavs, n_components) + extra
+    if need > MAX_FLEET_BYTES:
+        raise ValueError(
+            f"n_uavs={_show(n_uavs)} with {_show(n_components)} components per UAV "
+            f"(2 n_hover_motors + 2) needs about {_show(need, 2**30)} GiB per fleet{why}, above "
+            f"the limit MAX_FLEET_BYTES = {MAX_FLEET_BYTES / 2**30:.4g} GiB"
+        )
 
 
 @dataclass
@@ -50,16 +82,15 @@ class FleetSimulator:
     def __init__(
         self,
         n_uavs: int,
-        degradation: DegradationParams | None = None,
-        mission: MissionParams | None = None,
-        layout: ComponentLayout | None = None,
+        degradation: DegradationParams | dict | None = None,
+        mission: MissionParams | dict | None = None,
+        layout: ComponentLayout | dict | None = None,
     ) -> None:
-        if int(n_uavs) != n_uavs or n_uavs < 1:
-            raise ValueError(f"n_uavs={n_uavs!r} must be an integer >= 1")
-        self.n_uavs = int(n_uavs)
-        self.degradation = degradation or DegradationParams()
-        self.mission_params = mission or MissionParams()
-        self.layout = layout or ComponentLayout()
+        self.n_uavs = check_int("n_uavs", n_uavs)
+        self.degradation: DegradationParams = coerce(DegradationParams, degradation, "degradation")
+        self.mission_params: MissionParams = coerce(MissionParams, mission, "mission")
+        self.layout: ComponentLayout = coerce(ComponentLayout, layout, "layout")
+        check_fleet_memory(self.n_uavs, self.layout.n_components)
         d = self.degradation
         bearing = self.layout.is_bearing
         b_mu, b_var = d.bearing_wear_moments

@@ -1,0 +1,369 @@
+"""A native Gymnasium vector env of the centralized allocation view: B fleets, one core step.
+
+``gym.make_vec("uav_fleet/UAVFleetAllocation-v0", num_envs=B, ...)`` builds
+:class:`UAVFleetAllocationVectorEnv`, which steps all B fleets with a single
+:meth:`FleetSimulator.step <uav_fleet_env.core.FleetSimulator.step>` call instead of B
+``UAVFleetAllocationEnv`` copies in a ``SyncVectorEnv``. Slot ``j`` is that single env, bit for
+bit (observations, rewards, flags and infos), given the seed rule below.
+
+==========================  ====================================================================
+Property                    Value
+==========================  ====================================================================
+Make                        ``gym.make_vec("uav_fleet/UAVFleetAllocation-v0", num_envs=B, ...)``
+                            (``vectorization_mode="sync"`` still gives B single envs)
+Slots                       ``num_envs = B >= 1`` fleets of ``N = n_uavs`` UAVs
+single_observation_space    the single env's: ``Box(0, 1, (N C + 2,), float32)``
+observation_space           ``Box(0, 1, (B, N C + 2), float32)`` (``batch_space``)
+single_action_space         ``Box(0, 1, (N,), float32)``: share weights, normalised to the simplex
+action_space                ``Box(0, 1, (B, N), float32)``; NaN, inf, negative or mis-shaped:
+                            ``ValueError`` naming the slot and the UAV
+Rewards                     ``(B,)`` float64: ``D`` if the slot's mission completed, else 0
+Terminated / truncated      ``(B,)`` bool: failure / ``max_cycles`` missions, per slot
+Autoreset                   ``metadata["autoreset_mode"]``: ``SameStep`` (default), ``NextStep``
+                            or ``Disabled`` (the ``autoreset_mode`` argument)
+Render modes                ``"ansi"``, ``"rgb_array"``: a tuple of B frames
+==========================  ====================================================================
+
+**Arguments**: those of ``UAVFleetAllocationEnv`` (``n_uavs``, ``max_cycles``, ``max_distance``,
+``n_hover_motors``, ``degradation``, ``mission``, ``render_mode``), ``num_envs``, and
+``autoreset_mode`` (an ``AutoresetMode`` or its value ``"SameStep"``, ``"NextStep"``,
+``"Disabled"``). Unknown keyword arguments raise ``TypeError`` with a did-you-mean hint.
+
+**Seeding.** ``reset(seed=s)`` gives slot ``j`` exactly the episode of the single env after
+``reset(seed=s + j)`` (Gymnasium's ``SyncVectorEnv`` rule); ``reset(seed=[s0, s1, ...])`` (one int
+or None per slot) gives slot ``j`` that of ``reset(seed=s_j)``. Every later episode of slot ``j``
+(an auto-reset, or ``reset()`` without a seed) is the one the single env plays at its next
+``reset()`` without a seed: each slot keeps its own ``SeedSequence`` root, as the single env does.
+``reset()`` with no seed at all draws fresh OS entropy per slot, like the single env.
+
+**Autoreset mode.** ``SameStep`` is the default because it is the batch's natural shape: the core
+flies every slot on every call and :meth:`FleetSimulator.reset_fleets` restarts the slots that
+ended in the same call, so every step is a real transition of every slot (no step with an ignored
+action and a reward of 0 to mask out of a loss, which matters here: an episode ends on the first
+component failure, often after a few dozen missions), and the final observation needed to
+bootstrap a truncated episode arrives with the step that ended it. The returned observation of an
+ended slot is its new episode's first; the final one is in ``infos["final_obs"]``.
+``autoreset_mode="NextStep"`` (Gymnasium's default) returns the final observation itself; the
+next step then resets the slot, ignores its action (it is still checked) and returns its first
+observation, reward 0, not done, and the reset info. ``"Disabled"``: nothing resets itself;
+stepping a slot that ended raises ``RuntimeError`` until ``reset(options={"reset_mask": mask})``
+restarts it. Use ``NextStep`` with Gymnasium's vector wrappers where they need it:
+
+- observation wrappers (``TransformObservation``, ``NormalizeObservation``, ...) refuse
+  ``SameStep`` (from gymnasium 1.1; on 1.0 every wrapper assumes ``NextStep``);
+- ``RecordEpisodeStatistics`` and ``NormalizeReward`` handle ``SameStep`` from gymnasium 1.4 only;
+  1.1-1.3 treat every env as ``NextStep`` and drop each episode's first step from its statistics.
+
+On gymnasium 1.0, which has no ``AutoresetMode``, ``metadata["autoreset_mode"]`` is this module's
+stand-in enum with the same values.
+
+**Infos** are a dict of arrays with the same keys at reset and at every step (and the same as
+the single env's, batched): ``health`` (B, N, C) raw healths, ``allocation`` (B, N),
+``hover_distance`` (B, N), ``cruise_distance`` (B, N) (flown this mission), ``failed_component``
+(B, N) int64 (or -1), ``mission_distance`` (B,). A slot that auto-reset shows its reset info. In
+``SameStep`` mode infos also hold ``final_obs`` (B, N C + 2) float32 and ``final_info`` (a dict
+with the keys above), the observation and info of the step just flown before any reset, and
+the masks ``_final_obs`` / ``_final_info`` (B,) bool: True where the slot's episode ended this
+step. Unlike ``SyncVectorEnv``, ``final_obs`` is one dense array, equal to the returned
+observation where the mask is False, so keys, shapes and dtypes never change between steps.
+
+**Options.** ``reset(options={"reset_mask": mask})`` (a (B,) bool array, as Gymnasium >= 1.1)
+starts new episodes in the masked slots only (seeds as above, for those slots); the other slots
+go on and report their last info. Other option keys are ignored, as by the single env.
+
+>>> import gymnasium as gym, numpy as np, uav_fleet_env
+>>> envs = gym.make_vec("uav_fleet/UAVFleetAllocation-v0", num_envs=3, n_uavs=2, max_cycles=4)
+>>> obs, infos = envs.reset(seed=0)  # slot j: the single env after reset(seed=0 + j)
+>>> obs.shape, infos["health"].shape, envs.metadata["autoreset_mode"].value
+((3, 22), (3, 2, 10), 'SameStep')
+>>> for _ in range(4):
+...     obs, rewards, terms, truncs, infos = envs.step(np.ones((3, 2)))
+>>> truncs, infos["_final_obs"], rewards.round(1)
+(array([ True,  True,  True]), array([ True,  True,  True]), array([111.9, 196. , 185.7]))
+>>> envs.close()
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium.vector.utils import batch_space
+
+from ..allocation import weights_to_allocation
+from ..core import DegradationParams, MissionOutcome, MissionParams
+from ..kwargs import check_kwargs
+from ..observation import fleet_state, state_dim
+from ..render import ansi_table, rgb_array
+from .fleets import FleetBatch, SlotSeeds, real_weights
+
+try:
+    from gymnasium.vector import AutoresetMode
+except ImportError:  # gymnasium 1.0
+
+    class AutoresetMode(Enum):  # type: ignore[no-redef]
+        """Stand-in for ``gymnasium.vector.AutoresetMode`` (gymnasium >= 1.1), same values."""
+
+        NEXT_STEP = "NextStep"
+        SAME_STEP = "SameStep"
+        DISABLED = "Disabled"
+
+
+__all__ = ["AutoresetMode", "UAVFleetAllocationVectorEnv", "make_allocation_vec_env"]
+
+VECTOR_RENDER_MODES = ("ansi", "rgb_array")
+INFO_KEYS = (
+    "health",
+    "allocation",
+    "hover_distance",
+    "cruise_distance",
+    "failed_component",
+    "mission_distance",
+)
+
+
+def _autoreset_mode(value: Any) -> AutoresetMode:
+    if isinstance(value, Enum) and not isinstance(value, AutoresetMode):
+        value = value.value  # our stand-in and gymnasium's enum are interchangeable by value
+    try:
+        return AutoresetMode(value)
+    except ValueError:
+        valid = ", ".join(repr(m.value) for m in AutoresetMode)
+        raise ValueError(f"autoreset_mode={value!r} is not one of {valid}") from None
+
+
+class UAVFleetAllocationVectorEnv(gymnasium.vector.VectorEnv):
+    """See the module docstring: it is the specification of this vector env."""
+
+    metadata = {"render_modes": list(VECTOR_RENDER_MODES), "render_fps": 4}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        n_uavs: int = 4,
+        *,
+        max_cycles: int = 1000,
+        max_distance: float | None = None,
+        n_hover_motors: int = 4,
+        degradation: DegradationParams | dict | None = None,
+        mission: MissionParams | dict | None = None,
+        render_mode: str | None = None,
+        autoreset_mode: str | Enum = AutoresetMode.SAME_STEP,
+    ) -> None:
+        self._fleets = FleetBatch(
+            num_envs,
+            n_uavs,
+            max_cycles=max_cycles,
+            max_distance=max_distance,
+            n_hover_motors=n_hover_motors,
+            degradation=degradation,
+            mission=mission,
+        )
+        if render_mode is not None and render_mode not in VECTOR_RENDER_MODES:
+            raise ValueError(
+                f"render_mode={render_mode!r}: the vector env renders {VECTOR_RENDER_MODES} (a "
+                "tuple of frames, one per slot) or None; 'human' is the single env's"
+            )
+        self.render_mode = render_mode
+        self.autoreset_mode = _autoreset_mode(autoreset_mode)
+        self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
+        self.sim = self._fleets.sim
+        self.num_envs = self._fleets.num_envs
+        self.n_uavs = self._fleets.n_uavs
+        self.max_cycles = self._fleets.max_cycles
+        b, n = self.num_envs, self.n_uavs
+        self._names = [f"uav_{i}" for i in range(n)]
+        dim = state_dim(n, self.sim.n_components)
+        self.single_observation_space = gymnasium.spaces.Box(0.0, 1.0, (dim,), np.float32)
+        self.single_action_space = gymnasium.spaces.Box(0.0, 1.0, (n,), np.float32)
+        self.observation_space = batch_space(self.single_observation_space, b)
+        self.action_space = batch_space(self.single_action_space, b)
+        self._same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
+        # NextStep: slots to reset on the next step; Disabled: slots that may not be stepped.
+        self._ended = np.zeros(b, dtype=bool)
+        self._info: dict[str, Any] = {}
+
+    @property
+    def num_moves(self) -> np.ndarray:
+        """(B,) missions flown in each slot's current episode."""
+        return self._fleets.num_moves
+
+    # -- episode -----------------------------------------------------------------------------
+    def reset(self, *, seed: SlotSeeds = None, options: dict | None = None):
+        if self.closed:
+            raise RuntimeError("reset() called after close()")
+        if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+            super().reset(seed=int(seed))
+        mask = self._reset_mask(options)
+        idx = self._fleets.reset(seed, mask)
+        obs = self._obs()
+        if mask is None:
+            self._ended[:] = False
+            info = self._reset_info()
+        else:
+            self._ended[idx] = False
+            info = {k: v.copy() for k, v in self._info.items()}
+            self._write_reset_rows(obs, info, idx)
+        self._info = info
+        if self._same_step:
+            final_info = {k: v.copy() for k, v in info.items()}
+            return obs, self._with_final(
+                info, obs.copy(), final_info, np.zeros(self.num_envs, bool)
+            )
+        return obs, info
+
+    def _reset_mask(self, options: dict | None) -> np.ndarray | None:
+        if not options or options.get("reset_mask") is None:
+            return None
+        mask = options["reset_mask"]
+        if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_:
+            raise TypeError(
+                f"options['reset_mask'] must be a numpy bool array of shape ({self.num_envs},)"
+            )
+        if mask.shape != (self.num_envs,):
+            raise ValueError(
+                f"options['reset_mask'] has shape {mask.shape}; expected ({self.num_envs},)"
+            )
+        if not self._fleets.started:
+            raise RuntimeError("reset(options={'reset_mask': ...}) before the first full reset()")
+        return mask
+
+    def step(self, actions):
+        if self.closed:
+            raise RuntimeError("step() called after close()")
+        if not self._fleets.started:
+            raise RuntimeError("step() called before reset()")
+        alloc = self._allocation(actions)
+        mode = self.autoreset_mode
+        if mode == AutoresetMode.DISABLED and self._ended.any():
+            raise RuntimeError(
+                f"slot(s) {np.flatnonzero(self._ended).tolist()} ended their episode and "
+                "autoreset_mode is Disabled: call reset(options={'reset_mask': mask}) first"
+            )
+        out, terminated, truncated = self._fleets.step(alloc)
+        rewards = np.array(out.reward, dtype=np.float64)
+        obs = self._obs()
+        info = self._step_info(alloc, out)
+        ended = terminated | truncated
+        if self._same_step:
+            final_obs, final_info = obs.copy(), info
+            info = {k: v.copy() for k, v in info.items()}
+            if ended.any():
+                idx = np.flatnonzero(ended)
+                self._fleets.reset_slots(idx)
+                self._write_reset_rows(obs, info, idx)
+            self._info = info
+            return (
+                obs,
+                rewards,
+                terminated,
+                truncated,
+                self._with_final(info, final_obs, final_info, ended),
+            )
+        if mode == AutoresetMode.NEXT_STEP and self._ended.any():
+            # These slots were flown too (their old episode is over, nothing else sees it);
+            # the reset overwrites them with their next episode's start.
+            idx = np.flatnonzero(self._ended)
+            self._fleets.reset_slots(idx)
+            self._write_reset_rows(obs, info, idx)
+            rewards[idx] = 0.0
+            terminated[idx] = truncated[idx] = False
+            ended[idx] = False
+        self._ended = ended
+        self._info = info
+        return obs, rewards, terminated, truncated, info
+
+    def _allocation(self, actions) -> np.ndarray:
+        b, n = self.num_envs, self.n_uavs
+        w = real_weights(actions, (b, n), "one row of share weights per slot")
+        try:
+            return weights_to_allocation(w)
+        except ValueError:
+            rows = np.flatnonzero((~np.isfinite(w) | (w < 0)).any(axis=1))
+            if not rows.size:
+                raise
+            j = int(rows[0])
+            try:
+                weights_to_allocation(w[j], self._names)
+            except ValueError as e:
+                raise ValueError(f"slot {j}: {e}") from None
+            raise  # pragma: no cover  (row j holds the bad weight)
+
+    # -- observations and infos --------------------------------------------------------------
+    def _obs(self, idx: np.ndarray | None = None) -> np.ndarray:
+        s = self.sim
+        if idx is None:
+            return fleet_state(
+                s.health, s.mission_hover, s.mission_cruise, s.mission_params.max_distance
+            )
+        return fleet_state(
+            s.health[idx],
+            s.mission_hover[idx],
+            s.mission_cruise[idx],
+            s.mission_params.max_distance,
+        )
+
+    def _step_info(self, alloc: np.ndarray, out: MissionOutcome) -> dict[str, Any]:
+        # Copies: the infos are the caller's, and must not follow the simulator's buffers.
+        return {
+            "health": self.sim.health.copy(),
+            "allocation": alloc,
+            "hover_distance": np.array(out.hover, dtype=float),
+            "cruise_distance": np.array(out.cruise, dtype=float),
+            "failed_component": np.array(out.failed_component, dtype=np.int64),
+            "mission_distance": np.array(out.distance, dtype=float),
+        }
+
+    def _reset_info(self) -> dict[str, Any]:
+        b, n = self.num_envs, self.n_uavs
+        return {
+            "health": self.sim.health.copy(),
+            "allocation": np.zeros((b, n)),
+            "hover_distance": np.zeros((b, n)),
+            "cruise_distance": np.zeros((b, n)),
+            "failed_component": np.full((b, n), -1, dtype=np.int64),
+            "mission_distance": np.zeros(b),
+        }
+
+    def _write_reset_rows(self, obs: np.ndarray, info: dict[str, Any], idx: np.ndarray) -> None:
+        """Overwrite rows ``idx`` with the first observation and info of their new episode."""
+        obs[idx] = self._obs(idx)
+        info["health"][idx] = self.sim.health[idx]
+        for key in ("allocation", "hover_distance", "cruise_distance", "mission_distance"):
+            info[key][idx] = 0.0
+        info["failed_component"][idx] = -1
+
+    @staticmethod
+    def _with_final(info, final_obs, final_info, ended) -> dict[str, Any]:
+        return {
+            **info,
+            "final_obs": final_obs,
+            "_final_obs": ended,
+            "final_info": final_info,
+            "_final_info": ended.copy(),
+        }
+
+    # -- rendering ---------------------------------------------------------------------------
+    def render(self) -> tuple[Any, ...] | None:
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; nothing to render")
+            return None
+        if not self._fleets.started:
+            raise RuntimeError("render() called before reset()")
+        names = self.sim.layout.names
+        draw = rgb_array if self.render_mode == "rgb_array" else ansi_table
+        return tuple(
+            draw(self.sim.health[j], names, f"slot {j}, mission {self.num_moves[j]}")
+            for j in range(self.num_envs)
+        )
+
+    def close_extras(self, **kwargs: Any) -> None:
+        pass
+
+
+def make_allocation_vec_env(num_envs: int = 1, **kwargs: Any) -> UAVFleetAllocationVectorEnv:
+    """The ``vector_entry_point`` of ``uav_fleet/UAVFleetAllocation-v0`` (see the module doc)."""
+    check_kwargs(UAVFleetAllocationVectorEnv.__init__, {"num_envs": num_envs, **kwargs})
+    return UAVFleetAllocationVectorEnv(num_envs, **kwargs)

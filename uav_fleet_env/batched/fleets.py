@@ -1,0 +1,165 @@
+"""B fleets on one :class:`~uav_fleet_env.core.FleetSimulator`, each slot an episode stream of its
+own, seeded and truncated exactly as the single envs do it: the engine of both batched envs.
+
+Slot ``j`` keeps a :class:`numpy.random.SeedSequence` root, as ``UAVFleetAllocationEnv`` and
+``UAVFleetParallelEnv`` keep one: ``reset(seed=s)`` makes it ``SeedSequence(s + j)`` and plays the
+root itself; every later episode of the slot (auto-reset, or a reset without a seed) is the root's
+next spawned child. Slot ``j`` therefore plays exactly what a single env plays after
+``reset(seed=s + j)`` followed by ``reset()`` calls.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from ..core import DegradationParams, MissionOutcome, MissionParams
+from ..observation import FleetObservation, fleet_observation
+from ..uav_fleet import build_simulator, check_max_cycles
+
+SlotSeeds = int | Sequence[int | np.random.SeedSequence | None] | None
+
+
+def check_num_envs(num_envs: Any, name: str = "num_envs") -> int:
+    """An integer >= 1 (an integral float such as 4.0 counts), as the envs check ``n_uavs``:
+    ``TypeError`` for a bool, a string, None or another non-number, else ``ValueError``."""
+    if not isinstance(num_envs, numbers.Real) or isinstance(num_envs, bool | np.bool_):
+        raise TypeError(f"{name} must be an integer, got {num_envs!r} ({type(num_envs).__name__})")
+    value = float(num_envs)
+    if not (math.isfinite(value) and value.is_integer() and value >= 1):
+        raise ValueError(f"{name}={num_envs!r} must be an integer >= 1")
+    return int(value)
+
+
+def real_weights(actions: Any, shapes: tuple, what: str) -> np.ndarray:
+    """``actions`` as an array of real numbers of one of ``shapes``, as the single envs read
+    them: ``TypeError`` for bools, strings, complex numbers or objects, ``ValueError`` for a
+    ragged nest or another shape."""
+    shapes = shapes if isinstance(shapes[0], tuple) else (shapes,)
+    expected = " or ".join(map(str, shapes))
+    try:
+        w = np.asarray(actions)
+    except (TypeError, ValueError):  # ragged nests, objects numpy cannot read
+        raise ValueError(f"actions are {actions!r:.80}; expected {expected}: {what}") from None
+    if w.dtype.kind not in "iuf":  # np.asarray(..., dtype=float) would read "1.0" or True
+        raise TypeError(
+            f"actions have dtype {w.dtype}; expected real share weights of shape {expected} (an "
+            "integer or float dtype; not bools, strings, complex numbers or objects)"
+        )
+    if w.shape not in shapes:
+        raise ValueError(f"actions have shape {w.shape}; expected {expected}: {what}")
+    return w
+
+
+def slot_seeds(seed: SlotSeeds, n: int) -> list[int | np.random.SeedSequence | None]:
+    """Per-slot seeds: ``s`` -> ``[s, s + 1, ...]``, a list as given (ints, ``SeedSequence``s or
+    None), None -> all None."""
+    if seed is None:
+        return [None] * n
+    if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+        return [int(seed) + j for j in range(n)]
+    if isinstance(seed, str | bytes) or not isinstance(seed, Sequence | np.ndarray):
+        raise TypeError(f"seed must be an int, a list of {n} ints/None, or None; got {seed!r}")
+    seeds = list(seed)
+    if len(seeds) != n:
+        raise ValueError(f"seed is a list of {len(seeds)} seeds; expected one per slot ({n})")
+    for j, s in enumerate(seeds):
+        if isinstance(s, np.random.SeedSequence) or s is None:
+            continue
+        if isinstance(s, bool) or not isinstance(s, int | np.integer):
+            raise TypeError(f"seed[{j}]={s!r} must be an int, a SeedSequence or None")
+        if s < 0:
+            raise ValueError(f"seed[{j}]={s!r} must be >= 0")
+    return [s if s is None or isinstance(s, np.random.SeedSequence) else int(s) for s in seeds]
+
+
+class FleetBatch:
+    """Seeding, stepping and truncation of ``num_envs`` fleets (see the module docstring)."""
+
+    def __init__(
+        self,
+        num_envs: int,
+        n_uavs: int,
+        *,
+        max_cycles: int,
+        max_distance: float | None,
+        n_hover_motors: int,
+        degradation: DegradationParams | dict | None,
+        mission: MissionParams | dict | None,
+    ) -> None:
+        self.num_envs = check_num_envs(num_envs)
+        self.sim = build_simulator(
+            n_uavs,
+            max_distance=max_distance,
+            n_hover_motors=n_hover_motors,
+            degradation=degradation,
+            mission=mission,
+        )
+        self.max_cycles = check_max_cycles(max_cycles)
+        self.n_uavs = self.sim.n_uavs
+        self.num_moves = np.zeros(self.num_envs, dtype=np.int64)
+        self.started = False
+        self._roots: list[np.random.SeedSequence | None] = [None] * self.num_envs
+
+    def _episode(self, j: int, seed: int | np.random.SeedSequence | None) -> np.random.SeedSequence:
+        # The single envs' rule, slot by slot: a seed (or the first reset) makes a new root, whose
+        # first episode is the root itself; later episodes are its next children.
+        root = self._roots[j]
+        if isinstance(seed, np.random.SeedSequence):
+            root = self._roots[j] = seed
+        elif seed is not None or root is None:
+            root = self._roots[j] = np.random.SeedSequence(seed)
+        return root if root.n_children_spawned == 0 else root.spawn(1)[0]
+
+    def reset(self, seed: SlotSeeds = None, mask: np.ndarray | None = None) -> np.ndarray:
+        """Start new episodes in every slot (or those in ``mask``); return the slots reset."""
+        seeds = slot_seeds(seed, self.num_envs)
+        if mask is None:
+            self.sim.reset([self._episode(j, s) for j, s in enumerate(seeds)])
+            self.num_moves[:] = 0
+            self.started = True
+            return np.arange(self.num_envs)
+        if not self.started:
+            raise RuntimeError("a partial reset (reset_mask) needs a full reset() first")
+        idx = np.flatnonzero(mask)
+        slots = idx.tolist()
+        self.sim.reset_fleets(slots, [self._episode(j, seeds[j]) for j in slots])
+        self.num_moves[idx] = 0
+        return idx
+
+    def reset_slots(self, idx: np.ndarray, seeds: SlotSeeds = None) -> None:
+        """Auto-reset: the next episode of each slot's own stream, as a single env's ``reset()``
+        (or of ``seeds``, one per slot of ``idx``)."""
+        slots = idx.tolist()
+        given = slot_seeds(seeds, len(slots))
+        self.sim.reset_fleets(
+            slots, [self._episode(j, s) for j, s in zip(slots, given, strict=True)]
+        )
+        self.num_moves[idx] = 0
+
+    def observation(self, privileged: bool = False) -> FleetObservation:
+        """What a policy sees of every fleet before the next mission (:class:`FleetObservation`);
+        the simulator itself only if ``privileged``."""
+        return fleet_observation(self.sim, privileged)
+
+    def state_dict(self) -> dict:
+        """The batch mid-episode, for an exact resume (the slots' seed roots are not kept: a
+        caller that resumes passes the seeds of the episodes it starts)."""
+        return {**self.sim.state_dict(), "num_moves": self.num_moves.copy()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.sim.load_state_dict(state)
+        self.num_moves = np.array(state["num_moves"], dtype=np.int64)
+        self.started = True
+
+    def step(self, allocation: np.ndarray) -> tuple[MissionOutcome, np.ndarray, np.ndarray]:
+        """Fly one mission in every slot: (outcome, terminated (B,), truncated (B,))."""
+        out = self.sim.step(allocation)
+        self.num_moves += 1
+        terminated = np.array(out.failed, dtype=bool)
+        truncated = ~terminated & (self.num_moves >= self.max_cycles)
+        return out, terminated, truncated

@@ -5,7 +5,7 @@
 #   bash .ci/integrations.sh            # integ (SB3, TorchRL, Tianshou; newest) + compat (pz 1.26)
 #   bash .ci/integrations.sh --rllib    # ... and RLlib (heavier: ~1 GB of wheels on a cold cache)
 #   bash .ci/integrations.sh --fresh    # delete the venvs first (what a new machine does)
-#   UAV_VENVS=/some/dir bash .ci/integrations.sh   # where the venvs live (default /work/venvs/ci)
+#   UAV_VENVS=/some/dir bash .ci/integrations.sh   # where the venvs live (default: .venvs of the clone)
 #
 # The project is installed non-editable (for its dependencies) and the tests run against this
 # working tree (PYTHONPATH + cwd), so the venvs never point at a CI clone that is later deleted.
@@ -14,7 +14,7 @@
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-VENVS="${UAV_VENVS:-/work/venvs/ci}"
+VENVS="${UAV_VENVS:-$ROOT/.venvs}"
 PYTHON="${PYTHON:-python3.11}"
 command -v "$PYTHON" >/dev/null || PYTHON=python3
 TORCH="torch==2.13.0"

@@ -5,8 +5,8 @@ through ``ray.rllib.env.wrappers.pettingzoo_env.ParallelPettingZooEnv``.
 
 RLlib pins gymnasium 1.2.2, so it lives in its own environment::
 
-    python -m venv /work/venvs/rllib
-    /work/venvs/rllib/bin/pip install torch==2.13.0 -e ".[rllib]"
+    python -m venv .venvs/rllib
+    .venvs/rllib/bin/pip install torch==2.13.0 -e ".[rllib]"
 
 Recipe (docs/integrations.md): register an env creator that returns
 ``ParallelPettingZooEnv(uav_fleet_v0.parallel_env(**config))``, map every agent id to one module

@@ -1,10 +1,13 @@
-"""Stable-Baselines3 PPO with parameter sharing: one policy for every UAV, trained on SuperSuit's
-vector env (one slot per UAV per env copy) through our SB3 adapter.
+"""Stable-Baselines3 PPO with parameter sharing: one policy for every UAV (one vector slot per UAV
+per fleet), on the native batched vec env (all fleets in one core call) or on SuperSuit's.
 
-    python examples/sb3_ppo_shared.py --steps 2048
+    python examples/sb3_ppo_shared.py --steps 2048                       # native (default)
+    python examples/sb3_ppo_shared.py --steps 2048 --backend supersuit   # SuperSuit + wrappers
 
-Recipe (docs/integrations.md): ``VecMonitor(make_sb3_vec_env(env, num_vec_envs, num_cpus))``.
-SuperSuit's own ``base_class="stable_baselines3"`` merges truncation into ``dones`` without
+Recipe (docs/integrations.md): ``VecMonitor(make_native_sb3_vec_env(num_envs=B, n_uavs=N))``, or
+with SuperSuit's wrappers (here ``agent_indicator_v0``, a one-hot UAV id)
+``VecMonitor(make_sb3_vec_env(env, num_vec_envs, num_cpus))``. Both give the same slots, seeding
+and truncation signals. SuperSuit's own ``base_class="stable_baselines3"`` merges truncation into ``dones`` without
 ``TimeLimit.truncated`` (SB3 then never bootstraps the value of a truncated episode) and fails on
 ``PPO(seed=...)``; :class:`uav_fleet_env.wrappers.SB3VecEnvAdapter` keeps both.
 Rewards are the mission distance (~100 per mission): ``VecNormalize`` scales them for PPO.
@@ -22,14 +25,18 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 from supersuit import agent_indicator_v0, clip_actions_v0
 
 from uav_fleet_env import uav_fleet_v0
-from uav_fleet_env.wrappers import make_sb3_vec_env
+from uav_fleet_env.wrappers import make_native_sb3_vec_env, make_sb3_vec_env
 
 
-def make_venv(n_uavs: int, max_cycles: int, num_vec_envs: int, num_cpus: int):
-    env = uav_fleet_v0.parallel_env(n_uavs=n_uavs, max_cycles=max_cycles)
-    env = agent_indicator_v0(clip_actions_v0(env))  # + one-hot UAV id for the shared policy
-    venv = VecMonitor(make_sb3_vec_env(env, num_vec_envs=num_vec_envs, num_cpus=num_cpus))
-    return VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=0.99)
+def make_venv(n_uavs: int, max_cycles: int, num_vec_envs: int, num_cpus: int, backend: str):
+    if backend == "native":
+        # SB3 clips PPO's Gaussian actions to the Box itself; the env reads them as share weights
+        raw = make_native_sb3_vec_env(num_envs=num_vec_envs, n_uavs=n_uavs, max_cycles=max_cycles)
+    else:
+        env = uav_fleet_v0.parallel_env(n_uavs=n_uavs, max_cycles=max_cycles)
+        env = agent_indicator_v0(clip_actions_v0(env))  # + one-hot UAV id for the shared policy
+        raw = make_sb3_vec_env(env, num_vec_envs=num_vec_envs, num_cpus=num_cpus)
+    return VecNormalize(VecMonitor(raw), norm_obs=False, norm_reward=True, gamma=0.99)
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -38,13 +45,16 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--n-uavs", type=int, default=4)
     p.add_argument("--max-cycles", type=int, default=100, help="missions before truncation")
     p.add_argument("--num-vec-envs", type=int, default=2)
-    p.add_argument("--num-cpus", type=int, default=0, help="worker processes (0: in-process)")
+    p.add_argument(
+        "--num-cpus", type=int, default=0, help="SuperSuit's worker processes (0: in-process)"
+    )
+    p.add_argument("--backend", choices=("native", "supersuit"), default="native")
     p.add_argument("--n-steps", type=int, default=64, help="PPO rollout length per slot")
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(argv)
     torch.set_num_threads(1)
 
-    venv = make_venv(args.n_uavs, args.max_cycles, args.num_vec_envs, args.num_cpus)
+    venv = make_venv(args.n_uavs, args.max_cycles, args.num_vec_envs, args.num_cpus, args.backend)
     model = PPO(
         "MlpPolicy",
         venv,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from fractions import Fraction
 
+import gymnasium
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -562,3 +563,14 @@ def test_memory_estimate_covers_a_measured_fleet():
     assert peak <= simulator.fleet_bytes(n, sim.n_components)
     with pytest.raises(ValueError, match="n_uavs"):
         FleetSimulator(simulator.MAX_FLEET_BYTES // (10 * simulator.BYTES_PER_COMPONENT) + 1)
+
+
+def test_a_batch_too_large_for_memory_is_refused_before_drawing_it():
+    sim = FleetSimulator(1000)
+    too_many = simulator.MAX_BATCH_BYTES // simulator.fleet_bytes(1000, sim.n_components) + 1
+    with pytest.raises(ValueError, match=rf"batch of {too_many} fleets .* MAX_BATCH_BYTES"):
+        sim.reset([None] * too_many)
+    with pytest.raises(ValueError, match="MAX_BATCH_BYTES"):
+        gymnasium.make_vec(
+            "uav_fleet/UAVFleetAllocation-v0", num_envs=too_many, n_uavs=1000
+        ).reset()

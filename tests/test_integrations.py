@@ -116,12 +116,24 @@ def test_supersuit_example_cli():
     assert set(out) == {"in_process"} and out["in_process"]["num_slots"] == 16
 
 
+# -- Gymnasium's vector API (a core dependency) -----------------------------------------------
+def test_gymnasium_vector_example():
+    """The native vector env, driven from its batched observation: the proportional split beats
+    the equal one on the same episodes (as in the paired harness, by ~2 missions at 4 UAVs)."""
+    out = example("gymnasium_vector_env").main(["--num-envs", "64", "--steps", "300"])
+    equal, weakest = out["equal"], out["weakest_health"]
+    assert equal["episodes"] > 300 and weakest["episodes"] > 300
+    assert 40 < equal["missions_mean"] < weakest["missions_mean"] < 60
+
+
 # -- Stable-Baselines3 -----------------------------------------------------------------------
-def test_sb3_ppo_parameter_sharing_example():
+@pytest.mark.parametrize("backend", ["native", "supersuit"])
+def test_sb3_ppo_parameter_sharing_example(backend):
     pytest.importorskip("stable_baselines3", reason="stable-baselines3 not installed ([sb3])")
     out = example("sb3_ppo_shared").main(
-        ["--steps", "512", "--n-uavs", "3", "--max-cycles", "20", "--n-steps", "32"]
-    )
+        ["--steps", "512", "--n-uavs", "3", "--max-cycles", "20", "--n-steps", "32",
+         "--backend", backend]
+    )  # fmt: skip
     assert out["num_slots"] == 6 and out["timesteps"] >= 512
     assert out["ep_info_buffer"] > 0 and out["ep_len_mean"] <= 20
     assert math.isfinite(out["value_loss"]) and 1 <= out["eval_missions_mean"] <= 20
@@ -131,7 +143,8 @@ def test_sb3_ppo_two_seeded_runs_are_identical():
     """Seeds reach the env through the adapter (SuperSuit's own SB3 path rejects them)."""
     pytest.importorskip("stable_baselines3", reason="stable-baselines3 not installed ([sb3])")
     ppo = example("sb3_ppo_shared")
-    argv = ["--steps", "128", "--n-uavs", "2", "--max-cycles", "10", "--n-steps", "16"]
+    argv = ["--steps", "128", "--n-uavs", "2", "--max-cycles", "10", "--n-steps", "16",
+            "--backend", "supersuit"]  # fmt: skip
     first, second = ppo.main([*argv, "--seed", "3"]), ppo.main([*argv, "--seed", "3"])
     assert first == second
     assert ppo.main([*argv, "--seed", "4"])["value_loss"] != first["value_loss"]

@@ -20,6 +20,10 @@ MAX_FLEET_BYTES = 2 * 1024**3
 """Memory one fleet (one episode slot) may need: larger fleets are refused with a ``ValueError``
 naming ``n_uavs`` instead of allocating until the process is killed (``n_uavs=10**9``)."""
 
+MAX_BATCH_BYTES = 8 * 1024**3
+"""Memory a whole batch of fleets may need (a third of these machines): ``reset`` with more
+episodes than fit is refused naming the batch size, before any is drawn."""
+
 BYTES_PER_COMPONENT = 400
 """Peak memory of a reset or a mission per component of a fleet, measured: its state and hidden
 parameters (6 float64), the noise buffer (16 missions of 2 float32) and one mission's
@@ -113,6 +117,13 @@ class FleetSimulator:
         """Start one episode per seed (``None`` draws fresh OS entropy)."""
         if len(seeds) < 1:
             raise ValueError("reset needs at least one episode seed")
+        need = len(seeds) * fleet_bytes(self.n_uavs, self.n_components)
+        if need > MAX_BATCH_BYTES:
+            raise ValueError(
+                f"a batch of {len(seeds)} fleets of {self.n_uavs} UAVs needs about "
+                f"{need / 1024**3:.4g} GiB, above MAX_BATCH_BYTES = "
+                f"{MAX_BATCH_BYTES / 1024**3:.4g} GiB; step fewer fleets at once"
+            )
         fleets, gens = [], []
         for seed in seeds:
             fleet_rng, mission_rng, noise_rng = spawn_streams(seed)

@@ -19,7 +19,8 @@ from .params import ComponentLayout, DegradationParams, MissionParams
 
 SeedLike = int | np.random.SeedSequence | None
 CHUNK = 16
-"""Missions buffered per refill."""
+"""Missions buffered per refill (a refill is two generator calls per episode slot: fewer,
+larger refills take the per-call cost off the hot path of small batches)."""
 
 
 def episode_seeds(seed: int, n_episodes: int) -> list[int]:
@@ -79,16 +80,22 @@ class MissionNoiseStreams:
         self._noise_shape = noise_shape
         self._mission = mission
         b = len(self._gens)
-        self._uniform = np.empty((b, CHUNK, 2))
+        self._chunk = CHUNK  # read once: a test changes CHUNK to show it changes nothing
+        self._uniform = np.empty((b, self._chunk, 2))
         # float32 noise: 30 % faster to draw, and z needs no more precision than that.
-        self._noise = np.empty((b, CHUNK, *noise_shape), dtype=np.float32)
-        self._pos = CHUNK
+        self._noise = np.empty((b, self._chunk, *noise_shape), dtype=np.float32)
+        self._pos = self._chunk
 
     def _refill(self) -> None:
         for i, (m_rng, n_rng) in enumerate(self._gens):
-            self._uniform[i] = m_rng.random((CHUNK, 2))
-            self._noise[i] = n_rng.standard_normal((CHUNK, *self._noise_shape), dtype=np.float32)
+            self._uniform[i] = m_rng.random((self._chunk, 2))
+            self._noise[i] = n_rng.standard_normal(
+                (self._chunk, *self._noise_shape), dtype=np.float32
+            )
         self._pos = 0
+        # (B, chunk) each: the missions of the whole chunk at once (elementwise, so the same
+        # numbers as one mission at a time)
+        self._distance, self._fraction = self._mission_from_uniform(self._uniform)
 
     def replace(
         self, i: int, mission_rng: np.random.Generator, noise_rng: np.random.Generator
@@ -99,19 +106,22 @@ class MissionNoiseStreams:
         refilled with the draws after it, so the slot continues exactly as a fresh episode.
         """
         self._gens[i] = (mission_rng, noise_rng)
-        rest = CHUNK - self._pos
+        rest = self._chunk - self._pos
         u = mission_rng.random((1 + rest, 2))
         z = noise_rng.standard_normal((1 + rest, *self._noise_shape), dtype=np.float32)
         self._uniform[i, self._pos :] = u[1:]
         self._noise[i, self._pos :] = z[1:]
-        distance, fraction = self._mission_from_uniform(u[:1])
+        distance, fraction = self._mission_from_uniform(u)
+        if rest:
+            self._distance[i, self._pos :] = distance[1:]
+            self._fraction[i, self._pos :] = fraction[1:]
         return distance[0], fraction[0], z[0]
 
     def _mission_from_uniform(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         m = self._mission
-        distance = m.min_distance + (m.max_distance - m.min_distance) * u[:, 0]
+        distance = m.min_distance + (m.max_distance - m.min_distance) * u[..., 0]
         p_lo, p_hi = m.cruise_fraction_range
-        return distance, p_lo + (p_hi - p_lo) * u[:, 1]
+        return distance, p_lo + (p_hi - p_lo) * u[..., 1]
 
     def state_dict(self) -> dict:
         """Everything needed to continue the streams exactly (generator states and buffers)."""
@@ -125,15 +135,20 @@ class MissionNoiseStreams:
     def load_state_dict(self, state: dict) -> None:
         for (m, n), (ms, ns) in zip(self._gens, state["generators"], strict=True):
             m.bit_generator.state, n.bit_generator.state = ms, ns
+        if np.shape(state["noise"]) != self._noise.shape:
+            raise ValueError(
+                f"stream state buffers {np.shape(state['noise'])[1]} missions, these streams "
+                f"{self._chunk}: it was saved by another version of the simulator"
+            )
         self._uniform[...] = state["uniform"]
         self._noise[...] = state["noise"]
         self._pos = int(state["pos"])
+        self._distance, self._fraction = self._mission_from_uniform(self._uniform)
 
     def next(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(distance (B,), cruise_fraction (B,), noise (B, *noise_shape)) of the next mission."""
-        if self._pos == CHUNK:
+        if self._pos == self._chunk:
             self._refill()
-        u = self._uniform[:, self._pos]
-        z = self._noise[:, self._pos]
+        k = self._pos
         self._pos += 1
-        return (*self._mission_from_uniform(u), z)
+        return self._distance[:, k], self._fraction[:, k], self._noise[:, k]

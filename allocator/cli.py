@@ -1,4 +1,8 @@
-"""Command lines from config dataclasses: each field's docstring becomes its ``--help``."""
+"""Command lines from config dataclasses: each field's docstring becomes its ``--help``.
+
+Every option's help states its default once: ``(default: ...)`` is appended unless the field's
+docstring already says what the default is (``default ...``, e.g. a ``None`` resolved later).
+"""
 
 from __future__ import annotations
 
@@ -7,8 +11,10 @@ import ast
 import dataclasses
 import inspect
 import itertools
+import sys
 import textwrap
 import typing
+from pathlib import Path
 from typing import Any
 
 
@@ -38,6 +44,18 @@ def _parse_bool(text: str) -> bool:
     raise argparse.ArgumentTypeError(f"expected true/false, got {text!r}")
 
 
+def _states_default(text: str) -> bool:
+    """Whether a help text already gives its default ("default 4", "(default: 4)")."""
+    return "default " in text.lower() or "default:" in text.lower()
+
+
+def console_prog(default: str) -> str:
+    """The program name for ``--help``: the console script's (``uav-fleet-train``) when started
+    as one, else ``default`` (``python allocator/train.py``, the documented command)."""
+    name = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else ""
+    return name if name.startswith("uav-fleet-") else default
+
+
 def add_dataclass_arguments(parser: argparse.ArgumentParser, cls: type) -> None:
     """``--field-name`` options for every field of ``cls`` (defaults: the dataclass's own)."""
     docs = field_docs(cls)
@@ -58,7 +76,7 @@ def add_dataclass_arguments(parser: argparse.ArgumentParser, cls: type) -> None:
         else:
             kwargs.update(type=str)
         default = f.default if f.default is not dataclasses.MISSING else None
-        if kwargs["help"] and default is not None:
+        if kwargs["help"] and default is not None and not _states_default(kwargs["help"]):
             kwargs["help"] += f" (default: {default})"
         parser.add_argument("--" + f.name.replace("_", "-"), dest=f.name, **kwargs)
 

@@ -20,7 +20,8 @@ name               parameters (raw net output)  ``log_prob`` measure  ``entropy(
   softmax(x), log-probability = the Gaussian log-density of x. **This is not a density of the
   action**: softmax is invariant to x + c·1, so every action has a whole line of logits, and under
   the reparameterisation x = mu + sigma·eps the log-probability does not depend on mu at all
-  (REFERENCE.md section 4). No tanh correction is applied (REFERENCE.md item 11).
+  (docs/allocator.md, implementation details). No tanh correction is applied (the authors' public
+  code applies one, which is not a density either).
 * ``logistic-normal``: u ~ N(mu, sigma) in R^(K-1), action softmax([u, 0]). This is a bijection
   between R^(K-1) and the open simplex, with the exact density
   ``log p(a) = log N(u) - sum_i log a_i`` w.r.t. Lebesgue measure on the first K-1 coordinates,

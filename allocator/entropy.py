@@ -1,10 +1,11 @@
 """SAC target entropy: a per-dimension gap below a reference, optionally annealed (Xu et al. 2021).
 
 The target is ``reference - gap · (K - 1)``, where ``reference`` is the family's
-``reference_entropy`` (for the Dirichlet and logistic-normal: the maximum ``-lgamma(K)``, paper
-eq. 6, REFERENCE.md item 9) and ``gap > 0`` nats per free simplex dimension. A fixed gap maps to
-nearly the same symmetric Dirichlet concentration for every K (0.25 -> c ≈ 2.9, 0.5 -> 5.4,
-1.0 -> 16; REFERENCE.md section 4), which is why the gap, not the target, is the tuned quantity.
+``reference_entropy`` (for the Dirichlet and logistic-normal: the maximum ``-lgamma(K)``, paper eq.
+6; its Table 1's "-Gamma(4)" is -log Gamma(4)) and ``gap > 0`` nats per free simplex dimension. A
+fixed gap maps to nearly the same symmetric Dirichlet concentration for every K (0.25 -> c ≈ 2.9,
+0.5 -> 5.4, 1.0 -> 16; docs/allocator.md), which is why the gap, not the target, is the tuned
+quantity.
 SAC's usual ``-dim(A)`` would be above the Dirichlet maximum for K >= 8 (infeasible: alpha would
 grow without bound).
 
@@ -14,7 +15,7 @@ Actor-Critic": exponential moving mean and variance of the policy-entropy estima
 ``patience`` consecutive updates, or ``timeout`` updates have passed since the last step, the gap
 grows by ``gap_step`` (capped at ``gap_max``). Increasing the gap only ever moves the target *down*
 and keeps it strictly below the maximum entropy, i.e. feasible. (Multiplying a negative target by
-0.9, as done for discrete entropies, would move it *up*, past the maximum: REFERENCE.md items 9-10.)
+0.9, as done for discrete entropies, would move it *up*, past the maximum.)
 The tolerances are per free dimension and multiplied by ``K - 1``, since the entropy of a K-entry
 policy is roughly a sum over its K - 1 free dimensions. Defaults reproduce Xu et al.'s 0.01 and 0.05
 at K = 4.

@@ -24,11 +24,12 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import uav_fleet_env
+from allocator.cli import console_prog
 from allocator.policy import AllocatorPolicy
 from allocator.sac import set_torch_threads
 from baselines.evaluate import markdown_table, output_problem
 from baselines.harness import EvaluationResult, evaluate
-from baselines.policies import DEFAULT_POLICIES, POLICIES, make_policies
+from baselines.registry import DEFAULT_POLICIES, POLICIES, make_policies
 
 NON_PRIVILEGED = tuple(p for p in DEFAULT_POLICIES if p != "oracle")
 
@@ -62,13 +63,14 @@ def describe_gap(row: dict[str, Any]) -> str:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(
-        prog="python -m allocator.evaluate", description=__doc__.split("\n\n")[0]
+        prog=console_prog("python -m allocator.evaluate"),
+        description=__doc__.split("\n\n")[0] + " Also installed as uav-fleet-evaluate.",
     )
     parser.add_argument(
         "checkpoints",
         nargs="+",
         type=Path,
-        help="policy checkpoints (best.pt, last.pt or pretrained)",
+        help="policy checkpoint files (a run's best.pt or last.pt, or allocator/pretrained/*.pt)",
     )
     parser.add_argument(
         "--names",
@@ -76,8 +78,18 @@ def main(argv: list[str] | None = None) -> int:
         help="policy names, one per checkpoint, distinct and none a baseline's (default: "
         "allocator)",
     )
-    parser.add_argument("--episodes", type=int, default=1000)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--episodes",
+        type=int,
+        default=1000,
+        help="paired episodes, the same for every policy (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="root seed of the episode seeds, >= 0 (default: %(default)s)",
+    )
     parser.add_argument("--out", type=Path, required=True, help="JSON file to write")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     args = parser.parse_args(argv)

@@ -1,6 +1,11 @@
 """Export a run's best policy as a small deployable checkpoint (``allocator/pretrained/``).
 
-python -m allocator.export runs/n4-dirichlet-s0/best.pt allocator/pretrained/uav_fleet_v0-n4.pt
+    python -m allocator.export runs/n4-dirichlet-s0/best.pt allocator/pretrained/uav_fleet_v0-n4.pt
+
+The slim checkpoint keeps the actor and the observation/reward scaling (what acting needs, see
+``docs/allocator.md``), the feature and training config, and ``exported_from``: the source as a
+path relative to the working directory, or as ``<run directory>/<file>`` when it lies outside,
+never an absolute path of the machine that exported it.
 """
 
 from __future__ import annotations
@@ -17,10 +22,21 @@ def export(src: Path, dst: Path, overwrite: bool = False) -> Path:
     state = read_checkpoint(src, POLICY_FORMAT)
     state["agent"] = {k: state["agent"][k] for k in SLIM_AGENT_KEYS}
     state["slim"] = True
-    state["exported_from"] = str(src)
+    state["exported_from"] = portable_source(src)
     dst.parent.mkdir(parents=True, exist_ok=True)
     atomic_save(state, dst)
     return dst
+
+
+def portable_source(src: Path) -> str:
+    """``src`` without the exporting machine's absolute directories: relative to the working
+    directory when inside it, else its run directory and file name (``n4-dirichlet-s2/best.pt``)."""
+    if not src.is_absolute():
+        return src.as_posix()
+    try:
+        return src.resolve().relative_to(Path.cwd().resolve()).as_posix()
+    except ValueError:
+        return Path(*src.parts[-2:]).as_posix()
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -11,8 +11,9 @@ observable (health indicators are monitored over time). Three feature sets (``ki
   ``log`` / ``LOG_SCALE``: ``2 N C + 2`` values;
 - ``prognostic`` (default): the state plus, per UAV, its estimated hover and cruise remaining
   distance (each as a share of the fleet's total) and the capacity share for the upcoming
-  mission, from the same non-privileged Kalman wear filter ``baselines.wear_aware`` uses, and one
-  scalar: log(fleet capacity / upcoming distance) / ``LOG_SCALE``. ``N C + 2 + 3 N + 1`` values.
+  mission, from the same non-privileged Kalman wear filter the ``wear_aware`` baseline uses
+  (``baselines.wear_filter``), and one scalar: log(fleet capacity / upcoming distance) /
+  ``LOG_SCALE``. ``N C + 2 + 3 N + 1`` values.
 
 All are built only from observed healths and the distances the allocator itself assigned.
 Layout: ``[state | extra]`` with the state first (healths UAV by UAV, then the upcoming hover and
@@ -39,14 +40,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from baselines.policies import (
-    WEAR_AWARE_KNOBS,
-    WearAwarePolicy,
-    capacity_shares,
-    normalise_shares,
-    uav_capacity,
-    wear_aware_shares,
-)
+from baselines.fluid import capacity_shares, uav_capacity
+from baselines.policy import normalise_shares
+from baselines.wear_filter import WEAR_AWARE_KNOBS, WearAwarePolicy, wear_aware_shares
 from uav_fleet_env.core import ComponentLayout, DegradationParams
 from uav_fleet_env.observation import FleetObservation, state_dim
 

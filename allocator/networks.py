@@ -2,7 +2,7 @@
 
 Every hidden layer is followed by its own ``nn.LeakyReLU`` module; the layers are built as a list
 (no named-module dict), so the bug of the public code, where a repeated module name silently
-dropped the last hidden activation of 3-layer MLPs (REFERENCE.md item 7), cannot happen.
+dropped the last hidden activation of 3-layer MLPs, cannot happen.
 
 Initialisation follows ``nn.Linear``'s default scheme (weights and biases uniform in
 ``±1/sqrt(fan_in)``) but draws from an explicit ``torch.Generator``, so network weights are

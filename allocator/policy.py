@@ -3,18 +3,24 @@
 ``AllocatorPolicy`` keeps the per-episode feature memory (the observed wear history) and turns
 the family's deterministic action (the Dirichlet mean) into the allocation: the action itself
 (direct) or its reweighting of a baseline's allocation (residual, ``allocator.features``).
-``FleetController`` drives a ``uav_fleet_v0`` ParallelEnv with it.
+``FleetController`` drives a ``uav_fleet_v0`` ParallelEnv with it. Both load a checkpoint file
+(``from_checkpoint``) or a pretrained allocator shipped with the package by name
+(``from_pretrained("uav_fleet_v0-n4")``, from any working directory; ``allocator.pretrained``).
+The allocator is the centralized policy of Sahin, Gürsoy and Schuller, "Prescriptive Dirichlet
+Task Allocation Policy with Deep Reinforcement Learning" (the Dirichlet SAC of section 3.4, on
+the UAV fleet task of section 4.3); ``docs/allocator.md`` documents our version.
 """
 
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import numpy as np
 
 from allocator.features import FeatureConfig, FleetFeatures
 from allocator.sac import SACAgent
-from baselines.policies import Policy
+from baselines.policy import Policy
 from uav_fleet_env.core import DegradationParams
 from uav_fleet_env.observation import FleetObservation
 
@@ -49,14 +55,33 @@ class AllocatorPolicy(Policy):
     def from_checkpoint(
         cls, path: str | os.PathLike, fleet_size: int | None = None
     ) -> AllocatorPolicy:
+        from allocator import pretrained
         from allocator.checkpoint import load_policy
 
+        stem = Path(path).name.removesuffix(pretrained.SUFFIX)
+        if not Path(path).exists() and stem in pretrained.available():
+            raise FileNotFoundError(
+                f"checkpoint not found: {path}; {stem!r} is a pretrained allocator: load it by "
+                f"name with from_pretrained({stem!r}), from any directory"
+            )
         agent, features, _ = load_policy(path)
         if fleet_size is not None and fleet_size != features.n_uavs:
             raise ValueError(
                 f"checkpoint {path} is for a fleet of {features.n_uavs} UAVs, not {fleet_size}"
             )
         return cls(agent, features)
+
+    @classmethod
+    def from_pretrained(cls, name: str, fleet_size: int | None = None) -> AllocatorPolicy:
+        """A pretrained allocator shipped with the package, by name (``"uav_fleet_v0-n4"``).
+
+        ``allocator.pretrained.available()`` lists the names; an unknown one raises
+        ``ValueError`` naming the closest and all available ones.
+        """
+        from allocator import pretrained
+
+        with pretrained.checkpoint(name) as path:
+            return cls.from_checkpoint(path, fleet_size)
 
     def reset(self, batch: int, n_uavs: int) -> None:
         if n_uavs != self.n_uavs:
@@ -78,7 +103,7 @@ class AllocatorPolicy(Policy):
 def paired_evaluation(agent: SACAgent, features: FeatureConfig, episodes: int, seed: int) -> dict:
     """The deterministic allocator against ``proportional`` on the same episodes (harness)."""
     from baselines.harness import evaluate
-    from baselines.policies import make_policy
+    from baselines.registry import make_policy
 
     policy = AllocatorPolicy(agent, features)
     result = evaluate(
@@ -106,11 +131,12 @@ class FleetController:
     allocator's observed-wear memory across the episode and hands each UAV agent its share::
 
         env = uav_fleet_v0.parallel_env(n_uavs=4)
-        controller = FleetController("allocator/pretrained/uav_fleet_v0-n4.pt", env)
+        controller = FleetController.from_pretrained("uav_fleet_v0-n4", env)
         env.reset(seed=0)
         while env.agents:
             env.step(controller(env))
 
+    ``FleetController(path, env)`` takes a checkpoint file (or an ``AllocatorPolicy``) instead.
     Call it once per step: each call records its allocation as flown. The memory restarts by
     itself at the first mission of an episode (``env.num_moves == 0``).
     """
@@ -144,6 +170,11 @@ class FleetController:
             sim.layout,
             sim.degradation,
         )
+
+    @classmethod
+    def from_pretrained(cls, name: str, env) -> FleetController:
+        """The controller of ``env`` flying the pretrained allocator ``name`` (any cwd)."""
+        return cls(AllocatorPolicy.from_pretrained(name), env)
 
     def __call__(self, env) -> dict[str, np.ndarray]:
         """``{agent: share}`` actions for the env's upcoming mission."""

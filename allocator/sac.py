@@ -4,8 +4,8 @@ Twin Q critics with Polyak-averaged target copies, a simplex actor (``dirichlet`
 ``gaussian-softmax`` or ``logistic-normal``), an auto-tuned temperature and a target entropy that
 is fixed or annealed (``allocator.entropy``). Defaults are the paper's Table 1.
 
-Temperature: the paper's Table 1 says alpha = 0.01, but its code starts log-alpha at 0 (alpha = 1,
-REFERENCE.md item 8). We start at the intended ``initial_alpha = 0.01`` and auto-tune from there;
+Temperature: the paper's Table 1 says alpha = 0.01, but its public code starts log-alpha at 0
+(alpha = 1). We start at the intended ``initial_alpha = 0.01`` and auto-tune from there;
 with rewards scaled to O(1) a start at 1 would make the first thousands of updates pure entropy
 maximisation.
 
@@ -18,7 +18,7 @@ the generator; results never depend on that state.) Two agents built with the sa
 and fed the same data produce bit-identical results on CPU with a fixed thread count.
 
 Threads: library code never changes torch's thread count; entry points call
-``set_torch_threads()`` (default 1; REFERENCE.md section 4: two threads on a busy 2-core machine can
+``set_torch_threads()`` (default 1: two threads on a busy 2-core machine can
 be 20x slower).
 
 Host syncs: ``update`` returns its metrics as 0-d tensors and never calls ``.item()``; convert them

@@ -3,8 +3,8 @@
 The agent itself never rescales: ``SACAgent.act``, ``ReplayBuffer.add`` and ``SACAgent.update``
 expect observations and rewards that are *already scaled*. The trainer chooses the scaling (e.g.
 health in [0, 1] as is, mission distances divided by ``max_distance``, rewards divided by the
-typical mission distance; REFERENCE.md item 6), applies it with ``Scaling.obs`` /
-``Scaling.reward`` before every call, and stores it in ``SACAgent.scaling`` so that a checkpoint
+typical mission distance; the authors' public code scales neither), applies it with ``Scaling.obs``
+/ ``Scaling.reward`` before every call, and stores it in ``SACAgent.scaling`` so that a checkpoint
 carries it and a loaded agent can be fed raw observations through ``agent.scaling.obs(raw)``.
 """
 

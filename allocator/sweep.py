@@ -36,64 +36,53 @@ and reruns no finished trial. ``python -m allocator.aggregate`` (also run at the
 into ``<out>/results``) turns the trials' final run directories into the results table and the
 learning curves.
 
-Ray is an optional extra (``pip install "uav-fleet-rl[ray]"``) imported only inside this module's
-functions; nothing else in the project imports it. ``docs/ray.md`` has the cluster route.
+The search-space language is :mod:`allocator.sweep_spec` and the sweep directory's version marker
+:mod:`allocator.sweep_directory` (neither needs Ray); this module is the Ray Tune driver and the
+command line. Ray is an optional extra (``pip install "uav-fleet-rl[ray]"``) imported only inside
+this module's functions; nothing else in the project imports it. ``docs/ray.md`` has the cluster
+route.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import difflib
-import itertools
 import json
 import os
 import shlex
 import shutil
-import signal
 import sys
 import tempfile
-import time
-import typing
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import uav_fleet_env
 from allocator.aggregate import EVAL_KEYS
 from allocator.cli import add_dataclass_arguments
+from allocator.sweep_directory import prepare_directory
+from allocator.sweep_spec import (
+    FIELD_NAMES,
+    RAY_EXTRA,
+    SweepError,
+    SweepSpec,
+    load_spec_file,
+    parse_grid,
+    train_config,
+)
 from allocator.train import TrainConfig
 
-SWEEP_FORMAT = "uav-fleet-rl/sweep/1"
-"""Layout of a sweep directory; a directory with another format is refused, not guessed at."""
-MARKER = "uav_sweep.json"
-"""The version marker (format, versions, search space, command) in every sweep directory."""
-RAY_EXTRA = 'pip install "uav-fleet-rl[ray]"'
 RUN_DIR = "run"
 """The run directory's name inside each checkpoint (``<trial>/checkpoint_NNNNNN/run``)."""
 METRIC = "allocator_missions_mean"
 """Tune's metric (mode max): the deterministic allocator's mean missions at an evaluation."""
-FAIL_ONCE_ENV = "UAV_SWEEP_FAIL_ONCE"
-"""Fault-tolerance drill: ``DIR`` or ``kill:DIR``. Each trial fails once, at the end of the
-period after its first checkpoint, before reporting it: it raises, or (``kill:``) its worker
-process kills itself with SIGKILL. A marker file per trial in DIR (holding the step of the
-checkpoint it must resume from) makes it once."""
 CHECKPOINTS_KEPT = 2
 """Checkpoints kept per trial (the newest); each holds a copy of the run directory."""
-SAMPLERS = ("uniform", "loguniform", "randint", "choice")
-NOT_SWEEPABLE = {"torch_threads": "it sets the CPUs per trial; give it as a fixed value"}
-SPEC_KEYS = ("grid", "fixed", "sample", "num_samples", "max_failures")
 
-FIELD_TYPES = typing.get_type_hints(TrainConfig)
-FIELD_NAMES = tuple(f.name for f in dataclasses.fields(TrainConfig))
-
-
-class SweepError(ValueError):
-    """A search space, spec file or sweep directory that cannot be used (the message says why)."""
+ReportHook = Callable[[str, int], None]
+"""``before_report(trial_id, checkpoint_step)``: see :func:`train_trial`."""
 
 
 class RayNotInstalled(ImportError):
@@ -110,311 +99,6 @@ def import_ray() -> tuple[Any, Any]:
             f"Ray Tune is not installed ({err}); sweeps need the optional extra: {RAY_EXTRA}"
         ) from err
     return ray, tune
-
-
-# -- the search space -----------------------------------------------------------------------------
-def _unknown(name: str) -> SweepError:
-    close = difflib.get_close_matches(name, FIELD_NAMES, n=1)
-    hint = f"; did you mean {close[0]!r}?" if close else ""
-    return SweepError(
-        f"unknown parameter {name!r} in the search space{hint} (TrainConfig fields: "
-        f"{', '.join(FIELD_NAMES)})"
-    )
-
-
-def coerce(name: str, value: Any) -> Any:
-    """``value`` as TrainConfig field ``name`` takes it (tuples as lists, JSON-friendly)."""
-    if name not in FIELD_TYPES:
-        raise _unknown(name)
-    hint = FIELD_TYPES[name]
-    args = typing.get_args(hint)
-    if type(None) in args:
-        if value is None:
-            return None
-        hint = next(a for a in args if a is not type(None))
-    bad = SweepError(f"{name}={value!r}: expected {getattr(hint, '__name__', hint)}")
-    if typing.get_origin(hint) is tuple:
-        if not isinstance(value, list | tuple) or not all(
-            isinstance(v, int) and not isinstance(v, bool) for v in value
-        ):
-            raise bad
-        return [int(v) for v in value]
-    if hint is bool:
-        if not isinstance(value, bool):
-            raise bad
-        return value
-    if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            if isinstance(value, float) and value.is_integer():  # 3e4 in YAML or JSON
-                return int(value)
-            raise bad
-        return value
-    if hint is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise bad
-        return float(value)
-    if hint is str:
-        if not isinstance(value, str):
-            raise bad
-        return value
-    raise bad  # pragma: no cover - every TrainConfig field type is handled above
-
-
-def train_config(values: dict[str, Any]) -> TrainConfig:
-    """A validated, resolved TrainConfig from a trial's parameters (names checked)."""
-    for name in values:
-        if name not in FIELD_TYPES:
-            raise _unknown(name)
-    kwargs: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
-    config = TrainConfig(**kwargs).resolved()
-    config.validate()
-    return config
-
-
-@dataclass
-class SweepSpec:
-    """What a sweep trains: a grid, fixed values and sampled values of ``TrainConfig`` fields."""
-
-    grid: dict[str, list[Any]] = field(default_factory=dict)
-    """Field -> values; every combination is a trial."""
-    fixed: dict[str, Any] = field(default_factory=dict)
-    """Field -> the value in every trial."""
-    sample: dict[str, dict[str, list[Any]]] = field(default_factory=dict)
-    """Field -> {sampler: arguments}; samplers: uniform/loguniform [low, high], randint
-    [low, high), choice [values]."""
-    num_samples: int = 1
-    """Draws of ``sample`` per grid point (Tune's ``num_samples``)."""
-    max_failures: int = 3
-    """Retries of a failed trial, each from its last checkpoint (``FailureConfig``)."""
-
-    @classmethod
-    def from_dict(cls, doc: Any, source: str = "spec") -> SweepSpec:
-        if not isinstance(doc, dict):
-            raise SweepError(f"{source}: expected a mapping with keys {SPEC_KEYS}")
-        unknown = sorted(set(doc) - set(SPEC_KEYS))
-        if unknown:
-            raise SweepError(f"{source}: unknown key(s) {unknown}; a spec has {SPEC_KEYS}")
-        for key in ("grid", "fixed", "sample"):
-            if not isinstance(doc.get(key, {}), dict):
-                raise SweepError(f"{source}: {key!r} must be a mapping of TrainConfig fields")
-        spec = cls(
-            grid={k: v for k, v in doc.get("grid", {}).items()},
-            fixed=dict(doc.get("fixed", {})),
-            sample=dict(doc.get("sample", {})),
-            num_samples=doc.get("num_samples", 1),
-            max_failures=doc.get("max_failures", 3),
-        )
-        spec.normalize()
-        return spec
-
-    def normalize(self) -> None:
-        """Check every name and value; coerce values to the field types (in place)."""
-        for name, values in self.grid.items():
-            if name not in FIELD_TYPES:
-                raise _unknown(name)
-            if name in NOT_SWEEPABLE:
-                raise SweepError(f"{name} cannot be swept: {NOT_SWEEPABLE[name]}")
-            if not isinstance(values, list) or not values:
-                raise SweepError(
-                    f"grid {name}: expected a non-empty list of values, got {values!r}"
-                )
-            coerced = [coerce(name, v) for v in values]
-            if len({json.dumps(v) for v in coerced}) != len(coerced):
-                raise SweepError(f"grid {name}: repeated values in {values!r}")
-            self.grid[name] = coerced
-        self.fixed = {name: coerce(name, v) for name, v in self.fixed.items()}
-        for name, dist in self.sample.items():
-            if name not in FIELD_TYPES:
-                raise _unknown(name)
-            if name in NOT_SWEEPABLE:
-                raise SweepError(f"{name} cannot be swept: {NOT_SWEEPABLE[name]}")
-            if not (isinstance(dist, dict) and len(dist) == 1 and next(iter(dist)) in SAMPLERS):
-                raise SweepError(
-                    f"sample {name}: expected {{sampler: args}} with one of {SAMPLERS}"
-                )
-            ((kind, spec_args),) = dist.items()
-            if not isinstance(spec_args, list) or not spec_args:
-                raise SweepError(f"sample {name}: {kind} takes a list of arguments")
-            if kind == "choice":
-                self.sample[name] = {kind: [coerce(name, v) for v in spec_args]}
-            else:
-                if len(spec_args) != 2:
-                    raise SweepError(f"sample {name}: {kind} takes [low, high]")
-                lo, hi = (coerce(name, v) for v in spec_args)
-                if isinstance(lo, bool) or not isinstance(lo, int | float) or not lo < hi:
-                    raise SweepError(
-                        f"sample {name}: {kind} needs numbers low < high, got {spec_args}"
-                    )
-                if kind == "loguniform" and lo <= 0:
-                    raise SweepError(f"sample {name}: loguniform needs low > 0")
-                if kind == "randint" and FIELD_TYPES[name] is not int:
-                    raise SweepError(f"sample {name}: randint is for integer fields")
-                if kind != "randint" and FIELD_TYPES[name] is int:
-                    raise SweepError(f"sample {name}: an integer field takes randint or choice")
-                self.sample[name] = {kind: [lo, hi]}
-        twice = sorted(
-            (set(self.grid) & set(self.fixed))
-            | (set(self.grid) & set(self.sample))
-            | (set(self.fixed) & set(self.sample))
-        )
-        if twice:
-            raise SweepError(f"parameter(s) {twice} given more than once (grid, fixed, sample)")
-        for name in ("num_samples", "max_failures"):
-            value = getattr(self, name)
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, int)
-                or value < (name == "num_samples")
-            ):
-                raise SweepError(
-                    f"{name} must be an integer >= {int(name == 'num_samples')}, got {value!r}"
-                )
-        if self.sample and self.num_samples == 1:
-            pass  # one draw per grid point is a valid (if small) random search
-        if not self.sample and self.num_samples != 1:
-            raise SweepError(
-                "num_samples > 1 repeats identical trials without a `sample` section;"
-                " add seeds to the grid instead"
-            )
-
-    def grid_points(self) -> Iterator[dict[str, Any]]:
-        """Each grid combination with the fixed values (without the sampled ones)."""
-        names = list(self.grid)
-        for values in itertools.product(*(self.grid[n] for n in names)):
-            yield {**self.fixed, **dict(zip(names, values, strict=True))}
-
-    def check_trials(self) -> int:
-        """Validate every grid point as a TrainConfig (sampled fields at their low end/first
-        choice); returns the number of trials. Catches a bad value before Ray starts."""
-        count = 0
-        for point in self.grid_points():
-            probe = {n: next(iter(d.values()))[0] for n, d in self.sample.items()}
-            try:
-                train_config({**point, **probe})
-            except (TypeError, ValueError) as err:
-                raise SweepError(f"invalid trial {point}: {err}") from err
-            count += 1
-        return count * self.num_samples
-
-    def param_space(self, tune: Any) -> dict[str, Any]:
-        """Tune's ``param_space``: grid axes as ``grid_search``, samplers as Tune domains."""
-        space: dict[str, Any] = dict(self.fixed)
-        for name, values in self.grid.items():
-            space[name] = tune.grid_search(values)
-        for name, dist in self.sample.items():
-            ((kind, args),) = dist.items()
-            space[name] = (
-                getattr(tune, kind)(args) if kind == "choice" else getattr(tune, kind)(*args)
-            )
-        return space
-
-    @property
-    def cpus_per_trial(self) -> int:
-        return int(self.fixed.get("torch_threads", 1))
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "grid": self.grid,
-            "fixed": self.fixed,
-            "sample": self.sample,
-            "num_samples": self.num_samples,
-            "max_failures": self.max_failures,
-        }
-
-
-def load_spec_file(path: str | os.PathLike) -> SweepSpec:
-    """A spec from a ``.json``, ``.yaml`` or ``.yml`` file."""
-    path = Path(path)
-    if not path.is_file():
-        raise SweepError(f"spec file not found: {path}")
-    text = path.read_text()
-    if path.suffix in (".yaml", ".yml"):
-        try:
-            import yaml
-        except ImportError as err:
-            raise SweepError(
-                f"reading {path} needs PyYAML (part of the ray extra: {RAY_EXTRA}); "
-                "or write the spec as JSON"
-            ) from err
-        try:
-            doc = yaml.safe_load(text)
-        except yaml.YAMLError as err:
-            raise SweepError(f"{path}: not valid YAML: {err}") from err
-    elif path.suffix == ".json":
-        try:
-            doc = json.loads(text)
-        except json.JSONDecodeError as err:
-            raise SweepError(f"{path}: not valid JSON: {err}") from err
-    else:
-        raise SweepError(f"{path}: a spec file ends in .yaml, .yml or .json")
-    return SweepSpec.from_dict(doc, source=str(path))
-
-
-# -- the sweep directory --------------------------------------------------------------------------
-def _ray_minor(version: str) -> str:
-    return ".".join(version.split(".")[:2])
-
-
-def prepare_directory(
-    out: Path, spec: SweepSpec | None, ray_version: str, command: str
-) -> SweepSpec:
-    """Create ``out`` with its marker, or check an existing one; returns the spec to run.
-
-    An existing sweep continues only with the same format, the same Ray minor version (Tune's
-    saved state does not carry across) and the same search space (``spec=None`` takes the saved
-    one).
-    """
-    marker = out / MARKER
-    if marker.is_file():
-        try:
-            meta = json.loads(marker.read_text())
-        except json.JSONDecodeError as err:
-            raise SweepError(f"{marker} is corrupt ({err}); start a new sweep elsewhere") from err
-        found = meta.get("format")
-        if found != SWEEP_FORMAT:
-            raise SweepError(
-                f"{out} is a sweep directory of format {found!r} (uav-fleet-rl "
-                f"{meta.get('version', '?')}); this version reads {SWEEP_FORMAT!r}. Continue it "
-                "with the version that wrote it, or start a new sweep with another --out"
-            )
-        saved_ray = str(meta.get("ray_version", "?"))
-        if _ray_minor(saved_ray) != _ray_minor(ray_version):
-            raise SweepError(
-                f"{out} was written by Ray {saved_ray}, this is Ray {ray_version}: Tune's saved "
-                f"state does not carry across Ray versions. Install ray=={saved_ray} to continue "
-                "it, or start a new sweep with another --out"
-            )
-        saved = SweepSpec.from_dict(meta["spec"], source=str(marker))
-        if spec is not None and spec.to_dict() != saved.to_dict():
-            changed = sorted(k for k, v in spec.to_dict().items() if saved.to_dict()[k] != v)
-            raise SweepError(
-                f"{out} holds a sweep with a different search space ({', '.join(changed)} "
-                f"differ): run `python -m allocator.sweep --out {out}` to continue it as it was, "
-                "or choose another --out for the new one"
-            )
-        return saved
-    if out.exists() and any(out.iterdir()):
-        raise SweepError(
-            f"{out} exists and is not a sweep directory (no {MARKER}); choose another --out"
-        )
-    if spec is None:
-        raise SweepError(
-            f"{out} holds no sweep to continue; give a search space "
-            "(--spec, --seeds, --fleet-sizes, --policies, --grid)"
-        )
-    out.mkdir(parents=True, exist_ok=True)
-    meta = {
-        "format": SWEEP_FORMAT,
-        "version": uav_fleet_env.__version__,
-        "ray_version": ray_version,
-        "spec": spec.to_dict(),
-        "command": command,
-        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-    }
-    tmp = marker.with_name(marker.name + ".tmp")
-    tmp.write_text(json.dumps(meta, indent=2) + "\n")
-    os.replace(tmp, marker)
-    return spec
 
 
 # -- one trial ------------------------------------------------------------------------------------
@@ -458,8 +142,14 @@ def _copy_run(src: Path, dst: Path) -> None:
     shutil.copytree(src, dst, ignore=shutil.ignore_patterns(".lock", "*.tmp"))
 
 
-def train_trial(config: dict[str, Any], fail_once_dir: str | None = None) -> None:
-    """Tune function trainable: one training run, reported and checkpointed every evaluation."""
+def train_trial(config: dict[str, Any], before_report: ReportHook | None = None) -> None:
+    """Tune function trainable: one training run, reported and checkpointed every evaluation.
+
+    ``before_report`` (a fault-injection hook for tests) is called in the trial's worker before
+    each report that follows one of the trial's checkpoints, with the trial id and the step of
+    that checkpoint: whatever it raises (or a worker it kills) is a trial failure, retried from
+    that checkpoint.
+    """
     from ray import tune
 
     from allocator.checkpoint import RunDirectory, load_training_state
@@ -493,8 +183,8 @@ def train_trial(config: dict[str, Any], fail_once_dir: str | None = None) -> Non
 
     def report(evaluation: dict[str, float]) -> None:
         prog = trainer.progress
-        if fail_once_dir and last_checkpoint[0] is not None:
-            _fail_once(fail_once_dir, trial_id, last_checkpoint[0])
+        if before_report is not None and last_checkpoint[0] is not None:
+            before_report(trial_id, last_checkpoint[0])
         recent = prog.lengths[-10:]
         metrics = {
             **evaluation,
@@ -510,22 +200,6 @@ def train_trial(config: dict[str, Any], fail_once_dir: str | None = None) -> Non
     with run.lock():
         train_in_periods(trainer, report)
     shutil.rmtree(run_path, ignore_errors=True)
-
-
-def _fail_once(spec: str, trial_id: str, checkpoint_step: int) -> None:
-    """The ``UAV_SWEEP_FAIL_ONCE`` drill: fail unless this trial has failed before."""
-    kill = spec.startswith("kill:")
-    marker = Path(spec.removeprefix("kill:")) / f"{trial_id}.failed"
-    if marker.exists():
-        return
-    marker.parent.mkdir(parents=True, exist_ok=True)
-    marker.write_text(f"{checkpoint_step}\n")
-    if kill:
-        os.kill(os.getpid(), signal.SIGKILL)
-    raise RuntimeError(
-        f"{FAIL_ONCE_ENV}: injected failure of trial {trial_id}, to resume from the checkpoint "
-        f"of step {checkpoint_step}"
-    )
 
 
 def trial_dirname(trial: Any) -> str:
@@ -555,12 +229,15 @@ def run_sweep(
     aggregate: bool = True,
     command: str = "",
     verbose: int = 1,
+    before_report: ReportHook | None = None,
 ) -> SweepOutcome:
     """Run (or continue) the sweep in ``out``; ``spec=None`` continues the saved one.
 
     Local by default (a new ``ray.init(address="local")``, all cores unless ``num_cpus``);
     ``address`` (or ``RAY_ADDRESS``) connects to a running cluster instead. A Ray instance
     that is already initialised (e.g. by a test or a notebook) is used as it is.
+    ``before_report`` is every trial's fault-injection hook (:func:`train_trial`; tests only):
+    Ray pickles it to the workers, so it must be a closure or an importable function.
     """
     ray, tune = import_ray()
     out = Path(out).resolve()
@@ -579,9 +256,8 @@ def run_sweep(
     # module is __main__): Ray then pickles them by reference, and workers import them.
     from allocator import sweep as this
 
-    fail_once = os.environ.get(FAIL_ONCE_ENV)
     trainable = tune.with_resources(
-        tune.with_parameters(this.train_trial, fail_once_dir=fail_once),
+        tune.with_parameters(this.train_trial, before_report=before_report),
         {"cpu": spec.cpus_per_trial},
     )
     if tune.Tuner.can_restore(str(out)):
@@ -629,27 +305,6 @@ def run_sweep(
             command=f"python -m allocator.aggregate {out} --out {results}",
         )
     return SweepOutcome(out, finished, errored, results)
-
-
-def _parse_grid(text: str) -> tuple[str, list[Any]]:
-    """``FIELD=V1,V2`` or ``FIELD=[JSON list]`` (e.g. ``hidden_sizes=[[64,64],[256,256]]``)."""
-    name, sep, values = text.partition("=")
-    name = name.strip().replace("-", "_")
-    if not sep or not values:
-        raise SweepError(f"--grid {text!r}: expected FIELD=V1,V2,... or FIELD=[JSON list]")
-    if values.lstrip().startswith("["):
-        try:
-            parsed = json.loads(values)
-        except json.JSONDecodeError as err:
-            raise SweepError(f"--grid {text!r}: not a JSON list: {err}") from err
-    else:
-        parsed = []
-        for item in values.split(","):
-            try:
-                parsed.append(json.loads(item))
-            except json.JSONDecodeError:
-                parsed.append(item.strip())
-    return name, parsed
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -710,7 +365,7 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec | None:
         if getattr(args, flag):
             axes[name] = list(getattr(args, flag))
     for text in args.grid:
-        name, values = _parse_grid(text)
+        name, values = parse_grid(text)
         if name in axes:
             raise SweepError(f"grid axis {name!r} given twice")
         axes[name] = values

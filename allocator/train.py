@@ -4,6 +4,11 @@
         --out runs/n4-dirichlet-s0
     python allocator/train.py --resume runs/n4-dirichlet-s0      # continue exactly
 
+(``uav-fleet-train`` and ``python -m allocator.train`` are the same command.) The method is the
+Dirichlet SAC of Sahin, Gürsoy and Schuller, "Prescriptive Dirichlet Task Allocation Policy with
+Deep Reinforcement Learning" (section 3.4, hyperparameters of section 4.1 / Table 1, training
+curves of section 5.2.1 / Figure 3); ``docs/allocator.md`` lists where we depart from it.
+
 Reads top to bottom: config, environment, agent, the loop (act, step, store, update), periodic
 deterministic evaluation paired against ``proportional``, checkpoints. The environment is
 ``allocator.env.AllocatorEnv``: the batched fleet every API steps
@@ -16,6 +21,15 @@ Writes to the run directory: ``config.json`` (resolved), ``metrics.csv`` (traini
 step count that includes the step it ended in), ``eval.csv``, ``last.pt`` (everything
 to resume), ``best.pt`` (the best evaluated policy, small), ``training_curve.png`` (the paper's
 Figure 3 style) and TensorBoard events if ``tensorboard`` is installed.
+
+``last.pt`` holds the replay buffer's filled rows (never its unused capacity): about
+``transitions x (2 x features + N + 3) x 4`` bytes, transitions = ``min(step x num_envs,
+buffer_size)``. With the defaults (32 fleets) that is ~150 MB for 4 UAVs at 10,000 steps (55
+features), ~290 MB for 8 and ~430 MB for 12; the first checkpoint (step 5000) is half of it.
+``best.pt`` has no buffer (under 1 MB).
+
+Progress: a tqdm bar on a terminal; when stdout is not a terminal (a log file, CI, ``nohup``) a
+plain line every 5 % of ``total_steps`` instead (step, time, recent missions, entropy, alpha).
 """
 
 from __future__ import annotations
@@ -44,7 +58,7 @@ from allocator.checkpoint import (
     save_policy,
     save_training_state,
 )
-from allocator.cli import add_dataclass_arguments, dataclass_from_args
+from allocator.cli import add_dataclass_arguments, console_prog, dataclass_from_args
 from allocator.entropy import EntropyScheduleConfig
 from allocator.env import AllocatorEnv
 from allocator.features import FeatureConfig
@@ -72,6 +86,8 @@ LEGACY_CONFIG_DEFAULTS: dict[str, Any] = {
 """What a run config without these (newer) fields was trained with: resuming such a run must not
 silently pick up today's defaults."""
 WARMUP_POLICIES = ("random", "prognostic", "policy")
+PROGRESS_LINES = 20
+"""Plain progress lines per run when stdout is not a terminal (one every 5 % of total_steps)."""
 
 
 @dataclass
@@ -130,7 +146,8 @@ class TrainConfig:
     batch_size: int = 256
     """Minibatch size."""
     buffer_size: int = 1_000_000
-    """Replay capacity (transitions)."""
+    """Replay capacity (transitions). last.pt saves only the filled rows, (2 x features + N + 3)
+    x 4 bytes each (468 for 4 UAVs): ~150 MB after 10,000 steps of 32 fleets."""
     initial_alpha: float = 0.01
     """Initial temperature (auto-tuned)."""
     entropy_mode: str = "anneal"
@@ -350,11 +367,14 @@ class Trainer:
         cfg, agent, envs, prog = self.cfg, self.agent, self.envs, self.progress
         from tqdm.auto import tqdm
 
+        # A bar where stderr is a terminal (tqdm's own rule); plain lines where stdout is not.
         bar = tqdm(total=cfg.total_steps, initial=prog.step, desc="train", unit="step",
                    disable=None, dynamic_ncols=True)  # fmt: skip
+        lines = ProgressLines(cfg.total_steps, prog.step) if not stdout_is_terminal() else None
         scale = agent.scaling
         obs = scale.obs(envs.observe())
         metrics: dict[str, float] = {}
+        latest: dict[str, Any] | None = None  # the latest update's metrics (tensors)
         start_time = time.perf_counter() - prog.elapsed_s
         while prog.step < cfg.total_steps:
             warm = prog.step < cfg.warmup_steps
@@ -372,12 +392,15 @@ class Trainer:
             if prog.step > cfg.warmup_steps:
                 for _ in range(cfg.updates_per_step):
                     m = agent.update(update_actor=agent.n_updates >= cfg.actor_delay)
+                latest = m
                 if prog.step % cfg.log_every == 0:
                     metrics = metrics_to_floats(m)
             prog.elapsed_s = time.perf_counter() - start_time
             if prog.step % cfg.log_every == 0:
                 self._log(metrics, prog.elapsed_s)
                 bar.set_postfix(self._postfix(metrics), refresh=False)
+            if lines is not None and lines.due(prog.step):
+                print(lines.line(prog, metrics_to_floats(latest) if latest else {}), flush=True)
             if prog.step % cfg.eval_every == 0 or prog.step == cfg.total_steps:
                 self._evaluate()
             if prog.step % cfg.checkpoint_every == 0 or prog.step == cfg.total_steps:
@@ -464,6 +487,47 @@ class Trainer:
         )
 
 
+def stdout_is_terminal() -> bool:
+    """Whether stdout is a terminal (the tqdm bar is enough there)."""
+    try:
+        return sys.stdout.isatty()
+    except (AttributeError, ValueError):  # replaced by an object without isatty, or closed
+        return False
+
+
+class ProgressLines:
+    """Plain progress lines, one every ``1 / PROGRESS_LINES`` of the run (and at its end), for
+    logs where tqdm draws nothing: step, elapsed time, an estimate of the time left, the missions
+    of the last 10 training episodes and the latest update's entropy and temperature."""
+
+    def __init__(self, total_steps: int, start_step: int):
+        self.total = total_steps
+        self.every = max(1, math.ceil(total_steps / PROGRESS_LINES))
+        self.start_step, self.t0 = start_step, time.perf_counter()
+
+    def due(self, step: int) -> bool:
+        return step % self.every == 0 or step == self.total
+
+    def line(self, prog: Progress, metrics: dict[str, float]) -> str:
+        done = prog.step - self.start_step  # this process's steps: its own rate
+        rate = (time.perf_counter() - self.t0) / done if done else 0.0
+        recent = prog.lengths[-10:]
+        parts = [
+            f"step {prog.step}/{self.total} ({100 * prog.step / self.total:.0f}%)",
+            f"{prog.elapsed_s:.0f} s elapsed, ~{rate * (self.total - prog.step):.0f} s left",
+            f"{prog.episodes} episodes, missions (last 10) "
+            + (f"{recent.mean():.1f}" if recent.size else "-"),
+        ]
+        if metrics:
+            parts.append(
+                f"entropy {metrics['entropy']:.3g} (target {metrics['target_entropy']:.3g}), "
+                f"alpha {metrics['alpha']:.3g}"
+            )
+        else:
+            parts.append("warm-up")
+        return "train: " + "; ".join(parts)
+
+
 def tqdm_write(text: str) -> None:
     from tqdm.auto import tqdm
 
@@ -523,15 +587,20 @@ def default_run_name(cfg: TrainConfig) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
+    # Each option's help states its default once: the dataclass fields' from add_dataclass_arguments
+    # (ArgumentDefaultsHelpFormatter would add a second, "(default: None)" to --out and --resume).
     parser = argparse.ArgumentParser(
-        prog="python allocator/train.py",
-        description="Train the centralized SAC allocator on the UAV fleet.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        prog=console_prog("python allocator/train.py"),
+        description="Train the centralized SAC allocator on the UAV fleet (also: "
+        "uav-fleet-train, python -m allocator.train). A run directory's last.pt holds the "
+        "filled replay buffer: ~150 MB for 4 UAVs at the defaults (see --buffer-size).",
     )
     parser.add_argument(
         "--out", help="new run directory (default: runs/<env>-n<N>-<policy>-s<seed>-<time>)"
     )
-    parser.add_argument("--resume", metavar="DIR", help="continue the run in DIR exactly")
+    parser.add_argument(
+        "--resume", metavar="DIR", help="continue the run in DIR exactly (--total-steps: longer)"
+    )
     add_dataclass_arguments(parser, TrainConfig)
     args = parser.parse_args(argv)
     # Options given on the command line (the dataclass ones are absent unless given).

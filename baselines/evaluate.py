@@ -8,7 +8,10 @@ Writes one JSON file: ``config``, ``version`` (``uav_fleet_env.__version__``), `
 ``results`` (one record per fleet size x max distance x policy: ``missions_mean``,
 ``missions_std``, ``missions_ci95``, the paper's count, distance, first-failure shares) and
 ``paired`` (every ordered pair of policies: ``diff_mean`` = policy - vs in successful missions,
-``diff_ci95``). An existing output file is never overwritten without ``--overwrite``.
+``diff_ci95``), and prints the markdown table of the README. An existing output file is never
+overwritten without ``--overwrite``; the committed ``results/*.json`` of the repository are
+refused with a pointer to ``--out runs/<name>.json`` instead. Also installed as
+``uav-fleet-baselines``.
 """
 
 from __future__ import annotations
@@ -27,7 +30,17 @@ from typing import Any
 import uav_fleet_env
 
 from .harness import DEFAULT_MAX_MISSIONS, EvaluationResult, evaluate
-from .policies import DEFAULT_POLICIES, POLICIES, make_policies
+from .registry import DEFAULT_POLICIES, POLICIES, make_policies
+
+REPO = Path(__file__).resolve().parents[1]
+COMMITTED_RESULTS = REPO / "results"
+"""The repository's committed results (a clone's; an installed package has none)."""
+TABLE_PAIRS = (
+    ("wear_aware", "proportional"),
+    ("wear_aware_tuned", "wear_aware"),
+    ("oracle", "wear_aware_tuned"),
+)
+"""Paired differences printed next to the table (the README's), where both policies ran."""
 
 
 def _positive_int(text: str) -> int:
@@ -62,8 +75,9 @@ def _positive_float(text: str) -> float:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="python -m baselines.evaluate",
-        description="Paired evaluation of UAV fleet allocation policies (common random numbers).",
+        prog=_console_prog("python -m baselines.evaluate"),
+        description="Paired evaluation of UAV fleet allocation policies (common random numbers). "
+        "Prints the results table and writes the JSON. Also installed as uav-fleet-baselines.",
     )
     p.add_argument("--fleet-sizes", type=_positive_int, nargs="+", default=[4, 8, 12])
     p.add_argument(
@@ -120,6 +134,12 @@ def output_problem(path: Path, overwrite: bool = False, directory: bool = False)
         elif path.is_dir():
             return f"{path} is a directory; give a file name"
         elif path.exists() and not overwrite:
+            if _committed_result(path):
+                return (
+                    f"{path} exists and is a result committed with the repository: write yours "
+                    f"elsewhere, e.g. --out {Path('runs') / path.name} (runs/ is not committed), "
+                    "or pass --overwrite to regenerate the committed file"
+                )
             return f"{path} exists; pass --overwrite to replace it"
         # the nearest existing ancestor must be a directory we can create files in
         base = path if directory and path.is_dir() else path.parent
@@ -132,6 +152,20 @@ def output_problem(path: Path, overwrite: bool = False, directory: bool = False)
     except OSError as err:
         return f"{path} cannot be written: {err.strerror or err}"
     return None
+
+
+def _committed_result(path: Path) -> bool:
+    """Whether ``path`` is one of the clone's committed ``results/`` files."""
+    try:
+        return path.resolve().is_relative_to(COMMITTED_RESULTS.resolve())
+    except OSError:
+        return False
+
+
+def _console_prog(default: str) -> str:
+    """``uav-fleet-baselines`` in ``--help`` when started as that console script."""
+    name = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else ""
+    return name if name.startswith("uav-fleet-") else default
 
 
 def run(args: argparse.Namespace, command: str) -> tuple[dict[str, Any], list[EvaluationResult]]:
@@ -230,6 +264,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     tmp = args.out.with_name(args.out.name + ".tmp")
     tmp.write_text(json.dumps(doc, indent=1) + "\n")
     os.replace(tmp, args.out)  # atomic: a crash never leaves half a file behind
+    pairs = [(a, b) for a, b in TABLE_PAIRS if a in args.policies and b in args.policies]
+    print(markdown_table(doc, pairs))
     print(f"wrote {args.out}")
     if args.plots is not None:
         from .plots import save_all

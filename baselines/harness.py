@@ -41,7 +41,8 @@ from uav_fleet_env.batched import FleetBatch
 from uav_fleet_env.core import DegradationParams, FleetSimulator, MissionParams, episode_seeds
 from uav_fleet_env.observation import FleetObservation
 
-from .policies import Policy, make_policies
+from .policy import Policy
+from .registry import make_policies
 from .stats import Summary, mean_ci, paired_ci
 
 DEFAULT_MAX_MISSIONS = 10_000
@@ -326,7 +327,7 @@ def evaluate(
 
     Args:
         policies: ``{name: Policy}`` (any object with ``act``/``reset``, e.g. a
-            :class:`~baselines.policies.StatePolicy` around a trained agent) or registry names.
+            :class:`~baselines.policy.StatePolicy` around a trained agent) or registry names.
         fleet_size: UAVs per fleet (>= 1).
         max_distance: upper end of the mission distance, distance units (the paper: 200, 100).
         episodes: paired episodes per policy (>= 1).

@@ -21,7 +21,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from .harness import EvaluationResult, HealthTrace, trace_episode
-from .policies import make_policy
+from .registry import make_policy
 
 PANEL_SIZE = (4.2, 3.2)
 """Inches per panel."""

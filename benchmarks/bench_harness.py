@@ -19,7 +19,7 @@ import statistics  # noqa: E402
 import time  # noqa: E402
 
 from baselines.harness import evaluate  # noqa: E402
-from baselines.policies import DEFAULT_POLICIES, make_policy  # noqa: E402
+from baselines.registry import DEFAULT_POLICIES, make_policy  # noqa: E402
 
 FLEET_SIZES = (4, 8, 12)
 TARGET_SECONDS = 60.0

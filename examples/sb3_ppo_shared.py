@@ -6,10 +6,11 @@ per fleet), on the native batched vec env (all fleets in one core call) or on Su
 
 Recipe (docs/integrations.md): ``VecMonitor(make_native_sb3_vec_env(num_envs=B, n_uavs=N))``, or
 with SuperSuit's wrappers (here ``agent_indicator_v0``, a one-hot UAV id)
-``VecMonitor(make_sb3_vec_env(env, num_vec_envs, num_cpus))``. Both give the same slots, seeding
-and truncation signals. SuperSuit's own ``base_class="stable_baselines3"`` merges truncation into ``dones`` without
-``TimeLimit.truncated`` (SB3 then never bootstraps the value of a truncated episode) and fails on
-``PPO(seed=...)``; :class:`uav_fleet_env.wrappers.SB3VecEnvAdapter` keeps both.
+``VecMonitor(make_sb3_vec_env(env, num_vec_envs, num_cpus))``. Both give the same slots, seeding and
+truncation signals. SuperSuit's own ``base_class="stable_baselines3"`` merges truncation into
+``dones`` without ``TimeLimit.truncated`` (SB3 then never bootstraps the value of a truncated
+episode) and fails on ``PPO(seed=...)``; :class:`uav_fleet_env.wrappers.SB3VecEnvAdapter` keeps
+both.
 Rewards are the mission distance (~100 per mission): ``VecNormalize`` scales them for PPO.
 """
 

@@ -29,7 +29,7 @@ from uav_fleet_env import uav_fleet_v0
 
 
 class MinHealthPolicy(Policy):
-    """Share weight = the UAV's weakest component health (a strong heuristic, REFERENCE 1-3).
+    """Share weight = the UAV's weakest component health (a strong heuristic, docs/baselines.md).
 
     A learned actor goes here the same way: ``batch.obs.obs`` is ``(batch, obs_dim)``.
     """

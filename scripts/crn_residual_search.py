@@ -27,7 +27,8 @@ import numpy as np
 
 from allocator.features import FeatureConfig, FleetFeatures
 from baselines.harness import evaluate
-from baselines.policies import Policy, make_policy
+from baselines.policy import Policy
+from baselines.registry import make_policy
 from uav_fleet_env.observation import FleetObservation
 
 N_INPUTS = 6

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from baselines.harness import evaluate
-from baselines.policies import OraclePolicy
+from baselines.oracle import OraclePolicy
 from baselines.stats import mean_ci
 from uav_fleet_env.core import FleetSimulator, MissionParams, episode_seeds
 from uav_fleet_env.observation import fleet_observation

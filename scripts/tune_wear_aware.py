@@ -7,7 +7,7 @@ numbers) as ``wear_aware`` itself, at every fleet size; the pick is the pair who
 paired gain over ``wear_aware`` across the fleet sizes is largest (one setting for every fleet,
 not one per fleet). The episodes come from ``--seed`` (default 1), never from seed 0: every
 table in the README reports seed-0 episodes, and tuning on them would flatter the tuned
-baseline. ``baselines.policies.TUNED_LOOKAHEAD_WEIGHT`` / ``TUNED_SHARPNESS`` hold the pick.
+baseline. ``baselines.wear_filter.TUNED_LOOKAHEAD_WEIGHT`` / ``TUNED_SHARPNESS`` hold the pick.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 from baselines.harness import evaluate
-from baselines.policies import TUNED_LOOKAHEAD_WEIGHT, TUNED_SHARPNESS, WearAwarePolicy
+from baselines.wear_filter import TUNED_LOOKAHEAD_WEIGHT, TUNED_SHARPNESS, WearAwarePolicy
 
 REPORTING_SEED = 0
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.policies import Policy
+from baselines.policy import Policy
 from uav_fleet_env.core import FleetSimulator, MissionParams, episode_seeds
 from uav_fleet_env.observation import fleet_observation
 

@@ -4,7 +4,7 @@ It integrates wear minute by minute, as the paper's public simulator does, with 
 wear per minute ``wear_scale * u * f``-integrated over the minute with ``u`` drawn fresh each
 minute, the regime (pre-onset growth or severity) decided from the health at the start of each
 minute. A fractional last minute of length ``d`` wears ``d`` of a minute and grows the factor by
-``g**d`` (the public code's full-step bug, REFERENCE.md item 4, is not reproduced). It loops over
+``g**d`` (the authors' public code grows it by a full step, a bug not reproduced). It loops over
 minutes in Python but is vectorised over samples, so 10,000 samples stay affordable.
 """
 

@@ -8,21 +8,12 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from baselines.fluid import capacity_shares, lookahead_shares, remaining_distance, uav_capacity
 from baselines.harness import evaluate
-from baselines.policies import (
-    DEFAULT_POLICIES,
-    POLICIES,
-    OraclePolicy,
-    StatePolicy,
-    WearAwarePolicy,
-    capacity_shares,
-    lookahead_shares,
-    make_policies,
-    make_policy,
-    remaining_distance,
-    sharpen,
-    uav_capacity,
-)
+from baselines.oracle import OraclePolicy
+from baselines.policy import StatePolicy
+from baselines.registry import DEFAULT_POLICIES, POLICIES, make_policies, make_policy
+from baselines.wear_filter import WearAwarePolicy, sharpen
 from uav_fleet_env.core import (
     ComponentLayout,
     DegradationParams,
@@ -117,7 +108,7 @@ def test_proportional_is_monotone_in_health(health, uav, boost):
 
 
 def test_softmax_min_is_nearly_equal_as_in_reference():
-    """REFERENCE.md §2.14: softmax of healths in [0, 1] hardly departs from 1/N."""
+    """The paper's code's baseline: softmax of healths in [0, 1] hardly departs from 1/N."""
     health = np.ones((1, 2, C))
     health[0, 1] = 0.5
     a = make_policy("softmax_min").act(obs_from_health(health))[0]
@@ -276,7 +267,7 @@ def test_wear_aware_rejects_a_bad_sharpness(bad):
 
 
 def test_wear_aware_tuned_is_wear_aware_with_its_two_knobs():
-    from baselines.policies import TUNED_LOOKAHEAD_WEIGHT, TUNED_SHARPNESS
+    from baselines.wear_filter import TUNED_LOOKAHEAD_WEIGHT, TUNED_SHARPNESS
 
     tuned = make_policy("wear_aware_tuned")
     assert (tuned.name, tuned.lookahead_weight, tuned.sharpness) == (

@@ -130,6 +130,50 @@ def test_baselines_refuse_read_only_plots_before_the_work(tmp_path, capsys, no_w
     assert f"--plots {locked / 'figs'} cannot be written" in err
 
 
+# -- the committed results of a clone ------------------------------------------------------------
+RESULTS = Path(__file__).resolve().parents[1] / "results"
+
+
+@pytest.mark.parametrize(
+    ("main", "argv", "name"),
+    [
+        (baselines_cli.main, ["--no-progress"], "baselines.json"),
+        (allocator_cli.main, [N4], "allocator-n4.json"),
+    ],
+    ids=["baselines", "allocator"],
+)
+def test_the_readme_command_on_a_clone_says_where_to_write_instead(capsys, no_work, monkeypatch,
+                                                                   main, argv, name):  # fmt: skip
+    """The README's command writes a committed result: refused (never silently replaced), with
+    the way to write one's own."""
+    monkeypatch.chdir(RESULTS.parent)
+    committed = RESULTS / name
+    before = committed.read_bytes()
+    err = refused(main, [*argv, "--out", f"results/{name}"], capsys)
+    assert f"--out results/{name} exists and is a result committed with the repository" in err
+    assert f"e.g. --out runs/{name}" in err and "--overwrite to regenerate" in err
+    assert committed.read_bytes() == before
+
+
+def test_an_existing_file_elsewhere_only_asks_for_overwrite(tmp_path, capsys, no_work):
+    out = tmp_path / "mine.json"
+    out.write_text("{}")
+    err = refused(baselines_cli.main, baselines_argv(out), capsys)
+    assert f"--out {out} exists; pass --overwrite to replace it" in err and "committed" not in err
+
+
+def test_baselines_print_the_results_table(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    argv = ["--fleet-sizes", "2", "--max-distances", "200", "--episodes", "3", "--policies",
+            "proportional", "wear_aware", "--no-progress", "--out", str(out)]  # fmt: skip
+    assert baselines_cli.main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "| fleet | max distance | proportional | wear_aware | wear_aware − proportional |" in (
+        printed
+    )
+    assert "| 2 | 200 |" in printed and f"wrote {out}" in printed
+
+
 # -- checkpoints -----------------------------------------------------------------------------------
 def edited(tmp_path: Path, edit) -> Path:
     state = torch.load(N4, weights_only=True)

@@ -574,3 +574,351 @@ def test_a_batch_too_large_for_memory_is_refused_before_drawing_it():
         gymnasium.make_vec(
             "uav_fleet/UAVFleetAllocation-v0", num_envs=too_many, n_uavs=1000
         ).reset()
+
+
+# -- speed (issue 14): the fast paths give the very bits of the general ones ----------------------
+
+
+def _lognormal_wear_before_fast_path(mean, var, z):
+    s2 = np.log1p(var / np.maximum(mean * mean, np.finfo(float).tiny))
+    return mean * np.exp(np.sqrt(s2) * z - 0.5 * s2)
+
+
+def _regime_before_fast_path(length, log_growth, factor, wear_mean, wear_var, z):
+    e = np.expm1(length * log_growth)
+    i = e / log_growth
+    var = wear_var * factor * factor * e * (e + 2) / (2 * log_growth)
+    w = _lognormal_wear_before_fast_path(wear_mean * factor * i, var, z)
+    return i, w, factor * (1.0 + e), var
+
+
+def _wear_regime_before_fast_path(length, log_growth, factor, wear_mean, wear_var, z):
+    with np.errstate(over="ignore", invalid="ignore"):
+        i, w, f, var = _regime_before_fast_path(length, log_growth, factor, wear_mean, wear_var, z)
+        if np.isfinite(w + var + f).all():
+            return i, w, f
+        ok = np.isfinite(w) & np.isfinite(var) & np.isfinite(f)
+        decided = np.log1p(dynamics.WEAR_CAP * log_growth / (wear_mean * factor)) / log_growth
+        capped = np.where(ok, length, np.minimum(length, decided))
+        i, w, f, var = _regime_before_fast_path(capped, log_growth, factor, wear_mean, wear_var, z)
+    if not np.isfinite(w + var + f).all():
+        raise FloatingPointError("overflowed even over its capped distance")
+    return i, w, f
+
+
+def _integrate_mission_before_fast_path(
+    health, factor, threshold, log_severity, distance, z, wear_mean, wear_var, log_pre_growth
+):
+    """``integrate_mission`` with its overflow cap, as it was before issue 14 (verbatim): both
+    regimes over every component, every crossing over the whole batch."""
+    lg1 = max(log_pre_growth, MIN_LOG_GROWTH)
+    lg2 = np.maximum(log_severity, MIN_LOG_GROWTH)
+    pre = health > threshold
+    l1 = np.where(pre, distance, 0.0)
+    i1, w1, f1 = _wear_regime_before_fast_path(l1, lg1, factor, wear_mean, wear_var, z[..., 0])
+    margin = health - threshold
+    cross = pre & (w1 >= margin)
+    h1 = health - w1
+    x1 = l1
+    if cross.any():
+        y = np.where(cross, margin * i1 / np.where(cross, w1, 1.0), 0.0)
+        x1 = np.where(cross, np.log1p(y * lg1) / lg1, l1)
+        h1 = np.where(cross, threshold, h1)
+        f1 = np.where(cross, factor * (1.0 + y * lg1), f1)
+    l2 = np.maximum(distance - x1, 0.0)
+    if not l2.any():
+        return h1, f1, np.full_like(h1, np.inf)
+    i2, w2, f2 = _wear_regime_before_fast_path(l2, lg2, f1, wear_mean, wear_var, z[..., 1])
+    h2 = h1 - w2
+    progress = np.full_like(h2, np.inf)
+    crossed_zero = (h2 < 0) & (h1 >= 0)
+    if crossed_zero.any():
+        y0 = np.where(crossed_zero, h1 * i2 / np.where(crossed_zero, w2, 1.0), 0.0)
+        x0 = inverse_growth_integral(y0, log_severity)
+        frac = (x1 + x0) / np.where(crossed_zero, distance, 1.0)
+        progress = np.where(crossed_zero, frac, np.inf)
+    return h2, f2, progress
+
+
+def _mission_states(
+    rng, shape, log10_distance, max_severity, pre_growth, rate, zeros, signed, onset
+):
+    """Arbitrary states as in _random_mission_inputs, plus what the fast path must get right:
+    components at and past onset (or all before it, or all past it), failed ones, idle ones
+    (distance 0, -0.0, whole fleets)."""
+    args = list(_random_mission_inputs(rng, shape, log10_distance, max_severity, pre_growth, rate))
+    health, threshold, distance = args[0], args[2], args[4]
+    if onset == "before":  # early in an episode
+        health[...] = rng.uniform(0.6, 1.0, shape)
+        threshold[...] = rng.uniform(0.01, 0.5, shape)
+    else:
+        health[rng.random(shape) < 0.2] = -0.01  # failed already
+        health[rng.random(shape) < 0.1] = 0.0
+        if onset == "past":
+            threshold[...] = 1.0
+    distance[rng.random(shape) < zeros] = 0.0
+    distance[: shape[0] // 4] = 0.0  # idle (frozen) fleets
+    if signed:
+        distance[rng.random(shape) < 0.1] = -0.0
+    return args
+
+
+def _assert_same_bits(new, old):
+    for x, y in zip(new, old, strict=True):
+        assert x.dtype == y.dtype and x.shape == y.shape
+        np.testing.assert_array_equal(x, y)
+        assert (np.signbit(x) == np.signbit(y)).all()
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_fleets=st.sampled_from([1, 3, 64]),
+    log10_distance=st.floats(0.0, math.log10(MAX_DISTANCE)),
+    max_severity=st.floats(1.0, 2.0),
+    log_pre_growth=st.floats(0.0, math.log(1.999)),
+    rate=st.sampled_from([1e-9, 6e-4, 1e-2]),
+    zeros=st.sampled_from([0.0, 0.3]),
+    signed=st.booleans(),
+    onset=st.sampled_from(["mixed", "before", "past"]),
+    full_wear=st.booleans(),
+)
+def test_fast_path_equals_the_general_path_bit_for_bit(
+    seed, n_fleets, log10_distance, max_severity, log_pre_growth, rate, zeros, signed, onset,
+    full_wear,
+):  # fmt: skip
+    """One regime evaluation per component plus the crossing ones gathered out of the batch
+    (integrate_mission) == both regimes over every component (_integrate_regime_by_regime)
+    == the code before issue 14, including overflowing and failing components."""
+    rng = np.random.default_rng(seed)
+    args = _mission_states(
+        rng, (n_fleets, 4, 10), log10_distance, max_severity, log_pre_growth, rate, zeros, signed,
+        onset,
+    )  # fmt: skip
+    if full_wear:  # the simulator passes the wear moments per component
+        args[6], args[7] = (np.broadcast_to(a, args[0].shape).copy() for a in args[6:8])
+    results = []
+    for fn in (
+        integrate_mission,
+        dynamics._integrate_regime_by_regime,
+        _integrate_mission_before_fast_path,
+    ):
+        try:
+            results.append(fn(*args))
+        except FloatingPointError:
+            results.append(None)
+    if results[2] is None:  # then the general paths raise too
+        assert results[0] is None and results[1] is None
+        return
+    _assert_same_bits(results[0], results[2])
+    _assert_same_bits(results[1], results[2])
+
+
+def _outcome(fn, args):
+    try:
+        return fn(*args)
+    except FloatingPointError as e:
+        return str(e)
+
+
+def test_other_dtypes_and_shapes_take_the_general_path_unchanged():
+    rng = np.random.default_rng(5)
+    args = _mission_states(rng, (8, 3, 10), 3.0, 1.02, math.log(1.001), 6e-4, 0.2, True, "mixed")
+    as32 = lambda which: [a.astype(np.float32) if i in which else a for i, a in enumerate(args)]  # noqa: E731
+    variants = [
+        as32({4}),  # float32 distances
+        as32({0, 3}),  # float32 health and severity
+        [a[0] for a in args[:6]] + args[6:],  # one fleet, (N, C)
+        [*args[:8], np.float64(args[8])],  # a numpy scalar growth
+        [*args[:4], -args[4], *args[5:]],  # negative distances
+        [*args[:5], args[5].astype(np.float64), *args[6:]],  # float64 noise
+        [np.asfortranarray(a) if isinstance(a, np.ndarray) else a for a in args],  # F order
+        [a[:, ::-1] if isinstance(a, np.ndarray) and a.ndim > 1 else a for a in args],  # views
+    ]
+    for v in variants:
+        new, old = _outcome(integrate_mission, v), _outcome(_integrate_mission_before_fast_path, v)
+        if isinstance(old, str):
+            assert isinstance(new, str) and "overflowed even over its capped distance" in new
+        else:
+            _assert_same_bits(new, old)
+
+
+def _old_reset_fleets(sim, indices, seeds):
+    """FleetSimulator.reset_fleets before issue 14 (slot by slot), on a simulator."""
+    for i, seed in zip(indices, seeds, strict=True):
+        fleet_rng, mission_rng, noise_rng = streams.spawn_streams(seed)
+        fleet = streams.draw_fleet(fleet_rng, sim.n_uavs, sim.layout, sim.degradation)
+        for name in ("health", "factor", "threshold", "severity"):
+            getattr(sim, name)[i] = fleet[name]
+        sim._log_severity[i] = np.log(fleet["severity"])
+        sim.initial_health[i] = fleet["health"]
+        sim.done[i] = False
+        sim.missions_flown[i] = 0
+        sim.missions_completed[i] = 0
+        d, p, z = sim._streams.replace(i, mission_rng, noise_rng)
+        sim.mission_distance[i], sim.cruise_fraction[i], sim._noise[i] = d, p, z
+    sim._set_legs()
+
+
+RESETS = [([1, 6, 3], [11, 12, 13]), ([0], ["seq"]), ([7, 7, -1, 2], [1, 2, 3, 4]), ([5], [None])]
+
+
+@pytest.mark.parametrize("scheme", ["normalised", "sparse", "uniform"])
+@pytest.mark.parametrize("steps_before", [0, 5, 15, 16])
+def test_batched_reset_fleets_equals_slot_by_slot(scheme, steps_before):
+    """All slots of an auto-reset in one call (each from its own generators, one indexed write
+    per array) == the slots one by one, whatever the position in the noise chunk; repeated
+    and negative slots too."""
+    deg = {"initial_health_scheme": scheme, "wear_scale": 1e-3}
+    sims = [FleetSimulator(3, degradation=deg) for _ in range(2)]
+    alloc = np.random.default_rng(1).dirichlet(np.ones(3), size=(60, 8))
+    for s in sims:
+        s.reset(list(range(8)))
+        for a in alloc[:steps_before]:
+            s.step(a)
+    for k, (idx, seeds) in enumerate(RESETS):
+        entropy = np.random.SeedSequence().entropy
+        for s, reset in zip(sims, (FleetSimulator.reset_fleets, _old_reset_fleets), strict=True):
+            given = [  # a SeedSequence is spawned from: each simulator gets its own copy
+                np.random.SeedSequence(4)
+                if x == "seq"
+                else np.random.SeedSequence(entropy)
+                if x is None
+                else x
+                for x in seeds
+            ]
+            reset(s, idx, given)
+        a, b = sims[0].state_dict(), sims[1].state_dict()
+        for key in a:
+            if key != "streams":
+                np.testing.assert_array_equal(a[key], b[key], err_msg=f"{key} after reset {k}")
+        assert repr(a["streams"]) == repr(b["streams"])
+        legs = (sims[1].mission_hover, sims[1].mission_cruise)
+        for x, y in zip(sims[0].upcoming_legs(), legs, strict=True):
+            np.testing.assert_array_equal(x, y)
+        for a_t in alloc[steps_before + 10 * k : steps_before + 10 * k + 10]:
+            oa, ob = sims[0].step(a_t), sims[1].step(a_t)
+            for f in ("reward", "failed", "failed_component", "first_failure", "hover"):
+                np.testing.assert_array_equal(getattr(oa, f), getattr(ob, f))
+            np.testing.assert_array_equal(sims[0].health, sims[1].health)
+
+
+def test_reset_fleets_keeps_its_errors():
+    sim = FleetSimulator(2)
+    with pytest.raises(RuntimeError, match="before reset"):
+        sim.reset_fleets([0], [1])
+    sim.reset([1, 2])
+    with pytest.raises(ValueError, match="2 indices but 1 seeds"):
+        sim.reset_fleets([0, 1], [1])
+    with pytest.raises(IndexError, match="index 5 is out of bounds for axis 0 with size 2"):
+        sim.reset_fleets([5], [1])
+    sim.reset_fleets([], [])  # nothing to do
+
+
+@pytest.mark.parametrize("scheme", ["normalised", "sparse", "uniform"])
+def test_draw_fleets_equals_draw_fleet_per_generator(scheme):
+    params = DegradationParams(initial_health_scheme=scheme)
+    layout = ComponentLayout(4)
+    many = streams.draw_fleets([np.random.default_rng(s) for s in range(5)], 3, layout, params)
+    for s in range(5):
+        one = streams.draw_fleet(np.random.default_rng(s), 3, layout, params)
+        for key, value in one.items():
+            np.testing.assert_array_equal(many[key][s], value)
+
+
+def _weights_to_allocation_before_fast_path(weights, names=None):
+    """``weights_to_allocation`` before issue 14 (verbatim, its checks included)."""
+    w = np.asarray(weights)
+    if w.dtype.kind not in "iuf":
+        raise TypeError(f"dtype {w.dtype}")
+    w = w.astype(float, copy=False)
+    bad = ~np.isfinite(w) | (w < 0)
+    if bad.any():
+        raise ValueError("bad")
+    with np.errstate(over="ignore"):
+        total = w.sum(axis=-1, keepdims=True)
+    if np.isinf(total).any():
+        big = np.isinf(total)
+        w = np.where(big, w / np.where(big, w.max(axis=-1, keepdims=True), 1.0), w)
+        total = np.where(big, w.sum(axis=-1, keepdims=True), total)
+    n = w.shape[-1]
+    return np.divide(w, total, out=np.full_like(w, 1.0 / n), where=total > 0)
+
+
+WEIGHTS = [0.0, -0.0, 1.0, 0.25, 3.0, 1e-300, 5e-324, 1e307, 1.7e308, -1.0, np.nan, np.inf]
+
+
+@given(
+    w=st.lists(st.lists(st.sampled_from(WEIGHTS), min_size=3, max_size=3), min_size=1, max_size=5),
+    dtype=st.sampled_from([np.float64, np.float32, np.int64]),
+)
+def test_weights_fast_path_equals_the_general_one(w, dtype):
+    """The usual weights' shortcut gives the bits of the general path; the rest still raise."""
+    from uav_fleet_env.allocation import weights_to_allocation
+
+    with np.errstate(over="ignore", invalid="ignore"):
+        weights = np.array(w).astype(dtype)
+    try:
+        expected = _weights_to_allocation_before_fast_path(weights)
+    except ValueError:
+        with pytest.raises(ValueError, match="invalid share weight"):
+            weights_to_allocation(weights)
+        return
+    _assert_same_bits([weights_to_allocation(weights)], [expected])
+    _assert_same_bits([weights_to_allocation(weights[0])], [expected[0]])
+
+
+def _attribute_failures_before_fast_path(sim, progress):
+    """``FleetSimulator._attribute_failures`` before issue 14 (verbatim): every fleet at once."""
+    crossed = np.isfinite(progress)
+    b = progress.shape[0]
+    if not crossed.any():
+        return np.full((b, sim.n_uavs), -1), np.full((b, 2), -1)
+    if sim.mission_params.segment_order == "hover_first":
+        p = sim.cruise_fraction[:, None, None]
+        when = np.where(sim._is_hover, (1.0 - p) * progress, (1.0 - p) + p * progress)
+    else:
+        when = progress
+    per_uav = np.where(crossed.any(axis=2), when.argmin(axis=2), -1)
+    flat = when.reshape(b, -1).argmin(axis=1)
+    fleet = np.stack([flat // sim.n_components, flat % sim.n_components], axis=1)
+    fleet[~crossed.any(axis=(1, 2))] = -1
+    return per_uav, fleet
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    order=st.sampled_from(["hover_first", "interleaved"]),
+    density=st.sampled_from([0.0, 0.002, 0.05, 0.5]),
+)
+def test_failures_attributed_fleet_by_fleet_as_over_the_whole_batch(seed, order, density):
+    rng = np.random.default_rng(seed)
+    sim = FleetSimulator(3, mission={"segment_order": order})
+    sim.reset(list(range(40)))
+    progress = np.where(rng.random((40, 3, 10)) < density, rng.random((40, 3, 10)), np.inf)
+    progress[rng.random((40, 3, 10)) < density / 4] = 0.5  # ties
+    _assert_same_bits(
+        sim._attribute_failures(progress), _attribute_failures_before_fast_path(sim, progress)
+    )
+
+
+def test_upcoming_legs_are_the_properties_read_only():
+    """The hover/cruise distances computed with the chunk equal the properties' formula after a
+    step, an auto-reset and a state restore, and cannot be written into."""
+    sim = FleetSimulator(2)
+    sim.reset([1, 2, 3])
+    checks = [
+        lambda: None,
+        lambda: sim.step(np.full((3, 2), 0.5)),
+        lambda: sim.reset_fleets([2], [9]),
+    ]
+    checks.append(lambda: sim.load_state_dict(sim.state_dict()))
+    for change in checks * 9:  # through a chunk boundary
+        change()
+        hover, cruise = sim.upcoming_legs()
+        np.testing.assert_array_equal(hover, sim.mission_hover)
+        np.testing.assert_array_equal(cruise, sim.mission_cruise)
+        with pytest.raises(ValueError, match="read-only"):
+            hover[0] = 1.0
+        assert sim.mission_hover.flags.writeable

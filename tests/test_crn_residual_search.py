@@ -9,7 +9,7 @@ import pytest
 from policy_checks import assert_flies_exactly
 from script_modules import load_script
 
-from baselines.policies import make_policy
+from baselines.registry import make_policy
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from allocator.features import FeatureConfig, FleetFeatures
-from baselines.policies import make_policy
+from baselines.registry import make_policy
 from uav_fleet_env.core import FleetSimulator, episode_seeds
 from uav_fleet_env.observation import fleet_observation
 

@@ -11,7 +11,8 @@ import pytest
 import baselines.evaluate as evaluate_cli
 from baselines.harness import evaluate, trace_episode
 from baselines.plots import save_all
-from baselines.policies import Policy, StatePolicy, make_policy
+from baselines.policy import Policy, StatePolicy
+from baselines.registry import make_policy
 from baselines.stats import mean_ci, paired_ci, t_quantile
 from uav_fleet_env import uav_fleet_v0
 from uav_fleet_env.core import episode_seeds

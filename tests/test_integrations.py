@@ -2,11 +2,12 @@
 budget, and the env passes PettingZoo's conformance tests on whatever versions are installed.
 
 Each library's test is skipped, with the reason, where the library is missing.
-``.ci/integrations.sh`` builds the environments where they run: ``/work/venvs/integ`` (SB3,
-TorchRL, Tianshou on the newest releases), ``/work/venvs/compat`` (pettingzoo 1.26 + gymnasium
-1.2) and ``/work/venvs/rllib`` (RLlib, which pins gymnasium 1.2.2). ``UAV_EXPECT_PETTINGZOO`` /
-``UAV_EXPECT_GYMNASIUM`` (set by that script) make the version test fail if an environment drifted
-from what it claims to test.
+``.ci/integrations.sh`` builds the environments where they run, under ``.venvs/`` of the clone
+(or ``$UAV_VENVS``): ``integ`` (SB3, TorchRL, Tianshou on the newest releases), ``compat``
+(pettingzoo 1.26 + gymnasium 1.2) and ``rllib`` (RLlib, which pins gymnasium 1.2.2).
+``UAV_EXPECT_PETTINGZOO`` / ``UAV_EXPECT_GYMNASIUM`` (set by that script where it pins a version)
+make the version test fail if an environment drifted from what it claims to test; where one is
+unset its version test is skipped, with the reason, rather than passed.
 """
 
 from __future__ import annotations
@@ -46,16 +47,20 @@ def example(name: str):
 
 
 # -- conformance on the installed pettingzoo/gymnasium (newest, or 1.26 + 1.2 in the compat venv)
-def test_versions_are_what_this_environment_claims():
-    versions = {"pettingzoo": pettingzoo.__version__, "gymnasium": gymnasium.__version__}
-    print(json.dumps(versions))
-    for lib, var in (
-        ("pettingzoo", "UAV_EXPECT_PETTINGZOO"),
-        ("gymnasium", "UAV_EXPECT_GYMNASIUM"),
-    ):
-        expected = os.environ.get(var)
-        if expected:
-            assert versions[lib].startswith(expected), (lib, versions[lib], expected)
+@pytest.mark.parametrize(
+    ("lib", "var"),
+    [("pettingzoo", "UAV_EXPECT_PETTINGZOO"), ("gymnasium", "UAV_EXPECT_GYMNASIUM")],
+)
+def test_versions_are_what_this_environment_claims(lib, var):
+    version = {"pettingzoo": pettingzoo.__version__, "gymnasium": gymnasium.__version__}[lib]
+    print(json.dumps({lib: version}))
+    expected = os.environ.get(var)
+    if not expected:
+        pytest.skip(
+            f"{var} is unset: nothing to compare {lib} {version} with (.ci/integrations.sh sets "
+            "it in the venvs that pin a version)"
+        )
+    assert version.startswith(expected), (lib, version, expected)
 
 
 @pytest.mark.parametrize("kwargs", [{"n_uavs": 1}, {"n_uavs": 3, "observe_fleet": True}])
@@ -69,7 +74,8 @@ def test_aec_api_test_and_max_cycles_test():
 
 
 def test_observations_in_space_and_flags_python_bool():
-    """What parallel_api_test does not check (REFERENCE 5), on this environment's versions."""
+    """What parallel_api_test does not check, on this environment's versions: every observation
+    in its space at every step, and termination/truncation flags that are Python bools."""
     env = uav_fleet_v0.parallel_env(n_uavs=3, max_cycles=300)
     obs, _ = env.reset(seed=0)
     rng = np.random.default_rng(0)

@@ -131,6 +131,24 @@ def test_registered_entry_point_imports():
     assert module.SimplexRegressionEnv is SimplexRegressionEnv
 
 
+def test_gymnasium_make_on_the_registered_id():
+    """``gymnasium.make("uav_fleet/SimplexRegression-v0")``, as the env's docstring says."""
+    import uav_fleet_env  # noqa: F401  (registers the ids)
+
+    env = gym.make("uav_fleet/SimplexRegression-v0", k=5, episode_length=2)
+    assert isinstance(env.unwrapped, SimplexRegressionEnv)
+    assert env.spec is not None and env.spec.id == "uav_fleet/SimplexRegression-v0"
+    assert env.observation_space.shape == (4,) and env.action_space.shape == (5,)
+    obs, info = env.reset(seed=3)
+    direct, _ = SimplexRegressionEnv(5, episode_length=2).reset(seed=3)
+    np.testing.assert_array_equal(obs, direct)  # the same env behind the registry
+    _, reward, terminated, truncated, _ = env.step(np.sort(info["simplex"]))
+    assert (reward, terminated, truncated) == (0.0, False, False)
+    assert env.step(np.full(5, 0.2))[2]  # the second question ends the episode
+    default = gym.make("uav_fleet/SimplexRegression-v0")
+    assert default.action_space.shape == (4,)  # the paper's K = 4
+
+
 # ------------------------------------------------------------------------------ learning
 def test_short_training_run_beats_the_uniform_answer():
     from allocator.experiments.simplex_regression import RunSettings, RunSpec, run_one
@@ -182,6 +200,34 @@ def test_experiment_is_reproducible(tiny_results, tmp_path):
         mine = [line.split(",")[:-1] for line in csv_path.read_text().splitlines()]  # no wall_s
         theirs = [line.split(",")[:-1] for line in (tmp_path / "runs" / csv_path.name).open()]
         assert mine == [[c.strip() for c in row] for row in theirs]
+
+
+def test_the_committed_results_hold_every_run_the_notebook_plots():
+    """results/simplex/ as a clone has it: the summary and one CSV per run, whose last row is
+    the run's final MAE in the summary (so the CSVs are the runs the summary reports)."""
+    from allocator.experiments.simplex_regression import RUNS_DIR, RunSpec, read_csv
+
+    results = REPO / "results" / "simplex"
+    summary = json.loads((results / "summary.json").read_text())
+    assert len(summary["runs"]) == len(summary["policies"]) * len(summary["lrs"]) * len(
+        summary["seeds"]
+    )
+    for run in summary["runs"]:
+        path = results / RUNS_DIR / f"{RunSpec(run['policy'], run['lr'], run['seed']).name}.csv"
+        assert path.is_file(), f"{path.relative_to(REPO)} is missing"
+        curve = read_csv(path)
+        assert curve["update"][-1] == summary["settings"]["updates"]
+        assert curve["eval_mae"][-1] == run["final_mae"], path.name
+
+
+@pytest.mark.notebook
+def test_notebook_executes_on_the_committed_results(monkeypatch):
+    """The notebook as a new user runs it: no SIMPLEX_RESULTS, the committed results/simplex/."""
+    monkeypatch.delenv("SIMPLEX_RESULTS", raising=False)
+    notebook = REPO / "notebooks" / "simplex_regression.ipynb"
+    outputs = run_notebook(notebook, {}, timeout=120)
+    assert any("image/png" in o.get("data", {}) for o in outputs), "the plot must be shown"
+    assert any("--out results/simplex/" in str(o) for o in outputs), "the command must be shown"
 
 
 @pytest.mark.notebook

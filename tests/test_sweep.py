@@ -1,6 +1,6 @@
-"""allocator/sweep.py and allocator/aggregate.py: search spaces, sweep directories, the periodic
-driver, aggregation (no Ray needed), and real sweeps on a local 2-CPU Ray instance (skipped
-without the ``ray`` extra)."""
+"""allocator/sweep_spec.py, sweep_directory.py, sweep.py and aggregate.py: search spaces, sweep
+directories, the periodic driver, aggregation (no Ray needed), and real sweeps on a local 2-CPU
+Ray instance (skipped without the ``ray`` extra), with the fault drill that makes trials fail."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import csv
 import json
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,8 @@ import torch
 from allocator import aggregate as agg
 from allocator import sweep
 from allocator.checkpoint import RunDirectory, load_training_state
+from allocator.sweep_directory import MARKER, SWEEP_FORMAT, prepare_directory
+from allocator.sweep_spec import SweepError, SweepSpec, load_spec_file, train_config
 from allocator.train import TrainConfig, Trainer, train
 from baselines.stats import mean_ci
 
@@ -34,7 +37,7 @@ TINY_ARGS = [
 
 
 def tiny_config(**changes) -> TrainConfig:
-    return sweep.train_config({**TINY, **changes})
+    return train_config({**TINY, **changes})
 
 
 def actor(path: Path) -> dict[str, torch.Tensor]:
@@ -74,22 +77,22 @@ def assert_same_run(a: Path, b: Path) -> None:
     ],
 )
 def test_bad_search_spaces_are_rejected(doc, match):
-    with pytest.raises(sweep.SweepError, match=match):
-        sweep.SweepSpec.from_dict(doc)
+    with pytest.raises(SweepError, match=match):
+        SweepSpec.from_dict(doc)
 
 
 def test_invalid_trial_values_fail_before_any_training():
-    spec = sweep.SweepSpec.from_dict({"grid": {"policy": ["dirichlet", "beta"]}, "fixed": TINY})
-    with pytest.raises(sweep.SweepError, match=r"invalid trial.*beta"):
+    spec = SweepSpec.from_dict({"grid": {"policy": ["dirichlet", "beta"]}, "fixed": TINY})
+    with pytest.raises(SweepError, match=r"invalid trial.*beta"):
         spec.check_trials()
     fixed = {k: v for k, v in TINY.items() if k != "warmup_steps"}
-    spec = sweep.SweepSpec.from_dict({"grid": {"warmup_steps": [20, 5]}, "fixed": fixed})
-    with pytest.raises(sweep.SweepError, match="warm-up"):
+    spec = SweepSpec.from_dict({"grid": {"warmup_steps": [20, 5]}, "fixed": fixed})
+    with pytest.raises(SweepError, match="warm-up"):
         spec.check_trials()
 
 
 def test_grid_points_and_param_space():
-    spec = sweep.SweepSpec.from_dict({
+    spec = SweepSpec.from_dict({
         "grid": {"seed": [0, 1, 2], "policy": ["dirichlet", "logistic-normal"],
                  "hidden_sizes": [[32, 32], [64]]},
         "fixed": {**{k: v for k, v in TINY.items() if k != "hidden_sizes"}, "lr": 3e-4},
@@ -103,7 +106,7 @@ def test_grid_points_and_param_space():
         for h in ((32, 32), (64,))
     }  # fmt: skip
     assert all(p["lr"] == 3e-4 and "initial_gap" not in p for p in points)
-    assert sweep.train_config(points[0]).hidden_sizes in ((32, 32), (64,))
+    assert train_config(points[0]).hidden_sizes in ((32, 32), (64,))
 
     class FakeTune:  # the param space is built from Tune's constructors, called like this
         @staticmethod
@@ -120,12 +123,12 @@ def test_grid_points_and_param_space():
 
 
 def test_values_are_coerced_to_the_field_types():
-    spec = sweep.SweepSpec.from_dict({"fixed": {"total_steps": 3e4, "lr": 1, "initial_gap": 0}})
+    spec = SweepSpec.from_dict({"fixed": {"total_steps": 3e4, "lr": 1, "initial_gap": 0}})
     assert spec.fixed == {"total_steps": 30000, "lr": 1.0, "initial_gap": 0.0}
-    with pytest.raises(sweep.SweepError, match="expected int"):
-        sweep.SweepSpec.from_dict({"fixed": {"total_steps": 2.5}})
-    with pytest.raises(sweep.SweepError, match="expected int"):
-        sweep.SweepSpec.from_dict({"fixed": {"seed": True}})
+    with pytest.raises(SweepError, match="expected int"):
+        SweepSpec.from_dict({"fixed": {"total_steps": 2.5}})
+    with pytest.raises(SweepError, match="expected int"):
+        SweepSpec.from_dict({"fixed": {"seed": True}})
 
 
 @pytest.mark.parametrize("suffix", [".json", ".yaml"])
@@ -137,7 +140,7 @@ def test_spec_files_and_command_line_overrides(tmp_path, suffix):
         path.write_text(yaml.safe_dump(doc))
     else:
         path.write_text(json.dumps(doc))
-    assert sweep.load_spec_file(path).to_dict() == sweep.SweepSpec.from_dict(doc).to_dict()
+    assert load_spec_file(path).to_dict() == SweepSpec.from_dict(doc).to_dict()
     args = sweep.build_parser().parse_args([
         "--out", str(tmp_path / "o"), "--spec", str(path), "--policies", "dirichlet",
         "gaussian-softmax", "--total-steps", "40", "--seed", "3",
@@ -150,10 +153,10 @@ def test_spec_files_and_command_line_overrides(tmp_path, suffix):
     bad = tmp_path / "bad.yaml"
     bad.write_text("grid: [unclosed\n")
     pytest.importorskip("yaml")
-    with pytest.raises(sweep.SweepError, match="not valid YAML"):
-        sweep.load_spec_file(bad)
-    with pytest.raises(sweep.SweepError, match="not found"):
-        sweep.load_spec_file(tmp_path / "missing.json")
+    with pytest.raises(SweepError, match="not valid YAML"):
+        load_spec_file(bad)
+    with pytest.raises(SweepError, match="not found"):
+        load_spec_file(tmp_path / "missing.json")
 
 
 def test_cli_reports_unknown_parameters_and_dry_runs(tmp_path, capsys):
@@ -205,32 +208,32 @@ def test_nothing_else_imports_ray():
 
 # -- sweep directories ----------------------------------------------------------------------------
 def test_sweep_directory_marker_and_version_checks(tmp_path):
-    spec = sweep.SweepSpec.from_dict({"grid": {"seed": [0, 1]}, "fixed": TINY})
+    spec = SweepSpec.from_dict({"grid": {"seed": [0, 1]}, "fixed": TINY})
     out = tmp_path / "sw"
-    with pytest.raises(sweep.SweepError, match="no sweep to continue"):
-        sweep.prepare_directory(out, None, "2.61.0", "cmd")
-    assert sweep.prepare_directory(out, spec, "2.61.0", "cmd").to_dict() == spec.to_dict()
-    meta = json.loads((out / sweep.MARKER).read_text())
-    assert meta["format"] == sweep.SWEEP_FORMAT and meta["ray_version"] == "2.61.0"
+    with pytest.raises(SweepError, match="no sweep to continue"):
+        prepare_directory(out, None, "2.61.0", "cmd")
+    assert prepare_directory(out, spec, "2.61.0", "cmd").to_dict() == spec.to_dict()
+    meta = json.loads((out / MARKER).read_text())
+    assert meta["format"] == SWEEP_FORMAT and meta["ray_version"] == "2.61.0"
     # Continuing: the same spec, or none (the saved one); a patch release of Ray is fine.
-    assert sweep.prepare_directory(out, spec, "2.61.3", "cmd").to_dict() == spec.to_dict()
-    assert sweep.prepare_directory(out, None, "2.61.0", "cmd").to_dict() == spec.to_dict()
-    other = sweep.SweepSpec.from_dict({"grid": {"seed": [0, 1, 2]}, "fixed": TINY})
-    with pytest.raises(sweep.SweepError, match=r"different search space.*grid"):
-        sweep.prepare_directory(out, other, "2.61.0", "cmd")
-    with pytest.raises(sweep.SweepError, match=r"Ray 2\.61\.0, this is Ray 2\.62\.0"):
-        sweep.prepare_directory(out, None, "2.62.0", "cmd")
-    (out / sweep.MARKER).write_text(json.dumps({**meta, "format": "uav-fleet-rl/sweep/0"}))
-    with pytest.raises(sweep.SweepError, match="format 'uav-fleet-rl/sweep/0'"):
-        sweep.prepare_directory(out, spec, "2.61.0", "cmd")
-    (out / sweep.MARKER).write_text("{not json")
-    with pytest.raises(sweep.SweepError, match="corrupt"):
-        sweep.prepare_directory(out, spec, "2.61.0", "cmd")
+    assert prepare_directory(out, spec, "2.61.3", "cmd").to_dict() == spec.to_dict()
+    assert prepare_directory(out, None, "2.61.0", "cmd").to_dict() == spec.to_dict()
+    other = SweepSpec.from_dict({"grid": {"seed": [0, 1, 2]}, "fixed": TINY})
+    with pytest.raises(SweepError, match=r"different search space.*grid"):
+        prepare_directory(out, other, "2.61.0", "cmd")
+    with pytest.raises(SweepError, match=r"Ray 2\.61\.0, this is Ray 2\.62\.0"):
+        prepare_directory(out, None, "2.62.0", "cmd")
+    (out / MARKER).write_text(json.dumps({**meta, "format": "uav-fleet-rl/sweep/0"}))
+    with pytest.raises(SweepError, match="format 'uav-fleet-rl/sweep/0'"):
+        prepare_directory(out, spec, "2.61.0", "cmd")
+    (out / MARKER).write_text("{not json")
+    with pytest.raises(SweepError, match="corrupt"):
+        prepare_directory(out, spec, "2.61.0", "cmd")
     foreign = tmp_path / "foreign"
     foreign.mkdir()
     (foreign / "notes.txt").write_text("mine")
-    with pytest.raises(sweep.SweepError, match="not a sweep directory"):
-        sweep.prepare_directory(foreign, spec, "2.61.0", "cmd")
+    with pytest.raises(SweepError, match="not a sweep directory"):
+        prepare_directory(foreign, spec, "2.61.0", "cmd")
 
 
 # -- the periodic driver: exactly an uninterrupted run --------------------------------------------
@@ -400,6 +403,36 @@ def ray_local():
     ray.shutdown()
 
 
+def fail_once(marks: Path, kill: bool = False) -> Callable[[str, int], None]:
+    """The fault drill, as ``run_sweep``'s ``before_report`` hook: every trial fails once, at the
+    end of the period after its first checkpoint, before reporting it. It raises, or (``kill``)
+    its worker process kills itself with SIGKILL. A marker file per trial in ``marks`` (holding
+    the step of the checkpoint it must resume from) makes it once, across the worker processes.
+
+    A closure that imports what it uses: Ray pickles it by value (its workers cannot import this
+    test module)."""
+    marks_dir = str(marks)
+
+    def before_report(trial_id: str, checkpoint_step: int) -> None:
+        import os
+        import signal
+        from pathlib import Path
+
+        marker = Path(marks_dir) / f"{trial_id}.failed"
+        if marker.exists():
+            return
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        marker.write_text(f"{checkpoint_step}\n")
+        if kill:
+            os.kill(os.getpid(), signal.SIGKILL)
+        raise RuntimeError(
+            f"fault drill: injected failure of trial {trial_id}, to resume from the checkpoint "
+            f"of step {checkpoint_step}"
+        )
+
+    return before_report
+
+
 def trial_dirs(out: Path) -> list[Path]:
     return sorted(p for p in out.iterdir() if p.is_dir() and (p / "params.json").is_file())
 
@@ -416,7 +449,7 @@ def reported_steps(trial: Path) -> list[int]:
 @pytest.fixture(scope="module")
 def finished_sweep(ray_local, tmp_path_factory):
     out = tmp_path_factory.mktemp("sweeps") / "main"
-    spec = sweep.SweepSpec.from_dict(
+    spec = SweepSpec.from_dict(
         {"grid": {"seed": [0, 1], "policy": ["dirichlet", "gaussian-softmax"]}, "fixed": TINY}
     )
     outcome = sweep.run_sweep(out, spec, command="test", verbose=0)
@@ -454,14 +487,16 @@ def test_restarted_finished_sweep_trains_nothing(finished_sweep):
 
 
 @ray_group
-def test_killed_trial_resumes_from_its_checkpoint(ray_local, tmp_path, monkeypatch):
+def test_killed_trial_resumes_from_its_checkpoint(ray_local, tmp_path):
     """Its worker process is SIGKILLed during the period after the step-20 checkpoint."""
     marks = tmp_path / "marks"
-    monkeypatch.setenv(sweep.FAIL_ONCE_ENV, f"kill:{marks}")
-    spec = sweep.SweepSpec.from_dict(
+    spec = SweepSpec.from_dict(
         {"grid": {"seed": [0]}, "fixed": {**TINY, "total_steps": 60}, "max_failures": 1}
     )
-    outcome = sweep.run_sweep(tmp_path / "sw", spec, aggregate=False, verbose=0)
+    drill = fail_once(marks, kill=True)
+    outcome = sweep.run_sweep(
+        tmp_path / "sw", spec, aggregate=False, verbose=0, before_report=drill
+    )
     assert outcome.finished == 1 and outcome.errored == []
     assert [m.read_text().strip() for m in marks.iterdir()] == ["20"]  # it was killed
     (trial,) = trial_dirs(tmp_path / "sw")
@@ -471,12 +506,10 @@ def test_killed_trial_resumes_from_its_checkpoint(ray_local, tmp_path, monkeypat
 
 
 @ray_group
-def test_restarted_sweep_keeps_finished_trials_and_resumes_the_rest(ray_local, tmp_path,
-                                                                    monkeypatch):  # fmt: skip
+def test_restarted_sweep_keeps_finished_trials_and_resumes_the_rest(ray_local, tmp_path):
     """The trial of 20 steps finishes; the one of 60 fails after step 20 with no retries left.
     The same command again (CLI, joining the running instance by address) finishes the failed
     trial from its checkpoint and leaves the finished one alone."""
-    monkeypatch.setenv(sweep.FAIL_ONCE_ENV, str(tmp_path / "marks"))
     out = tmp_path / "sw"
     tiny = [a for a in TINY_ARGS if a not in ("--total-steps", "40")]
     # A 20-step trial that learns (the actor starts after the warm-up and burn-in)
@@ -484,13 +517,14 @@ def test_restarted_sweep_keeps_finished_trials_and_resumes_the_rest(ray_local, t
     args = ["--out", str(out), "--seeds", "0", "--grid", "total_steps=20,60", *tiny,
             "--max-failures", "0"]  # fmt: skip
     spec = sweep.spec_from_args(sweep.build_parser().parse_args(args))
-    outcome = sweep.run_sweep(out, spec, aggregate=False, verbose=0, command="first")
+    drill = fail_once(tmp_path / "marks")
+    outcome = sweep.run_sweep(out, spec, aggregate=False, verbose=0, command="first",
+                              before_report=drill)  # fmt: skip
     assert outcome.finished == 1 and len(outcome.errored) == 1
     short, long = sorted(trial_dirs(out), key=lambda t: len(reported_steps(t)))
     assert reported_steps(short) == [20] and reported_steps(long) == [20]
     short_result = (short / "result.json").read_text()
 
-    monkeypatch.delenv(sweep.FAIL_ONCE_ENV)
     address = ray_local.get_runtime_context().gcs_address
     done = subprocess.run(
         [sys.executable, "-m", "allocator.sweep", *args, "--address", address],
@@ -506,7 +540,7 @@ def test_restarted_sweep_keeps_finished_trials_and_resumes_the_rest(ray_local, t
     other = [a if a != "total_steps=20,60" else "total_steps=20,80" for a in args]
     with pytest.raises(SystemExit):
         sweep.main([*other, "--address", address])
-    meta = json.loads((out / sweep.MARKER).read_text())
-    (out / sweep.MARKER).write_text(json.dumps({**meta, "format": "uav-fleet-rl/sweep/0"}))
-    with pytest.raises(sweep.SweepError, match="format"):
+    meta = json.loads((out / MARKER).read_text())
+    (out / MARKER).write_text(json.dumps({**meta, "format": "uav-fleet-rl/sweep/0"}))
+    with pytest.raises(SweepError, match="format"):
         sweep.run_sweep(out, None, verbose=0)

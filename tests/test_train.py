@@ -7,6 +7,7 @@ import csv
 import itertools
 import json
 import os
+import re
 import shlex
 import shutil
 import subprocess
@@ -27,7 +28,7 @@ from allocator.export import export
 from allocator.policy import AllocatorPolicy
 from allocator.sac import SACAgent
 from baselines.harness import evaluate
-from baselines.policies import make_policy
+from baselines.registry import make_policy
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = [
@@ -537,3 +538,63 @@ def test_the_command_of_a_run_from_before_residual_actions_is_spelled_out(tmp_pa
 )  # fmt: skip
 def test_a_tie_is_never_reported_as_a_share_of_the_gap(ci, gap, words):
     assert words in evaluate_cli.describe_gap({"diff_ci95": list(ci), "gap_closed": gap})
+
+
+# -- what a user sees: progress without a terminal, --help, the size of last.pt -------------------
+def test_progress_lines_when_stdout_is_not_a_terminal(tmp_path, capsys):
+    """Under capsys stdout is not a terminal (a log file, CI, nohup): tqdm draws nothing there,
+    so a plain line every 5 % of total_steps says how far the run is."""
+    run(tmp_path / "run", 40)
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("train: step")]
+    steps = [int(ln.split()[2].split("/")[0]) for ln in lines]
+    assert steps == list(range(2, 41, 2))  # every 5 % of 40 steps
+    assert lines[-1].startswith("train: step 40/40 (100%)")
+    assert "s elapsed, ~0 s left" in lines[-1] and "episodes, missions (last 10)" in lines[-1]
+    assert "warm-up" in lines[0]  # step 2 of 20 warm-up steps: no update yet
+    last = lines[-1].split("; ")[-1]
+    assert last.startswith("entropy ") and "(target " in last and ", alpha " in last
+
+
+def test_no_progress_lines_on_a_terminal(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(train_mod, "stdout_is_terminal", lambda: True)  # the bar's job there
+    run(tmp_path / "run", 40)
+    assert "train: step" not in capsys.readouterr().out
+
+
+def test_progress_lines_of_a_resumed_run_go_on_from_its_step(tmp_path, capsys):
+    part = run(tmp_path / "part", 40)
+    capsys.readouterr()
+    train_mod.main(["--resume", str(part), "--total-steps", "80"])
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("train: step")]
+    assert [ln.split()[2] for ln in lines] == [f"{s}/80" for s in range(44, 81, 4)]
+
+
+def test_help_states_each_default_once(capsys):
+    with pytest.raises(SystemExit):
+        train_mod.main(["--help"])
+    text = capsys.readouterr().out
+    options = re.split(r"\n  (?=-)", text.split("options:", 1)[1])
+    for option in options:
+        said = len(re.findall(r"default", option, flags=re.I))
+        assert said <= 1, f"the default is stated {said} times: {' '.join(option.split())}"
+    assert "(default: None)" not in text
+    flat = " ".join(text.split())
+    assert "--out OUT new run directory (default: runs/<env>-n<N>-<policy>-s<seed>-<time>)" in flat
+    assert "(default: 4)" in flat and "~150 MB" in flat  # fleet size; last.pt's size
+
+
+def test_evaluate_help_describes_episodes_and_seed(capsys):
+    with pytest.raises(SystemExit):
+        evaluate_cli.main(["--help"])
+    flat = " ".join(capsys.readouterr().out.split())
+    assert "--episodes EPISODES paired episodes" in flat and "(default: 1000)" in flat
+    assert "--seed SEED root seed of the episode seeds" in flat and "(default: 0)" in flat
+
+
+def test_last_pt_holds_only_the_filled_replay_rows(tmp_path):
+    """A capacity of 10^6 costs no disk: last.pt saves buffer.size rows (2 fleets x 40 steps)."""
+    out = run(tmp_path / "run", 40, "--buffer-size", "1000000")
+    buffer = torch.load(out / "last.pt", weights_only=True)["agent"]["buffer"]
+    assert buffer["capacity"] == 1_000_000 and buffer["size"] == 80
+    assert all(buffer[k].shape[0] == 80 for k in ("obs", "action", "reward", "next_obs"))
+    assert (out / "last.pt").stat().st_size < 2_000_000

@@ -83,7 +83,7 @@ def run_black_death(env, n):
 
 # -- the SuperSuit bug we work around -----------------------------------------------------------
 def test_supersuit_black_death_v3_never_marks_a_single_agent_done():
-    """Documents the trap (REFERENCE 5); fails once SuperSuit fixes it, then drop our note."""
+    """Documents the trap (docs/integrations.md); fails once SuperSuit fixes it (then drop it)."""
     base = DropoutEnv(ends=(1, 3, 3), truncs=(False, False, False))
     env = black_death_v3(base)
     env.reset(seed=0)

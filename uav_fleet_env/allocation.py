@@ -6,6 +6,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+_MAX_FLOAT = float(np.finfo(np.float64).max)
+
 SIMPLEX_TOL = 1e-6
 """How far an allocation's sum may stray from 1 before it is rejected."""
 
@@ -30,6 +32,14 @@ def weights_to_allocation(weights: np.ndarray, names: Sequence[str] | None = Non
     if w.ndim == 0 or w.shape[-1] == 0:
         raise ValueError(f"share weights must have shape (..., N) with N >= 1, got {w.shape}")
     w = w.astype(float, copy=False)
+    n = w.shape[-1]
+    # The usual weights (finite, >= 0, too small for their sum to overflow): one check, and the
+    # very operations of the general path below without the work that changes nothing there.
+    if np.count_nonzero((w >= 0) & (w <= _MAX_FLOAT / (2 * n))) == w.size:
+        total = np.add.reduce(w, axis=-1, keepdims=True)  # w.sum(), without its wrapper
+        if np.count_nonzero(total) == total.size:  # no all-zero row (total > 0 everywhere)
+            return w / total
+        return np.divide(w, total, out=np.full_like(w, 1.0 / n), where=total > 0)
     bad = ~np.isfinite(w) | (w < 0)
     if bad.any():
         i = int(np.argwhere(bad)[0][-1])
@@ -45,7 +55,6 @@ def weights_to_allocation(weights: np.ndarray, names: Sequence[str] | None = Non
         big = np.isinf(total)
         w = np.where(big, w / np.where(big, w.max(axis=-1, keepdims=True), 1.0), w)
         total = np.where(big, w.sum(axis=-1, keepdims=True), total)
-    n = w.shape[-1]
     return np.divide(w, total, out=np.full_like(w, 1.0 / n), where=total > 0)
 
 

@@ -93,9 +93,7 @@ class UAVFleetAllocationEnv(gymnasium.Env):
 
     def _obs(self) -> np.ndarray:
         s = self.sim
-        return fleet_state(
-            s.health, s.mission_hover, s.mission_cruise, s.mission_params.max_distance
-        )[0]
+        return fleet_state(s.health, *s.upcoming_legs(), s.mission_params.max_distance)[0]
 
     def _info(self, share, hover, cruise, failed, distance) -> dict[str, Any]:
         return {

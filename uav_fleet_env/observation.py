@@ -24,18 +24,15 @@ def agent_obs_dim(n_uavs: int, n_components: int, observe_fleet: bool) -> int:
     return own + n_uavs * n_components if observe_fleet else own
 
 
-def _mission(hover: np.ndarray, cruise: np.ndarray, max_distance: float) -> np.ndarray:
-    return np.stack([hover, cruise], axis=-1) / max_distance
-
-
 def fleet_state(
     health: np.ndarray, hover: np.ndarray, cruise: np.ndarray, max_distance: float
 ) -> np.ndarray:
     """(B, N*C + 2) float32: all healths UAV by UAV, then the upcoming hover and cruise."""
     b = health.shape[0]
     out = np.empty((b, health.shape[1] * health.shape[2] + 2), dtype=np.float32)
-    np.clip(health.reshape(b, -1), 0.0, 1.0, out=out[:, :-2])
-    out[:, -2:] = _mission(hover, cruise, max_distance)
+    out[:, :-2] = health.reshape(b, -1).clip(0.0, 1.0)  # (clipped in float64, as with out=)
+    out[:, -2] = np.divide(hover, max_distance)
+    out[:, -1] = np.divide(cruise, max_distance)
     return out
 
 
@@ -49,8 +46,9 @@ def agent_observations(
     """(B, N, obs_dim) float32: each UAV's own healths, the upcoming mission, [all healths]."""
     b, n, c = health.shape
     out = np.empty((b, n, agent_obs_dim(n, c, observe_fleet)), dtype=np.float32)
-    np.clip(health, 0.0, 1.0, out=out[:, :, :c])
-    out[:, :, c : c + 2] = _mission(hover, cruise, max_distance)[:, None, :]
+    out[:, :, :c] = health.clip(0.0, 1.0)  # (clipped in float64, as with out=)
+    out[:, :, c] = np.divide(hover, max_distance)[:, None]
+    out[:, :, c + 1] = np.divide(cruise, max_distance)[:, None]
     if observe_fleet:
         out[:, :, c + 2 :] = out[:, :, :c].reshape(b, 1, n * c)
     return out

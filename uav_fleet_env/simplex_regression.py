@@ -1,7 +1,7 @@
 """Simplex regression: recover a sorted simplex point from all but one of its entries.
 
 The case study of the paper's section 4.2.1, as the paper describes it (its public code implements
-a fixed-target bandit instead; REFERENCE.md item 12). Registered as
+a fixed-target bandit instead: docs/simplex_regression.md). Registered as
 ``uav_fleet/SimplexRegression-v0``.
 
 ==================== ======================================================================

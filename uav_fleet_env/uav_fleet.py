@@ -120,6 +120,7 @@ from .observation import agent_obs_dim, agent_observations, fleet_state, state_d
 from .render import ansi_table, rgb_array
 
 RENDER_MODES = ("human", "ansi", "rgb_array")
+_FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
 
 AGENT_BYTES = 4096
 """Memory per agent beyond the simulator (measured: its spaces, dicts and info arrays)."""
@@ -307,28 +308,35 @@ class UAVFleetParallelEnv(ParallelEnv):
 
     def _observations(self) -> dict[str, np.ndarray]:
         s = self.sim
+        hover, cruise = s.upcoming_legs()
         obs = agent_observations(
-            s.health,
-            s.mission_hover,
-            s.mission_cruise,
-            s.mission_params.max_distance,
-            self.observe_fleet,
+            s.health, hover, cruise, s.mission_params.max_distance, self.observe_fleet
         )[0]
-        return {a: obs[i] for i, a in enumerate(self.possible_agents)}
+        return dict(zip(self.possible_agents, obs, strict=True))
 
     def _make_infos(
         self, health, share, hover, cruise, failed, distance
     ) -> dict[str, dict[str, Any]]:
+        # Python numbers as float()/int() give them, and each agent's own copy of its healths.
+        distance = float(distance)
         return {
             a: {
-                "health": health[i].copy(),
-                "share": float(share[i]),
-                "hover_distance": float(hover[i]),
-                "cruise_distance": float(cruise[i]),
-                "failed_component": int(failed[i]),
-                "mission_distance": float(distance),
+                "health": h,
+                "share": sh,
+                "hover_distance": hv,
+                "cruise_distance": cr,
+                "failed_component": fc,
+                "mission_distance": distance,
             }
-            for i, a in enumerate(self.possible_agents)
+            for a, h, sh, hv, cr, fc in zip(
+                self.possible_agents,
+                [row.copy() for row in health],
+                np.asarray(share, dtype=float).tolist(),
+                np.asarray(hover, dtype=float).tolist(),
+                np.asarray(cruise, dtype=float).tolist(),
+                np.asarray(failed).tolist(),
+                strict=True,
+            )
         }
 
     def _weights(self, actions: Mapping[str, Any]) -> np.ndarray:
@@ -344,13 +352,17 @@ class UAVFleetParallelEnv(ParallelEnv):
             raise ValueError("step(): " + " and ".join(parts) + "; every live agent must act")
         w = np.empty(self.n_uavs)
         for i, a in enumerate(self.possible_agents):
-            w[i] = share_weight(a, actions[a])
+            v = actions[a]
+            if type(v) is np.ndarray and v.size == 1 and v.dtype in _FLOATS:
+                w[i] = v.item()  # what share_weight returns, as a Python float (exactly)
+            else:
+                w[i] = share_weight(a, v)
         return w
 
     def step(self, actions: dict[str, Any]):
         if not self._started:
             raise RuntimeError("step() called before reset()")
-        if not isinstance(actions, Mapping):
+        if type(actions) is not dict and not isinstance(actions, Mapping):
             raise TypeError(
                 f"step() takes a dict {{agent: action}}, got {type(actions).__name__}: "
                 f"{actions!r:.80}"
@@ -389,9 +401,7 @@ class UAVFleetParallelEnv(ParallelEnv):
         if not self._started:
             raise RuntimeError("state() called before reset()")
         s = self.sim
-        return fleet_state(
-            s.health, s.mission_hover, s.mission_cruise, s.mission_params.max_distance
-        )[0]
+        return fleet_state(s.health, *s.upcoming_legs(), s.mission_params.max_distance)[0]
 
     # -- rendering ---------------------------------------------------------------------------
     def render(self, mode: str | None = None):

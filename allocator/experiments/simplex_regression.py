@@ -7,7 +7,7 @@ seed) is one SAC run with the same settings otherwise (gamma 0: a contextual ban
 Usage::
 
     python -m allocator.experiments.simplex_regression --out results/simplex/
-    python -m allocator.experiments.simplex_regression --out /tmp/simplex --quick   # CI, ~1 min
+    python -m allocator.experiments.simplex_regression --out runs/simplex-quick --quick  # ~1 min
 
 Writes to ``--out`` (an existing non-empty directory is refused unless ``--overwrite``):
 

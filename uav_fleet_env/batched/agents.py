@@ -225,7 +225,7 @@ class UAVFleetAgentBatch:
     # -- observations and infos --------------------------------------------------------------
     def _obs(self, fleets: np.ndarray | None = None) -> np.ndarray:
         s = self.sim
-        health, hover, cruise = s.health, s.mission_hover, s.mission_cruise
+        health, (hover, cruise) = s.health, s.upcoming_legs()
         if fleets is not None:
             health, hover, cruise = health[fleets], hover[fleets], cruise[fleets]
         obs = agent_observations(

@@ -294,16 +294,10 @@ class UAVFleetAllocationVectorEnv(gymnasium.vector.VectorEnv):
     # -- observations and infos --------------------------------------------------------------
     def _obs(self, idx: np.ndarray | None = None) -> np.ndarray:
         s = self.sim
+        hover, cruise = s.upcoming_legs()
         if idx is None:
-            return fleet_state(
-                s.health, s.mission_hover, s.mission_cruise, s.mission_params.max_distance
-            )
-        return fleet_state(
-            s.health[idx],
-            s.mission_hover[idx],
-            s.mission_cruise[idx],
-            s.mission_params.max_distance,
-        )
+            return fleet_state(s.health, hover, cruise, s.mission_params.max_distance)
+        return fleet_state(s.health[idx], hover[idx], cruise[idx], s.mission_params.max_distance)
 
     def _step_info(self, alloc: np.ndarray, out: MissionOutcome) -> dict[str, Any]:
         # Copies: the infos are the caller's, and must not follow the simulator's buffers.

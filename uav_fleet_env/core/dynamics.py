@@ -44,7 +44,12 @@ def inverse_growth_integral(value: np.ndarray, log_growth: np.ndarray | float) -
     return np.log1p(value * lg) / lg
 
 
-_TINY = np.finfo(float).tiny
+_TINY = np.array(np.finfo(float).tiny)
+# Constants as 0-d float64 arrays: numpy combines them with an array faster than a Python number.
+# They are "strong" types where a Python number is "weak" (NEP 50), so they are used only where the
+# other operand is float64 anyway, and give the very same operation there.
+_HALF, _ONE, _TWO = np.array(0.5), np.array(1.0), np.array(2.0)
+_F64 = np.dtype(np.float64)
 
 WEAR_CAP = 1e6
 """Mean wear (health units) of the stretch integrated where a regime's full distance overflows.
@@ -59,8 +64,8 @@ def lognormal_wear(mean: np.ndarray, var: np.ndarray, z: np.ndarray) -> np.ndarr
 
     Zero mean (nothing flown, so zero variance too) gives exactly zero wear.
     """
-    s2 = np.log1p(var / np.maximum(mean * mean, _TINY))
-    return mean * np.exp(np.sqrt(s2) * z - 0.5 * s2)
+    s2 = np.log1p(var / np.maximum(mean * mean, _TINY))  # float64, whatever the inputs
+    return mean * np.exp(np.sqrt(s2) * z - _HALF * s2)
 
 
 def _regime(
@@ -76,9 +81,15 @@ def _regime(
     # I_g(L) = e / ln g,  I_{g^2}(L) = e (e + 2) / (2 ln g),  g**L = 1 + e.
     e = np.expm1(length * log_growth)
     i = e / log_growth
-    var = wear_var * factor * factor * e * (e + 2) / (2 * log_growth)
+    one, two = (_ONE, _TWO) if e.dtype is _F64 else (1.0, 2)
+    two_lg = (
+        _TWO * log_growth
+        if type(log_growth) is np.ndarray and log_growth.dtype is _F64
+        else 2 * log_growth
+    )
+    var = wear_var * factor * factor * e * (e + two) / two_lg
     w = lognormal_wear(wear_mean * factor * i, var, z)
-    return i, w, factor * (1.0 + e), var
+    return i, w, factor * (one + e), var
 
 
 def _wear_regime(
@@ -92,7 +103,8 @@ def _wear_regime(
     """``(I_g(L), wear, factor at L)``, with ``length`` capped where the full one overflows."""
     with np.errstate(over="ignore", invalid="ignore"):  # an overflow is repaired below
         i, w, f, var = _regime(length, log_growth, factor, wear_mean, wear_var, z)
-        if np.isfinite(w + var + f).all():  # all three are >= 0: one check covers them
+        total = w + var + f  # all three are >= 0: one check covers them
+        if np.count_nonzero(np.isfinite(total)) == total.size:
             return i, w, f
         # Rare (a mission tens of thousands of units long): only the overflowing entries change.
         ok = np.isfinite(w) & np.isfinite(var) & np.isfinite(f)
@@ -132,7 +144,120 @@ def integrate_mission(
         ``(health, factor, progress)``: the state after the mission, and for every component the
         fraction of its mission distance flown when its health crossed 0 (``inf`` where it did
         not cross 0 in this mission).
+
+    A component flies the pre-onset regime (over its whole distance if it starts above its
+    threshold), then the post-onset regime over the rest. In a mission most components fly one of
+    the two only, and a regime of length 0 wears exactly 0 and leaves the factor as it is (the
+    old result is ``h - 0`` and ``f * (1 + 0)``, bit for bit). So for float64 state (the
+    simulator's) and distances >= 0 every component first flies its whole distance in the regime
+    it starts in, all components in one evaluation of the formulas with a growth rate and a noise
+    each, and only the few that cross their onset threshold then fly the post-onset rest,
+    gathered out of the batch. The formulas are elementwise: this gives the very bits of
+    :func:`_integrate_regime_by_regime`, which evaluates both regimes over every component and
+    serves every other input.
     """
+    shape = np.shape(health)
+    if not (
+        _float64_arrays((shape,), health, factor, threshold, log_severity, distance)
+        and _float64_arrays((shape, shape[-1:]), wear_mean, wear_var)
+        and isinstance(log_pre_growth, float)
+        and type(z) is np.ndarray
+        and z.shape == (*shape, 2)
+        and z.dtype.kind == "f"
+        and not np.count_nonzero(np.signbit(distance))  # no distance < 0, not even -0.0
+    ):
+        return _integrate_regime_by_regime(
+            health, factor, threshold, log_severity, distance, z, wear_mean, wear_var,
+            log_pre_growth,
+        )  # fmt: skip
+    lg1 = max(log_pre_growth, MIN_LOG_GROWTH)
+    lg2 = None
+    pre = health > threshold
+    # The regime each component starts in, over its whole distance: its growth rate and noise.
+    n_pre = np.count_nonzero(pre)
+    lg: float | np.ndarray
+    if n_pre == pre.size:  # early in an episode
+        lg, zz = lg1, z[..., 0]
+    else:
+        lg2 = np.maximum(log_severity, MIN_LOG_GROWTH)
+        if n_pre:
+            lg, zz = np.where(pre, np.float64(lg1), lg2), np.where(pre, z[..., 0], z[..., 1])
+        else:
+            lg, zz = lg2, z[..., 1]
+    i, w, f = _wear_regime(distance, lg, factor, wear_mean, wear_var, zz)
+    h = health - w
+    k = None
+    if n_pre:
+        margin = health - threshold
+        cross = pre & (w >= margin)
+    if n_pre and np.count_nonzero(cross):  # rare: at most once per component per episode
+        # Where the threshold is reached mid-mission, the realised path is taken proportional
+        # to its mean path, so the crossing distance x solves I_g(x) = I_g(L) * margin / w1.
+        k = np.flatnonzero(cross)
+        y = margin.take(k) * i.take(k) / w.take(k)
+        x1 = np.log1p(y * lg1) / lg1
+        f1 = factor.take(k) * (1.0 + y * lg1)
+        l2 = np.maximum(distance.take(k) - x1, 0.0)
+        # The post-onset regime over the rest of the distance, for those components only.
+        if lg2 is None:
+            lg2 = np.maximum(log_severity, MIN_LOG_GROWTH)
+        ix = np.unravel_index(k, shape)
+        wm, wv = (a.take(k) if a.shape == shape else a[ix[-1]] for a in (wear_mean, wear_var))
+        i2, w2, f2 = _wear_regime(l2, lg2.take(k), f1, wm, wv, z[..., 1][ix])
+        np.put(h, k, threshold.take(k) - w2)
+        np.put(f, k, f2)
+
+    progress = np.empty_like(h)
+    progress.fill(np.inf)
+    below = h < 0
+    if np.count_nonzero(below):  # a failed component (the failing mission, and frozen fleets)
+        # For those components only, the crossing distance as _integrate_regime_by_regime finds
+        # it, from their health before the post-onset regime (after the first one, or the
+        # threshold where it was crossed), the distance flown before it, its I_g and its wear.
+        kb = np.flatnonzero(below)
+        pre_b = pre.take(kb)
+        h1 = np.where(pre_b, h.take(kb), health.take(kb))
+        x1b = np.where(pre_b, distance.take(kb), 0.0)
+        i2b = np.where(pre_b, 0.0, i.take(kb))
+        w2b = np.where(pre_b, 0.0, w.take(kb))
+        if k is not None:
+            at = np.searchsorted(k, kb)  # both sorted: where each of kb is in k, if it is
+            hit = at < k.size
+            hit[hit] = k[at[hit]] == kb[hit]
+            h1[hit] = threshold.take(kb[hit])
+            for a, v in ((x1b, x1), (i2b, i2), (w2b, w2)):
+                a[hit] = v[at[hit]]
+        crossed = h1 >= 0  # and below 0 after the post-onset regime
+        if np.count_nonzero(crossed):
+            kz = kb[crossed]
+            y0 = h1[crossed] * i2b[crossed] / w2b[crossed]
+            x0 = inverse_growth_integral(y0, log_severity.take(kz))
+            np.put(progress, kz, (x1b[crossed] + x0) / distance.take(kz))
+    return h, f, progress
+
+
+def _float64_arrays(shapes: tuple[tuple[int, ...], ...], *arrays: object) -> bool:
+    """Whether every one of ``arrays`` is a float64 ndarray of one of ``shapes``."""
+    for a in arrays:
+        if type(a) is not np.ndarray or a.dtype is not _F64 or a.shape not in shapes:
+            return False
+    return True
+
+
+def _integrate_regime_by_regime(
+    health: np.ndarray,
+    factor: np.ndarray,
+    threshold: np.ndarray,
+    log_severity: np.ndarray,
+    distance: np.ndarray,
+    z: np.ndarray,
+    wear_mean: np.ndarray,
+    wear_var: np.ndarray,
+    log_pre_growth: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`integrate_mission` as it stood before issue 14: each regime evaluated over every
+    component (one not in it flies it over length 0), every crossing over the whole batch. It
+    takes any shapes and dtypes that broadcast."""
     lg1 = max(log_pre_growth, MIN_LOG_GROWTH)
     lg2 = np.maximum(log_severity, MIN_LOG_GROWTH)
 

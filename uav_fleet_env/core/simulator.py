@@ -14,7 +14,15 @@ import numpy as np
 
 from .dynamics import integrate_mission
 from .params import ComponentLayout, DegradationParams, MissionParams, check_int, coerce
-from .streams import MissionNoiseStreams, SeedLike, draw_fleet, spawn_streams
+from .streams import (
+    MissionNoiseStreams,
+    SeedLike,
+    _legs,
+    _readonly,
+    draw_fleet,
+    draw_fleets,
+    spawn_streams,
+)
 
 MAX_FLEET_BYTES = 2 * 1024**3
 """Memory one fleet (one episode slot) may need: larger fleets are refused with a ``ValueError``
@@ -26,8 +34,8 @@ episodes than fit is refused naming the batch size, before any is drawn."""
 
 BYTES_PER_COMPONENT = 400
 """Peak memory of a reset or a mission per component of a fleet, measured: its state and hidden
-parameters (6 float64), the noise buffer (16 missions of 2 float32) and one mission's
-temporaries (the failing mission's, which hold the most)."""
+parameters (6 float64), its wear moments (2 float64), the noise buffer (16 missions of 2
+float32) and one mission's temporaries (the failing mission's, which hold the most)."""
 
 
 def fleet_bytes(n_uavs: int, n_components: int) -> int:
@@ -51,6 +59,13 @@ def check_fleet_memory(n_uavs: int, n_components: int, extra: int = 0, why: str 
             f"(2 n_hover_motors + 2) needs about {_show(need, 2**30)} GiB per fleet{why}, above "
             f"the limit MAX_FLEET_BYTES = {MAX_FLEET_BYTES / 2**30:.4g} GiB"
         )
+
+
+def _no_failure(shape: tuple[int, int]) -> np.ndarray:
+    """``np.full(shape, -1)``, faster."""
+    a = np.empty(shape, dtype=int)
+    a.fill(-1)
+    return a
 
 
 @dataclass
@@ -103,6 +118,7 @@ class FleetSimulator:
         self._wear_var = d.wear_scale**2 * np.where(bearing, b_var, c_var)
         self._log_pre_growth = float(np.log(d.pre_onset_growth))
         self._is_hover = self.layout.is_hover
+        self._wear_full: tuple[np.ndarray, np.ndarray] = (self._wear_mean, self._wear_var)
         self._streams: MissionNoiseStreams | None = None
 
     @property
@@ -124,17 +140,21 @@ class FleetSimulator:
                 f"{need / 1024**3:.4g} GiB, above MAX_BATCH_BYTES = "
                 f"{MAX_BATCH_BYTES / 1024**3:.4g} GiB; step fewer fleets at once"
             )
-        fleets, gens = [], []
-        for seed in seeds:
-            fleet_rng, mission_rng, noise_rng = spawn_streams(seed)
-            fleets.append(draw_fleet(fleet_rng, self.n_uavs, self.layout, self.degradation))
-            gens.append((mission_rng, noise_rng))
-        self.health = np.stack([f["health"] for f in fleets])
-        self.factor = np.stack([f["factor"] for f in fleets])
-        self.threshold = np.stack([f["threshold"] for f in fleets])
-        self.severity = np.stack([f["severity"] for f in fleets])
+        fleet, gens = self._draw_episodes(seeds)
+        self.health = fleet["health"]
+        self.factor = fleet["factor"]
+        self.threshold = fleet["threshold"]
+        self.severity = fleet["severity"]
         self._log_severity = np.log(self.severity)
         self.initial_health = self.health.copy()
+        if self._wear_full[0].shape != self.health.shape:
+            # The wear moments spelt out for every component of the batch (read-only): the same
+            # numbers, and numpy multiplies arrays of one shape faster than it broadcasts.
+            mean, var = (
+                _readonly(np.broadcast_to(x, self.health.shape).copy())
+                for x in (self._wear_mean, self._wear_var)
+            )
+            self._wear_full = mean, var
         self.done = np.zeros(len(seeds), dtype=bool)
         self.missions_flown = np.zeros(len(seeds), dtype=np.int64)
         """(B,) missions flown, the failing one included (the paper's count)."""
@@ -145,6 +165,17 @@ class FleetSimulator:
         )
         self._draw_mission()
 
+    def _draw_episodes(
+        self, seeds: Sequence[SeedLike]
+    ) -> tuple[dict[str, np.ndarray], list[tuple[np.random.Generator, np.random.Generator]]]:
+        """The initial fleets (stacked) and the (mission, noise) generators of new episodes."""
+        fleet_rngs, gens = [], []
+        for seed in seeds:
+            fleet_rng, mission_rng, noise_rng = spawn_streams(seed)
+            fleet_rngs.append(fleet_rng)
+            gens.append((mission_rng, noise_rng))
+        return draw_fleets(fleet_rngs, self.n_uavs, self.layout, self.degradation), gens
+
     def reset_fleets(self, indices: Sequence[int], seeds: Sequence[SeedLike]) -> None:
         """Start new episodes in some slots of the batch only (auto-reset for trainers).
 
@@ -154,6 +185,17 @@ class FleetSimulator:
             raise RuntimeError("reset_fleets() called before reset()")
         if len(indices) != len(seeds):
             raise ValueError(f"{len(indices)} indices but {len(seeds)} seeds")
+        idx = np.asarray(indices)
+        if (
+            idx.ndim == 1
+            and idx.dtype.kind in "iu"
+            and np.count_nonzero((idx >= 0) & (idx < len(self.done))) == idx.size
+            and len(set(idx.tolist())) == idx.size
+        ):
+            if idx.size:
+                self._reset_slots(idx, seeds)
+            return
+        # Repeated, negative or invalid indices: slot by slot, in the order given.
         for i, seed in zip(indices, seeds, strict=True):
             fleet_rng, mission_rng, noise_rng = spawn_streams(seed)
             fleet = draw_fleet(fleet_rng, self.n_uavs, self.layout, self.degradation)
@@ -167,6 +209,24 @@ class FleetSimulator:
             # The slot's upcoming mission must come from its new stream as well.
             d, p, z = self._streams.replace(i, mission_rng, noise_rng)
             self.mission_distance[i], self.cruise_fraction[i], self._noise[i] = d, p, z
+            self._set_legs()
+
+    def _reset_slots(self, idx: np.ndarray, seeds: Sequence[SeedLike]) -> None:
+        """New episodes in the distinct slots ``idx``: each drawn from its own streams, then
+        written into the batch with one indexed assignment per array."""
+        assert self._streams is not None
+        fleet, gens = self._draw_episodes(seeds)
+        for name in ("health", "factor", "threshold", "severity"):
+            getattr(self, name)[idx] = fleet[name]
+        self._log_severity[idx] = np.log(fleet["severity"])
+        self.initial_health[idx] = fleet["health"]
+        self.done[idx] = False
+        self.missions_flown[idx] = 0
+        self.missions_completed[idx] = 0
+        # The slots' upcoming missions must come from their new streams as well.
+        d, p, z = self._streams.replace_many(idx, gens)
+        self.mission_distance[idx], self.cruise_fraction[idx], self._noise[idx] = d, p, z
+        self._set_legs()
 
     _STATE_ARRAYS = (
         "health", "factor", "threshold", "severity", "initial_health", "done", "missions_flown",
@@ -196,20 +256,33 @@ class FleetSimulator:
         self._log_severity = np.log(self.severity)
         assert self._streams is not None
         self._streams.load_state_dict(state["streams"])
+        self._set_legs()
 
     def _draw_mission(self) -> None:
         assert self._streams is not None
         self.mission_distance, self.cruise_fraction, self._noise = self._streams.next()
+        self._hover, self._cruise = self._streams.legs()
+
+    def _set_legs(self) -> None:
+        # After mission_distance or cruise_fraction were written (the streams' formula).
+        self._hover, self._cruise = (
+            _readonly(x) for x in _legs(self.mission_distance, self.cruise_fraction)
+        )
+
+    def upcoming_legs(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(mission_hover, mission_cruise)`` as read-only arrays, computed with the missions
+        (the properties compute new, writable arrays at every call)."""
+        return self._hover, self._cruise
 
     @property
     def mission_hover(self) -> np.ndarray:
-        """(B,) hover distance of the upcoming mission."""
-        return self.mission_distance * (1.0 - self.cruise_fraction)
+        """(B,) hover distance of the upcoming mission (a new array)."""
+        return _legs(self.mission_distance, self.cruise_fraction)[0]
 
     @property
     def mission_cruise(self) -> np.ndarray:
-        """(B,) cruise distance of the upcoming mission."""
-        return self.mission_distance * self.cruise_fraction
+        """(B,) cruise distance of the upcoming mission (a new array)."""
+        return _legs(self.mission_distance, self.cruise_fraction)[1]
 
     def step(self, allocation: np.ndarray) -> MissionOutcome:
         """Fly the upcoming mission of every fleet with ``allocation`` (B, N) on the simplex.
@@ -219,10 +292,12 @@ class FleetSimulator:
         """
         if self._streams is None:
             raise RuntimeError("step() called before reset()")
-        active = ~self.done
-        share = allocation * active[:, None] if self.done.any() else allocation
-        hover = share * self.mission_hover[:, None]
-        cruise = share * self.mission_cruise[:, None]
+        done = self.done
+        b = len(done)
+        any_done = np.count_nonzero(done)
+        share = allocation * ~done[:, None] if any_done else allocation
+        hover = share * self._hover[:, None]
+        cruise = share * self._cruise[:, None]
         flown = np.where(self._is_hover, hover[..., None], cruise[..., None])
         start = self.health
         health, factor, progress = integrate_mission(
@@ -232,14 +307,28 @@ class FleetSimulator:
             self._log_severity,
             flown,
             self._noise,
-            self._wear_mean,
-            self._wear_var,
+            self._wear_full[0],
+            self._wear_full[1],
             self._log_pre_growth,
         )
         self.health, self.factor = health, factor
-        failed = active & (health < 0).any(axis=(1, 2))
-        reward = np.where(active & ~failed, self.mission_distance, 0.0)
-        first, fleet_first = self._attribute_failures(progress)
+        below = health < 0
+        if any_done or np.count_nonzero(below):
+            active = ~done
+            failed = active & below.any(axis=(1, 2))
+            first, fleet_first = self._attribute_failures(progress)
+            completed = active & ~failed
+            reward = np.where(completed, self.mission_distance, 0.0)
+            self.missions_flown += active
+            self.missions_completed += completed
+            self.done = done | failed
+        else:  # every fleet flew and completed the mission: nothing crossed 0 (progress is inf)
+            failed = np.zeros(b, dtype=bool)
+            first, fleet_first = _no_failure((b, self.n_uavs)), _no_failure((b, 2))
+            reward = self.mission_distance.copy()
+            self.missions_flown += 1
+            self.missions_completed += 1
+            self.done = done.copy()
         outcome = MissionOutcome(
             reward=reward,
             failed=failed,
@@ -250,27 +339,32 @@ class FleetSimulator:
             failed_component=first,
             first_failure=fleet_first,
         )
-        self.missions_flown += active
-        self.missions_completed += active & ~failed
-        self.done = self.done | failed
         self._draw_mission()
         return outcome
 
     def _attribute_failures(self, progress: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Order zero crossings on the mission's timeline (see ``MissionParams.segment_order``)."""
+        """Order zero crossings on the mission's timeline (see ``MissionParams.segment_order``).
+
+        Fleets are independent rows: only those with a crossing are looked at."""
         crossed = np.isfinite(progress)
         b = progress.shape[0]
-        if not crossed.any():
-            return np.full((b, self.n_uavs), -1), np.full((b, 2), -1)
+        per_uav, fleet = _no_failure((b, self.n_uavs)), _no_failure((b, 2))
+        rows = np.flatnonzero(crossed) // (self.n_uavs * self.n_components)  # sorted
+        if not rows.size:
+            return per_uav, fleet
+        first = np.empty(rows.size, dtype=bool)
+        first[0] = True
+        np.not_equal(rows[1:], rows[:-1], out=first[1:])
+        rows = rows[first]  # each fleet once
+        progress, crossed = progress[rows], crossed[rows]
         if self.mission_params.segment_order == "hover_first":
-            p = self.cruise_fraction[:, None, None]
+            p = self.cruise_fraction[rows][:, None, None]
             when = np.where(self._is_hover, (1.0 - p) * progress, (1.0 - p) + p * progress)
         else:
             when = progress
-        per_uav = np.where(crossed.any(axis=2), when.argmin(axis=2), -1)
-        flat = when.reshape(b, -1).argmin(axis=1)
-        fleet = np.stack([flat // self.n_components, flat % self.n_components], axis=1)
-        fleet[~crossed.any(axis=(1, 2))] = -1
+        per_uav[rows] = np.where(crossed.any(axis=2), when.argmin(axis=2), -1)
+        flat = when.reshape(len(rows), -1).argmin(axis=1)
+        fleet[rows, 0], fleet[rows, 1] = flat // self.n_components, flat % self.n_components
         return per_uav, fleet
 
     def hidden_state(self) -> dict[str, np.ndarray]:

@@ -44,27 +44,46 @@ def draw_fleet(
     rng: np.random.Generator, n_uavs: int, layout: ComponentLayout, params: DegradationParams
 ) -> dict[str, np.ndarray]:
     """Initial health and hidden parameters of one fleet, each ``(n_uavs, n_components)``."""
+    return {k: v[0].copy() for k, v in draw_fleets([rng], n_uavs, layout, params).items()}
+
+
+def draw_fleets(
+    rngs: Sequence[np.random.Generator],
+    n_uavs: int,
+    layout: ComponentLayout,
+    params: DegradationParams,
+) -> dict[str, np.ndarray]:
+    """:func:`draw_fleet` of each generator, stacked: each ``(len(rngs), n_uavs, n_components)``.
+
+    Every fleet is drawn from its own generator, in the same order; the arithmetic on the draws
+    is elementwise (or per UAV), so doing it for all fleets at once gives the same numbers."""
     shape = (n_uavs, layout.n_components)
     lo, hi = params.initial_health_range
     if params.initial_health_scheme == "sparse":
         alpha = np.full(layout.n_components, params.sparse_concentration)
-        health = 1.0 - params.sparse_depth * rng.dirichlet(alpha, size=n_uavs)
+        draws = _stack([rng.dirichlet(alpha, size=n_uavs) for rng in rngs])
+        health = 1.0 - params.sparse_depth * draws
     else:
-        health = rng.uniform(lo, hi, size=shape)
+        health = _stack([rng.uniform(lo, hi, size=shape) for rng in rngs])
         if params.initial_health_scheme == "normalised":
-            health *= params.initial_health_mean / health.mean(axis=1, keepdims=True)
+            health *= params.initial_health_mean / health.mean(axis=-1, keepdims=True)
             np.minimum(health, 1.0, out=health)
-    threshold = rng.uniform(*params.onset_threshold_range, size=shape)
-    u = rng.random(shape)
+    threshold = _stack([rng.uniform(*params.onset_threshold_range, size=shape) for rng in rngs])
+    u = _stack([rng.random(shape) for rng in rngs])
     b_lo, b_hi = params.bearing_severity_range
     c_lo, c_hi = params.coil_severity_range
     severity = np.where(layout.is_bearing, b_lo + (b_hi - b_lo) * u, c_lo + (c_hi - c_lo) * u)
     return {
         "health": health,
-        "factor": np.full(shape, params.initial_factor),
+        "factor": np.full(health.shape, params.initial_factor),
         "threshold": threshold,
         "severity": severity,
     }
+
+
+def _stack(arrays: list[np.ndarray]) -> np.ndarray:
+    """``np.stack(arrays)``; a view of the only array when there is one (new draws either way)."""
+    return arrays[0][None] if len(arrays) == 1 else np.stack(arrays)
 
 
 class MissionNoiseStreams:
@@ -87,15 +106,21 @@ class MissionNoiseStreams:
         self._pos = self._chunk
 
     def _refill(self) -> None:
+        # Drawn straight into the buffers: the same numbers as drawing and copying them.
         for i, (m_rng, n_rng) in enumerate(self._gens):
-            self._uniform[i] = m_rng.random((self._chunk, 2))
-            self._noise[i] = n_rng.standard_normal(
-                (self._chunk, *self._noise_shape), dtype=np.float32
-            )
+            m_rng.random(out=self._uniform[i])
+            n_rng.standard_normal(dtype=np.float32, out=self._noise[i])
         self._pos = 0
         # (B, chunk) each: the missions of the whole chunk at once (elementwise, so the same
         # numbers as one mission at a time)
+        self._set_missions()
+
+    def _set_missions(self) -> None:
         self._distance, self._fraction = self._mission_from_uniform(self._uniform)
+        self._set_legs()
+
+    def _set_legs(self) -> None:
+        self._hover, self._cruise = (_readonly(x) for x in _legs(self._distance, self._fraction))
 
     def replace(
         self, i: int, mission_rng: np.random.Generator, noise_rng: np.random.Generator
@@ -105,17 +130,33 @@ class MissionNoiseStreams:
         The first draw is the new episode's upcoming mission and the slot's unread buffer is
         refilled with the draws after it, so the slot continues exactly as a fresh episode.
         """
-        self._gens[i] = (mission_rng, noise_rng)
+        d, p, z = self.replace_many([i], [(mission_rng, noise_rng)])
+        return d[0], p[0], z[0]
+
+    def replace_many(
+        self,
+        slots: Sequence[int] | np.ndarray,
+        generators: Sequence[tuple[np.random.Generator, np.random.Generator]],
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`replace` for several distinct slots at once (each drawn from its own new
+        generators); return their first missions, ``(len(slots),)``, ``(len(slots),)`` and
+        ``(len(slots), *noise_shape)``."""
         rest = self._chunk - self._pos
-        u = mission_rng.random((1 + rest, 2))
-        z = noise_rng.standard_normal((1 + rest, *self._noise_shape), dtype=np.float32)
-        self._uniform[i, self._pos :] = u[1:]
-        self._noise[i, self._pos :] = z[1:]
+        u = np.empty((len(slots), 1 + rest, 2))
+        z = np.empty((len(slots), 1 + rest, *self._noise_shape), dtype=np.float32)
+        for j, (i, (mission_rng, noise_rng)) in enumerate(zip(slots, generators, strict=True)):
+            self._gens[i] = (mission_rng, noise_rng)
+            mission_rng.random(out=u[j])  # drawn in place: the same numbers
+            noise_rng.standard_normal(dtype=np.float32, out=z[j])
         distance, fraction = self._mission_from_uniform(u)
         if rest:
-            self._distance[i, self._pos :] = distance[1:]
-            self._fraction[i, self._pos :] = fraction[1:]
-        return distance[0], fraction[0], z[0]
+            idx, k = np.asarray(slots), self._pos
+            self._uniform[idx, k:] = u[:, 1:]
+            self._noise[idx, k:] = z[:, 1:]
+            self._distance[idx, k:] = distance[:, 1:]
+            self._fraction[idx, k:] = fraction[:, 1:]
+            self._set_legs()
+        return distance[:, 0], fraction[:, 0], z[:, 0]
 
     def _mission_from_uniform(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         m = self._mission
@@ -143,7 +184,7 @@ class MissionNoiseStreams:
         self._uniform[...] = state["uniform"]
         self._noise[...] = state["noise"]
         self._pos = int(state["pos"])
-        self._distance, self._fraction = self._mission_from_uniform(self._uniform)
+        self._set_missions()
 
     def next(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(distance (B,), cruise_fraction (B,), noise (B, *noise_shape)) of the next mission."""
@@ -152,3 +193,20 @@ class MissionNoiseStreams:
         k = self._pos
         self._pos += 1
         return self._distance[:, k], self._fraction[:, k], self._noise[:, k]
+
+    def legs(self) -> tuple[np.ndarray, np.ndarray]:
+        """(hover (B,), cruise (B,)) distances of the mission :meth:`next` returned last:
+        ``distance * (1 - cruise_fraction)`` and ``distance * cruise_fraction``, computed with the
+        chunk (views of read-only arrays)."""
+        k = self._pos - 1
+        return self._hover[:, k], self._cruise[:, k]
+
+
+def _legs(distance: np.ndarray, fraction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Hover and cruise distances of missions: the one formula the simulator uses."""
+    return distance * (1.0 - fraction), distance * fraction
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a

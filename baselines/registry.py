@@ -1,0 +1,105 @@
+"""The named allocation policies (this table is their spec): name -> factory, and the defaults.
+
+A policy sees a batch of ``B`` fleets of ``N`` UAVs with ``C`` components each and returns one
+allocation per fleet, ``(B, N)`` on the simplex (non-negative, each row summing to 1): UAV ``i``
+of fleet ``b`` flies ``a[b, i]`` of the upcoming mission's hover and cruise distance.
+
+============================  ==========  ===============================================
+Name                          Privileged  Share of UAV ``i``
+============================  ==========  ===============================================
+``equal``                     no          ``1 / N``
+``proportional``              no          ``∝ min_c health[i, c]`` (the paper's text)
+``softmax_min``               no          ``softmax(min_c health[i, c])`` (the paper's code)
+``wear_aware``                no          ``∝`` estimated remaining distance, from the wear
+                                          observed so far this episode (+ a lookahead)
+``wear_aware_tuned``          no          ``wear_aware`` with more lookahead, sharpened
+                                          (``∝ share**1.2``); tuned on held-out episodes
+``oracle``                    **yes**     expected remaining distance from the hidden state,
+                                          with a one-step lookahead (a *ceiling*)
+``oracle_proportional``       **yes**     ``∝`` expected remaining distance (no lookahead)
+============================  ==========  ===============================================
+
+The oracles read the hidden per-episode parameters (onset thresholds, severities, acceleration
+factors) that no deployable policy can observe: they bound what any allocator could achieve,
+they are not baselines to beat. ``wear_aware`` uses only what the observation shows (healths
+after each mission, the missions, its own allocations) plus the published model's population
+parameters (:class:`~uav_fleet_env.core.DegradationParams`: ranges and means, never the
+per-episode draws).
+
+Where they live: the interface (:class:`~baselines.policy.Policy`) in :mod:`baselines.policy`;
+``equal``, ``proportional`` and ``softmax_min`` in :mod:`baselines.heuristics`; ``wear_aware`` and
+``wear_aware_tuned`` (:class:`~baselines.wear_filter.WearAwarePolicy`, its Kalman wear filter) in
+:mod:`baselines.wear_filter`; the oracles in :mod:`baselines.oracle`; the remaining-distance and
+capacity-share maths both of the latter use in :mod:`baselines.fluid`.
+
+A trained allocator plugs in through :class:`~baselines.policy.StatePolicy`, which builds the
+centralized state (:func:`uav_fleet_env.observation.fleet_state`) and calls a function
+``(B, obs_dim) -> (B, N)``.
+
+>>> import numpy as np
+>>> from baselines.registry import make_policy
+>>> from uav_fleet_env.observation import fleet_observation
+>>> from uav_fleet_env.core import FleetSimulator, episode_seeds
+>>> sim = FleetSimulator(3)
+>>> sim.reset(episode_seeds(0, 2))
+>>> policy = make_policy("proportional")
+>>> policy.reset(batch=2, n_uavs=3)
+>>> a = policy.act(fleet_observation(sim))
+>>> a.shape, np.allclose(a.sum(axis=1), 1.0)
+((2, 3), True)
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Callable, Iterable
+from functools import partial
+from typing import Any
+
+from .heuristics import EqualPolicy, ProportionalPolicy, SoftmaxMinPolicy
+from .oracle import OraclePolicy
+from .policy import Policy
+from .wear_filter import WEAR_AWARE_KNOBS, WearAwarePolicy
+
+POLICIES: dict[str, Callable[..., Policy]] = {
+    "equal": EqualPolicy,
+    "proportional": ProportionalPolicy,
+    "softmax_min": SoftmaxMinPolicy,
+    **{
+        name: partial(WearAwarePolicy, lookahead_weight=weight, sharpness=sharpness)
+        for name, (weight, sharpness) in WEAR_AWARE_KNOBS.items()
+    },
+    "oracle": OraclePolicy,
+    "oracle_proportional": partial(OraclePolicy, lookahead=False),
+}
+"""Every named policy: name -> factory taking the policy's keyword arguments."""
+
+DEFAULT_POLICIES = (
+    "equal",
+    "proportional",
+    "softmax_min",
+    "wear_aware",
+    "wear_aware_tuned",
+    "oracle",
+)
+"""The policies the CLI and the README table compare."""
+
+
+def make_policy(name: str, **kwargs: Any) -> Policy:
+    """A fresh policy by registry name; unknown names raise ``ValueError`` with suggestions."""
+    if name not in POLICIES:
+        close = difflib.get_close_matches(str(name), POLICIES, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ValueError(f"unknown policy {name!r}{hint}; known policies: {sorted(POLICIES)}")
+    policy = POLICIES[name](**kwargs)
+    policy.name = name
+    return policy
+
+
+def make_policies(names: Iterable[str] = DEFAULT_POLICIES) -> dict[str, Policy]:
+    """``{name: make_policy(name)}`` for several names (duplicates are an error)."""
+    names = list(names)
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise ValueError(f"policy name(s) given more than once: {dupes}")
+    return {n: make_policy(n) for n in names}

@@ -152,7 +152,7 @@ def train_trial(config: dict[str, Any], before_report: ReportHook | None = None)
     """
     from ray import tune
 
-    from allocator.checkpoint import RunDirectory, load_training_state
+    from allocator.run_directory import RunDirectory
     from allocator.train import Trainer
 
     cfg = train_config(config)
@@ -174,7 +174,7 @@ def train_trial(config: dict[str, Any], before_report: ReportHook | None = None)
     if checkpoint is None:
         trainer.start()
     else:
-        load_training_state(trainer)  # refuses a checkpoint of another config
+        trainer.load_checkpoint()  # refuses a checkpoint of another config
 
     total = cfg.total_steps  # train_in_periods moves cfg.total_steps to each period's end
 

@@ -51,18 +51,21 @@ if __package__ in (None, ""):  # `python allocator/train.py` as well as `python 
 import numpy as np
 
 from allocator.checkpoint import (
-    RunDirectory,
-    actor_learned,
+    LEGACY_CONFIG_DEFAULTS,
+    TRAIN_FORMAT,
+    atomic_save,
     checkpoint_step,
-    load_training_state,
+    read_checkpoint,
     save_policy,
-    save_training_state,
+    to_numpy,
+    to_torch,
 )
 from allocator.cli import add_dataclass_arguments, console_prog, dataclass_from_args
 from allocator.entropy import EntropyScheduleConfig
 from allocator.env import AllocatorEnv
 from allocator.features import FeatureConfig
 from allocator.policy import paired_evaluation
+from allocator.run_directory import RunDirectory, actor_learned
 from allocator.sac import (
     SACAgent,
     SACConfig,
@@ -74,17 +77,6 @@ from allocator.scaling import Scaling
 from uav_fleet_env.core import MissionParams
 
 ENV_VERSION = "uav_fleet_v0"
-LEGACY_CONFIG_DEFAULTS: dict[str, Any] = {
-    "warmup_policy": "random",
-    "warmup_concentration": 50.0,
-    "bc_updates": 0,
-    "action": "direct",
-    "actor_lr": None,
-    "actor_delay": 0,
-    "prior": "wear_aware",
-}
-"""What a run config without these (newer) fields was trained with: resuming such a run must not
-silently pick up today's defaults."""
 WARMUP_POLICIES = ("random", "prognostic", "policy")
 PROGRESS_LINES = 20
 """Plain progress lines per run when stdout is not a terminal (one every 5 % of total_steps)."""
@@ -362,6 +354,57 @@ class Trainer:
     def start(self) -> None:
         self.envs.reset()
 
+    # -- checkpoints ---------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """Everything an exact resume needs (``last.pt``)."""
+        prog = self.progress
+        return {
+            "format": TRAIN_FORMAT,
+            "config": self.cfg.to_dict(),
+            "agent": self.agent.state_dict(include_buffer=True),
+            "envs": to_torch(self.envs.state_dict()),
+            "ep_return": to_torch(self.ep_return.copy()),
+            "progress": {
+                "step": prog.step,
+                "episodes": prog.episodes,
+                "best_eval": float(prog.best_eval),
+                "episode_seed_children": prog.episode_seed_children,
+                "returns": to_torch(prog.returns.copy()),
+                "lengths": to_torch(prog.lengths.copy()),
+                "elapsed_s": float(prog.elapsed_s),
+            },
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Continue exactly where :meth:`state_dict` was taken; refuses another config's state."""
+        saved = {**LEGACY_CONFIG_DEFAULTS, **state["config"]}
+        mine = self.cfg.to_dict()
+        keys = sorted(set(saved) | set(mine))
+        differ = [k for k in keys if k != "total_steps" and saved.get(k) != mine.get(k)]
+        if differ:
+            raise ValueError(f"last.pt was written with a different config: {differ}")
+        self.agent.load_state_dict(state["agent"])
+        self.envs.load_state_dict(to_numpy(state["envs"]))
+        self.ep_return = state["ep_return"].numpy().copy()
+        p = state["progress"]
+        prog = self.progress
+        prog.step, prog.episodes = int(p["step"]), int(p["episodes"])
+        prog.best_eval = float(p["best_eval"])
+        prog.episode_seed_children = int(p["episode_seed_children"])
+        prog.returns, prog.lengths = p["returns"].numpy().copy(), p["lengths"].numpy().copy()
+        prog.elapsed_s = float(p["elapsed_s"])
+        self.episode_root = np.random.SeedSequence(
+            self.cfg.seed, spawn_key=(7,), n_children_spawned=prog.episode_seed_children
+        )
+
+    def save_checkpoint(self) -> None:
+        atomic_save(self.state_dict(), self.run.path / "last.pt")
+
+    def load_checkpoint(self) -> None:
+        """Resume from the run directory's ``last.pt``; drop log rows written after it."""
+        self.load_state_dict(read_checkpoint(self.run.path / "last.pt", TRAIN_FORMAT))
+        self.run.truncate_csvs(self.progress.step)
+
     # -- the loop ----------------------------------------------------------------------------
     def run_loop(self) -> None:
         cfg, agent, envs, prog = self.cfg, self.agent, self.envs, self.progress
@@ -404,7 +447,7 @@ class Trainer:
             if prog.step % cfg.eval_every == 0 or prog.step == cfg.total_steps:
                 self._evaluate()
             if prog.step % cfg.checkpoint_every == 0 or prog.step == cfg.total_steps:
-                save_training_state(self)
+                self.save_checkpoint()
             bar.update(1)
         bar.close()
 
@@ -478,7 +521,8 @@ class Trainer:
         learned = actor_learned(prog.step, cfg.warmup_steps, cfg.updates_per_step, cfg.actor_delay)
         if learned and result["allocator_missions_mean"] > prog.best_eval:
             prog.best_eval = result["allocator_missions_mean"]
-            save_policy(self.run.path / "best.pt", self.agent, cfg, prog.step)
+            save_policy(self.run.path / "best.pt", self.agent, cfg.feature_config(), cfg.to_dict(),
+                        prog.step)  # fmt: skip
         tqdm_write(
             f"step {prog.step}: allocator {result['allocator_missions_mean']:.2f} missions vs "
             f"proportional {result['proportional_missions_mean']:.2f} "
@@ -574,7 +618,7 @@ def resume(path: str | os.PathLike, total_steps: int | None = None) -> Path:
     config.validate()
     with run.lock():
         trainer = Trainer(config, run)
-        load_training_state(trainer)
+        trainer.load_checkpoint()
         trainer.run_loop()
         run.plot_training_curve()
     print(run.selection_report())

@@ -34,7 +34,7 @@ PARTS: tuple[tuple[str, Any, str], ...] = (
     ("act", SACAgent, "act"),
     ("SAC update", SACAgent, "update"),
     ("evaluation (paired, 200 episodes)", train_mod.Trainer, "_evaluate"),
-    ("checkpoint", train_mod, "save_training_state"),
+    ("checkpoint", train_mod.Trainer, "save_checkpoint"),
 )  # fmt: skip
 
 

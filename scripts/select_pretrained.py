@@ -19,9 +19,10 @@ import json
 import shlex
 from pathlib import Path
 
-from allocator.checkpoint import RunDirectory
+from allocator.checkpoint import LEGACY_CONFIG_DEFAULTS
 from allocator.export import export
-from allocator.train import LEGACY_CONFIG_DEFAULTS, TrainConfig
+from allocator.run_directory import RunDirectory
+from allocator.train import TrainConfig
 
 
 def best_score(run: Path) -> float:

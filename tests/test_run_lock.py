@@ -1,4 +1,4 @@
-"""RunDirectory.lock: one process per run directory, decided atomically, never stale."""
+"""RunDirectory.lock (allocator.run_directory): one process per run directory, never stale."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 from test_train import TINY
 
 from allocator import train as train_mod
-from allocator.checkpoint import RunDirectory
+from allocator.run_directory import RunDirectory
 
 # fork: the contenders start in milliseconds and only touch files (no torch in the children)
 fork = pytest.mark.skipif(

@@ -17,7 +17,7 @@ import torch
 
 from allocator import aggregate as agg
 from allocator import sweep
-from allocator.checkpoint import RunDirectory, load_training_state
+from allocator.run_directory import RunDirectory
 from allocator.sweep_directory import MARKER, SWEEP_FORMAT, prepare_directory
 from allocator.sweep_spec import SweepError, SweepSpec, load_spec_file, train_config
 from allocator.train import TrainConfig, Trainer, train
@@ -271,7 +271,7 @@ def test_interrupted_periods_resume_exactly(tmp_path):
         sweep.train_in_periods(trainer, die)
     assert trainer.progress.step == 20 and trainer.cfg.total_steps == 60
     again = Trainer(config, RunDirectory.open(run.path))
-    load_training_state(again)
+    again.load_checkpoint()
     steps = []
     sweep.train_in_periods(again, lambda e: steps.append(e["step"]))
     assert steps == [40, 60]

@@ -22,10 +22,11 @@ from script_modules import load_script
 
 from allocator import evaluate as evaluate_cli
 from allocator import train as train_mod
-from allocator.checkpoint import RunDirectory, load_policy
+from allocator.checkpoint import LEGACY_CONFIG_DEFAULTS, load_policy
 from allocator.cli import add_dataclass_arguments, dataclass_from_args
 from allocator.export import export
 from allocator.policy import AllocatorPolicy
+from allocator.run_directory import RunDirectory
 from allocator.sac import SACAgent
 from baselines.harness import evaluate
 from baselines.registry import make_policy
@@ -230,7 +231,7 @@ def test_a_run_from_before_residual_actions_resumes_as_it_was_trained(tmp_path):
     legacy = PAPER_SETUP  # actor_lr 1e-4 = lr: what the stripped actor_lr (None) means
     whole = run(tmp_path / "whole", 60, *legacy)
     part = run(tmp_path / "part", 40, *legacy)
-    for key in train_mod.LEGACY_CONFIG_DEFAULTS:  # what an old run directory lacks
+    for key in LEGACY_CONFIG_DEFAULTS:  # what an old run directory lacks
         meta = json.loads((part / "config.json").read_text())
         del meta["config"][key]
         (part / "config.json").write_text(json.dumps(meta))
@@ -514,7 +515,7 @@ def test_the_command_of_a_run_from_before_residual_actions_is_spelled_out(tmp_pa
                  "actor_delay", "prior"):  # fmt: skip
         del config[name]  # fields that came later: the run had LEGACY_CONFIG_DEFAULTS
     config["lr"] = 1e-4
-    want = {**train_mod.LEGACY_CONFIG_DEFAULTS, **config, "actor_lr": 1e-4}
+    want = {**LEGACY_CONFIG_DEFAULTS, **config, "actor_lr": 1e-4}
     want["prior"] = "wear_aware_tuned"  # unused by direct actions, so not spelled out
     # an --out whose path holds words that look like options, then no --out (a default name)
     for given in ("allocator/train.py --fleet-size 2 --out 'runs/a --out b --lr 3'",

@@ -75,10 +75,6 @@ class AllocatorEnv:
         """(B, obs_dim) features of the fleets as they are (a second call gives the same)."""
         return self.features.observe(self.fleets.observation())
 
-    def allocation(self, action: np.ndarray) -> np.ndarray:
-        """(B, N) allocation the policy's simplex ``action`` flies on the current features."""
-        return self.features.allocation(action)
-
     def step(self, action: np.ndarray) -> AllocatorStep:
         fleets, sim = self.fleets, self.fleets.sim
         alloc = self.features.allocation(action)

@@ -429,20 +429,15 @@ def trace_episode(
     make = fleet_factory(
         _check_int("fleet_size", fleet_size), max_distance, max_missions=max_missions, **kwargs
     )
+    fleets = make(1)
     healths, allocs = [], []
-    sims = []
-
-    def make_fleets(k: int) -> FleetBatch:
-        fleets = make(k)
-        sims.append(fleets.sim)
-        return fleets
 
     def record(s: FleetSimulator, alloc: np.ndarray) -> None:
         healths.append(s.health[0].copy())
         allocs.append(alloc[0].copy())
 
-    m = run_policy(policy, make_fleets, [episode_seeds(seed, n)[episode]], on_mission=record)
-    sim = sims[0]
+    m = run_policy(policy, lambda _: fleets, [episode_seeds(seed, n)[episode]], on_mission=record)
+    sim = fleets.sim
     healths.append(sim.health[0].copy())
     return HealthTrace(
         health=np.stack(healths),

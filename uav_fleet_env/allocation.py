@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -14,6 +15,26 @@ SIMPLEX_TOL = 1e-6
 
 def _label(i: int, names: Sequence[str] | None) -> str:
     return names[i] if names is not None else f"entry {i}"
+
+
+def real_weights(actions: Any, shapes: tuple, what: str) -> np.ndarray:
+    """``actions`` as an array of real numbers of one of ``shapes``, as the single envs read
+    them: ``TypeError`` for bools, strings, complex numbers or objects, ``ValueError`` for a
+    ragged nest or another shape."""
+    shapes = shapes if isinstance(shapes[0], tuple) else (shapes,)
+    expected = " or ".join(map(str, shapes))
+    try:
+        w = np.asarray(actions)
+    except (TypeError, ValueError):  # ragged nests, objects numpy cannot read
+        raise ValueError(f"actions are {actions!r:.80}; expected {expected}: {what}") from None
+    if w.dtype.kind not in "iuf":  # np.asarray(..., dtype=float) would read "1.0" or True
+        raise TypeError(
+            f"actions have dtype {w.dtype}; expected real share weights of shape {expected} (an "
+            "integer or float dtype; not bools, strings, complex numbers or objects)"
+        )
+    if w.shape not in shapes:
+        raise ValueError(f"actions have shape {w.shape}; expected {expected}: {what}")
+    return w
 
 
 def weights_to_allocation(weights: np.ndarray, names: Sequence[str] | None = None) -> np.ndarray:
@@ -56,6 +77,25 @@ def weights_to_allocation(weights: np.ndarray, names: Sequence[str] | None = Non
         w = np.where(big, w / np.where(big, w.max(axis=-1, keepdims=True), 1.0), w)
         total = np.where(big, w.sum(axis=-1, keepdims=True), total)
     return np.divide(w, total, out=np.full_like(w, 1.0 / n), where=total > 0)
+
+
+def batch_to_allocation(
+    weights: np.ndarray, names: Sequence[str], where: Callable[[int, int], str]
+) -> np.ndarray:
+    """:func:`weights_to_allocation` of (B, N) rows; an invalid weight in row ``b``, entry ``i``
+    is named ``where(b, i)`` before the single env's message for it."""
+    try:
+        return weights_to_allocation(weights)
+    except ValueError:
+        bad = np.argwhere(~np.isfinite(weights) | (weights < 0))
+        if not bad.size:
+            raise
+        b, i = (int(x) for x in bad[0])
+        try:
+            weights_to_allocation(weights[b], names)
+        except ValueError as e:
+            raise ValueError(f"{where(b, i)}: {e}") from None
+        raise  # pragma: no cover  (row b holds the bad weight)
 
 
 def check_allocation(allocation: np.ndarray, n_uavs: int, who: str = "policy") -> np.ndarray:

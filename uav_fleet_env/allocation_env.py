@@ -33,7 +33,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from .allocation import weights_to_allocation
+from .allocation import real_weights, weights_to_allocation
 from .core import DegradationParams, MissionParams
 from .observation import fleet_state, state_dim
 from .render import ansi_table, rgb_array
@@ -122,19 +122,7 @@ class UAVFleetAllocationEnv(gymnasium.Env):
         return self._obs(), float(out.reward[0]), terminated, truncated, info
 
     def _weights(self, action: Any) -> np.ndarray:
-        n = self.n_uavs
-        try:
-            w = np.asarray(action)
-        except (TypeError, ValueError):  # ragged nests, objects numpy cannot read
-            raise ValueError(f"action is {action!r:.80}; expected ({n},) share weights") from None
-        if w.dtype.kind not in "iuf":  # np.asarray(..., dtype=float) would read "1.0" or True
-            raise TypeError(
-                f"action is {action!r:.80} (dtype {w.dtype}); expected ({n},) real share weights "
-                "(an integer or float dtype; not bools, strings, complex numbers or objects)"
-            )
-        if w.shape != (n,):
-            raise ValueError(f"action has shape {w.shape}; expected ({n},) share weights")
-        return w
+        return real_weights(action, (self.n_uavs,), "share weights")
 
     def render(self):
         if self.render_mode is None:

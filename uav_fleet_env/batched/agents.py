@@ -61,13 +61,13 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from ..allocation import weights_to_allocation
+from ..allocation import batch_to_allocation, real_weights
 from ..core import DegradationParams, MissionParams
 from ..observation import agent_obs_dim, agent_observations
 from ..render import ansi_table, rgb_array
 from ..uav_fleet import RENDER_MODES, UAVFleetParallelEnv, check_render_mode
 from .allocation_vector import AutoresetMode
-from .fleets import FleetBatch, SlotSeeds, check_num_envs, real_weights
+from .fleets import FleetBatch, SlotSeeds, check_num_envs
 
 __all__ = ["UAVFleetAgentBatch"]
 
@@ -209,18 +209,9 @@ class UAVFleetAgentBatch:
         s, n = self.num_envs, self.n_uavs
         layout = f"one share weight per slot; slot k = fleet k // {n}, uav_(k % {n})"
         w = real_weights(actions, ((s, 1), (s,)), layout).reshape(self.num_fleets, n)
-        try:
-            return weights_to_allocation(w)
-        except ValueError:
-            bad = np.argwhere(~np.isfinite(w) | (w < 0))
-            if not bad.size:
-                raise
-            b, i = (int(x) for x in bad[0])
-            try:
-                weights_to_allocation(w[b], self.possible_agents)
-            except ValueError as e:
-                raise ValueError(f"slot {b * n + i} (fleet {b}, uav_{i}): {e}") from None
-            raise  # pragma: no cover  (row b holds the bad weight)
+        return batch_to_allocation(
+            w, self.possible_agents, lambda b, i: f"slot {b * n + i} (fleet {b}, uav_{i})"
+        )
 
     # -- observations and infos --------------------------------------------------------------
     def _obs(self, fleets: np.ndarray | None = None) -> np.ndarray:

@@ -92,12 +92,12 @@ import gymnasium
 import numpy as np
 from gymnasium.vector.utils import batch_space
 
-from ..allocation import weights_to_allocation
+from ..allocation import batch_to_allocation, real_weights
 from ..core import DegradationParams, MissionOutcome, MissionParams
 from ..kwargs import check_kwargs
 from ..observation import fleet_state, state_dim
 from ..render import ansi_table, rgb_array
-from .fleets import FleetBatch, SlotSeeds, real_weights
+from .fleets import FleetBatch, SlotSeeds
 
 try:
     from gymnasium.vector import AutoresetMode
@@ -278,18 +278,7 @@ class UAVFleetAllocationVectorEnv(gymnasium.vector.VectorEnv):
     def _allocation(self, actions) -> np.ndarray:
         b, n = self.num_envs, self.n_uavs
         w = real_weights(actions, (b, n), "one row of share weights per slot")
-        try:
-            return weights_to_allocation(w)
-        except ValueError:
-            rows = np.flatnonzero((~np.isfinite(w) | (w < 0)).any(axis=1))
-            if not rows.size:
-                raise
-            j = int(rows[0])
-            try:
-                weights_to_allocation(w[j], self._names)
-            except ValueError as e:
-                raise ValueError(f"slot {j}: {e}") from None
-            raise  # pragma: no cover  (row j holds the bad weight)
+        return batch_to_allocation(w, self._names, lambda j, _: f"slot {j}")
 
     # -- observations and infos --------------------------------------------------------------
     def _obs(self, idx: np.ndarray | None = None) -> np.ndarray:

@@ -35,26 +35,6 @@ def check_num_envs(num_envs: Any, name: str = "num_envs") -> int:
     return int(value)
 
 
-def real_weights(actions: Any, shapes: tuple, what: str) -> np.ndarray:
-    """``actions`` as an array of real numbers of one of ``shapes``, as the single envs read
-    them: ``TypeError`` for bools, strings, complex numbers or objects, ``ValueError`` for a
-    ragged nest or another shape."""
-    shapes = shapes if isinstance(shapes[0], tuple) else (shapes,)
-    expected = " or ".join(map(str, shapes))
-    try:
-        w = np.asarray(actions)
-    except (TypeError, ValueError):  # ragged nests, objects numpy cannot read
-        raise ValueError(f"actions are {actions!r:.80}; expected {expected}: {what}") from None
-    if w.dtype.kind not in "iuf":  # np.asarray(..., dtype=float) would read "1.0" or True
-        raise TypeError(
-            f"actions have dtype {w.dtype}; expected real share weights of shape {expected} (an "
-            "integer or float dtype; not bools, strings, complex numbers or objects)"
-        )
-    if w.shape not in shapes:
-        raise ValueError(f"actions have shape {w.shape}; expected {expected}: {what}")
-    return w
-
-
 def slot_seeds(seed: SlotSeeds, n: int) -> list[int | np.random.SeedSequence | None]:
     """Per-slot seeds: ``s`` -> ``[s, s + 1, ...]``, a list as given (ints, ``SeedSequence``s or
     None), None -> all None."""

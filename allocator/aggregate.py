@@ -43,7 +43,9 @@ if __package__ in (None, ""):
 import numpy as np
 
 import uav_fleet_env
+from allocator.cli import flatten
 from allocator.plots import WINDOW, rolling
+from allocator.run_directory import read_run_config
 from baselines.stats import mean_ci
 
 RESULTS_FORMAT = "uav-fleet-rl/sweep-results/1"
@@ -55,6 +57,8 @@ EVAL_KEYS = (
     "diff_ci95_hi",
 )
 NOT_GROUPED = ("seed",)
+POLICY = "sac.policy"
+"""The policy family's setting in a flattened run config."""
 """Config fields that tell seeds apart and so never split a group."""
 CURVE_POINTS = 200
 """Steps on the common grid the training curves of the seeds are interpolated to."""
@@ -173,13 +177,8 @@ def read_episodes(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
 def load_run(path: str | os.PathLike) -> Run:
     path = Path(path)
     meta_path = path / "config.json"
-    try:
-        config = json.loads(meta_path.read_text())["config"]
-    except (OSError, ValueError, KeyError, TypeError) as err:
-        raise ValueError(f"cannot read the run config {meta_path}: {err!r}") from err
-    if not isinstance(config, dict):
-        raise ValueError(f"{meta_path} is malformed: its 'config' is not a dict")
-    for key in ("fleet_size", "policy", "seed", "total_steps"):
+    config = flatten(read_run_config(meta_path))  # dotted names: "sac.lr"
+    for key in ("fleet_size", POLICY, "seed", "total_steps"):
         if key not in config:
             raise ValueError(f"{meta_path} is malformed: its config has no {key!r}")
     eval_csv = path / "eval.csv"
@@ -215,7 +214,7 @@ def varying_fields(runs: Sequence[Run]) -> list[str]:
     keys = sorted({k for r in runs for k in r.config})
     out = []
     for k in keys:
-        if k in ("fleet_size", "policy", *NOT_GROUPED):
+        if k in ("fleet_size", POLICY, *NOT_GROUPED):
             continue
         if len({json.dumps(r.config.get(k)) for r in runs}) > 1:
             out.append(k)
@@ -242,7 +241,7 @@ def summarize(runs: Sequence[Run]) -> dict[str, Any]:
     for r in complete:
         key = (
             r.config["fleet_size"],
-            r.config["policy"],
+            r.config[POLICY],
             *(_hashable(r.config.get(k)) for k in varying),
         )
         groups.setdefault(key, []).append(r)
@@ -272,7 +271,7 @@ def summarize(runs: Sequence[Run]) -> dict[str, Any]:
             {
                 "path": str(r.path),
                 "fleet_size": r.config["fleet_size"],
-                "policy": r.config["policy"],
+                "policy": r.config[POLICY],
                 "seed": r.config["seed"],
                 **{k: r.config.get(k) for k in varying},
                 **r.final,

@@ -23,22 +23,16 @@ from allocator.features import FeatureConfig
 from allocator.sac import SACAgent, SACConfig
 from allocator.scaling import Scaling
 
-LEGACY_CONFIG_DEFAULTS: dict[str, Any] = {
-    "warmup_policy": "random",
-    "warmup_concentration": 50.0,
-    "bc_updates": 0,
-    "action": "direct",
-    "actor_lr": None,
-    "actor_delay": 0,
-    "prior": "wear_aware",
+TRAIN_FORMAT = "uav-fleet-rl/train-state/3"
+POLICY_FORMAT = "uav-fleet-rl/policy/2"
+OLD_FORMATS = {
+    "uav-fleet-rl/train-state/1": TRAIN_FORMAT,
+    "uav-fleet-rl/train-state/2": TRAIN_FORMAT,
+    "uav-fleet-rl/policy/1": POLICY_FORMAT,
 }
-"""What a run config without these (newer) fields was trained with: resuming such a run, or
-loading its checkpoint, must not silently pick up today's defaults."""
-
-TRAIN_FORMAT = "uav-fleet-rl/train-state/2"
+"""Formats of earlier versions (flat configs, fields left to defaults): refused by name."""
 SLIM_AGENT_KEYS = ("format", "obs_dim", "act_dim", "config", "actor", "scaling", "n_updates")
 """What a slim (act-only) policy checkpoint keeps of the agent."""
-POLICY_FORMAT = "uav-fleet-rl/policy/1"
 
 
 def to_torch(tree: Any) -> Any:
@@ -79,8 +73,15 @@ def read_checkpoint(path: str | os.PathLike, expected_format: str | tuple[str, .
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # truncated, corrupt or foreign: say which file
         raise ValueError(f"cannot read checkpoint {path}: {err}") from err
-    if not isinstance(state, dict) or state.get("format") not in formats:
-        found = state.get("format") if isinstance(state, dict) else type(state).__name__
+    found = state.get("format") if isinstance(state, dict) else None
+    if found in OLD_FORMATS and OLD_FORMATS[found] in formats:
+        raise ValueError(
+            f"{path} is a {found!r} checkpoint of an earlier version of uav-fleet-rl (its "
+            f"config is flat and leaves fields to defaults that have changed since); this "
+            f"version reads {OLD_FORMATS[found]!r} only: train it again"
+        )
+    if not isinstance(state, dict) or found not in formats:
+        found = found if isinstance(state, dict) else type(state).__name__
         wanted = " or ".join(map(repr, formats))
         raise ValueError(f"{path} is not a {wanted} checkpoint (found {found!r})")
     return state
@@ -92,7 +93,7 @@ def checkpoint_step(path: str | os.PathLike) -> int:
     try:
         try:  # mmap: only the few bytes of the counters are read
             state = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
-        except RuntimeError:  # a file torch cannot map (legacy format): read it all
+        except RuntimeError:  # a file torch cannot map (torch's pre-1.6 format): read it all
             state = torch.load(path, map_location="cpu", weights_only=True)
         return int(state["progress"]["step"])
     except Exception as err:
@@ -102,6 +103,7 @@ def checkpoint_step(path: str | os.PathLike) -> int:
 def save_policy(
     path: Path, agent: SACAgent, features: FeatureConfig, train_config: dict, step: int
 ) -> None:
+    # train_config is TrainConfig.to_dict() of a resolved config (every field explicit).
     """A deployable checkpoint: the agent without its replay buffer, plus its setup.
 
     ``python -m allocator.export`` slims it further to what acting needs (the small files of
@@ -145,22 +147,13 @@ def load_policy(path: str | os.PathLike) -> tuple[SACAgent, FeatureConfig, dict]
     else:  # a run's last.pt is a policy too
         _require(state, ("agent", "config"), path)
         train_cfg = state["config"]
-        _require(train_cfg, ("fleet_size", "max_distance", "features"), path, "config")
-        legacy = LEGACY_CONFIG_DEFAULTS
-        features = {
-            "n_uavs": train_cfg["fleet_size"],
-            "max_distance": train_cfg["max_distance"],
-            "kind": train_cfg["features"],
-            "action": train_cfg.get("action", legacy["action"]),
-            "prior": train_cfg.get("prior", legacy["prior"]),
-        }
+        _require(train_cfg, ("features",), path, "config")
+        features = train_cfg["features"]
     saved = state["agent"]
     slim = bool(state.get("slim"))
     _require(saved, SLIM_AGENT_KEYS[1:] if slim else _FULL_AGENT_KEYS, path, "agent")
     try:
-        if not isinstance(features, dict):
-            raise TypeError("features is not a dict")
-        feature_config = FeatureConfig(**features)
+        feature_config = FeatureConfig.from_dict(features)
         obs_dim, act_dim = saved["obs_dim"], saved["act_dim"]
         if (obs_dim, act_dim) != (feature_config.obs_dim, feature_config.n_uavs):
             raise ValueError(

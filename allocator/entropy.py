@@ -45,9 +45,11 @@ class EntropyScheduleConfig:
 
     mode: str = "anneal"
     """``"fixed"`` (the target never moves) or ``"anneal"`` (Xu et al. 2021 scheduling)."""
-    initial_gap: float = 0.25
-    """Nats per free dimension below the reference entropy at the start (> 0)."""
-    gap_step: float = 0.25
+    initial_gap: float = 1.0
+    """Target entropy = reference - gap * (K - 1): the starting gap in nats per free dimension
+    (> 0; 1.0 ~ a symmetric Dirichlet of concentration 16 at K = 4; 0.25 ~ 2.9 gave noisier
+    training)."""
+    gap_step: float = 0.5
     """Gap increase per annealing step (nats per free dimension, > 0)."""
     gap_max: float = 3.0
     """The gap never exceeds this (symmetric Dirichlet concentration of a few hundred)."""
@@ -59,8 +61,8 @@ class EntropyScheduleConfig:
     """EMA std tolerance per free dimension (Xu et al.'s 0.05 at K = 4)."""
     patience: int = 1000
     """Consecutive updates the two conditions must hold before a step (Xu et al.: ~1000-2000)."""
-    timeout: int = 50_000
-    """A forced step after this many updates without one."""
+    timeout: int = 20_000
+    """A forced annealing step after this many updates without one."""
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field."""

@@ -49,11 +49,12 @@ class AllocatorEnv:
     def __init__(
         self, features: FeatureConfig, num_envs: int, max_cycles: int, next_seeds: SeedSource
     ) -> None:
+        n_uavs, max_distance = features.fleet
         self.fleets = FleetBatch(
             num_envs,
-            features.n_uavs,
+            n_uavs,
             max_cycles=max_cycles,
-            max_distance=features.max_distance,
+            max_distance=max_distance,
             n_hover_motors=features.n_hover_motors,
             degradation=None,
             mission=None,

@@ -122,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
             allocators[name] = AllocatorPolicy.from_checkpoint(path)
         except (FileNotFoundError, ValueError) as err:
             parser.error(str(err))
-    setups = {(p.n_uavs, p.feature_config.max_distance) for p in allocators.values()}
+    setups = {p.feature_config.fleet for p in allocators.values()}
     if len(setups) != 1:
         parser.error(
             f"checkpoints are for different fleets (fleet size, max distance): {sorted(setups)}"

@@ -36,10 +36,12 @@ How the policy's simplex action ``a`` becomes the allocation (``action``):
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
+from allocator.cli import DERIVED, from_dict, to_dict
 from baselines.fluid import capacity_shares, uav_capacity
 from baselines.policy import normalise_shares
 from baselines.wear_filter import WEAR_AWARE_KNOBS, WearAwarePolicy, wear_aware_shares
@@ -57,23 +59,48 @@ LOG_SCALE = 2.0
 
 @dataclass(frozen=True)
 class FeatureConfig:
-    """How observations are built (saved with every checkpoint)."""
+    """How observations are built and actions read (saved, every field, with each checkpoint).
 
-    n_uavs: int
-    max_distance: float = 200.0
+    ``n_uavs`` and ``max_distance`` describe the fleet the features are for; in a training run
+    they are the run's ``fleet_size`` and ``max_distance`` (``TrainConfig`` fills them)."""
+
+    n_uavs: int | None = field(default=None, metadata=DERIVED)
+    """Fleet size N (required before features are built)."""
+    max_distance: float | None = field(default=None, metadata=DERIVED)
+    """Largest mission distance of the env (required before features are built)."""
     n_hover_motors: int = 4
+    """Hover motors per UAV of the env."""
     kind: str = "prognostic"
-    """Feature set: state, wear_rate or prognostic (see the module docstring)."""
+    """What the allocator observes besides the state: state, wear_rate or prognostic
+    (allocator.features)."""
     memory: float = 50.0
     """Distance units over which the wear-rate estimate forgets (exponential weighting)."""
     prior_distance: float = 10.0
     """Pseudo-distance of the prior estimate (the nominal rate, factor 1) at episode start."""
-    action: str = "direct"
-    """Action to allocation: direct, or residual on the prior's allocation (module docstring)."""
-    prior: str = "wear_aware"
-    """The baseline whose allocation residual actions correct (``PRIORS``). The default is what
-    checkpoints from before ``wear_aware_tuned`` were trained on; training defaults to the tuned
-    one (``TrainConfig.prior``)."""
+    action: str = "residual"
+    """Action to allocation: 'residual', a multiplicative correction of the prior's allocation
+    that starts exactly at it, or 'direct', the allocation itself (the paper)
+    (allocator.features)."""
+    prior: str = "wear_aware_tuned"
+    """The baseline residual actions correct: wear_aware_tuned (the best non-privileged one) or
+    wear_aware (allocator.features.PRIORS); unused with direct actions."""
+
+    @property
+    def size(self) -> int:
+        """``n_uavs``, or ``ValueError`` if it is unset."""
+        if self.n_uavs is None:
+            raise ValueError("FeatureConfig needs n_uavs (the fleet size), got None")
+        return self.n_uavs
+
+    @property
+    def fleet(self) -> tuple[int, float]:
+        """``(n_uavs, max_distance)``, or ``ValueError`` if either is unset."""
+        if self.n_uavs is None or self.max_distance is None:
+            raise ValueError(
+                f"FeatureConfig needs n_uavs and max_distance, got {self.n_uavs}, "
+                f"{self.max_distance}"
+            )
+        return self.n_uavs, self.max_distance
 
     def __post_init__(self) -> None:
         if self.kind not in FEATURE_KINDS:
@@ -83,30 +110,41 @@ class FeatureConfig:
         if self.action == "residual" and self.kind != "prognostic":
             raise ValueError(
                 f"action 'residual' needs the prognostic filter: features must be 'prognostic', "
-                f"not {self.kind!r} (or pass --action direct)"
+                f"not {self.kind!r} (or pass --features.action direct)"
             )
         if self.prior not in PRIORS:
             raise ValueError(f"prior {self.prior!r} is not one of {tuple(PRIORS)}")
+        if self.n_uavs is not None and (isinstance(self.n_uavs, bool) or self.n_uavs < 1):
+            raise ValueError(f"n_uavs must be an integer >= 1, got {self.n_uavs!r}")
         if not (self.memory > 0 and self.prior_distance > 0):
             raise ValueError(
                 f"memory={self.memory} and prior_distance={self.prior_distance} must be > 0"
             )
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        return to_dict(self)
+
+    @classmethod
+    def from_dict(cls, values: Any, where: str = "features") -> FeatureConfig:
+        """Inverse of ``to_dict``, strict (every field, the fleet's too)."""
+        config = from_dict(cls, values, where)
+        config.fleet  # noqa: B018 - raises if the fleet is unset
+        return config
 
     @property
     def shares_slice(self) -> slice:
         """Where the prognostic capacity shares for the upcoming mission sit (``prognostic``)."""
         if self.kind != "prognostic":
             raise ValueError(f"feature kind {self.kind!r} has no prognostic shares")
-        return slice(self.obs_dim - 1 - self.n_uavs, self.obs_dim - 1)
+        n = self.size
+        return slice(self.obs_dim - 1 - n, self.obs_dim - 1)
 
     @property
     def obs_dim(self) -> int:
+        n = self.size
         c = ComponentLayout(self.n_hover_motors).n_components
-        extra = {"state": 0, "wear_rate": self.n_uavs * c, "prognostic": 3 * self.n_uavs + 1}
-        return state_dim(self.n_uavs, c) + extra[self.kind]
+        extra = {"state": 0, "wear_rate": n * c, "prognostic": 3 * n + 1}
+        return state_dim(n, c) + extra[self.kind]
 
 
 class FleetFeatures:
@@ -118,6 +156,7 @@ class FleetFeatures:
 
     def __init__(self, config: FeatureConfig, degradation: DegradationParams | None = None):
         self.config = config
+        self.n_uavs = config.size
         d = degradation or DegradationParams()
         layout = ComponentLayout(config.n_hover_motors)
         self._nominal = d.wear_scale * np.where(
@@ -170,8 +209,8 @@ class FleetFeatures:
     def allocation(self, action: np.ndarray) -> np.ndarray:
         """(B, N) float64 allocation for the policy's simplex ``action`` on the last observation."""
         a = np.asarray(action, dtype=np.float64)
-        if a.ndim != 2 or a.shape[1] != self.config.n_uavs:
-            raise ValueError(f"actions must have shape (B, {self.config.n_uavs}), got {a.shape}")
+        if a.ndim != 2 or a.shape[1] != self.n_uavs:
+            raise ValueError(f"actions must have shape (B, {self.n_uavs}), got {a.shape}")
         if not np.isfinite(a).all() or (a < 0).any():
             raise ValueError("actions must be finite and non-negative (a diverged policy?)")
         if self.config.action == "residual":

@@ -106,10 +106,11 @@ def paired_evaluation(agent: SACAgent, features: FeatureConfig, episodes: int, s
     from baselines.registry import make_policy
 
     policy = AllocatorPolicy(agent, features)
+    fleet_size, max_distance = features.fleet
     result = evaluate(
         {"allocator": policy, "proportional": make_policy("proportional")},
-        fleet_size=features.n_uavs,
-        max_distance=features.max_distance,
+        fleet_size=fleet_size,
+        max_distance=max_distance,
         episodes=episodes,
         seed=seed,
     )

@@ -21,6 +21,29 @@ import numpy as np
 
 import uav_fleet_env
 
+RUN_FORMAT = "uav-fleet-rl/run/2"
+"""``config.json``'s format: the resolved ``TrainConfig`` as a nested dict, every field."""
+
+
+def read_run_config(meta_path: Path) -> dict:
+    """The ``config`` of a run's ``config.json``; ``ValueError`` naming the file if it is not
+    one of this version (earlier versions wrote a flat config without a ``format``)."""
+    try:
+        meta = json.loads(meta_path.read_text())
+        found = meta.get("format")
+        config = meta["config"]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
+        raise ValueError(f"cannot read the run's config {meta_path}: {err!r}") from err
+    if found != RUN_FORMAT:
+        raise ValueError(
+            f"{meta_path} is of format {found!r}, not {RUN_FORMAT!r}: the run was made by an "
+            "earlier version of uav-fleet-rl (a flat config that left fields to defaults that "
+            "have changed since) and this version cannot read it; train it again"
+        )
+    if not isinstance(config, dict):
+        raise ValueError(f"{meta_path} is malformed: its 'config' is not a dict")
+    return config
+
 
 def actor_learned(step: int, warmup_steps: int, updates_per_step: int, actor_delay: int) -> bool:
     """Whether the policy at vector step ``step`` is one the actor has learned: after the warm-up
@@ -51,7 +74,12 @@ class RunDirectory:
             if path.exists() and not path.is_dir():
                 raise ValueError(f"run directory {path} is an existing file; choose another --out")
             made = next((p for p in [*reversed(path.parents), path] if not p.exists()), None)
-            meta = {"config": config, "command": command, "version": uav_fleet_env.__version__}
+            meta = {
+                "format": RUN_FORMAT,
+                "config": config,
+                "command": command,
+                "version": uav_fleet_env.__version__,
+            }
             try:
                 path.mkdir(parents=True, exist_ok=True)
                 (path / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
@@ -76,13 +104,7 @@ class RunDirectory:
             raise FileNotFoundError(f"{path} is not a run directory (no config.json)")
         if not (path / "last.pt").is_file():
             raise FileNotFoundError(f"{path} has no last.pt checkpoint to resume from")
-        try:
-            config = json.loads(meta_path.read_text())["config"]
-        except (OSError, ValueError, KeyError, TypeError) as err:
-            raise ValueError(f"cannot read the run's config {meta_path}: {err!r}") from err
-        if not isinstance(config, dict):
-            raise ValueError(f"{meta_path} is malformed: its 'config' is not a dict")
-        return cls(path, config)
+        return cls(path, read_run_config(meta_path))
 
     @contextlib.contextmanager
     def lock(self) -> Iterator[None]:
@@ -190,9 +212,8 @@ class RunDirectory:
                     step, score = int(row["step"]), float(row["allocator_missions_mean"])
                 except (KeyError, TypeError, ValueError) as err:
                     raise ValueError(f"{path} is not an eval.csv of train.py: {err!r}") from err
-                # runs from before the burn-in had no actor_delay
                 if actor_learned(step, cfg["warmup_steps"], cfg["updates_per_step"],
-                                 cfg.get("actor_delay", 0)):  # fmt: skip
+                                 cfg["actor_delay"]):  # fmt: skip
                     if best is None or score > best[1]:
                         best = (step, score)
                 elif start is None:
@@ -207,7 +228,7 @@ class RunDirectory:
         text = f"best.pt: step {best[0]}, {best[1]:.2f} missions on the evaluation episodes"
         if start is None:
             return text
-        prior = self.config.get("action") == "residual" and not self.config.get("bc_updates")
+        prior = self.config["features"]["action"] == "residual" and not self.config["bc_updates"]
         start_name = "its prior" if prior else "its start"  # behaviour cloning moves the start
         if best[1] < start:
             return (f"{text}; BELOW {start_name} ({start:.2f}): the actor never improved on "
@@ -219,7 +240,7 @@ class RunDirectory:
 
         episodes = self.path / "episodes.csv"
         if episodes.exists():
-            title = f"N = {self.config['fleet_size']}, {self.config['policy']}"
+            title = f"N = {self.config['fleet_size']}, {self.config['sac']['policy']}"
             training_curve([episodes], self.path / "training_curve.png", title=title)
 
 

@@ -39,7 +39,6 @@ Example:
 
 from __future__ import annotations
 
-import dataclasses
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -50,13 +49,14 @@ import torch
 from torch import Tensor
 from torch.nn import functional as F
 
+from allocator.cli import from_dict, to_dict
 from allocator.distributions import POLICIES, make_policy_family
 from allocator.entropy import EntropyScheduleConfig, TargetEntropySchedule
 from allocator.networks import Actor, TwinQ, mlp_parameters
 from allocator.replay import ReplayBuffer
 from allocator.scaling import Scaling
 
-CHECKPOINT_FORMAT = "uav-fleet-rl/sac/1"
+CHECKPOINT_FORMAT = "uav-fleet-rl/sac/2"
 MAX_PARAMETERS = 100_000_000
 """Most network parameters (actor, twin critics and their targets) an agent may have: 0.4 GB of
 float32 weights, about 1 GB with Adam's moments. The networks of the paper have below a
@@ -68,52 +68,71 @@ def set_torch_threads(n: int = 1) -> None:
     torch.set_num_threads(n)
 
 
+def default_hidden_sizes(act_dim: int) -> tuple[int, ...]:
+    """The paper's widths: (256, 256) up to 8 actions (UAVs), (256, 512, 256) above."""
+    return (256, 256) if act_dim <= 8 else (256, 512, 256)
+
+
 @dataclass
 class SACConfig:
-    """SAC hyperparameters (defaults: paper Table 1, where it states a value)."""
+    """SAC hyperparameters. The defaults are what ``allocator/train.py`` trains with; the
+    paper's Table 1 differs in ``lr`` and ``actor_lr`` (1e-4 for all) and in the entropy
+    schedule (``docs/allocator.md`` has the paper's setup as a command)."""
 
     policy: str = "dirichlet"
-    """Policy family: ``dirichlet``, ``gaussian-softmax`` or ``logistic-normal``."""
-    hidden_sizes: tuple[int, ...] = (256, 256)
-    """Hidden widths of actor and both critics; the paper uses (256, 512, 256) for large fleets."""
+    """Policy family: dirichlet, gaussian-softmax or logistic-normal."""
+    hidden_sizes: tuple[int, ...] | None = None
+    """Hidden widths of actor and both critics; default (256, 256) up to 8 UAVs, (256, 512, 256)
+    above (the paper)."""
     gamma: float = 0.99
     """Discount factor in [0, 1]; 0 for contextual bandits (skips the bootstrap entirely)."""
     tau: float = 0.005
     """Polyak factor of the target critics, in (0, 1] (1 = hard copy every update)."""
-    lr: float = 1e-4
-    """Adam learning rate of the critics, and of the actor unless ``actor_lr`` is set (> 0)."""
-    actor_lr: float | None = None
-    """Adam learning rate of the actor; ``None`` = ``lr``."""
+    lr: float = 3e-4
+    """Adam learning rate of the critics (and of the temperature and the actor where
+    alpha_lr / actor_lr are None). The paper's Table 1 has 1e-4 for all; see actor_lr."""
+    actor_lr: float | None = 3e-5
+    """Adam learning rate of the actor (None: lr). A slow actor on a faster critic: the action's
+    effect on the return is smaller than the critic's error, and at 1e-4 the residual actor
+    random-walks away from its prior (measured, docs/allocator.md)."""
     alpha_lr: float | None = None
-    """Adam learning rate of log-alpha; ``None`` = ``lr``."""
+    """Adam learning rate of log-alpha; default None (= lr)."""
     batch_size: int = 256
     """Minibatch size per update (<= buffer_size)."""
     buffer_size: int = 1_000_000
-    """Replay capacity in transitions (memory is reserved lazily by the OS, page by page)."""
+    """Replay capacity in transitions (memory is reserved lazily by the OS, page by page). A
+    run's last.pt saves only the filled rows, (2 x features + N + 3) x 4 bytes each (468 for 4
+    UAVs): ~150 MB after 10,000 steps of 32 fleets."""
     initial_alpha: float = 0.01
     """Starting temperature (> 0), the paper's intended 0.01 (see the module docstring)."""
     learn_alpha: bool = True
-    """Auto-tune the temperature towards the target entropy; ``False`` keeps initial_alpha."""
+    """Auto-tune the temperature towards the target entropy; false keeps initial_alpha."""
     entropy: EntropyScheduleConfig = field(default_factory=EntropyScheduleConfig)
     """Target entropy: per-dimension gap below the reference and its annealing."""
-    symmetric_start: bool = False
+    symmetric_start: bool | None = None
     """Start the actor's output layer with zero weights and the bias of the family's symmetric
-    member at the initial target entropy (``PolicyFamily.symmetric_params``): the first policy
-    is the same for every observation, its deterministic action the uniform point (with
-    residual actions, ``allocator.features``, exactly the prior allocation)."""
+    member at the initial target entropy (PolicyFamily.symmetric_params): the first policy is
+    the same for every observation, its deterministic action the uniform point. Default None:
+    true with residual actions (the first policy is exactly the prior), false with direct ones
+    (the trainer decides; a bare agent takes None as false)."""
     device: str = "cpu"
     """Torch device of networks and update."""
 
     def __post_init__(self) -> None:
         if isinstance(self.entropy, Mapping):
             self.entropy = EntropyScheduleConfig(**self.entropy)
-        self.hidden_sizes = tuple(int(h) for h in self.hidden_sizes)
+        if self.hidden_sizes is not None:
+            self.hidden_sizes = tuple(int(h) for h in self.hidden_sizes)
+
+    def hidden_for(self, act_dim: int) -> tuple[int, ...]:
+        """The hidden widths of an agent with ``act_dim`` actions."""
+        return self.hidden_sizes if self.hidden_sizes is not None else default_hidden_sizes(act_dim)
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid hyperparameter."""
         if self.policy not in POLICIES:
             raise ValueError(f"unknown policy {self.policy!r}; valid policies: {sorted(POLICIES)}")
-        if not self.hidden_sizes or min(self.hidden_sizes) < 1:
+        if self.hidden_sizes is not None and (not self.hidden_sizes or min(self.hidden_sizes) < 1):
             raise ValueError(
                 f"hidden_sizes must be non-empty and positive, got {self.hidden_sizes}"
             )
@@ -138,25 +157,21 @@ class SACConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (lists, numbers, strings), JSON and ``weights_only`` safe."""
-        out = dataclasses.asdict(self)
-        out["hidden_sizes"] = list(self.hidden_sizes)
-        return out
+        return to_dict(self)
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> SACConfig:
-        """Inverse of ``to_dict``; unknown keys raise (a typo must not silently use defaults)."""
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(values) - known
-        if unknown:
-            raise ValueError(f"unknown SACConfig fields {sorted(unknown)}; valid: {sorted(known)}")
-        return cls(**values)
+        """Inverse of ``to_dict``: every field must be there and no other (a saved config never
+        silently takes a default)."""
+        return from_dict(cls, values, "SAC config")
 
 
 def parameter_count(obs_dim: int, act_dim: int, config: SACConfig) -> int:
     """Parameters of an agent's actor, twin critics and target critics (nothing is built)."""
     param_dim = make_policy_family(config.policy, act_dim).param_dim
-    actor = mlp_parameters(obs_dim, param_dim, config.hidden_sizes)
-    return actor + 4 * mlp_parameters(obs_dim + act_dim, 1, config.hidden_sizes)
+    hidden = config.hidden_for(act_dim)
+    actor = mlp_parameters(obs_dim, param_dim, hidden)
+    return actor + 4 * mlp_parameters(obs_dim + act_dim, 1, hidden)
 
 
 def check_network_size(obs_dim: int, act_dim: int, config: SACConfig) -> None:
@@ -168,7 +183,7 @@ def check_network_size(obs_dim: int, act_dim: int, config: SACConfig) -> None:
     if n > MAX_PARAMETERS:
         raise ValueError(
             f"networks of obs_dim={obs_dim}, act_dim={act_dim}, hidden_sizes="
-            f"{list(config.hidden_sizes)} would have {n:.3g} parameters, more than the "
+            f"{list(config.hidden_for(act_dim))} would have {n:.3g} parameters, more than the "
             f"{MAX_PARAMETERS:.0e} allowed (allocator.sac.MAX_PARAMETERS)"
         )
 
@@ -212,7 +227,7 @@ class SACAgent:
         self.generator = torch.Generator(self.device).manual_seed(_torch_seed(sample_seq))
         self.warmup_rng = np.random.default_rng(warmup_seq)
 
-        hidden = config.hidden_sizes
+        hidden = config.hidden_for(act_dim)
         self.actor = Actor(obs_dim, self.family, hidden, init_gen).to(self.device)
         self.critic = TwinQ(obs_dim, act_dim, hidden, init_gen).to(self.device)
         self.critic_target = TwinQ(obs_dim, act_dim, hidden).to(self.device)

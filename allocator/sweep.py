@@ -9,19 +9,20 @@ Tune: each trial is one ``allocator.train`` run.
 
 The search space is a grid (every combination of the listed values is a trial), values fixed for
 every trial, and optionally sampled values (``num_samples`` draws per grid point); any
-``TrainConfig`` field can appear in it, and an unknown name is an error. A spec file (YAML or
-JSON) holds the same, and the command-line options override it::
+``TrainConfig`` setting can appear in it by its dotted name, as ``train.py`` takes it
+(``sac.lr`` for ``--sac.lr``), and an unknown name is an error. A spec file (YAML or JSON) holds
+the same, and the command-line options override it::
 
     grid:                       # lists of values; the trials are their cartesian product
       seed: [0, 1, 2]
       fleet_size: [2, 4]
-      policy: [dirichlet, gaussian-softmax]
-      initial_gap: [0.25, 0.5]
+      sac.policy: [dirichlet, gaussian-softmax]
+      sac.entropy.initial_gap: [0.25, 0.5]
     fixed:                      # the same in every trial
       total_steps: 30000
-      hidden_sizes: [256, 256]
+      sac.hidden_sizes: [256, 256]
     sample:                     # optional: uniform, loguniform, randint, choice
-      lr: {loguniform: [3.0e-5, 3.0e-4]}
+      sac.lr: {loguniform: [3.0e-5, 3.0e-4]}
     num_samples: 1              # draws of `sample` per grid point
     max_failures: 3             # retries of a failed trial, each from its last checkpoint
 
@@ -61,7 +62,7 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from allocator.aggregate import EVAL_KEYS
-from allocator.cli import add_dataclass_arguments
+from allocator.cli import add_config_arguments, parse_config_args
 from allocator.sweep_directory import prepare_directory
 from allocator.sweep_spec import (
     FIELD_NAMES,
@@ -206,7 +207,7 @@ def trial_dirname(trial: Any) -> str:
     """``n<N>-<policy>-s<seed>-<trial id>``: readable, unique."""
     c = trial.config
     defaults = TrainConfig()
-    n, policy = c.get("fleet_size", defaults.fleet_size), c.get("policy", defaults.policy)
+    n, policy = c.get("fleet_size", defaults.fleet_size), c.get("sac.policy", defaults.sac.policy)
     return f"n{n}-{policy}-s{c.get('seed', defaults.seed)}-{trial.trial_id}"
 
 
@@ -323,7 +324,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--spec", type=Path, help="YAML or JSON search space (see the docstring)")
     parser.add_argument("--seeds", type=int, nargs="+", help="grid axis: seed")
     parser.add_argument("--fleet-sizes", type=int, nargs="+", help="grid axis: fleet_size")
-    parser.add_argument("--policies", nargs="+", help="grid axis: policy")
+    parser.add_argument("--policies", nargs="+", help="grid axis: sac.policy")
     parser.add_argument(
         "--grid",
         action="append",
@@ -352,8 +353,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--dry-run", action="store_true", help="print the trials and exit (needs no Ray)"
     )
-    fixed = parser.add_argument_group("fixed TrainConfig values (the same in every trial)")
-    add_dataclass_arguments(fixed, TrainConfig)  # type: ignore[arg-type]
+    # fixed TrainConfig settings (the same in every trial), as train.py takes them
+    add_config_arguments(parser, TrainConfig)
     return parser
 
 
@@ -361,7 +362,8 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec | None:
     """The spec file (if any) overridden by the command line; None when nothing was given."""
     given_fixed = {n: getattr(args, n) for n in FIELD_NAMES if hasattr(args, n)}
     axes: dict[str, list[Any]] = {}
-    for flag, name in (("seeds", "seed"), ("fleet_sizes", "fleet_size"), ("policies", "policy")):
+    axes_flags = (("seeds", "seed"), ("fleet_sizes", "fleet_size"), ("policies", "sac.policy"))
+    for flag, name in axes_flags:
         if getattr(args, flag):
             axes[name] = list(getattr(args, flag))
     for text in args.grid:
@@ -393,7 +395,7 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec | None:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parse_config_args(parser, TrainConfig, argv)
     command = shlex.join(["python", "-m", "allocator.sweep", *argv])
     try:
         spec = spec_from_args(args)

@@ -3,8 +3,10 @@
 A spec has a ``grid`` (field -> list of values; every combination is a trial), ``fixed`` values
 (the same in every trial), optionally ``sample``-d values (field -> ``{sampler: arguments}``, with
 ``num_samples`` draws per grid point) and ``max_failures`` (retries of a failed trial). Any
-``TrainConfig`` field can appear; an unknown name is an error that suggests the closest one, and
-every value is checked and coerced to its field's type (:func:`coerce`) before Ray starts. The
+``TrainConfig`` setting can appear, by its dotted name as on ``train.py``'s command line
+(``seed``, ``sac.lr``, ``sac.entropy.initial_gap``, ``features.action``; ``allocator.cli``); an
+unknown name is an error that suggests the closest one, and every value is checked and coerced
+to its setting's type (the same ``allocator.cli.coerce`` as the command line) before Ray starts. The
 same spec comes from a YAML or JSON file (:func:`load_spec_file`), from ``--grid FIELD=VALUES``
 options (:func:`parse_grid`) or from a dict (:meth:`SweepSpec.from_dict`); ``allocator.sweep``
 runs it on Ray Tune (its docstring has an example file).
@@ -17,17 +19,16 @@ runs it on Ray Tune (its docstring has an example file).
 
 from __future__ import annotations
 
-import dataclasses
-import difflib
 import itertools
 import json
 import os
-import typing
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from allocator.cli import coerce as cli_coerce
+from allocator.cli import from_flat, settings, unknown_setting
 from allocator.train import TrainConfig
 
 RAY_EXTRA = 'pip install "uav-fleet-rl[ray]"'
@@ -36,8 +37,9 @@ SAMPLERS = ("uniform", "loguniform", "randint", "choice")
 NOT_SWEEPABLE = {"torch_threads": "it sets the CPUs per trial; give it as a fixed value"}
 SPEC_KEYS = ("grid", "fixed", "sample", "num_samples", "max_failures")
 
-FIELD_TYPES = typing.get_type_hints(TrainConfig)
-FIELD_NAMES = tuple(f.name for f in dataclasses.fields(TrainConfig))
+SETTINGS = settings(TrainConfig)
+"""Every setting a spec may name, by dotted name (``seed``, ``sac.lr``, ``features.action``)."""
+FIELD_NAMES = tuple(SETTINGS)
 
 
 class SweepError(ValueError):
@@ -45,59 +47,31 @@ class SweepError(ValueError):
 
 
 def _unknown(name: str) -> SweepError:
-    close = difflib.get_close_matches(name, FIELD_NAMES, n=1)
-    hint = f"; did you mean {close[0]!r}?" if close else ""
-    return SweepError(
-        f"unknown parameter {name!r} in the search space{hint} (TrainConfig fields: "
-        f"{', '.join(FIELD_NAMES)})"
-    )
+    return SweepError(f"search space: {unknown_setting(name, SETTINGS)}")
 
 
 def coerce(name: str, value: Any) -> Any:
-    """``value`` as TrainConfig field ``name`` takes it (tuples as lists, JSON-friendly)."""
-    if name not in FIELD_TYPES:
+    """``value`` as setting ``name`` takes it (``allocator.cli.coerce``; tuples as lists, which
+    JSON and Tune keep)."""
+    if name not in SETTINGS:
         raise _unknown(name)
-    hint = FIELD_TYPES[name]
-    args = typing.get_args(hint)
-    if type(None) in args:
-        if value is None:
-            return None
-        hint = next(a for a in args if a is not type(None))
-    bad = SweepError(f"{name}={value!r}: expected {getattr(hint, '__name__', hint)}")
-    if typing.get_origin(hint) is tuple:
-        if not isinstance(value, list | tuple) or not all(
-            isinstance(v, int) and not isinstance(v, bool) for v in value
-        ):
-            raise bad
-        return [int(v) for v in value]
-    if hint is bool:
-        if not isinstance(value, bool):
-            raise bad
-        return value
-    if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            if isinstance(value, float) and value.is_integer():  # 3e4 in YAML or JSON
-                return int(value)
-            raise bad
-        return value
-    if hint is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise bad
-        return float(value)
-    if hint is str:
-        if not isinstance(value, str):
-            raise bad
-        return value
-    raise bad  # pragma: no cover - every TrainConfig field type is handled above
+    try:
+        value = cli_coerce(SETTINGS[name], value)
+    except ValueError as err:
+        raise SweepError(str(err)) from None
+    return list(value) if isinstance(value, tuple) else value
+
+
+def is_int(name: str) -> bool:
+    return SETTINGS[name].hint is int
 
 
 def train_config(values: dict[str, Any]) -> TrainConfig:
     """A validated, resolved TrainConfig from a trial's parameters (names checked)."""
     for name in values:
-        if name not in FIELD_TYPES:
+        if name not in SETTINGS:
             raise _unknown(name)
-    kwargs: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
-    config = TrainConfig(**kwargs).resolved()
+    config = from_flat(TrainConfig, values).resolved()
     config.validate()
     return config
 
@@ -141,7 +115,7 @@ class SweepSpec:
     def normalize(self) -> None:
         """Check every name and value; coerce values to the field types (in place)."""
         for name, values in self.grid.items():
-            if name not in FIELD_TYPES:
+            if name not in SETTINGS:
                 raise _unknown(name)
             if name in NOT_SWEEPABLE:
                 raise SweepError(f"{name} cannot be swept: {NOT_SWEEPABLE[name]}")
@@ -155,7 +129,7 @@ class SweepSpec:
             self.grid[name] = coerced
         self.fixed = {name: coerce(name, v) for name, v in self.fixed.items()}
         for name, dist in self.sample.items():
-            if name not in FIELD_TYPES:
+            if name not in SETTINGS:
                 raise _unknown(name)
             if name in NOT_SWEEPABLE:
                 raise SweepError(f"{name} cannot be swept: {NOT_SWEEPABLE[name]}")
@@ -178,9 +152,9 @@ class SweepSpec:
                     )
                 if kind == "loguniform" and lo <= 0:
                     raise SweepError(f"sample {name}: loguniform needs low > 0")
-                if kind == "randint" and FIELD_TYPES[name] is not int:
+                if kind == "randint" and not is_int(name):
                     raise SweepError(f"sample {name}: randint is for integer fields")
-                if kind != "randint" and FIELD_TYPES[name] is int:
+                if kind != "randint" and is_int(name):
                     raise SweepError(f"sample {name}: an integer field takes randint or choice")
                 self.sample[name] = {kind: [lo, hi]}
         twice = sorted(

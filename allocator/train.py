@@ -1,6 +1,6 @@
 """Train the centralized SAC allocator on the UAV fleet.
 
-    python allocator/train.py --fleet-size 4 --policy dirichlet --seed 0 --total-steps 10000 \\
+    python allocator/train.py --fleet-size 4 --sac.policy dirichlet --seed 0 --total-steps 10000 \\
         --out runs/n4-dirichlet-s0
     python allocator/train.py --resume runs/n4-dirichlet-s0      # continue exactly
 
@@ -51,7 +51,6 @@ if __package__ in (None, ""):  # `python allocator/train.py` as well as `python 
 import numpy as np
 
 from allocator.checkpoint import (
-    LEGACY_CONFIG_DEFAULTS,
     TRAIN_FORMAT,
     atomic_save,
     checkpoint_step,
@@ -60,8 +59,18 @@ from allocator.checkpoint import (
     to_numpy,
     to_torch,
 )
-from allocator.cli import add_dataclass_arguments, console_prog, dataclass_from_args
-from allocator.entropy import EntropyScheduleConfig
+from allocator.cli import (
+    add_config_arguments,
+    coerce,
+    console_prog,
+    flatten,
+    from_dict,
+    from_flat,
+    given_settings,
+    parse_config_args,
+    settings,
+    to_dict,
+)
 from allocator.env import AllocatorEnv
 from allocator.features import FeatureConfig
 from allocator.policy import paired_evaluation
@@ -84,12 +93,14 @@ PROGRESS_LINES = 20
 
 @dataclass
 class TrainConfig:
-    """Everything that defines a training run (saved as ``config.json``)."""
+    """Everything that defines a training run; ``config.json`` holds it resolved, every field.
+
+    The SAC hyperparameters (with the entropy schedule) and the features are nested configs,
+    each setting declared once, in its own class; on the command line they are ``--sac.lr``,
+    ``--sac.entropy.initial-gap``, ``--features.action`` (``allocator.cli``)."""
 
     fleet_size: int = 4
     """Number of UAVs N (the allocation has N entries)."""
-    policy: str = "dirichlet"
-    """Policy family: dirichlet, gaussian-softmax or logistic-normal."""
     seed: int = 0
     """Root seed: networks, sampling, replay, warm-up and training episodes all derive from it."""
     total_steps: int = 10_000
@@ -98,7 +109,7 @@ class TrainConfig:
     """Fleets stepped at once (batched core); transitions per step. The batched simulator is
     cheap next to an update: 32 fleets give the critic 8x the transitions of 4 in about the same
     time, and with 4 every 8-UAV residual run's best.pt was below its prior at 10,000 steps
-    (README)."""
+    (docs/allocator.md)."""
     max_distance: float = 200.0
     """Largest mission distance (distance units)."""
     max_cycles: int = 1000
@@ -116,54 +127,12 @@ class TrainConfig:
     bc_updates: int = 0
     """Actor updates that regress its deterministic action on the warm-up actions before SAC
     starts (behaviour cloning from the warm-up policy); 0 disables. An experiment: SAC drifts
-    away from the cloned start within a few thousand updates (see the README)."""
+    away from the cloned start within a few thousand updates (docs/allocator.md)."""
     actor_delay: int = 3000
     """Updates of the critics alone after the warm-up before the actor and the temperature
     learn (a critic burn-in, as in residual policy learning, Silver et al. 2018); 0: none."""
     updates_per_step: int = 1
     """Gradient updates per vector step (the paper: 1)."""
-    hidden_sizes: tuple[int, ...] | None = None
-    """Hidden widths; default (256, 256) up to 8 UAVs, (256, 512, 256) above (the paper)."""
-    gamma: float = 0.99
-    """Discount factor."""
-    tau: float = 0.005
-    """Polyak factor of the target critics."""
-    lr: float = 3e-4
-    """Adam learning rate of critics and temperature (and of the actor if actor_lr is None).
-    The paper's Table 1 has 1e-4 for all; see actor_lr."""
-    actor_lr: float | None = 3e-5
-    """Adam learning rate of the actor (None: lr). A slow actor on a faster critic: the action's
-    effect on the return is smaller than the critic's error, and at 1e-4 the residual actor
-    random-walks away from its prior (measured, README)."""
-    batch_size: int = 256
-    """Minibatch size."""
-    buffer_size: int = 1_000_000
-    """Replay capacity (transitions). last.pt saves only the filled rows, (2 x features + N + 3)
-    x 4 bytes each (468 for 4 UAVs): ~150 MB after 10,000 steps of 32 fleets."""
-    initial_alpha: float = 0.01
-    """Initial temperature (auto-tuned)."""
-    entropy_mode: str = "anneal"
-    """Target entropy: 'anneal' (Xu et al. 2021 scheduling) or 'fixed'."""
-    initial_gap: float = 1.0
-    """Target entropy = H_max - gap * (N - 1); the starting gap in nats per free dimension
-    (1.0 ~ a symmetric Dirichlet of concentration 16; 0.25 ~ 2.9 gave noisier training)."""
-    gap_step: float = 0.5
-    """Gap increase per annealing step."""
-    entropy_patience: int = 1000
-    """Updates the entropy must sit at the target (mean and std) before annealing."""
-    entropy_timeout: int = 20_000
-    """Forced annealing step after this many updates without one."""
-    features: str = "prognostic"
-    """What the allocator observes besides the state: state, wear_rate or prognostic
-    (allocator.features)."""
-    action: str = "residual"
-    """Action to allocation: 'residual', a multiplicative correction of the prior's
-    allocation that starts exactly at it, or 'direct', the allocation itself (the paper; with
-    --lr 1e-4 --actor-lr 1e-4 --warmup-policy random --actor-delay 0 the paper's setup)
-    (allocator.features)."""
-    prior: str = "wear_aware_tuned"
-    """The baseline residual actions correct: wear_aware_tuned (the best non-privileged one) or
-    wear_aware (allocator.features.PRIORS); unused with direct actions."""
     reward_scale: float | None = None
     """Reward multiplier; default 2 / max_distance (a mean mission pays 1)."""
     eval_every: int = 2000
@@ -178,58 +147,66 @@ class TrainConfig:
     """Steps between rows of metrics.csv."""
     torch_threads: int = 1
     """Torch intra-op threads (1 is fastest for these small networks)."""
+    sac: SACConfig = field(default_factory=SACConfig)
+    """The SAC agent (allocator.sac.SACConfig) and its entropy schedule."""
+    features: FeatureConfig = field(default_factory=FeatureConfig)
+    """What the allocator observes and how its action becomes the allocation
+    (allocator.features.FeatureConfig); its fleet is this run's."""
 
     def resolved(self) -> TrainConfig:
-        """Fill the defaults that depend on other fields (``validate`` names invalid ones)."""
-        hidden = self.hidden_sizes or ((256, 256) if self.fleet_size <= 8 else (256, 512, 256))
+        """Every default that depends on other fields made explicit (``validate`` names invalid
+        fields): the hidden widths, whether the actor starts symmetric, the features' fleet and
+        the reward scale."""
         scale = self.reward_scale
         if scale is None and _finite_number(self.max_distance) and self.max_distance > 0:
             scale = 2.0 / self.max_distance  # 0 is refused by validate, never replaced
-        return dataclasses.replace(self, hidden_sizes=tuple(hidden), reward_scale=scale)
+        return dataclasses.replace(
+            self, reward_scale=scale, sac=self.sac_config(), features=self.feature_config()
+        )
 
     def validate(self) -> None:
-        """Raise ``ValueError`` naming the first invalid field; nothing is written before it."""
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if f.name in _INT_FIELDS and not _integer(value):
-                raise ValueError(f"{f.name} must be an integer, got {value!r}")
-            if f.name in _FLOAT_FIELDS and value is not None and not _finite_number(value):
-                raise ValueError(f"{f.name} must be a finite number, got {value!r}")
+        """Raise ``ValueError`` naming the first invalid setting; nothing is written before it."""
+        for name, setting in settings(TrainConfig).items():
+            value = _get(self, name)
+            coerce(setting, value)  # the type: a bool is no integer, a string no number
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
         for name in ("fleet_size", "total_steps", "num_envs", "updates_per_step", "eval_every",
                      "eval_episodes", "checkpoint_every", "log_every", "max_cycles",
-                     "batch_size", "buffer_size", "entropy_patience", "entropy_timeout",
                      "torch_threads"):  # fmt: skip
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         for name in ("seed", "eval_seed"):  # SeedSequence takes non-negative integers only
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if self.hidden_sizes is not None and not all(map(_integer, self.hidden_sizes)):
-            raise ValueError(f"hidden_sizes must be integers, got {self.hidden_sizes}")
         try:
             MissionParams(max_distance=self.max_distance)
         except ValueError as err:
             raise ValueError(f"max_distance: {err}") from None
-        for name in ("lr", "actor_lr", "initial_alpha", "reward_scale"):
-            value = getattr(self, name)
-            if value is not None and not value > 0:
-                raise ValueError(f"{name} must be > 0, got {value}")
+        if self.reward_scale is not None and not self.reward_scale > 0:
+            raise ValueError(f"reward_scale must be > 0, got {self.reward_scale}")
         if self.fleet_size < 2:
             raise ValueError("fleet_size must be >= 2: one UAV has nothing to allocate")
+        for name, run_value in (("n_uavs", self.fleet_size), ("max_distance", self.max_distance)):
+            value = getattr(self.features, name)
+            if value is not None and value != run_value:
+                raise ValueError(f"features.{name}={value} is not the run's {run_value}")
         if self.warmup_steps < 0 or self.bc_updates < 0 or self.actor_delay < 0:
             raise ValueError("warmup_steps, bc_updates and actor_delay must be >= 0")
         if self.warmup_policy not in WARMUP_POLICIES:
             raise ValueError(
                 f"warmup_policy {self.warmup_policy!r} is not one of {WARMUP_POLICIES}"
             )
-        if self.warmup_policy == "prognostic" and self.features != "prognostic":
-            raise ValueError("warmup_policy 'prognostic' needs features 'prognostic'")
+        if self.warmup_policy == "prognostic" and self.features.kind != "prognostic":
+            raise ValueError("warmup_policy 'prognostic' needs features.kind 'prognostic'")
         if not self.warmup_concentration > 0:
             raise ValueError(f"warmup_concentration must be > 0, got {self.warmup_concentration}")
-        if self.warmup_steps * self.num_envs < self.batch_size:
+        sac = self.sac_config()
+        sac.validate()
+        if self.warmup_steps * self.num_envs < sac.batch_size:
             raise ValueError(
                 f"warm-up gives {self.warmup_steps * self.num_envs} transitions, fewer than "
-                f"batch_size={self.batch_size}; raise warmup_steps"
+                f"sac.batch_size={sac.batch_size}; raise warmup_steps"
             )
         if (self.total_steps - self.warmup_steps) * self.updates_per_step <= self.actor_delay:
             first = self.warmup_steps + self.actor_delay // self.updates_per_step + 1
@@ -238,46 +215,39 @@ class TrainConfig:
                 f"critic burn-in last to step {first - 1}): no policy would be trained; raise "
                 f"total_steps or lower warmup_steps / actor_delay"
             )
-        sac = self.sac_config()
-        sac.validate()
         features = self.feature_config()  # validates the feature kind
         check_network_size(features.obs_dim, self.fleet_size, sac)
-        check_buffer_memory(self.buffer_size, features.obs_dim, self.fleet_size)
+        check_buffer_memory(sac.buffer_size, features.obs_dim, self.fleet_size)
 
     def sac_config(self) -> SACConfig:
-        return SACConfig(
-            policy=self.policy,
-            hidden_sizes=self.hidden_sizes or (256, 256),
-            gamma=self.gamma,
-            tau=self.tau,
-            lr=self.lr,
-            actor_lr=self.actor_lr,
-            batch_size=self.batch_size,
-            buffer_size=self.buffer_size,
-            initial_alpha=self.initial_alpha,
-            symmetric_start=self.action == "residual",  # start exactly at the prior
-            entropy=EntropyScheduleConfig(
-                mode=self.entropy_mode,
-                initial_gap=self.initial_gap,
-                gap_step=self.gap_step,
-                patience=self.entropy_patience,
-                timeout=self.entropy_timeout,
-            ),
+        """The agent's config with the run's defaults made explicit."""
+        symmetric = self.sac.symmetric_start
+        return dataclasses.replace(
+            self.sac,
+            hidden_sizes=self.sac.hidden_for(self.fleet_size),
+            symmetric_start=self.features.action == "residual" if symmetric is None else symmetric,
         )
 
     def feature_config(self) -> FeatureConfig:
-        return FeatureConfig(
-            n_uavs=self.fleet_size,
-            max_distance=self.max_distance,
-            kind=self.features,
-            action=self.action,
-            prior=self.prior,
+        """The features for this run's fleet."""
+        return dataclasses.replace(
+            self.features, n_uavs=self.fleet_size, max_distance=self.max_distance
         )
 
     def to_dict(self) -> dict[str, Any]:
-        out = dataclasses.asdict(self)
-        out["hidden_sizes"] = list(self.hidden_sizes) if self.hidden_sizes else None
-        return out
+        return to_dict(self)
+
+    @classmethod
+    def from_dict(cls, values: Any, where: str = "config") -> TrainConfig:
+        """Inverse of ``to_dict``: every field must be there (a saved run never silently takes
+        today's default), or ``ValueError`` names what is missing or unknown."""
+        return from_dict(cls, values, where)
+
+
+def _get(config: Any, dotted: str) -> Any:
+    for part in dotted.split("."):
+        config = getattr(config, part)
+    return config
 
 
 def check_buffer_memory(capacity: int, obs_dim: int, act_dim: int) -> None:
@@ -294,16 +264,6 @@ def check_buffer_memory(capacity: int, obs_dim: int, act_dim: int) -> None:
             f"{obs_dim} features and {act_dim} actions, more than this machine's "
             f"{have / 2**30:.1f} GiB; lower buffer_size"
         )
-
-
-_INT_FIELDS = {f.name for f in dataclasses.fields(TrainConfig) if f.type in ("int", int)}
-_FLOAT_FIELDS = {
-    f.name for f in dataclasses.fields(TrainConfig) if f.type in ("float", "float | None")
-}
-
-
-def _integer(value: Any) -> bool:
-    return isinstance(value, int | np.integer) and not isinstance(value, bool)
 
 
 def _finite_number(value: Any) -> bool:
@@ -377,8 +337,7 @@ class Trainer:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Continue exactly where :meth:`state_dict` was taken; refuses another config's state."""
-        saved = {**LEGACY_CONFIG_DEFAULTS, **state["config"]}
-        mine = self.cfg.to_dict()
+        saved, mine = flatten(state["config"]), flatten(self.cfg.to_dict())
         keys = sorted(set(saved) | set(mine))
         differ = [k for k in keys if k != "total_steps" and saved.get(k) != mine.get(k)]
         if differ:
@@ -458,7 +417,7 @@ class Trainer:
         if cfg.warmup_policy == "policy":
             return agent.act(obs)
         shares = obs[:, cfg.feature_config().shares_slice].astype(np.float64)
-        if cfg.action == "residual":  # the uniform action already flies the shares
+        if cfg.features.action == "residual":  # the uniform action already flies the shares
             shares = np.full_like(shares, 1.0 / cfg.fleet_size)
         alpha = cfg.warmup_concentration * cfg.fleet_size * shares + 1e-3
         g = agent.warmup_rng.gamma(alpha)
@@ -469,7 +428,7 @@ class Trainer:
         warm-up policy), so SAC starts from it instead of from an arbitrary allocation."""
         agent = self.agent
         for _ in range(self.cfg.bc_updates):
-            batch = agent.buffer.sample(self.cfg.batch_size)
+            batch = agent.buffer.sample(self.cfg.sac.batch_size)
             pred = agent.actor(batch.obs.to(agent.device)).deterministic
             loss = (pred - batch.action.to(agent.device)).square().sum(-1).mean()
             agent.actor_opt.zero_grad(set_to_none=True)
@@ -578,12 +537,13 @@ def tqdm_write(text: str) -> None:
     tqdm.write(text)
 
 
-def train(config: TrainConfig, out: str | os.PathLike) -> Path:
+def train(config: TrainConfig, out: str | os.PathLike, argv: list[str] | None = None) -> Path:
     """Train from scratch into a new run directory ``out``; returns it."""
     config.validate()  # before resolving: the defaults derive from the fields it checks
     config = config.resolved()
     config.validate()
-    command = shlex.join(["python", "allocator/train.py", *sys.argv[1:]])
+    given = sys.argv[1:] if argv is None else argv  # the options of the command that ran
+    command = shlex.join(["python", "allocator/train.py", *given])
     run = RunDirectory.create(out, config.to_dict(), command=command)
     with run.lock():
         trainer = Trainer(config, run)
@@ -597,11 +557,9 @@ def train(config: TrainConfig, out: str | os.PathLike) -> Path:
 def resume(path: str | os.PathLike, total_steps: int | None = None) -> Path:
     """Continue the run in ``path`` exactly from its last checkpoint (optionally for longer)."""
     run = RunDirectory.open(path)
-    values = {**LEGACY_CONFIG_DEFAULTS, **run.config}
+    config = TrainConfig.from_dict(run.config, f"{run.path / 'config.json'}: config")
     if total_steps is not None:
-        values["total_steps"] = total_steps
-    values["hidden_sizes"] = tuple(values["hidden_sizes"]) if values["hidden_sizes"] else None
-    config = TrainConfig(**values)
+        config = dataclasses.replace(config, total_steps=total_steps)
     # A run that would not take a single step must say so rather than report success.
     step = checkpoint_step(run.path / "last.pt")
     if config.total_steps <= step:
@@ -627,17 +585,20 @@ def resume(path: str | os.PathLike, total_steps: int | None = None) -> Path:
 
 def default_run_name(cfg: TrainConfig) -> str:
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    return f"runs/{ENV_VERSION}-n{cfg.fleet_size}-{cfg.policy}-s{cfg.seed}-{stamp}"
+    return f"runs/{ENV_VERSION}-n{cfg.fleet_size}-{cfg.sac.policy}-s{cfg.seed}-{stamp}"
 
 
 def main(argv: list[str] | None = None) -> None:
-    # Each option's help states its default once: the dataclass fields' from add_dataclass_arguments
-    # (ArgumentDefaultsHelpFormatter would add a second, "(default: None)" to --out and --resume).
+    # Each option's help states its default once (add_config_arguments); ArgumentDefaults-
+    # HelpFormatter would add a second, "(default: None)" to --out and --resume.
     parser = argparse.ArgumentParser(
         prog=console_prog("python allocator/train.py"),
         description="Train the centralized SAC allocator on the UAV fleet (also: "
-        "uav-fleet-train, python -m allocator.train). A run directory's last.pt holds the "
-        "filled replay buffer: ~150 MB for 4 UAVs at the defaults (see --buffer-size).",
+        "uav-fleet-train, python -m allocator.train). Settings of the nested configs are "
+        "dotted: --sac.lr, --sac.entropy.initial-gap, --features.action. A run directory's "
+        "last.pt holds the filled replay buffer: ~150 MB for 4 UAVs at the defaults (see "
+        "--sac.buffer-size).",
+        allow_abbrev=False,  # --sac.l must not silently mean --sac.lr
     )
     parser.add_argument(
         "--out", help="new run directory (default: runs/<env>-n<N>-<policy>-s<seed>-<time>)"
@@ -645,18 +606,19 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--resume", metavar="DIR", help="continue the run in DIR exactly (--total-steps: longer)"
     )
-    add_dataclass_arguments(parser, TrainConfig)
-    args = parser.parse_args(argv)
-    # Options given on the command line (the dataclass ones are absent unless given).
-    extra = sorted(k for k in vars(args) if k not in ("out", "resume", "total_steps"))
+    add_config_arguments(parser, TrainConfig)
+    args = parse_config_args(parser, TrainConfig, argv)
+    given = given_settings(TrainConfig, args)
+    extra = sorted(k for k in given if k != "total_steps")
     if args.resume and (extra or args.out):
         parser.error(f"--resume takes only --total-steps; the run's config is fixed ({extra})")
     try:
         if args.resume:
-            path = resume(args.resume, getattr(args, "total_steps", None))
+            path = resume(args.resume, given.get("total_steps"))
         else:
-            config = dataclass_from_args(TrainConfig, args)
-            path = train(config, args.out or default_run_name(config))
+            config = from_flat(TrainConfig, given)
+            argv = sys.argv[1:] if argv is None else argv
+            path = train(config, args.out or default_run_name(config), argv)
     except (ValueError, FileExistsError, FileNotFoundError, RuntimeError) as err:
         parser.error(str(err))
     print(f"run directory: {path}")

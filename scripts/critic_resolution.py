@@ -54,7 +54,7 @@ def measure(
         raise ValueError(f"{path} is a slim checkpoint without critics: pass a run's last.pt")
     if features.action != "residual":
         raise ValueError(f"{path} was trained with {features.action!r} actions, not residual")
-    gamma, scale = train_cfg["gamma"], agent.scaling.reward_scale
+    gamma, scale = train_cfg["sac"]["gamma"], agent.scaling.reward_scale
     n, m = features.n_uavs, actions
     gen = torch.Generator().manual_seed(seed)
     seeds = [s for s in episode_seeds(seed, episodes) for _ in range(m)]

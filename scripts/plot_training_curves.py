@@ -10,13 +10,13 @@ the stochastic policy, so they sit below the deterministic evaluations.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from allocator.plots import read_episodes, rolling
+from allocator.run_directory import read_run_config
 
 
 def main() -> None:
@@ -26,12 +26,14 @@ def main() -> None:
     args = parser.parse_args()
     groups: dict[tuple[str, int], list[tuple[str, Path]]] = {}
     for run in sorted(p for p in args.runs.iterdir() if (p / "episodes.csv").is_file()):
-        cfg = json.loads((run / "config.json").read_text())["config"]
-        label = f"{cfg['policy']} seed {cfg['seed']}"
-        action = cfg.get("action", "direct")  # runs from before residual actions were direct
-        # residual runs from before the tuned prior were on wear_aware
-        action = ("direct actions" if action == "direct"
-                  else f"residual actions on {cfg.get('prior', 'wear_aware')}")  # fmt: skip
+        try:
+            cfg = read_run_config(run / "config.json")
+        except ValueError as err:
+            parser.error(str(err))
+        label = f"{cfg['sac']['policy']} seed {cfg['seed']}"
+        features = cfg["features"]
+        action = ("direct actions" if features["action"] == "direct"
+                  else f"residual actions on {features['prior']}")  # fmt: skip
         groups.setdefault((action, cfg["fleet_size"]), []).append((label, run / "episodes.csv"))
     actions = sorted({a for a, _ in groups}, reverse=True)  # residual (the default) on top
     sizes = sorted({n for _, n in groups})

@@ -14,22 +14,31 @@ from __future__ import annotations
 
 import argparse
 import csv
-import dataclasses
 import json
 import shlex
 from pathlib import Path
 
-from allocator.checkpoint import LEGACY_CONFIG_DEFAULTS
-from allocator.export import export
-from allocator.run_directory import RunDirectory
-from allocator.train import TrainConfig
+from allocator.export import export, portable_source
+from allocator.run_directory import RunDirectory, read_run_config
+
+LOADING = """Load one by name, from any working directory (the files are package data):
+
+```python
+from allocator.policy import AllocatorPolicy, FleetController
+from allocator.pretrained import available
+from uav_fleet_env import uav_fleet_v0
+
+print(available())  # the names below, without .pt
+policy = AllocatorPolicy.from_pretrained("uav_fleet_v0-n4")
+controller = FleetController.from_pretrained("uav_fleet_v0-n4", uav_fleet_v0.parallel_env(n_uavs=4))
+```
+"""
 
 
 def best_score(run: Path) -> float:
     """The best evaluation of a policy the actor learned (what best.pt holds): evaluations
     during the critic burn-in score the untouched initial policy."""
-    config = json.loads((run / "config.json").read_text())["config"]
-    _, best = RunDirectory(run, config).evaluations()
+    _, best = RunDirectory(run, read_run_config(run / "config.json")).evaluations()
     if best is None:
         raise ValueError(f"{run} has no evaluation of a learned policy")
     return best[1]
@@ -38,44 +47,6 @@ def best_score(run: Path) -> float:
 def last_step(run: Path) -> int:
     with (run / "eval.csv").open(newline="") as f:
         return max(int(r["step"]) for r in csv.DictReader(f))
-
-
-LEGACY_PRIOR = LEGACY_CONFIG_DEFAULTS["prior"]
-"""The prior of residual runs whose config predates ``prior``."""
-
-
-def reproducing_command(meta: dict) -> str:
-    """The run's command with every setting it relied on spelled out: a value the command left
-    to a default that has changed since (or to a field that did not exist yet, whose value is
-    in ``LEGACY_CONFIG_DEFAULTS``) is appended, so the command still trains this run today."""
-    command = meta["command"]
-    if not command.startswith("python"):
-        command = f"python {command}"
-    given = {t.split("=")[0] for t in shlex.split(command) if t.startswith("--")}
-    values = {**LEGACY_CONFIG_DEFAULTS, **meta["config"]}
-    # today's defaults, with those that follow from other fields (hidden sizes, reward scale)
-    # resolved as they would be for this run
-    today = TrainConfig(fleet_size=values["fleet_size"], max_distance=values["max_distance"])
-    today = today.resolved()
-    missing = []
-    for f in dataclasses.fields(TrainConfig):
-        flag = "--" + f.name.replace("_", "-")
-        if f.name not in values:
-            raise ValueError(f"the config of {command!r} has no {f.name} and no legacy default")
-        value, default = values[f.name], getattr(today, f.name)
-        if isinstance(value, list):
-            value = tuple(value)
-        if flag in given or value == default:
-            continue
-        if f.name == "prior" and values["action"] == "direct":
-            continue  # unused: a direct action is the allocation
-        if value is None and f.name == "actor_lr":  # None: the actor learned at lr
-            value = values["lr"]
-        if value is None:
-            raise ValueError(f"cannot spell out {f.name}=None in {command!r}")
-        missing += [flag, *(map(str, value) if isinstance(value, tuple) else [str(value)])]
-    # argparse does not mind the order: appended, the recorded command stays as it was typed
-    return " ".join([command, *map(shlex.quote, missing)])
 
 
 def _suffix(policy: str, action: str) -> str:
@@ -95,11 +66,14 @@ def main(argv: list[str] | None = None) -> None:
     groups: dict[tuple[int, str, str], list[Path]] = {}
     priors: dict[str, list[str]] = {}
     for run in sorted(p for p in args.runs.iterdir() if (p / "best.pt").is_file()):
-        cfg = json.loads((run / "config.json").read_text())["config"]
-        action = cfg.get("action", "direct")  # runs from before residual actions were direct
-        groups.setdefault((cfg["fleet_size"], cfg["policy"], action), []).append(run)
+        try:
+            cfg = read_run_config(run / "config.json")
+        except ValueError as err:
+            parser.error(str(err))
+        action = cfg["features"]["action"]
+        groups.setdefault((cfg["fleet_size"], cfg["sac"]["policy"], action), []).append(run)
         if action == "residual":
-            priors.setdefault(cfg.get("prior", LEGACY_PRIOR), []).append(run.name)
+            priors.setdefault(cfg["features"]["prior"], []).append(run.name)
     if not groups:  # never replace the committed checkpoints' README with an empty one
         parser.error(f"no run in {args.runs} has a best.pt")
     if len(priors) > 1:  # the file names do not say the prior: one prior per export
@@ -111,8 +85,10 @@ def main(argv: list[str] | None = None) -> None:
         "Slim checkpoints (actor and scaling only; `torch.load(weights_only=True)`), the best",
         "seed per fleet size and policy family by training-time evaluation. Made by",
         "`bash scripts/train_allocators.sh` (then `python scripts/select_pretrained.py`);",
-        "each was trained by the command below.",
+        "each was trained by the command below (its run directory under `runs/`, which is not",
+        "committed), as its run recorded it.",
         "",
+        LOADING,
         "| file | trained by | seeds compared | best training eval (missions) |",
         "|---|---|---|---|",
     ]
@@ -121,11 +97,15 @@ def main(argv: list[str] | None = None) -> None:
         name = f"uav_fleet_v0-n{n}{_suffix(policy, action)}.pt"
         export(best / "best.pt", args.out / name, overwrite=True)
         meta = json.loads((best / "config.json").read_text())
-        command = reproducing_command(meta)
+        words = shlex.split(meta["command"])
+        if "--out" in words:  # the README is committed: no absolute path of this machine
+            i = words.index("--out") + 1
+            words[i] = portable_source(Path(words[i]))
+        command = shlex.join(words)
         trained = last_step(best)
         if trained > meta["config"]["total_steps"]:  # the run was resumed for longer
-            resumed = best.resolve()  # the directory the command's --out made
-            command += f" && python allocator/train.py --resume {resumed} --total-steps {trained}"
+            out = words[words.index("--out") + 1] if "--out" in words else best.as_posix()
+            command += f" && python allocator/train.py --resume {out} --total-steps {trained}"
         lines.append(f"| `{name}` | `{command}` | {len(runs)} | {best_score(best):.2f} |")
         print(f"{name}: {best} ({best_score(best):.2f})")
     (args.out / "README.md").write_text("\n".join(lines) + "\n")

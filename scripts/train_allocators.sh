@@ -9,24 +9,24 @@ cd "$(dirname "$0")/.."
 runs=${1:-runs/allocators}
 shift || true
 parallel=${PARALLEL:-2}
-common=(--total-steps 10000 --eval-every 2000 --initial-gap 1.0 --gap-step 0.5)
+common=(--total-steps 10000 --eval-every 2000 --sac.entropy.initial-gap 1.0 --sac.entropy.gap-step 0.5)
 # The paper's setup: the policy flies its action directly, one learning rate 1e-4 (Table 1),
 # flat random warm-up, no critic burn-in; 4 fleets per step, as the reported direct runs had.
-paper=(--action direct --lr 1e-4 --actor-lr 1e-4 --warmup-policy random --actor-delay 0 --num-envs 4)
+paper=(--features.action direct --sac.lr 1e-4 --sac.actor-lr 1e-4 --warmup-policy random --actor-delay 0 --num-envs 4)
 declare -A jobs=()
 for seed in 0 1 2; do  # the default: residual actions on the wear_aware_tuned prior
-  for n in 4 8 12; do jobs[n$n-dirichlet-s$seed]="--fleet-size $n --policy dirichlet --seed $seed"; done
+  for n in 4 8 12; do jobs[n$n-dirichlet-s$seed]="--fleet-size $n --sac.policy dirichlet --seed $seed"; done
   for policy in gaussian-softmax logistic-normal; do
-    jobs[n4-$policy-s$seed]="--fleet-size 4 --policy $policy --seed $seed"
+    jobs[n4-$policy-s$seed]="--fleet-size 4 --sac.policy $policy --seed $seed"
   done
 done
 for seed in 0 1 2; do  # the paper's direct actions: every family with the same seeds at N = 4
   for policy in dirichlet gaussian-softmax logistic-normal; do
-    jobs[direct-n4-$policy-s$seed]="${paper[*]} --fleet-size 4 --policy $policy --seed $seed"
+    jobs[direct-n4-$policy-s$seed]="${paper[*]} --fleet-size 4 --sac.policy $policy --seed $seed"
   done
 done
 for seed in 0 1 2; do
-  for n in 8 12; do jobs[direct-n$n-dirichlet-s$seed]="${paper[*]} --fleet-size $n --policy dirichlet --seed $seed"; done
+  for n in 8 12; do jobs[direct-n$n-dirichlet-s$seed]="${paper[*]} --fleet-size $n --sac.policy dirichlet --seed $seed"; done
 done
 names=("$@")
 [ ${#names[@]} -gt 0 ] || names=(
@@ -38,13 +38,12 @@ names=("$@")
 mkdir -p "$runs"
 for name in "${names[@]}"; do
   if [ -f "$runs/$name/last.pt" ]; then
-    # A directory of an older version of this script holds direct runs under the default names,
-    # residual runs on the untuned wear_aware prior, or residual runs on 4 fleets per step.
+    # Resume only the run this job trains (train.py refuses run directories of other versions).
     want="residual on wear_aware_tuned, 32 fleets"; case "$name" in direct-*) want="direct, 4 fleets" ;; esac
     have=$(python -c 'import json, sys
 c = json.load(open(sys.argv[1]))["config"]
-a = c.get("action", "direct")
-print((a if a == "direct" else a + " on " + c.get("prior", "wear_aware")) + ", " + str(c["num_envs"]) + " fleets")' "$runs/$name/config.json")
+a, f = c["features"]["action"], c["features"]
+print((a if a == "direct" else a + " on " + f["prior"]) + ", " + str(c["num_envs"]) + " fleets")' "$runs/$name/config.json")
     if [ "$have" != "$want" ]; then
       echo "$runs/$name holds a run of $have, the job $name wants $want: use another RUNS_DIR" >&2
       exit 1

@@ -11,7 +11,7 @@ from allocator.features import FeatureConfig
 
 def make(kind: str, action: str = "direct", num_envs: int = 4, max_cycles: int = 30):
     root = np.random.SeedSequence(11)
-    features = FeatureConfig(n_uavs=3, kind=kind, action=action)
+    features = FeatureConfig(n_uavs=3, max_distance=200.0, kind=kind, action=action)
     return AllocatorEnv(features, num_envs, max_cycles, lambda n: root.spawn(n))
 
 
@@ -53,7 +53,9 @@ def test_episode_seeds_come_from_the_caller_in_order():
         given.extend(seeds)
         return seeds
 
-    env = AllocatorEnv(FeatureConfig(n_uavs=2, kind="state"), 3, 5, next_seeds)
+    env = AllocatorEnv(
+        FeatureConfig(n_uavs=2, max_distance=200.0, kind="state", action="direct"), 3, 5, next_seeds
+    )
     env.reset()
     assert len(given) == 3
     ended = 0

@@ -18,7 +18,9 @@ from allocator import aggregate as agg
 from allocator import evaluate as allocator_cli
 from allocator import networks
 from allocator.checkpoint import TRAIN_FORMAT, load_policy
+from allocator.run_directory import RUN_FORMAT
 from allocator.sac import SACAgent, SACConfig
+from allocator.train import TrainConfig
 
 PRETRAINED = Path(__file__).resolve().parents[1] / "allocator" / "pretrained"
 N4 = PRETRAINED / "uav_fleet_v0-n4.pt"
@@ -212,7 +214,7 @@ def test_a_malformed_run_checkpoint_is_named(tmp_path):
     with pytest.raises(ValueError, match="malformed: missing 'agent'"):
         load_policy(path)
     torch.save({"format": TRAIN_FORMAT, "config": {"fleet_size": 4}, "agent": {}}, path)
-    with pytest.raises(ValueError, match="missing 'max_distance', 'features' in 'config'"):
+    with pytest.raises(ValueError, match="missing 'features' in 'config'"):
         load_policy(path)
 
 
@@ -261,8 +263,8 @@ def test_the_network_size_bound(no_layers):
 # -- python -m allocator.aggregate ----------------------------------------------------------------
 def fake_run(path: Path, seed: int = 0, total: int = 40) -> Path:
     path.mkdir(parents=True)
-    config = {"fleet_size": 2, "policy": "dirichlet", "seed": seed, "total_steps": total}
-    (path / "config.json").write_text(json.dumps({"config": config}))
+    config = TrainConfig(fleet_size=2, seed=seed, total_steps=total).resolved().to_dict()
+    (path / "config.json").write_text(json.dumps({"format": RUN_FORMAT, "config": config}))
     with (path / "eval.csv").open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["step", *agg.EVAL_KEYS])

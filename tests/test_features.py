@@ -21,7 +21,7 @@ def _sim(n_uavs: int, batch: int = 3) -> FleetSimulator:
 @pytest.mark.parametrize("n_uavs", [2, 5])
 def test_layout_starts_with_the_state_and_has_the_declared_size(kind, n_uavs):
     sim = _sim(n_uavs)
-    cfg = FeatureConfig(n_uavs=n_uavs, kind=kind)
+    cfg = FeatureConfig(n_uavs=n_uavs, kind=kind, action="direct")
     feats = FleetFeatures(cfg)
     obs = fleet_observation(sim, privileged=False)
     feats.reset(obs)
@@ -33,7 +33,7 @@ def test_layout_starts_with_the_state_and_has_the_declared_size(kind, n_uavs):
 def test_prognostic_shares_follow_the_wear_aware_filter():
     """The prognostic capacity shares are wear_aware's (no lookahead) when it flies them."""
     sim = _sim(4)
-    feats = FleetFeatures(FeatureConfig(n_uavs=4, kind="prognostic"))
+    feats = FleetFeatures(FeatureConfig(n_uavs=4, kind="prognostic", action="direct"))
     reference = make_policy("wear_aware", lookahead_weight=0.0)
     reference.reset(3, 4)
     feats.reset(fleet_observation(sim, privileged=False))
@@ -50,7 +50,7 @@ def test_prognostic_shares_follow_the_wear_aware_filter():
 def test_wear_rate_estimate_rises_after_onset():
     sim = FleetSimulator(1)
     sim.reset([3])
-    feats = FleetFeatures(FeatureConfig(n_uavs=1, kind="wear_rate"))
+    feats = FleetFeatures(FeatureConfig(n_uavs=1, kind="wear_rate", action="direct"))
     feats.reset(fleet_observation(sim, privileged=False))
     first = None
     while not sim.done[0]:
@@ -71,7 +71,7 @@ def test_unknown_feature_kind_raises():
 @pytest.mark.parametrize("kind", ["wear_rate", "prognostic"])
 def test_slot_reset_equals_a_fresh_episode(kind):
     alloc = np.array([0.5, 0.3, 0.2])
-    cfg = FeatureConfig(n_uavs=3, kind=kind)
+    cfg = FeatureConfig(n_uavs=3, kind=kind, action="direct")
     batch, feats = _sim(3, batch=2), FleetFeatures(cfg)
     feats.reset(fleet_observation(batch, privileged=False))
     for _ in range(12):

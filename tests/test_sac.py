@@ -187,7 +187,8 @@ def test_update_metrics_are_tensors_and_actions_on_simplex():
     _fill(agent)
     metrics = agent.update()
     assert all(isinstance(v, torch.Tensor) and v.ndim == 0 for v in metrics.values())
-    assert metrics["target_entropy"].item() == pytest.approx(-math.lgamma(K) - 0.25 * (K - 1))
+    gap = agent.config.entropy.initial_gap
+    assert metrics["target_entropy"].item() == pytest.approx(-math.lgamma(K) - gap * (K - 1))
     for det in (False, True):
         a = agent.act(np.zeros((7, OBS_DIM)), deterministic=det)
         assert a.shape == (7, K) and np.all(a >= 0)
@@ -271,7 +272,7 @@ def test_schedule_waits_for_patience_then_forced_step_after_timeout():
         sched.update(torch.tensor(start))
     assert sched.target.item() == start
     sched.update(torch.tensor(start))
-    assert sched.target.item() == pytest.approx(start - 0.25 * (k - 1))
+    assert sched.target.item() == pytest.approx(start - sched.config.gap_step * (k - 1))
     # Far from the target (and noisy): only the timeout moves it.
     sched2 = _schedule(k, patience=10, timeout=25)
     for i in range(24):
@@ -297,4 +298,5 @@ def test_fixed_mode_never_moves():
 
 def test_gaussian_softmax_target_is_minus_k_minus_gap():
     agent = SACAgent(OBS_DIM, K, SACConfig(policy="gaussian-softmax", **SMALL))
-    assert agent.entropy_schedule.target.item() == pytest.approx(-K - 0.25 * (K - 1))
+    gap = agent.config.entropy.initial_gap
+    assert agent.entropy_schedule.target.item() == pytest.approx(-K - gap * (K - 1))

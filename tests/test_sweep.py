@@ -17,7 +17,8 @@ import torch
 
 from allocator import aggregate as agg
 from allocator import sweep
-from allocator.run_directory import RunDirectory
+from allocator.run_directory import RUN_FORMAT, RunDirectory
+from allocator.sac import SACConfig
 from allocator.sweep_directory import MARKER, SWEEP_FORMAT, prepare_directory
 from allocator.sweep_spec import SweepError, SweepSpec, load_spec_file, train_config
 from allocator.train import TrainConfig, Trainer, train
@@ -25,14 +26,14 @@ from baselines.stats import mean_ci
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = {
-    "fleet_size": 2, "total_steps": 40, "warmup_steps": 20, "batch_size": 32,
-    "hidden_sizes": [32, 32], "eval_every": 20, "eval_episodes": 4, "num_envs": 2,
-    "buffer_size": 5000, "actor_delay": 10,
+    "fleet_size": 2, "total_steps": 40, "warmup_steps": 20, "sac.batch_size": 32,
+    "sac.hidden_sizes": [32, 32], "eval_every": 20, "eval_episodes": 4, "num_envs": 2,
+    "sac.buffer_size": 5000, "actor_delay": 10,
 }  # fmt: skip
 TINY_ARGS = [
-    "--fleet-size", "2", "--total-steps", "40", "--warmup-steps", "20", "--batch-size", "32",
-    "--hidden-sizes", "32", "32", "--eval-every", "20", "--eval-episodes", "4", "--num-envs", "2",
-    "--buffer-size", "5000", "--actor-delay", "10",
+    "--fleet-size", "2", "--total-steps", "40", "--warmup-steps", "20", "--sac.batch-size", "32",
+    "--sac.hidden-sizes", "32", "32", "--eval-every", "20", "--eval-episodes", "4",
+    "--num-envs", "2", "--sac.buffer-size", "5000", "--actor-delay", "10",
 ]  # fmt: skip
 
 
@@ -58,20 +59,21 @@ def assert_same_run(a: Path, b: Path) -> None:
 @pytest.mark.parametrize(
     "doc, match",
     [
-        ({"grid": {"n_uavs": [2, 4]}}, "unknown parameter 'n_uavs'"),
-        ({"fixed": {"learning_rate": 1e-3}}, "unknown parameter 'learning_rate'"),
-        ({"sample": {"lrr": {"loguniform": [1e-5, 1e-3]}}}, "did you mean 'lr'"),
+        ({"grid": {"n_uavs": [2, 4]}}, "unknown setting 'n_uavs'"),
+        ({"fixed": {"learning_rate": 1e-3}}, "unknown setting 'learning_rate'"),
+        ({"sample": {"sac.lrr": {"loguniform": [1e-5, 1e-3]}}}, "did you mean 'sac.lr'"),
+        ({"fixed": {"lr": 1e-3}}, "did you mean 'sac.lr'"),
         ({"grids": {"seed": [0]}}, "unknown key"),
         ({"grid": {"seed": []}}, "non-empty list"),
         ({"grid": {"seed": [0, 0]}}, "repeated"),
         ({"grid": {"seed": ["zero"]}}, "seed='zero': expected int"),
-        ({"grid": {"hidden_sizes": [[32, "x"]]}}, "hidden_sizes"),
+        ({"grid": {"sac.hidden_sizes": [[32, "x"]]}}, "hidden_sizes"),
         ({"grid": {"seed": [0]}, "fixed": {"seed": 1}}, "more than once"),
         ({"grid": {"torch_threads": [1, 2]}}, "cannot be swept"),
-        ({"sample": {"lr": {"normal": [0, 1]}}}, "one of"),
-        ({"sample": {"lr": {"loguniform": [0.0, 1e-3]}}}, "low > 0"),
-        ({"sample": {"lr": {"uniform": [1e-3, 1e-4]}}}, "low < high"),
-        ({"sample": {"batch_size": {"uniform": [32, 64]}}}, "randint or choice"),
+        ({"sample": {"sac.lr": {"normal": [0, 1]}}}, "one of"),
+        ({"sample": {"sac.lr": {"loguniform": [0.0, 1e-3]}}}, "low > 0"),
+        ({"sample": {"sac.lr": {"uniform": [1e-3, 1e-4]}}}, "low < high"),
+        ({"sample": {"sac.batch_size": {"uniform": [32, 64]}}}, "randint or choice"),
         ({"grid": {"seed": [0]}, "num_samples": 3}, "num_samples > 1"),
         ({"max_failures": -1}, "max_failures"),
     ],
@@ -82,7 +84,7 @@ def test_bad_search_spaces_are_rejected(doc, match):
 
 
 def test_invalid_trial_values_fail_before_any_training():
-    spec = SweepSpec.from_dict({"grid": {"policy": ["dirichlet", "beta"]}, "fixed": TINY})
+    spec = SweepSpec.from_dict({"grid": {"sac.policy": ["dirichlet", "beta"]}, "fixed": TINY})
     with pytest.raises(SweepError, match=r"invalid trial.*beta"):
         spec.check_trials()
     fixed = {k: v for k, v in TINY.items() if k != "warmup_steps"}
@@ -93,20 +95,20 @@ def test_invalid_trial_values_fail_before_any_training():
 
 def test_grid_points_and_param_space():
     spec = SweepSpec.from_dict({
-        "grid": {"seed": [0, 1, 2], "policy": ["dirichlet", "logistic-normal"],
-                 "hidden_sizes": [[32, 32], [64]]},
-        "fixed": {**{k: v for k, v in TINY.items() if k != "hidden_sizes"}, "lr": 3e-4},
-        "sample": {"initial_gap": {"uniform": [0.1, 0.5]}},
+        "grid": {"seed": [0, 1, 2], "sac.policy": ["dirichlet", "logistic-normal"],
+                 "sac.hidden_sizes": [[32, 32], [64]]},
+        "fixed": {**{k: v for k, v in TINY.items() if k != "sac.hidden_sizes"}, "sac.lr": 3e-4},
+        "sample": {"sac.entropy.initial_gap": {"uniform": [0.1, 0.5]}},
         "num_samples": 2,
     })  # fmt: skip
     points = list(spec.grid_points())
     assert len(points) == 12 and spec.check_trials() == 24
-    assert {(p["seed"], p["policy"], tuple(p["hidden_sizes"])) for p in points} == {
+    assert {(p["seed"], p["sac.policy"], tuple(p["sac.hidden_sizes"])) for p in points} == {
         (s, p, h) for s in (0, 1, 2) for p in ("dirichlet", "logistic-normal")
         for h in ((32, 32), (64,))
     }  # fmt: skip
-    assert all(p["lr"] == 3e-4 and "initial_gap" not in p for p in points)
-    assert train_config(points[0]).hidden_sizes in ((32, 32), (64,))
+    assert all(p["sac.lr"] == 3e-4 and "sac.entropy.initial_gap" not in p for p in points)
+    assert train_config(points[0]).sac.hidden_sizes in ((32, 32), (64,))
 
     class FakeTune:  # the param space is built from Tune's constructors, called like this
         @staticmethod
@@ -118,13 +120,15 @@ def test_grid_points_and_param_space():
             return ("uniform", lo, hi)
 
     space = spec.param_space(FakeTune)
-    assert space["seed"] == ("grid", [0, 1, 2]) and space["lr"] == 3e-4
-    assert space["initial_gap"] == ("uniform", 0.1, 0.5)
+    assert space["seed"] == ("grid", [0, 1, 2]) and space["sac.lr"] == 3e-4
+    assert space["sac.entropy.initial_gap"] == ("uniform", 0.1, 0.5)
 
 
 def test_values_are_coerced_to_the_field_types():
-    spec = SweepSpec.from_dict({"fixed": {"total_steps": 3e4, "lr": 1, "initial_gap": 0}})
-    assert spec.fixed == {"total_steps": 30000, "lr": 1.0, "initial_gap": 0.0}
+    spec = SweepSpec.from_dict(
+        {"fixed": {"total_steps": 3e4, "sac.lr": 1, "sac.entropy.initial_gap": 0}}
+    )
+    assert spec.fixed == {"total_steps": 30000, "sac.lr": 1.0, "sac.entropy.initial_gap": 0.0}
     with pytest.raises(SweepError, match="expected int"):
         SweepSpec.from_dict({"fixed": {"total_steps": 2.5}})
     with pytest.raises(SweepError, match="expected int"):
@@ -133,7 +137,7 @@ def test_values_are_coerced_to_the_field_types():
 
 @pytest.mark.parametrize("suffix", [".json", ".yaml"])
 def test_spec_files_and_command_line_overrides(tmp_path, suffix):
-    doc = {"grid": {"seed": [0, 1], "policy": ["dirichlet"]}, "fixed": {"total_steps": 100}}
+    doc = {"grid": {"seed": [0, 1], "sac.policy": ["dirichlet"]}, "fixed": {"total_steps": 100}}
     path = tmp_path / f"spec{suffix}"
     if suffix == ".yaml":
         yaml = pytest.importorskip("yaml")
@@ -144,11 +148,14 @@ def test_spec_files_and_command_line_overrides(tmp_path, suffix):
     args = sweep.build_parser().parse_args([
         "--out", str(tmp_path / "o"), "--spec", str(path), "--policies", "dirichlet",
         "gaussian-softmax", "--total-steps", "40", "--seed", "3",
-        "--grid", "hidden_sizes=[[32, 32], [64, 64]]", "--grid", "lr=1e-4,3e-4",
+        "--grid", "sac.hidden_sizes=[[32, 32], [64, 64]]", "--grid", "sac.lr=1e-4,3e-4",
     ])  # fmt: skip
     spec = sweep.spec_from_args(args)
-    assert spec.grid == {"policy": ["dirichlet", "gaussian-softmax"],
-                         "hidden_sizes": [[32, 32], [64, 64]], "lr": [1e-4, 3e-4]}  # fmt: skip
+    assert spec.grid == {
+        "sac.policy": ["dirichlet", "gaussian-softmax"],
+        "sac.hidden_sizes": [[32, 32], [64, 64]],
+        "sac.lr": [1e-4, 3e-4],
+    }
     assert spec.fixed == {"total_steps": 40, "seed": 3}  # the flag moved seed out of the grid
     bad = tmp_path / "bad.yaml"
     bad.write_text("grid: [unclosed\n")
@@ -163,7 +170,7 @@ def test_cli_reports_unknown_parameters_and_dry_runs(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         sweep.main(["--out", str(tmp_path / "o"), "--grid", "n_uavs=2,4", "--dry-run"])
     assert exc.value.code == 2
-    assert "unknown parameter 'n_uavs'" in capsys.readouterr().err
+    assert "unknown setting 'n_uavs'" in capsys.readouterr().err
     assert sweep.main(["--out", str(tmp_path / "o"), "--seeds", "0", "1", "--policies",
                        "dirichlet", "logistic-normal", *TINY_ARGS, "--dry-run"]) == 0  # fmt: skip
     assert "4 trials" in capsys.readouterr().out
@@ -291,9 +298,10 @@ def fake_run(
 ) -> Path:
     """A run directory with config.json, eval.csv (steps 20, 40, ...) and episodes.csv."""
     path.mkdir(parents=True)
-    config = TrainConfig(fleet_size=2, policy=policy, seed=seed, total_steps=total, lr=lr,
-                         eval_every=20).resolved().to_dict()  # fmt: skip
-    (path / "config.json").write_text(json.dumps({"config": config, "command": "fake"}))
+    config = TrainConfig(fleet_size=2, seed=seed, total_steps=total, eval_every=20,
+                         sac=SACConfig(policy=policy, lr=lr)).resolved().to_dict()  # fmt: skip
+    meta = {"format": RUN_FORMAT, "config": config, "command": "fake"}
+    (path / "config.json").write_text(json.dumps(meta))
     with (path / "eval.csv").open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["step", *agg.EVAL_KEYS])
@@ -340,10 +348,10 @@ def test_aggregate_splits_groups_by_varied_settings(tmp_path):
     fake_run(tmp_path / "b", 1, "dirichlet", [21.0, 31.0], lr=1e-4)
     fake_run(tmp_path / "c", 0, "dirichlet", [10.0, 12.0], lr=1e-3)
     doc = agg.summarize([agg.load_run(tmp_path / n) for n in "abc"])
-    assert doc["varying"] == ["lr"]
-    assert sorted((g["settings"]["lr"], len(g["seeds"])) for g in doc["groups"]) == [
+    assert doc["varying"] == ["sac.lr"]
+    assert sorted((g["settings"]["sac.lr"], len(g["seeds"])) for g in doc["groups"]) == [
         (1e-4, 2), (1e-3, 1)]  # fmt: skip
-    single = next(g for g in doc["groups"] if g["settings"]["lr"] == 1e-3)
+    single = next(g for g in doc["groups"] if g["settings"]["sac.lr"] == 1e-3)
     assert single["allocator_missions"]["ci95"] is None  # one seed: no interval, not a fake one
     assert "| 2 | dirichlet | 0.001 | 1 | 40 | 12.0 |" in agg.markdown_table(doc)
 
@@ -450,7 +458,7 @@ def reported_steps(trial: Path) -> list[int]:
 def finished_sweep(ray_local, tmp_path_factory):
     out = tmp_path_factory.mktemp("sweeps") / "main"
     spec = SweepSpec.from_dict(
-        {"grid": {"seed": [0, 1], "policy": ["dirichlet", "gaussian-softmax"]}, "fixed": TINY}
+        {"grid": {"seed": [0, 1], "sac.policy": ["dirichlet", "gaussian-softmax"]}, "fixed": TINY}
     )
     outcome = sweep.run_sweep(out, spec, command="test", verbose=0)
     return out, outcome
@@ -473,7 +481,7 @@ def test_sweep_completes_and_aggregates(finished_sweep, tmp_path):
     assert (out / "results" / "eval-n2.png").is_file()
     # A trial's run directory is exactly what `allocator.train` makes for its config.
     run = next(p for p in agg.find_runs([out]) if "n2-gaussian-softmax-s1" in str(p))
-    plain = train(tiny_config(seed=1, policy="gaussian-softmax"), tmp_path / "plain")
+    plain = train(tiny_config(seed=1, **{"sac.policy": "gaussian-softmax"}), tmp_path / "plain")
     assert_same_run(plain, run)
 
 

@@ -22,26 +22,27 @@ from script_modules import load_script
 
 from allocator import evaluate as evaluate_cli
 from allocator import train as train_mod
-from allocator.checkpoint import LEGACY_CONFIG_DEFAULTS, load_policy
-from allocator.cli import add_dataclass_arguments, dataclass_from_args
+from allocator.checkpoint import load_policy
+from allocator.cli import add_config_arguments, from_flat, given_settings
 from allocator.export import export
+from allocator.features import FeatureConfig
 from allocator.policy import AllocatorPolicy
 from allocator.run_directory import RunDirectory
-from allocator.sac import SACAgent
+from allocator.sac import SACAgent, SACConfig
 from baselines.harness import evaluate
 from baselines.registry import make_policy
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = [
-    "--fleet-size", "2", "--warmup-steps", "20", "--batch-size", "32", "--num-envs", "2",
+    "--fleet-size", "2", "--warmup-steps", "20", "--sac.batch-size", "32", "--num-envs", "2",
     "--eval-every", "20", "--eval-episodes", "4", "--checkpoint-every", "20", "--log-every", "10",
-    "--hidden-sizes", "32", "32", "--buffer-size", "5000", "--bc-updates", "20",
+    "--sac.hidden-sizes", "32", "32", "--sac.buffer-size", "5000", "--bc-updates", "20",
     "--actor-delay", "10",
 ]  # fmt: skip
 
 
-PAPER_SETUP = ["--action", "direct", "--lr", "1e-4", "--actor-lr", "1e-4", "--warmup-policy",
-               "random", "--actor-delay", "0"]  # fmt: skip
+PAPER_SETUP = ["--features.action", "direct", "--sac.lr", "1e-4", "--sac.actor-lr", "1e-4",
+               "--warmup-policy", "random", "--actor-delay", "0"]  # fmt: skip
 
 
 def run(out: Path, steps: int, *extra: str) -> Path:
@@ -66,11 +67,15 @@ def test_cli_smoke_run_writes_everything(tmp_path):
                  "training_curve.png"):  # fmt: skip
         assert (out / name).is_file(), name
     meta = json.loads((out / "config.json").read_text())
-    assert meta["config"]["fleet_size"] == 2 and meta["config"]["hidden_sizes"] == [32, 32]
+    assert meta["config"]["fleet_size"] == 2 and meta["config"]["sac"]["hidden_sizes"] == [32, 32]
     assert meta["config"]["reward_scale"] == pytest.approx(0.01)
     assert len((out / "eval.csv").read_text().splitlines()) == 3  # header + steps 20 and 40
     agent, features, cfg = load_policy(out / "best.pt")
-    assert agent.act_dim == 2 and features.n_uavs == 2 and cfg["policy"] == "dirichlet"
+    assert agent.act_dim == 2 and features.n_uavs == 2 and cfg["sac"]["policy"] == "dirichlet"
+    # config.json holds the resolved config, every field: it rebuilds the run's TrainConfig
+    config = train_mod.TrainConfig.from_dict(meta["config"])
+    assert config.to_dict() == meta["config"] and config.features.n_uavs == 2
+    assert config.sac.symmetric_start is True and config.sac.hidden_sizes == (32, 32)
     # step 20 is still the critic burn-in (0 updates): best.pt is the policy the actor learned
     assert torch.load(out / "best.pt", weights_only=True)["step"] == 40
     # last.pt is a policy too, with the same action mapping (prior included) as best.pt
@@ -82,8 +87,8 @@ def test_cli_smoke_run_writes_everything(tmp_path):
 
 
 def test_the_end_of_a_run_says_when_best_pt_is_below_its_starting_policy(tmp_path):
-    config = {"warmup_steps": 1000, "updates_per_step": 1, "actor_delay": 3000,
-              "action": "residual"}  # fmt: skip
+    config = {"warmup_steps": 1000, "updates_per_step": 1, "actor_delay": 3000, "bc_updates": 0,
+              "features": {"action": "residual"}}  # fmt: skip
     run_dir = RunDirectory(tmp_path, config)
     # steps 2000 and 4000 are the critic burn-in (the prior); 6000 on is the learned actor
     run_dir.append_csv("eval.csv", ["step", "allocator_missions_mean"],
@@ -115,10 +120,12 @@ def test_script_entry_point_runs_as_a_file(tmp_path):
 
 def test_behaviour_cloning_starts_sac_from_the_warmup_policy(tmp_path):
     """Cloning the warm-up actions makes the actor's deterministic action the prognostic shares."""
-    cfg = train_mod.TrainConfig(fleet_size=3, total_steps=1, warmup_steps=50, batch_size=64,
-                                hidden_sizes=(64, 64), buffer_size=1000, bc_updates=2000,
-                                warmup_policy="prognostic", action="direct", lr=1e-4,
-                                actor_lr=None)  # fmt: skip
+    cfg = train_mod.TrainConfig(
+        fleet_size=3, total_steps=1, warmup_steps=50, bc_updates=2000, warmup_policy="prognostic",
+        sac=SACConfig(batch_size=64, hidden_sizes=(64, 64), buffer_size=1000, lr=1e-4,
+                      actor_lr=None),
+        features=FeatureConfig(action="direct"),
+    )  # fmt: skip
     cfg = cfg.resolved()
     trainer = train_mod.Trainer(cfg, RunDirectory.create(tmp_path / "r", cfg.to_dict(), "test"))
     trainer.start()
@@ -225,39 +232,37 @@ def test_a_run_interrupted_after_its_checkpoint_resumes_to_the_same_logs(
     assert_same_logs(whole, part)
 
 
-def test_a_run_from_before_residual_actions_resumes_as_it_was_trained(tmp_path):
-    """Configs without the newer fields resume with the values they were trained with
-    (direct actions, one learning rate, no burn-in), not with today's defaults."""
-    legacy = PAPER_SETUP  # actor_lr 1e-4 = lr: what the stripped actor_lr (None) means
-    whole = run(tmp_path / "whole", 60, *legacy)
-    part = run(tmp_path / "part", 40, *legacy)
-    for key in LEGACY_CONFIG_DEFAULTS:  # what an old run directory lacks
-        meta = json.loads((part / "config.json").read_text())
-        del meta["config"][key]
-        (part / "config.json").write_text(json.dumps(meta))
-        state = torch.load(part / "last.pt", weights_only=True)
-        del state["config"][key]
-        torch.save(state, part / "last.pt")
-    train_mod.main(["--resume", str(part), "--total-steps", "60"])
-    assert_same_weights(actor_weights(whole), actor_weights(part))
-    assert (whole / "eval.csv").read_text() == (part / "eval.csv").read_text()
-
-
-def test_a_residual_run_from_before_the_tuned_prior_resumes_on_its_prior(tmp_path):
-    """A residual run whose config predates ``prior`` was trained on wear_aware: resuming it
-    (and loading its last.pt) must keep that prior, not pick up wear_aware_tuned."""
-    whole = run(tmp_path / "whole", 60, "--prior", "wear_aware")
-    part = run(tmp_path / "part", 40, "--prior", "wear_aware")
+def test_a_run_directory_of_an_earlier_version_is_refused_by_name(tmp_path, capsys):
+    """Earlier versions wrote a flat config without a format: it is not guessed at."""
+    part = run(tmp_path / "part", 40)
     meta = json.loads((part / "config.json").read_text())
-    del meta["config"]["prior"]
+    flat = {"config": {"fleet_size": 2, "policy": "dirichlet", "lr": 3e-4}, "command": "x"}
+    for old in (flat, {**meta, "format": "uav-fleet-rl/run/1"}):
+        (part / "config.json").write_text(json.dumps(old))
+        with pytest.raises(SystemExit):
+            train_mod.main(["--resume", str(part), "--total-steps", "60"])
+        err = capsys.readouterr().err
+        assert "earlier version of uav-fleet-rl" in err and "config.json" in err
+
+
+def test_a_config_json_missing_a_field_is_refused_by_name(tmp_path, capsys):
+    part = run(tmp_path / "part", 40)
+    meta = json.loads((part / "config.json").read_text())
+    del meta["config"]["sac"]["entropy"]["gap_max"]
     (part / "config.json").write_text(json.dumps(meta))
-    state = torch.load(part / "last.pt", weights_only=True)
-    del state["config"]["prior"]
-    torch.save(state, part / "last.pt")
-    assert load_policy(part / "last.pt")[1].prior == "wear_aware"
-    train_mod.main(["--resume", str(part), "--total-steps", "60"])
-    assert_same_weights(actor_weights(whole), actor_weights(part))
-    assert (whole / "eval.csv").read_text() == (part / "eval.csv").read_text()
+    with pytest.raises(SystemExit):
+        train_mod.main(["--resume", str(part), "--total-steps", "60"])
+    assert "missing 'gap_max'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kind", ["last.pt", "best.pt"])
+def test_a_checkpoint_of_an_earlier_format_is_refused_by_name(tmp_path, kind):
+    out = run(tmp_path / "run", 40)
+    state = torch.load(out / kind, weights_only=True)
+    old = {"last.pt": "uav-fleet-rl/train-state/2", "best.pt": "uav-fleet-rl/policy/1"}[kind]
+    torch.save({**state, "format": old}, out / kind)
+    with pytest.raises(ValueError, match="earlier version of uav-fleet-rl"):
+        load_policy(out / kind)
 
 
 def test_existing_run_directory_is_never_overwritten(tmp_path):
@@ -271,21 +276,34 @@ def test_existing_run_directory_is_never_overwritten(tmp_path):
 @pytest.mark.parametrize(
     "args, match",
     [
-        (["--batch-size", "64", "--buffer-size", "32"], "batch_size"),
-        (["--tau", "0"], "tau"),
-        (["--tau", "1.5"], "tau"),
-        (["--lr", "-0.001"], "lr"),
-        (["--policy", "beta"], "policy"),
+        (["--sac.batch-size", "64", "--sac.buffer-size", "32"], "batch_size"),
+        (["--sac.tau", "0"], "tau"),
+        (["--sac.tau", "1.5"], "tau"),
+        (["--sac.lr", "-0.001"], "lr"),
+        (["--sac.policy", "beta"], "policy"),
         (["--fleet-size", "1"], "fleet_size"),
         (["--warmup-steps", "5"], "warm-up"),
         (["--warmup-policy", "expert"], "warmup_policy"),
-        (["--features", "hidden_state", "--warmup-policy", "random"], "feature kind"),
-        (["--features", "state", "--warmup-policy", "prognostic"], "needs features"),
-        (["--features", "state", "--warmup-policy", "random", "--bc-updates", "-1"], "bc_updates"),
-        (["--action", "relative"], "action 'relative'"),
-        (["--features", "state"], "features must be 'prognostic'"),
+        (["--features.kind", "hidden_state", "--warmup-policy", "random"], "feature kind"),
+        (
+            [
+                "--features.kind",
+                "state",
+                "--features.action",
+                "direct",
+                "--warmup-policy",
+                "prognostic",
+            ],
+            "needs features.kind",
+        ),
+        (
+            ["--features.kind", "state", "--features.action", "direct", "--bc-updates", "-1"],
+            "bc_updates",
+        ),
+        (["--features.action", "relative"], "action 'relative'"),
+        (["--features.kind", "state"], "features must be 'prognostic'"),
         (["--actor-delay", "-1"], "actor_delay"),
-        (["--actor-lr", "-0.00001"], "actor_lr"),
+        (["--sac.actor-lr", "-0.00001"], "actor_lr"),
         # refused before the run directory exists, not by the trainer inside it
         (["--seed", "-1"], "seed must be >= 0"),
         (["--eval-seed", "-1"], "eval_seed must be >= 0"),
@@ -293,15 +311,15 @@ def test_existing_run_directory_is_never_overwritten(tmp_path):
         (["--reward-scale", "-1"], "reward_scale must be > 0"),
         (["--reward-scale", "nan"], "reward_scale must be a finite number"),
         (["--reward-scale", "0"], "reward_scale must be > 0"),  # not replaced by the default
-        (["--lr", "inf"], "lr must be a finite number"),
-        (["--actor-lr", "inf"], "actor_lr must be a finite number"),
-        (["--gamma", "nan"], "gamma must be a finite number"),
-        (["--initial-alpha", "inf"], "initial_alpha must be a finite number"),
+        (["--sac.lr", "inf"], "lr must be a finite number"),
+        (["--sac.actor-lr", "inf"], "actor_lr must be a finite number"),
+        (["--sac.gamma", "nan"], "gamma must be a finite number"),
+        (["--sac.initial-alpha", "inf"], "initial_alpha must be a finite number"),
         (["--max-distance", "0"], "max_distance"),  # was a ZeroDivisionError
         (["--max-distance", "inf"], "max_distance"),
         (["--warmup-concentration", "inf"], "warmup_concentration"),
-        (["--hidden-sizes", "1000000000"], "parameters"),  # refused before allocating
-        (["--buffer-size", "1000000000000"], "GiB of replay memory"),  # was a mid-run failure
+        (["--sac.hidden-sizes", "1000000000"], "parameters"),  # refused before allocating
+        (["--sac.buffer-size", "1000000000000"], "GiB of replay memory"),  # was a mid-run failure
     ],
 )
 def test_invalid_hyperparameters_are_rejected(tmp_path, capsys, args, match):
@@ -378,7 +396,7 @@ def test_resume_rejects_a_missing_or_foreign_directory(tmp_path, capsys):
 def test_resume_refuses_to_change_the_config(tmp_path, capsys):
     out = run(tmp_path / "run", 40)
     with pytest.raises(SystemExit):
-        train_mod.main(["--resume", str(out), "--lr", "0.1"])
+        train_mod.main(["--resume", str(out), "--sac.lr", "0.1"])
     assert "--resume takes only --total-steps" in capsys.readouterr().err
 
 
@@ -427,7 +445,7 @@ def test_two_uav_allocator_beats_equal_split(tmp_path):
     the 2-UAV allocator beats the equal split, paired CI > 0."""
     out = tmp_path / "n2"
     args = ["--fleet-size", "2", "--total-steps", "6000", "--eval-every", "2000",
-            "--eval-episodes", "100", "--hidden-sizes", "64", "64", "--out", str(out),
+            "--eval-episodes", "100", "--sac.hidden-sizes", "64", "64", "--out", str(out),
             *PAPER_SETUP]  # fmt: skip
     train_mod.main(args)
     policy = AllocatorPolicy.from_checkpoint(out / "best.pt")
@@ -458,7 +476,7 @@ def test_critic_resolution_script_compares_critic_and_true_action_effects(tmp_pa
     export(out / "best.pt", slim)
     with pytest.raises(ValueError, match="slim checkpoint"):
         critic_resolution.measure(slim, episodes=2, actions=2, seed=0, fractions=[0.0])
-    direct = run(tmp_path / "direct", 40, "--action", "direct")
+    direct = run(tmp_path / "direct", 40, "--features.action", "direct")
     with pytest.raises(ValueError, match="not residual"):
         critic_resolution.measure(direct / "last.pt", episodes=2, actions=2, seed=0,
                                   fractions=[0.0])  # fmt: skip
@@ -468,68 +486,43 @@ def test_critic_resolution_script_compares_critic_and_true_action_effects(tmp_pa
                                               ("wear_aware", "wear_aware_tuned")])  # fmt: skip
 def test_an_untrained_residual_allocator_flies_exactly_its_prior(prior, other):
     """Symmetric start + residual actions: before any update the allocator is its prior."""
-    cfg = train_mod.TrainConfig(fleet_size=3, hidden_sizes=(16,), prior=prior).resolved()
+    cfg = train_mod.TrainConfig(
+        fleet_size=3, sac=SACConfig(hidden_sizes=(16,)), features=FeatureConfig(prior=prior)
+    ).resolved()
     agent = SACAgent(cfg.feature_config().obs_dim, 3, cfg.sac_config(), seed=0)
     allocator = AllocatorPolicy(agent, cfg.feature_config())
     assert_flies_exactly(allocator, make_policy(prior), 3, unlike=make_policy(other))
 
 
-def test_select_pretrained_keeps_priors_apart_and_spells_out_the_legacy_one(tmp_path, capsys):
+def test_select_pretrained_keeps_priors_apart_and_writes_the_recorded_commands(tmp_path, capsys):
     select = load_script("select_pretrained")
     runs = tmp_path / "runs"
     run(runs / "tuned", 40)
-    legacy = run(runs / "legacy", 40, "--prior", "wear_aware", "--seed", "1")
+    other = run(runs / "other", 40, "--features.prior", "wear_aware", "--seed", "1")
     with pytest.raises(SystemExit):  # one file name per fleet size: which prior would it be?
         select.main([str(runs), "--out", str(tmp_path / "out")])
     assert "several priors" in capsys.readouterr().err
     shutil.rmtree(runs / "tuned")
-    meta = json.loads((legacy / "config.json").read_text())
-    del meta["config"]["prior"]  # a run from before the tuned prior, made by this command:
-    meta["command"] = "python allocator/train.py --fleet-size 2 --seed 1 --out runs/legacy"
-    (legacy / "config.json").write_text(json.dumps(meta))
     select.main([str(runs), "--out", str(tmp_path / "out")])
     readme = (tmp_path / "out" / "README.md").read_text()
     assert (tmp_path / "out" / "uav_fleet_v0-n2.pt").is_file()
-    command = next(line for line in readme.splitlines() if "uav_fleet_v0-n2.pt" in line)
-    command = command.split("`")[3]
-    assert command.startswith("python allocator/train.py --fleet-size 2 --seed 1 --out runs/legacy")
-    assert "--prior wear_aware " in command
-    # the spelled-out command trains this very run today: every setting it left to a default
-    # that has changed since (or that did not exist yet) is written in
-    assert config_of(command) == {**meta["config"], "prior": "wear_aware"}
+    assert "from_pretrained" in readme  # the loading instructions survive a regeneration
+    line = next(line for line in readme.splitlines() if "uav_fleet_v0-n2.pt" in line)
+    command = line.split("`")[3]
+    meta = json.loads((other / "config.json").read_text())
+    assert config_of(command) == meta["config"]  # the command as run, --out made portable
+    assert command.endswith("--out runs/other --features.prior wear_aware --seed 1")
+    assert str(tmp_path) not in readme  # no absolute path of this machine
 
 
 def config_of(command: str) -> dict:
     """The resolved TrainConfig that ``python allocator/train.py ...`` would train today."""
     parser = argparse.ArgumentParser()
     parser.add_argument("--out")
-    add_dataclass_arguments(parser, train_mod.TrainConfig)
+    add_config_arguments(parser, train_mod.TrainConfig)
     args = parser.parse_args(shlex.split(command)[2:])
-    return dataclass_from_args(train_mod.TrainConfig, args).resolved().to_dict()
-
-
-def test_the_command_of_a_run_from_before_residual_actions_is_spelled_out(tmp_path):
-    select = load_script("select_pretrained")
-    config = json.loads((run(tmp_path / "r", 40) / "config.json").read_text())["config"]
-    for name in ("warmup_policy", "warmup_concentration", "bc_updates", "action", "actor_lr",
-                 "actor_delay", "prior"):  # fmt: skip
-        del config[name]  # fields that came later: the run had LEGACY_CONFIG_DEFAULTS
-    config["lr"] = 1e-4
-    want = {**LEGACY_CONFIG_DEFAULTS, **config, "actor_lr": 1e-4}
-    want["prior"] = "wear_aware_tuned"  # unused by direct actions, so not spelled out
-    # an --out whose path holds words that look like options, then no --out (a default name)
-    for given in ("allocator/train.py --fleet-size 2 --out 'runs/a --out b --lr 3'",
-                  "allocator/train.py --fleet-size 2"):  # fmt: skip
-        meta = {"config": config, "command": given}
-        command = select.reproducing_command(meta)
-        assert shlex.split(command)[: len(shlex.split(given)) + 1] == [
-            "python",
-            *shlex.split(given),
-        ]
-        assert "--prior" not in command and config_of(command) == want
-    del config["seed"]
-    with pytest.raises(ValueError, match="no seed"):
-        select.reproducing_command(meta)
+    given = given_settings(train_mod.TrainConfig, args)
+    return from_flat(train_mod.TrainConfig, given).resolved().to_dict()
 
 
 @pytest.mark.parametrize(
@@ -594,8 +587,42 @@ def test_evaluate_help_describes_episodes_and_seed(capsys):
 
 def test_last_pt_holds_only_the_filled_replay_rows(tmp_path):
     """A capacity of 10^6 costs no disk: last.pt saves buffer.size rows (2 fleets x 40 steps)."""
-    out = run(tmp_path / "run", 40, "--buffer-size", "1000000")
+    out = run(tmp_path / "run", 40, "--sac.buffer-size", "1000000")
     buffer = torch.load(out / "last.pt", weights_only=True)["agent"]["buffer"]
     assert buffer["capacity"] == 1_000_000 and buffer["size"] == 80
     assert all(buffer[k].shape[0] == 80 for k in ("obs", "action", "reward", "next_obs"))
     assert (out / "last.pt").stat().st_size < 2_000_000
+
+
+def pretrained_rows() -> list[tuple[str, str]]:
+    readme = (REPO / "allocator" / "pretrained" / "README.md").read_text()
+    rows = [line.split("`") for line in readme.splitlines() if line.startswith("| `uav_fleet")]
+    return [(cells[1], cells[3]) for cells in rows]
+
+
+def test_every_pretrained_checkpoint_has_a_row():
+    names = {name for name, _ in pretrained_rows()}
+    assert names == {p.name for p in (REPO / "allocator" / "pretrained").glob("*.pt")}
+
+
+@pytest.mark.parametrize(
+    ("name", "command"), pretrained_rows(), ids=[n for n, _ in pretrained_rows()]
+)
+def test_a_pretrained_checkpoints_command_trains_its_recorded_config(name, command):
+    """The command in allocator/pretrained/README.md, run today, trains the very config the
+    checkpoint holds (every field explicit; a resume only extends total_steps)."""
+    state = torch.load(REPO / "allocator" / "pretrained" / name, weights_only=True)
+    assert state["format"] == "uav-fleet-rl/policy/2"
+    first, *resumed = command.split(" && ")
+    want = dict(state["train_config"])
+    if resumed:
+        words = shlex.split(resumed[0])
+        want["total_steps"] = int(words[words.index("--total-steps") + 1])
+        got = {**config_of(first), "total_steps": want["total_steps"]}
+    else:
+        got = config_of(first)
+    assert got == want
+    out = shlex.split(first)[shlex.split(first).index("--out") + 1]
+    assert state["exported_from"] == f"{out}/best.pt"
+    agent, features, _ = load_policy(REPO / "allocator" / "pretrained" / name)
+    assert features.to_dict() == want["features"] and agent.config.to_dict() == want["sac"]

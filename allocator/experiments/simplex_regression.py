@@ -128,10 +128,15 @@ def run_one(spec: RunSpec, csv_path: str | os.PathLike | None = None) -> dict:
         hidden_sizes=s.hidden_sizes,
         gamma=0.0,
         lr=spec.lr,
+        actor_lr=None,  # the paper's one learning rate for every network (Table 1)
         batch_size=s.batch_size,
         buffer_size=s.warmup + s.updates * s.samples_per_update,
         entropy=EntropyScheduleConfig(
-            mode=s.entropy_mode, patience=s.entropy_patience, timeout=s.entropy_timeout
+            mode=s.entropy_mode,
+            initial_gap=0.25,  # the committed figures' gap, finer than the fleet's default
+            gap_step=0.25,
+            patience=s.entropy_patience,
+            timeout=s.entropy_timeout,
         ),
     )
     agent = SACAgent(s.k - 1, s.k, config, seed=spec.seed)

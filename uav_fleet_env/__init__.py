@@ -1,6 +1,7 @@
 """uav_fleet_env: health-aware task allocation for UAV fleets (PettingZoo + Gymnasium).
 
 - ``uav_fleet_v0``: the multi-agent PettingZoo env (one agent per UAV).
+- ``uav_fleet_v1``: the same fleet with failures, repairs and preventive maintenance.
 - ``UAVFleetAllocationEnv``: the centralized single-agent Gymnasium view of the same fleet.
 - ``SimplexRegressionEnv``: the paper's simplex regression task.
 - ``core``: the vectorised numpy simulator underneath all of them.
@@ -9,7 +10,7 @@
 import gymnasium
 import pettingzoo
 
-from . import uav_fleet_v0
+from . import uav_fleet_v0, uav_fleet_v1
 from .allocation_env import UAVFleetAllocationEnv
 from .core import DegradationParams, FleetSimulator, MissionParams, episode_seeds
 
@@ -22,6 +23,7 @@ __all__ = [
     "__version__",
     "episode_seeds",
     "uav_fleet_v0",
+    "uav_fleet_v1",
 ]
 
 # id: (entry_point, vector_entry_point): gym.make_vec uses the native vector env where there is one
@@ -45,3 +47,7 @@ if hasattr(pettingzoo, "register"):
         "parallel", "uav_fleet/UAVFleet-v0", "uav_fleet_env.uav_fleet_v0:parallel_env"
     )
     pettingzoo.register("aec", "uav_fleet/UAVFleet-v0", "uav_fleet_env.uav_fleet_v0:env")
+    pettingzoo.register(
+        "parallel", "uav_fleet/UAVFleet-v1", "uav_fleet_env.uav_fleet_v1:parallel_env"
+    )
+    pettingzoo.register("aec", "uav_fleet/UAVFleet-v1", "uav_fleet_env.uav_fleet_v1:env")

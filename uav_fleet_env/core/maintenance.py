@@ -1,0 +1,790 @@
+"""Fleets whose availability changes: failure, corrective repair, preventive maintenance.
+
+:class:`MaintainedFleets` steps ``B`` fleets of ``N`` UAVs in lockstep, one mission per call, with
+arrays shaped ``(B, N, C)`` like :class:`~uav_fleet_env.core.FleetSimulator`, whose model it reuses
+per component unchanged: the same wear integration (:func:`~.dynamics.integrate_mission`), the
+same :class:`~.params.DegradationParams`, :class:`~.params.MissionParams` and
+:class:`~.params.ComponentLayout`, the same missions and wear noise for a given episode seed. What
+it adds is a life for the fleet after a failure: UAVs are *up* or *down* (in repair, in
+maintenance, queued for the hangar, or lost for good), and the episode runs ``horizon`` missions.
+The environment ``uav_fleet_v1`` is a batch of one of it; its module docstring is the full
+specification of the rules (order of events in a step, costs, renewals, the hangar queue).
+
+**Status of a UAV** (:attr:`MaintainedFleets.status`, int8): ``UP`` (0) flies; ``REPAIR`` (1) and
+``MAINTENANCE`` (2) hold a hangar slot, for ``clock`` more missions; ``QUEUED`` (3) failed and
+waits for a slot (FIFO); ``LOST`` (4) failed where failures are not repaired (``repair_time`` is
+None), never back.
+
+**Random streams.** An episode seed spawns four streams: the fleet, the missions and the noise (the
+very streams of ``FleetSimulator``: a v1 episode meets the fleet and the missions of the v0
+episode of the same seed) and the *renewal* stream, whose child ``i`` is UAV ``i``'s own: its
+``k``-th renewal (of any kind) uses the ``k``-th draw of that stream, and every draw is a whole new
+UAV as :func:`~.streams.draw_fleets` draws one (initial healths, thresholds, severities, ``C``
+components), whatever part of it is used. None of the streams depends on the actions, so every
+policy meets the same missions, noise and new parts (common random numbers).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import heapq
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .dynamics import integrate_mission
+from .params import (
+    ComponentLayout,
+    DegradationParams,
+    MissionParams,
+    _is_real,
+    check_int,
+    check_real,
+    coerce,
+)
+from .simulator import BYTES_PER_COMPONENT, MAX_BATCH_BYTES, check_fleet_memory
+from .streams import MissionNoiseStreams, SeedLike, _legs, _readonly, draw_fleets
+
+UP, REPAIR, MAINTENANCE, QUEUED, LOST = 0, 1, 2, 3, 4
+STATUS_NAMES = ("up", "repair", "maintenance", "queued", "lost")
+
+MAINTENANCE_BYTES_PER_COMPONENT = 64
+"""Estimated memory per component beyond ``BYTES_PER_COMPONENT``: the renewal mask and the
+temporaries of the masked allocation and the range cap."""
+MAINTENANCE_BYTES_PER_UAV = 128
+"""Estimated memory per UAV of the availability arrays (status, clock, ticket, renewals, ...)."""
+
+
+def _check_optional_int(name: str, value: Any) -> int | None:
+    return None if value is None else check_int(name, value)
+
+
+def _check_cost(name: str, value: Any) -> float:
+    v = check_real(name, value)
+    if v < 0:
+        raise ValueError(f"{name}={v} must be >= 0 (a cost, in distance units)")
+    return v
+
+
+def _check_range(value: Any) -> float:
+    """``uav_range``: a real number > 0; ``inf`` (no cap) is allowed, NaN is not."""
+    if _is_real(value) and not isinstance(value, int) and math.isinf(float(value)):
+        if float(value) > 0:
+            return math.inf
+        raise ValueError(f"uav_range={value!r} must be > 0 (inf: no range cap)")
+    v = check_real("uav_range", value)
+    if not v > 0:
+        raise ValueError(f"uav_range={v} must be > 0 (inf: no range cap)")
+    return v
+
+
+@dataclass(frozen=True)
+class MaintenanceParams:
+    """The maintenance regime of a fleet (the scenario). Every field is required: the named sets
+    live in :data:`SCENARIOS` only; build one with :func:`scenario_params`."""
+
+    horizon: int
+    """Missions per episode (truncation), >= 1."""
+    repair_time: int | None
+    """Missions a failed UAV spends in the hangar once it has a slot, >= 1; None: a failed UAV is
+    lost for good (``attrition``)."""
+    repair_cost: float
+    """Cost of each failure (distance units), >= 0; paid in the failing mission (also when the
+    UAV is lost)."""
+    maintenance_time: int | None
+    """Missions of preventive maintenance, >= 1 and < ``repair_time``; None: no preventive
+    maintenance (requests are ignored)."""
+    maintenance_cost: float
+    """Cost of each preventive maintenance (distance units), >= 0; paid when it starts."""
+    hangar_slots: int | None
+    """UAVs in the hangar (repair or maintenance) at once, >= 1; None: unlimited."""
+    uav_range: float
+    """Distance one UAV flies at most per mission, > 0; ``inf``: no cap."""
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__  # frozen: store the validated, normalised values
+        set_(self, "horizon", check_int("horizon", self.horizon))
+        set_(self, "repair_time", _check_optional_int("repair_time", self.repair_time))
+        set_(
+            self, "maintenance_time", _check_optional_int("maintenance_time", self.maintenance_time)
+        )
+        set_(self, "hangar_slots", _check_optional_int("hangar_slots", self.hangar_slots))
+        set_(self, "repair_cost", _check_cost("repair_cost", self.repair_cost))
+        set_(self, "maintenance_cost", _check_cost("maintenance_cost", self.maintenance_cost))
+        set_(self, "uav_range", _check_range(self.uav_range))
+        m, r = self.maintenance_time, self.repair_time
+        if m is not None and r is not None and m >= r:
+            raise ValueError(
+                f"maintenance_time={m} must be < repair_time={r}: preventive maintenance is "
+                "the quicker visit"
+            )
+
+    @property
+    def preventive(self) -> bool:
+        """Whether preventive maintenance exists (``maintenance_time`` is not None)."""
+        return self.maintenance_time is not None
+
+    @property
+    def repairable(self) -> bool:
+        """Whether failed UAVs are repaired (``repair_time`` is not None), else lost."""
+        return self.repair_time is not None
+
+    @property
+    def back_scale(self) -> int:
+        """What ``missions until back`` is divided by in observations: ``repair_time``, else
+        ``maintenance_time``, else 1."""
+        return self.repair_time or self.maintenance_time or 1
+
+
+SCENARIOS: dict[str, MaintenanceParams] = {
+    # Placeholders, to be calibrated (by a script, here and only here).
+    "attrition": MaintenanceParams(
+        horizon=1000, repair_time=None, repair_cost=0.0, maintenance_time=None,
+        maintenance_cost=0.0, hangar_slots=None, uav_range=math.inf,
+    ),
+    "repair": MaintenanceParams(
+        horizon=300, repair_time=10, repair_cost=400.0, maintenance_time=None,
+        maintenance_cost=0.0, hangar_slots=None, uav_range=math.inf,
+    ),
+    "maintenance": MaintenanceParams(
+        horizon=300, repair_time=10, repair_cost=400.0, maintenance_time=3,
+        maintenance_cost=50.0, hangar_slots=1, uav_range=80.0,
+    ),
+}  # fmt: skip
+"""The named scenarios: ``attrition`` (failed UAVs are lost; the episode ends when none is left),
+``repair`` (corrective repair only, unlimited hangar), ``maintenance`` (repair and preventive
+maintenance sharing one hangar slot, a range cap per UAV)."""
+
+DEFAULT_SCENARIO = "maintenance"
+
+
+def scenario_params(name: str = DEFAULT_SCENARIO, **overrides: Any) -> MaintenanceParams:
+    """The parameters of scenario ``name`` with some fields replaced (validated again).
+
+    An unknown scenario is a ``ValueError`` and an unknown field a ``TypeError``, both with a
+    did-you-mean hint.
+    """
+    if not isinstance(name, str):
+        raise TypeError(f"scenario must be a str, one of {sorted(SCENARIOS)}, got {name!r}")
+    if name not in SCENARIOS:
+        hint = difflib.get_close_matches(name, list(SCENARIOS), n=1)
+        extra = f"; did you mean {hint[0]!r}?" if hint else ""
+        raise ValueError(f"unknown scenario {name!r}{extra} (choose one of {sorted(SCENARIOS)})")
+    known = [f.name for f in dataclasses.fields(MaintenanceParams)]
+    for key in overrides:
+        if key not in known:
+            hint = difflib.get_close_matches(str(key), known, n=1)
+            extra = f"; did you mean {hint[0]!r}?" if hint else ""
+            raise TypeError(f"unknown maintenance parameter {key!r}{extra} (valid: {known})")
+    return dataclasses.replace(SCENARIOS[name], **overrides)
+
+
+def spawn_maintained_streams(
+    seed: SeedLike,
+) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator, np.random.SeedSequence]:
+    """(fleet, mission, noise) generators of an episode, as :func:`~.streams.spawn_streams` makes
+    them, and the root of its renewal streams (child ``i``: UAV ``i``'s)."""
+    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    kids = ss.spawn(4)
+    fleet, mission, noise = (np.random.Generator(np.random.PCG64(s)) for s in kids[:3])
+    return fleet, mission, noise, kids[3]
+
+
+def _uav_stream(root: np.random.SeedSequence, i: int) -> np.random.Generator:
+    """UAV ``i``'s renewal generator: ``root.spawn(N)[i]``, without spawning the others."""
+    child = np.random.SeedSequence(
+        root.entropy, spawn_key=(*root.spawn_key, i), pool_size=root.pool_size
+    )
+    return np.random.Generator(np.random.PCG64(child))
+
+
+@dataclass
+class MaintenanceOutcome:
+    """What one mission did to each fleet of the batch (arrays ``(B,)`` or ``(B, N)``)."""
+
+    reward: np.ndarray
+    """(B,) ``mission_reward - repair_costs - maintenance_costs``."""
+    mission_reward: np.ndarray
+    """(B,) covered distance if no flying UAV failed in the mission, else 0."""
+    repair_costs: np.ndarray
+    """(B,) ``repair_cost`` times the failures of this mission."""
+    maintenance_costs: np.ndarray
+    """(B,) ``maintenance_cost`` times the maintenance visits started this mission."""
+    distance: np.ndarray
+    """(B,) the mission's total distance D."""
+    cruise_fraction: np.ndarray
+    """(B,) the mission's cruise fraction p."""
+    covered: np.ndarray
+    """(B,) distance flown in total: ``sum_i min(a_i D, uav_range)`` (0 if no UAV flew)."""
+    share: np.ndarray
+    """(B, N) the allocation used: over the UAVs that flew (0 for the others)."""
+    hover: np.ndarray
+    """(B, N) hover distance each UAV flew."""
+    cruise: np.ndarray
+    """(B, N) cruise distance each UAV flew."""
+    flown: np.ndarray
+    """(B, N) distance each UAV flew, ``min(a_i D, uav_range)``."""
+    flew: np.ndarray
+    """(B, N) bool: the UAV was up and flew this mission (after maintenance requests)."""
+    failed: np.ndarray
+    """(B, N) bool: the UAV failed in this mission."""
+    failed_component: np.ndarray
+    """(B, N) int: its component that crossed 0 first, or -1."""
+    maintenance_started: np.ndarray
+    """(B, N) bool: the UAV's preventive maintenance started (it did not fly)."""
+    maintenance_refused: np.ndarray
+    """(B, N) bool: it requested maintenance but no hangar slot was free (it flew)."""
+    maintenance_ignored: np.ndarray
+    """(B, N) bool: it requested maintenance in a scenario without it (it flew)."""
+    returned: np.ndarray
+    """(B, N) bool: it came back from the hangar at the end of this mission (renewed)."""
+    terminated: np.ndarray
+    """(B,) bool: every UAV is lost (the episode ends)."""
+    truncated: np.ndarray
+    """(B,) bool: the episode reached its horizon."""
+    active: np.ndarray
+    """(B,) bool: the fleet was still running (fleets already done are frozen)."""
+
+
+class MaintainedFleets:
+    """B independent fleets of ``n_uavs`` UAVs with failures, repairs and maintenance.
+
+    Each fleet ``b`` is an episode with its own seed; its initial state, hidden parameters,
+    missions, wear noise and new parts never depend on the actions (see the module docstring).
+    Fleets whose episode is over (``done``) stay frozen: further missions change nothing.
+    """
+
+    _STATE_ARRAYS = (
+        "health", "factor", "threshold", "severity", "_status", "_clock", "_ticket", "_renewals",
+        "_pending", "missions_elapsed", "terminated", "truncated", "total_failures",
+        "total_maintenance", "mission_distance", "cruise_fraction", "_noise",
+    )  # fmt: skip
+
+    def __init__(
+        self,
+        n_uavs: int,
+        params: MaintenanceParams | str | None = None,
+        degradation: DegradationParams | dict | None = None,
+        mission: MissionParams | dict | None = None,
+        layout: ComponentLayout | dict | None = None,
+    ) -> None:
+        self.n_uavs = check_int("n_uavs", n_uavs)
+        if params is None or isinstance(params, str):
+            params = scenario_params(DEFAULT_SCENARIO if params is None else params)
+        if not isinstance(params, MaintenanceParams):
+            raise TypeError(
+                f"params must be a MaintenanceParams, a scenario name or None, got "
+                f"{type(params).__name__}"
+            )
+        self.params: MaintenanceParams = params
+        self.degradation: DegradationParams = coerce(DegradationParams, degradation, "degradation")
+        self.mission_params: MissionParams = coerce(MissionParams, mission, "mission")
+        self.layout: ComponentLayout = coerce(ComponentLayout, layout, "layout")
+        n, c = self.n_uavs, self.layout.n_components
+        check_fleet_memory(n, c, extra=self._extra_bytes(n, c))
+        d = self.degradation
+        bearing = self.layout.is_bearing
+        b_mu, b_var = d.bearing_wear_moments
+        c_mu, c_var = d.coil_wear_moments
+        self._wear_mean = d.wear_scale * np.where(bearing, b_mu, c_mu)
+        self._wear_var = d.wear_scale**2 * np.where(bearing, b_var, c_var)
+        self._log_pre_growth = float(np.log(d.pre_onset_growth))
+        self._is_hover = self.layout.is_hover
+        h = self.layout.n_hover_motors
+        # Motor module of each component: hover motor j (bearing j, coil j), then the pusher.
+        self._module = np.concatenate([np.arange(h), np.arange(h), [h, h]])
+        self._slots = n if params.hangar_slots is None else min(params.hangar_slots, n)
+        self._wear_full: tuple[np.ndarray, np.ndarray] = (self._wear_mean, self._wear_var)
+        self._streams: MissionNoiseStreams | None = None
+
+    @staticmethod
+    def _extra_bytes(n_uavs: int, n_components: int) -> int:
+        return int(n_uavs) * (
+            int(n_components) * MAINTENANCE_BYTES_PER_COMPONENT + MAINTENANCE_BYTES_PER_UAV
+        )
+
+    @property
+    def n_components(self) -> int:
+        return self.layout.n_components
+
+    @property
+    def batch_size(self) -> int:
+        return 0 if self._streams is None else self.health.shape[0]
+
+    # -- episodes ----------------------------------------------------------------------------
+    def reset(self, seeds: Sequence[SeedLike]) -> None:
+        """Start one episode per seed (``None`` draws fresh OS entropy)."""
+        if len(seeds) < 1:
+            raise ValueError("reset needs at least one episode seed")
+        n, c = self.n_uavs, self.n_components
+        per_fleet = n * c * BYTES_PER_COMPONENT + self._extra_bytes(n, c)
+        if len(seeds) * per_fleet > MAX_BATCH_BYTES:
+            raise ValueError(
+                f"a batch of {len(seeds)} fleets of {n} UAVs needs about "
+                f"{len(seeds) * per_fleet / 1024**3:.4g} GiB, above MAX_BATCH_BYTES = "
+                f"{MAX_BATCH_BYTES / 1024**3:.4g} GiB; step fewer fleets at once"
+            )
+        fleet_rngs, gens, roots = [], [], []
+        for seed in seeds:
+            fleet_rng, mission_rng, noise_rng, renewal = spawn_maintained_streams(seed)
+            fleet_rngs.append(fleet_rng)
+            gens.append((mission_rng, noise_rng))
+            roots.append(renewal)
+        fleet = draw_fleets(fleet_rngs, n, self.layout, self.degradation)
+        b = len(seeds)
+        self.health = fleet["health"]
+        self.factor = fleet["factor"]
+        self.threshold = fleet["threshold"]
+        self.severity = fleet["severity"]
+        self._log_severity = np.log(self.severity)
+        if self._wear_full[0].shape != self.health.shape:
+            mean, var = (
+                _readonly(np.broadcast_to(x, self.health.shape).copy())
+                for x in (self._wear_mean, self._wear_var)
+            )
+            self._wear_full = mean, var
+        self._status = np.zeros((b, n), dtype=np.int8)
+        self._clock = np.zeros((b, n), dtype=np.int64)
+        self._ticket = np.full((b, n), -1, dtype=np.int64)
+        self._renewals = np.zeros((b, n), dtype=np.int64)
+        self._pending = np.zeros((b, n, c), dtype=bool)
+        self.missions_elapsed = np.zeros(b, dtype=np.int64)
+        """(B,) missions of the episode so far."""
+        self.terminated = np.zeros(b, dtype=bool)
+        """(B,) every UAV is lost: the episode is over."""
+        self.truncated = np.zeros(b, dtype=bool)
+        """(B,) the episode reached ``horizon`` missions."""
+        self.total_failures = np.zeros(b, dtype=np.int64)
+        self.total_maintenance = np.zeros(b, dtype=np.int64)
+        self._renewal_roots: list[np.random.SeedSequence] = roots
+        self._renewal_gens: list[dict[int, np.random.Generator]] = [{} for _ in range(b)]
+        self._streams = MissionNoiseStreams(gens, (n, c, 2), self.mission_params)
+        self._draw_mission()
+
+    @property
+    def done(self) -> np.ndarray:
+        """(B,) bool: the episode is over (terminated or truncated); a new array."""
+        return self.terminated | self.truncated
+
+    def _draw_mission(self) -> None:
+        assert self._streams is not None
+        self.mission_distance, self.cruise_fraction, self._noise = self._streams.next()
+        self._hover, self._cruise = self._streams.legs()
+
+    def upcoming_legs(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(mission_hover, mission_cruise)`` of the upcoming mission, (B,) read-only."""
+        return self._hover, self._cruise
+
+    # -- availability (read-only views) ------------------------------------------------------
+    @property
+    def status(self) -> np.ndarray:
+        """(B, N) int8: ``UP``, ``REPAIR``, ``MAINTENANCE``, ``QUEUED`` or ``LOST`` (read-only)."""
+        v = self._status.view()
+        v.flags.writeable = False
+        return v
+
+    @property
+    def up(self) -> np.ndarray:
+        """(B, N) bool: the UAV flies the upcoming mission (unless it starts maintenance)."""
+        return self._status == UP
+
+    @property
+    def clock(self) -> np.ndarray:
+        """(B, N) missions left in the hangar (0 if not in it; read-only)."""
+        v = self._clock.view()
+        v.flags.writeable = False
+        return v
+
+    @property
+    def renewals(self) -> np.ndarray:
+        """(B, N) renewals so far of each UAV (the draws of its renewal stream used; read-only)."""
+        v = self._renewals.view()
+        v.flags.writeable = False
+        return v
+
+    @property
+    def hangar_occupancy(self) -> np.ndarray:
+        """(B,) UAVs in the hangar (repair or maintenance)."""
+        s = self._status
+        if not np.count_nonzero(s):
+            return np.zeros(len(s), dtype=np.int64)
+        return ((s == REPAIR) | (s == MAINTENANCE)).sum(axis=1)
+
+    @property
+    def queue_length(self) -> np.ndarray:
+        """(B,) failed UAVs waiting for a hangar slot."""
+        s = self._status
+        if not np.count_nonzero(s):
+            return np.zeros(len(s), dtype=np.int64)
+        return (s == QUEUED).sum(axis=1)
+
+    @property
+    def hangar_capacity(self) -> int:
+        """``hangar_slots``, or ``n_uavs`` when unlimited (None)."""
+        return self._slots
+
+    def down_for(self) -> np.ndarray:
+        """(B, N) int64: upcoming missions the UAV will miss (0 if up, -1 if lost).
+
+        Exact for queued UAVs too: the queue is FIFO, queued repairs take freed slots before any
+        maintenance request can, and later failures queue behind, so each waits for the slots
+        freed by the UAVs ahead of it."""
+        out = self._clock.copy()
+        s = self._status
+        if not np.count_nonzero(s):
+            return out
+        out[s == LOST] = -1
+        queued = s == QUEUED
+        if np.count_nonzero(queued):
+            r = self.params.repair_time
+            assert r is not None
+            occupied = (s == REPAIR) | (s == MAINTENANCE)
+            for b in np.flatnonzero(queued.any(axis=1)):
+                heap = self._clock[b, occupied[b]].tolist()
+                heap += [0] * (self._slots - len(heap))  # (a free slot: none while queued)
+                heapq.heapify(heap)
+                for i in self._queue_order(int(b)):
+                    t = heapq.heappop(heap)  # the queue is non-empty only while the hangar is full
+                    out[b, i] = t + r
+                    heapq.heappush(heap, t + r)
+        return out
+
+    def _queue_order(self, b: int) -> np.ndarray:
+        q = np.flatnonzero(self._status[b] == QUEUED)
+        return q[np.argsort(self._ticket[b, q], kind="stable")]
+
+    def hidden_state(self) -> dict[str, np.ndarray]:
+        """Privileged view (for an oracle and analysis only), each (B, N, C): the hidden
+        parameters of the components in place now (renewed ones included)."""
+        return {
+            "threshold": self.threshold,
+            "severity": self.severity,
+            "factor": self.factor,
+            "wear_mean": np.broadcast_to(self._wear_mean, self.health.shape),
+            "wear_var": np.broadcast_to(self._wear_var, self.health.shape),
+            "pre_onset_growth": np.full(self.health.shape, self.degradation.pre_onset_growth),
+        }
+
+    # -- one mission -------------------------------------------------------------------------
+    def step(
+        self, allocation: np.ndarray, maintain: np.ndarray | None = None
+    ) -> MaintenanceOutcome:
+        """Fly the upcoming mission of every fleet.
+
+        Args:
+            allocation: (B, N) non-negative finite share weights, typically on the simplex over
+                the up UAVs (trusted: the env validates them). Only the UAVs that fly count: the
+                weights of the others (down, or starting maintenance now) are dropped and the
+                rest normalised; all zero among them is an equal split among them.
+            maintain: (B, N) bool preventive maintenance requests (None: none); only up UAVs'
+                count.
+
+        Order of events: (2) requests take the free hangar slots (lowest index first), (3) the
+        mission is flown by the up UAVs, clocks of UAVs in the hangar advance, (4) failed UAVs
+        join the queue (or are lost), then (1) for the next mission, UAVs whose time is up come
+        back renewed and queued repairs take the freed slots (FIFO).
+        """
+        if self._streams is None:
+            raise RuntimeError("step() called before reset()")
+        b, n = self._status.shape
+        allocation = np.asarray(allocation, dtype=np.float64)
+        if allocation.shape != (b, n):
+            raise ValueError(f"allocation has shape {allocation.shape}; expected {(b, n)}")
+        p = self.params
+        status = self._status
+        live = ~(self.terminated | self.truncated)
+        all_live = np.count_nonzero(live) == b
+        started, refused, ignored = (np.zeros((b, n), dtype=bool) for _ in range(3))
+        if maintain is not None:
+            maintain = np.asarray(maintain, dtype=bool)
+            if maintain.shape != (b, n):
+                raise ValueError(f"maintain has shape {maintain.shape}; expected {(b, n)}")
+            if np.count_nonzero(maintain):
+                requests = maintain & (status == UP) & live[:, None]
+                if not p.preventive:
+                    ignored = requests
+                elif np.count_nonzero(requests):
+                    free = self._slots - self.hangar_occupancy
+                    rank = np.cumsum(requests, axis=1)  # lowest agent index served first
+                    started = requests & (rank <= free[:, None])
+                    refused = requests & ~started
+                    status[started] = MAINTENANCE
+                    assert p.maintenance_time is not None
+                    self._clock[started] = p.maintenance_time
+                    self._pending[started] = True  # the whole UAV is renewed
+        quiet = all_live and not np.count_nonzero(status)  # every UAV of every fleet flies
+        fly = None if quiet else (status == UP) & live[:, None]
+        share = self._shares(allocation, fly)
+        d = self.mission_distance
+        hover = share * self._hover[:, None]
+        cruise = share * self._cruise[:, None]
+        capped = None
+        if p.uav_range != math.inf:
+            wanted = share * d[:, None]
+            over = wanted > p.uav_range
+            if np.count_nonzero(over):
+                capped = over
+                eff = np.where(over, p.uav_range / np.where(over, d[:, None], 1.0), share)
+                hover = eff * self._hover[:, None]
+                cruise = eff * self._cruise[:, None]
+        flown = np.where(self._is_hover, hover[..., None], cruise[..., None])
+        per_uav = share * d[:, None]
+        if capped is not None:
+            per_uav = np.minimum(per_uav, p.uav_range)
+        health, factor, progress = integrate_mission(
+            self.health,
+            self.factor,
+            self.threshold,
+            self._log_severity,
+            flown,
+            self._noise,
+            self._wear_full[0],
+            self._wear_full[1],
+            self._log_pre_growth,
+        )
+        self.health, self.factor = health, factor
+        below = health < 0
+        if quiet and capped is None and not np.count_nonzero(below):
+            # The usual mission: every UAV flew, none failed, no cap, nobody in the hangar.
+            return self._usual_outcome(share, hover, cruise, per_uav, started, refused, ignored)
+        flew = np.ones((b, n), dtype=bool) if fly is None else fly
+        # covered distance: D where nothing is capped (exactly v0's reward), else the sum
+        has_flyer = flew.any(axis=1)
+        covered = np.where(has_flyer, d, 0.0)
+        if capped is not None:
+            rows = capped.any(axis=1)
+            sums = per_uav.sum(axis=1)
+            covered = np.where(rows, sums, covered)
+        failed_component = np.full((b, n), -1, dtype=np.int64)
+        if np.count_nonzero(below):
+            failed = below.any(axis=2) & flew
+        else:
+            failed = np.zeros((b, n), dtype=bool)
+        n_fail = failed.sum(axis=1)
+        n_started = started.sum(axis=1)
+        mission_reward = np.where(n_fail == 0, covered, 0.0)
+        repair_costs = p.repair_cost * n_fail
+        maintenance_costs = p.maintenance_cost * n_started
+        reward = mission_reward - repair_costs - maintenance_costs
+        self.total_failures += n_fail
+        self.total_maintenance += n_started
+        # end of the mission: clocks of the UAVs in the hangar advance
+        in_hangar = None
+        if not quiet:
+            in_hangar = ((status == REPAIR) | (status == MAINTENANCE)) & live[:, None]
+            if np.count_nonzero(in_hangar):
+                self._clock -= in_hangar
+            else:
+                in_hangar = None
+        # (4) failures: the failed modules are marked for renewal; the UAV queues or is lost
+        if np.count_nonzero(failed):
+            fb, fi = np.nonzero(failed)  # row-major: fleet, then agent index
+            neg = below[fb, fi]  # (k, C)
+            bad_module = np.zeros((len(fb), self.layout.n_hover_motors + 1), dtype=bool)
+            kk, cc = np.nonzero(neg)
+            bad_module[kk, self._module[cc]] = True
+            self._pending[fb, fi] = bad_module[:, self._module]
+            status[fb, fi] = QUEUED if p.repairable else LOST
+            if p.repairable:
+                self._ticket[fb, fi] = self.missions_elapsed[fb] * n + fi
+            failed_component[fb, fi] = self._first_crossing(progress[fb, fi], fb)
+        # (1) for the next mission: returns, then the queue takes the free slots
+        returned = np.zeros((b, n), dtype=bool)
+        if in_hangar is not None:
+            back = in_hangar & (self._clock == 0)
+            if np.count_nonzero(back):
+                returned = back
+                self._renew(back)
+        if np.count_nonzero(status == QUEUED):
+            self._fill_hangar()
+        self.missions_elapsed += live
+        terminated = live & (status == LOST).all(axis=1)
+        truncated = live & ~terminated & (self.missions_elapsed >= p.horizon)
+        self.terminated = self.terminated | terminated
+        self.truncated = self.truncated | truncated
+        outcome = MaintenanceOutcome(
+            reward=reward,
+            mission_reward=mission_reward,
+            repair_costs=repair_costs,
+            maintenance_costs=maintenance_costs,
+            distance=d,
+            cruise_fraction=self.cruise_fraction,
+            covered=covered,
+            share=share,
+            hover=hover,
+            cruise=cruise,
+            flown=per_uav,
+            flew=flew,
+            failed=failed,
+            failed_component=failed_component,
+            maintenance_started=started,
+            maintenance_refused=refused,
+            maintenance_ignored=ignored,
+            returned=returned,
+            terminated=terminated,
+            truncated=truncated,
+            active=live,
+        )
+        self._draw_mission()
+        return outcome
+
+    def _usual_outcome(
+        self,
+        share: np.ndarray,
+        hover: np.ndarray,
+        cruise: np.ndarray,
+        flown: np.ndarray,
+        started: np.ndarray,
+        refused: np.ndarray,
+        ignored: np.ndarray,
+    ) -> MaintenanceOutcome:
+        """The outcome (and the bookkeeping) of a mission every UAV of every fleet flew, none
+        failed and none was capped: the general path's numbers, without its work."""
+        b, n = share.shape
+        d = self.mission_distance
+        self.missions_elapsed += 1
+        zeros = np.zeros(b)
+        outcome = MaintenanceOutcome(
+            reward=d - zeros - zeros,  # the general path's operations, so its very bits
+            mission_reward=d.copy(),
+            repair_costs=zeros,
+            maintenance_costs=zeros.copy(),
+            distance=d,
+            cruise_fraction=self.cruise_fraction,
+            covered=d.copy(),
+            share=share,
+            hover=hover,
+            cruise=cruise,
+            flown=flown,
+            flew=np.ones((b, n), dtype=bool),
+            failed=np.zeros((b, n), dtype=bool),
+            failed_component=np.full((b, n), -1, dtype=np.int64),
+            maintenance_started=started,
+            maintenance_refused=refused,
+            maintenance_ignored=ignored,
+            returned=np.zeros((b, n), dtype=bool),
+            terminated=np.zeros(b, dtype=bool),
+            truncated=self.missions_elapsed >= self.params.horizon,
+            active=np.ones(b, dtype=bool),
+        )
+        self.truncated = self.truncated | outcome.truncated
+        self._draw_mission()
+        return outcome
+
+    def _shares(self, weights: np.ndarray, fly: np.ndarray | None) -> np.ndarray:
+        """Normalise ``weights`` over the UAVs that fly (all: ``weights / sum``, as v0)."""
+        if fly is None:
+            total = np.add.reduce(weights, axis=1, keepdims=True)
+            if np.count_nonzero(total) == total.size and np.isfinite(total).all():
+                return weights / total
+            return _normalise(weights, np.ones(weights.shape, dtype=bool))
+        return _normalise(np.where(fly, weights, 0.0), fly)
+
+    def _first_crossing(self, progress: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Index of the component crossing 0 first on the mission's timeline (``progress`` (k,
+        C) of failed UAVs in fleets ``rows``), as ``FleetSimulator`` reports it."""
+        if self.mission_params.segment_order == "hover_first":
+            pf = self.cruise_fraction[rows][:, None]
+            when = np.where(self._is_hover, (1.0 - pf) * progress, (1.0 - pf) + pf * progress)
+        else:
+            when = progress
+        return when.argmin(axis=1)
+
+    def _renew(self, back: np.ndarray) -> None:
+        """UAVs ``back`` leave the hangar: their marked components are new (health 1, factor
+        ``initial_factor``, threshold and severity of the next draw of their renewal stream)."""
+        d = self.degradation
+        for b, i in zip(*np.nonzero(back), strict=True):
+            b, i = int(b), int(i)
+            gen = self._renewal_gens[b].get(i)
+            if gen is None:
+                gen = self._renewal_gens[b][i] = _uav_stream(self._renewal_roots[b], i)
+            new = draw_fleets([gen], 1, self.layout, d)  # always a whole UAV: streams aligned
+            mask = self._pending[b, i]
+            self.health[b, i, mask] = 1.0
+            self.factor[b, i, mask] = d.initial_factor
+            self.threshold[b, i, mask] = new["threshold"][0, 0, mask]
+            self.severity[b, i, mask] = new["severity"][0, 0, mask]
+            self._log_severity[b, i, mask] = np.log(new["severity"][0, 0, mask])
+            self._pending[b, i] = False
+            self._renewals[b, i] += 1
+        self._status[back] = UP
+        self._clock[back] = 0
+
+    def _fill_hangar(self) -> None:
+        """Queued repairs take the free slots, first failed first (then lowest index)."""
+        r = self.params.repair_time
+        assert r is not None
+        free = self._slots - self.hangar_occupancy
+        for b in np.flatnonzero((free > 0) & (self._status == QUEUED).any(axis=1)):
+            take = self._queue_order(int(b))[: free[b]]
+            self._status[b, take] = REPAIR
+            self._clock[b, take] = r
+            self._ticket[b, take] = -1
+
+    # -- saving ------------------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        """The whole batch state (arrays, generator states) for exact resumption."""
+        if self._streams is None:
+            raise RuntimeError("state_dict() called before reset()")
+        state: dict = {k.lstrip("_"): np.array(getattr(self, k)) for k in self._STATE_ARRAYS}
+        state["streams"] = self._streams.state_dict()
+        state["renewal_roots"] = [
+            (r.entropy, tuple(r.spawn_key), r.pool_size) for r in self._renewal_roots
+        ]
+        state["renewal_generators"] = [
+            {i: g.bit_generator.state for i, g in gens.items()} for gens in self._renewal_gens
+        ]
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore :meth:`state_dict` output into fleets of the same configuration."""
+        shape = np.shape(state["health"])
+        if shape[1:] != (self.n_uavs, self.n_components):
+            raise ValueError(
+                f"state is for fleets of shape {shape[1:]}, these fleets have "
+                f"({self.n_uavs}, {self.n_components})"
+            )
+        self.reset([0] * shape[0])  # buffers and generators of the right shape
+        for k in self._STATE_ARRAYS:
+            setattr(self, k, np.array(state[k.lstrip("_")]))
+        self._log_severity = np.log(self.severity)
+        assert self._streams is not None
+        self._streams.load_state_dict(state["streams"])
+        self._renewal_roots = [
+            np.random.SeedSequence(e, spawn_key=k, pool_size=ps)
+            for e, k, ps in state["renewal_roots"]
+        ]
+        self._renewal_gens = []
+        for b, gens in enumerate(state["renewal_generators"]):
+            restored = {}
+            for i, s in gens.items():
+                g = _uav_stream(self._renewal_roots[b], int(i))
+                g.bit_generator.state = s
+                restored[int(i)] = g
+            self._renewal_gens.append(restored)
+        self._hover, self._cruise = (
+            _readonly(x) for x in _legs(self.mission_distance, self.cruise_fraction)
+        )
+
+
+def _normalise(w: np.ndarray, fly: np.ndarray) -> np.ndarray:
+    """Rows of ``w`` (zero where not ``fly``) on the simplex over ``fly``: all zero is an equal
+    split over ``fly``; a row with no UAV flying is all zero. Weights whose sum overflows are
+    divided by their largest first (their ratios kept)."""
+    w = np.array(w, dtype=np.float64)
+    with np.errstate(over="ignore"):
+        total = np.add.reduce(w, axis=1, keepdims=True)
+    big = np.isinf(total[:, 0])
+    if np.count_nonzero(big):
+        w[big] /= w[big].max(axis=1, keepdims=True)
+        total = np.add.reduce(w, axis=1, keepdims=True)
+    zero = total[:, 0] == 0
+    if np.count_nonzero(zero):
+        w[zero] = fly[zero]
+        total = np.add.reduce(w, axis=1, keepdims=True)
+    return np.divide(w, total, out=np.zeros_like(w), where=total > 0)

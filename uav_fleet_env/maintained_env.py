@@ -1,0 +1,543 @@
+"""The ParallelEnv of ``uav_fleet_v1``: a batch of one of :class:`MaintainedFleets`.
+
+Its specification is the docstring of :mod:`uav_fleet_env.uav_fleet_v1`.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import numbers
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium
+import numpy as np
+from pettingzoo import ParallelEnv
+
+from .core import ComponentLayout, DegradationParams, MissionParams
+from .core.maintenance import (
+    DEFAULT_SCENARIO,
+    LOST,
+    MAINTENANCE,
+    QUEUED,
+    REPAIR,
+    UP,
+    MaintainedFleets,
+    MaintenanceOutcome,
+    scenario_params,
+)
+from .core.params import check_choice, check_real, coerce
+from .core.simulator import check_fleet_memory
+from .render import ansi_table, rgb_array
+from .uav_fleet import (
+    AGENT_BYTES,
+    OBS_ENTRY_BYTES,
+    RENDER_MODES,
+    check_bool,
+    check_render_mode,
+    check_seed,
+)
+
+AGENT_DEATH_MODES = ("remove", "mask")
+AVAILABILITY_FEATURES = (
+    "up",
+    "missions_until_back",
+    "hangar_occupancy",
+    "queued_repairs",
+    "missions_elapsed",
+)
+"""The entries after v0's ``C + 2`` in an agent's observation."""
+_FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
+
+
+class _FromScenario:
+    """Default of the scenario's fields: take the scenario's value."""
+
+    _instance: _FromScenario | None = None
+
+    def __new__(cls) -> _FromScenario:  # one object, also after unpickling
+        if cls._instance is None:
+            cls._instance = super().__new__(cls)
+        return cls._instance
+
+    def __repr__(self) -> str:
+        return "FROM_SCENARIO"
+
+    def __reduce__(self) -> str:
+        return "FROM_SCENARIO"
+
+
+FROM_SCENARIO: Any = _FromScenario()
+"""Default of ``horizon``, ``repair_time``, ... in :func:`uav_fleet_v1.parallel_env`: the value of
+the chosen scenario (None cannot say it: it means "never"/"unlimited" for some of them)."""
+
+
+def obs_dim(n_uavs: int, n_components: int, observe_fleet: bool) -> int:
+    own = n_components + 2 + len(AVAILABILITY_FEATURES)
+    return own + n_uavs * (n_components + 2) if observe_fleet else own
+
+
+def state_dim(n_uavs: int, n_components: int) -> int:
+    return n_uavs * (n_components + 2) + 5
+
+
+def action_pair(agent: str, value: Any) -> tuple[float, bool]:
+    """One agent's action as (share weight, maintenance request); see the spec for what counts."""
+    if type(value) is np.ndarray and value.dtype in _FLOATS and value.size == 2:
+        w, m = value.reshape(-1).tolist()
+    else:
+        try:
+            v = np.asarray(value)
+        except (TypeError, ValueError):  # ragged nests, objects numpy cannot read
+            raise ValueError(
+                f"step(): action of {agent} is {value!r:.80}; expected two numbers [share weight, "
+                "maintenance request]"
+            ) from None
+        if v.dtype.kind == "O" and v.size == 2:
+            # numpy holds a Python int beyond 64 bits as an object: still a number
+            xs = v.reshape(-1).tolist()
+            if all(isinstance(x, numbers.Real) and not isinstance(x, bool | np.bool_) for x in xs):
+                try:
+                    v = np.asarray([float(x) for x in xs])
+                except OverflowError:
+                    raise ValueError(
+                        f"step(): action of {agent} is {value!r:.80}, beyond the float64 range"
+                    ) from None
+        if v.dtype.kind not in "iuf":
+            raise TypeError(
+                f"step(): action of {agent} is {value!r:.80} (dtype {v.dtype}); expected two real "
+                "numbers (ints or floats; not bools, strings, complex numbers or objects)"
+            )
+        if v.size != 2:
+            raise ValueError(
+                f"step(): action of {agent} has shape {v.shape}; expected two numbers [share "
+                "weight, maintenance request]: shape (2,) or any other shape of size 2"
+            )
+        w, m = (float(x) for x in v.reshape(-1).tolist())
+    if not (math.isfinite(w) and w >= 0):
+        what = "NaN" if math.isnan(w) else ("inf" if math.isinf(w) else "negative")
+        raise ValueError(
+            f"step(): invalid share weight for {agent}: {w!r} is {what}; weights must be finite "
+            "and >= 0"
+        )
+    if math.isnan(m):
+        raise ValueError(
+            f"step(): maintenance request of {agent} is NaN; expected a number (> 0.5: request)"
+        )
+    return w, m > 0.5
+
+
+class MaintainedFleetParallelEnv(ParallelEnv):
+    """See :mod:`uav_fleet_env.uav_fleet_v1`: its docstring is the specification of this env."""
+
+    metadata = {
+        "name": "uav_fleet_v1",
+        "render_modes": list(RENDER_MODES),
+        "is_parallelizable": True,
+        "render_fps": 4,
+    }
+
+    def __init__(
+        self,
+        n_uavs: int = 4,
+        *,
+        scenario: str = DEFAULT_SCENARIO,
+        horizon: int = FROM_SCENARIO,
+        repair_time: int | None = FROM_SCENARIO,
+        repair_cost: float = FROM_SCENARIO,
+        maintenance_time: int | None = FROM_SCENARIO,
+        maintenance_cost: float = FROM_SCENARIO,
+        hangar_slots: int | None = FROM_SCENARIO,
+        uav_range: float = FROM_SCENARIO,
+        max_distance: float | None = None,
+        observe_fleet: bool = False,
+        n_hover_motors: int = 4,
+        degradation: DegradationParams | dict | None = None,
+        mission: MissionParams | dict | None = None,
+        agent_death: str = "remove",
+        render_mode: str | None = None,
+    ) -> None:
+        given = {
+            "horizon": horizon,
+            "repair_time": repair_time,
+            "repair_cost": repair_cost,
+            "maintenance_time": maintenance_time,
+            "maintenance_cost": maintenance_cost,
+            "hangar_slots": hangar_slots,
+            "uav_range": uav_range,
+        }
+        self.scenario = scenario
+        self.params = scenario_params(
+            scenario, **{k: v for k, v in given.items() if v is not FROM_SCENARIO}
+        )
+        mission_p = coerce(MissionParams, mission, "mission")
+        if max_distance is not None:
+            fields_ = {
+                **mission_p.__dict__,
+                "max_distance": check_real("max_distance", max_distance),
+            }
+            mission_p = MissionParams(**fields_)
+        self.sim = MaintainedFleets(
+            n_uavs,
+            self.params,
+            degradation=coerce(DegradationParams, degradation, "degradation"),
+            mission=mission_p,
+            layout=ComponentLayout(n_hover_motors),
+        )
+        self.observe_fleet = check_bool("observe_fleet", observe_fleet)
+        self.agent_death = check_choice("agent_death", agent_death, AGENT_DEATH_MODES)
+        self.render_mode = check_render_mode(render_mode)
+        self.n_uavs = n = self.sim.n_uavs
+        c = self.sim.n_components
+        dim = obs_dim(n, c, self.observe_fleet)
+        why = f" with {n} agents observing {dim} entries each"
+        if self.observe_fleet:
+            why += " (observe_fleet=True: every UAV's healths, so memory grows as n_uavs**2)"
+        extra = n * (AGENT_BYTES + OBS_ENTRY_BYTES * dim) + self.sim._extra_bytes(n, c)
+        check_fleet_memory(n, c, extra=extra, why=why)
+        self.horizon = self.params.horizon
+        self.component_names = self.sim.layout.names
+        self.possible_agents = [f"uav_{i}" for i in range(n)]
+        self.agents: list[str] = []
+        self._agent_set = frozenset(self.possible_agents)
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self.observation_spaces = {
+            a: gymnasium.spaces.Box(0.0, 1.0, (dim,), np.float32) for a in self.possible_agents
+        }
+        self.action_spaces = {
+            a: gymnasium.spaces.Box(0.0, 1.0, (2,), np.float32) for a in self.possible_agents
+        }
+        self.state_space = gymnasium.spaces.Box(0.0, 1.0, (state_dim(n, c),), np.float32)
+        self._seed_seq: np.random.SeedSequence | None = None
+        self._started = False
+        self.num_moves = 0
+        self._down_for = np.zeros(n, dtype=np.int64)
+        self._up = np.ones(n, dtype=bool)
+        self._lost = np.zeros(n, dtype=bool)
+        self._occupancy = self._queued = 0
+        self._infos: dict[str, dict[str, Any]] = {}
+
+    # -- spaces ------------------------------------------------------------------------------
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        return self.observation_spaces[self._known(agent)]
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Box:
+        return self.action_spaces[self._known(agent)]
+
+    def _known(self, agent: str) -> str:
+        if agent not in self._agent_set:
+            hint = difflib.get_close_matches(str(agent), self.possible_agents, n=1)
+            extra = f"; did you mean {hint[0]!r}?" if hint else ""
+            raise KeyError(
+                f"unknown agent {agent!r}: this fleet has uav_0..uav_{self.n_uavs - 1}{extra}"
+            )
+        return agent
+
+    # -- episode -----------------------------------------------------------------------------
+    def reset(
+        self, seed: int | None = None, options: dict | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        seed = check_seed(seed)
+        if seed is not None or self._seed_seq is None:
+            self._seed_seq = np.random.SeedSequence(seed)
+        # As v0: reset(seed=s) is episode seed s of the batched core; later resets spawn the next.
+        episode = (
+            self._seed_seq if self._seed_seq.n_children_spawned == 0 else self._seed_seq.spawn(1)[0]
+        )
+        self.sim.reset([episode])
+        self.agents = list(self.possible_agents)
+        self._started = True
+        self.num_moves = 0
+        self._refresh()
+        self._infos = self._make_infos(None, np.zeros(self.n_uavs, dtype=bool), 0.0, 0)
+        obs = self._observations()
+        return dict(zip(self.possible_agents, obs, strict=True)), self._infos
+
+    def _observations(self) -> np.ndarray:
+        """(N, obs_dim) float32, agent order."""
+        s = self.sim
+        n, c = self.n_uavs, s.n_components
+        hover, cruise = s.upcoming_legs()
+        max_d = s.mission_params.max_distance
+        fleet = self._fleet_block()  # (N, C + 2): clipped healths, up, missions until back
+        out = np.empty((n, self.observation_spaces[self.possible_agents[0]].shape[0]), np.float32)
+        out[:, :c] = fleet[:, :c]
+        out[:, c] = np.divide(hover[0], max_d)
+        out[:, c + 1] = np.divide(cruise[0], max_d)
+        out[:, c + 2 : c + 4] = fleet[:, c:]
+        out[:, c + 4 : c + 7] = self._team_features()[None, 2:]
+        if self.observe_fleet:
+            out[:, c + 7 :] = np.concatenate(
+                [fleet[:, :c].reshape(-1), fleet[:, c], fleet[:, c + 1]]
+            )[None, :]
+        return out
+
+    def _refresh(self) -> None:
+        """Read the availability of the fleet once per step (obs, state, infos use it)."""
+        s = self.sim
+        status = s.status[0]
+        self._up = status == UP
+        self._lost = status == LOST
+        self._down_for = s.down_for()[0]
+        if self._up.all():
+            self._occupancy = self._queued = 0
+        else:
+            self._occupancy = int(np.count_nonzero((status == REPAIR) | (status == MAINTENANCE)))
+            self._queued = int(np.count_nonzero(status == QUEUED))
+
+    def _fleet_block(self) -> np.ndarray:
+        s = self.sim
+        c = s.n_components
+        block = np.empty((self.n_uavs, c + 2))
+        block[:, :c] = s.health[0].clip(0.0, 1.0)
+        block[:, c] = self._up
+        d = self._down_for
+        block[:, c + 1] = np.where(d < 0, 1.0, np.minimum(d / self.params.back_scale, 1.0))
+        return block
+
+    def _team_features(self) -> np.ndarray:
+        """[hover, cruise (/ max_distance), occupancy, queued, elapsed] (normalised)."""
+        s = self.sim
+        hover, cruise = s.upcoming_legs()
+        max_d = s.mission_params.max_distance
+        return np.array(
+            [
+                hover[0] / max_d,
+                cruise[0] / max_d,
+                self._occupancy / s.hangar_capacity,
+                self._queued / self.n_uavs,
+                s.missions_elapsed[0] / self.params.horizon,
+            ]
+        )
+
+    def state(self) -> np.ndarray:
+        if not self._started:
+            raise RuntimeError("state() called before reset()")
+        n, c = self.n_uavs, self.sim.n_components
+        fleet = self._fleet_block()
+        team = self._team_features()
+        out = np.empty(state_dim(n, c), dtype=np.float32)
+        out[: n * c] = fleet[:, :c].reshape(-1)
+        out[n * c : n * (c + 1)] = fleet[:, c]
+        out[n * (c + 1) : n * (c + 2)] = fleet[:, c + 1]
+        out[n * (c + 2) :] = team[[2, 3, 0, 1, 4]]
+        return out
+
+    def _make_infos(
+        self,
+        out: MaintenanceOutcome | None,
+        requested: np.ndarray,
+        reward: float,
+        skipped: int,
+        returned: np.ndarray | None = None,
+        keys: list[str] | None = None,
+    ) -> dict[str, dict[str, Any]]:
+        s = self.sim
+        n = self.n_uavs
+        zeros, false = np.zeros(n), np.zeros(n, dtype=bool)
+        if out is None:
+            share = hover = cruise = flown = zeros
+            flew = failed = started = refused = ignored = false
+            fc = np.full(n, -1, dtype=np.int64)
+            team = (0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
+            returned = false
+        else:
+            share, hover, cruise = out.share[0], out.hover[0], out.cruise[0]
+            flown = out.flown[0]
+            flew, failed = out.flew[0], out.failed[0]
+            started, refused = out.maintenance_started[0], out.maintenance_refused[0]
+            ignored, fc = out.maintenance_ignored[0], out.failed_component[0]
+            team = (
+                float(out.covered[0]),
+                float(out.mission_reward[0]),
+                float(out.repair_costs[0]),
+                float(out.maintenance_costs[0]),
+                float(out.distance[0]),
+                int(np.count_nonzero(failed)),
+                int(np.count_nonzero(started)),
+            )
+            returned = out.returned[0] if returned is None else returned
+        covered, mission_reward, repair_costs, maint_costs, distance, n_fail, n_maint = team
+        shared = {
+            "mission_distance": distance,
+            "covered_distance": covered,
+            "mission_reward": mission_reward,
+            "repair_costs": repair_costs,
+            "maintenance_costs": maint_costs,
+            "reward": float(reward),
+            "failures": n_fail,
+            "maintenance_count": n_maint,
+            "hangar_occupancy": self._occupancy,
+            "queued_repairs": self._queued,
+            "missions_elapsed": int(s.missions_elapsed[0]),
+            "missions_skipped": int(skipped),
+        }
+        health = s.health[0]
+        # One conversion to Python numbers per kind (np.stack costs more than these copies).
+        real_cols = np.empty((4, n))
+        real_cols[0], real_cols[1], real_cols[2], real_cols[3] = share, hover, cruise, flown
+        flag_cols = np.empty((9, n), dtype=bool)
+        for k, col in enumerate(
+            (flew, failed, requested, started, refused, ignored, returned, self._up, self._lost)
+        ):
+            flag_cols[k] = col
+        int_cols = np.empty((2, n), dtype=np.int64)
+        int_cols[0], int_cols[1] = fc, self._down_for
+        reals, flags, ints = real_cols.T.tolist(), flag_cols.T.tolist(), int_cols.T.tolist()
+        infos = {}
+        for i, a in enumerate(self.possible_agents):
+            sh, hv, cr, fd = reals[i]
+            fl, fa, rq, st, rf, ig, rt, up, lo = flags[i]
+            fcc, dn = ints[i]
+            infos[a] = {
+                "health": health[i].copy(),
+                "share": sh,
+                "hover_distance": hv,
+                "cruise_distance": cr,
+                "flown_distance": fd,
+                "flew": fl,
+                "failed": fa,
+                "failed_component": fcc,
+                "maintenance_requested": rq,
+                "maintenance_started": st,
+                "maintenance_refused": rf,
+                "maintenance_ignored": ig,
+                "returned": rt,
+                "up": up,
+                "down_for": dn,
+                "lost": lo,
+                **shared,
+            }
+        if keys is not None:
+            return {a: infos[a] for a in keys}
+        return infos
+
+    def _read_actions(self, actions: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+        live = set(self.agents)
+        if actions.keys() != live:
+            keys = set(actions)
+            unknown = sorted(map(str, keys - self._agent_set))
+            absent = sorted(keys & self._agent_set - live, key=self._index.__getitem__)
+            missing = sorted(live - keys, key=self._index.__getitem__)
+            parts = []
+            if unknown:
+                parts.append(f"unknown agent(s) {unknown}")
+            if absent:
+                parts.append(
+                    f"action(s) for agent(s) not in env.agents {absent} (down: in the hangar, "
+                    "queued or lost)"
+                )
+            if missing:
+                parts.append(f"missing action(s) for {missing}")
+            raise ValueError(
+                "step(): " + " and ".join(parts) + "; exactly the agents in env.agents act"
+            )
+        w = np.zeros(self.n_uavs)
+        req = np.zeros(self.n_uavs, dtype=bool)
+        for a in self.agents:
+            i = self._index[a]
+            w[i], req[i] = action_pair(a, actions[a])
+        return w, req
+
+    def step(self, actions: dict[str, Any]):
+        if not self._started:
+            raise RuntimeError("step() called before reset()")
+        if type(actions) is not dict and not isinstance(actions, Mapping):
+            raise TypeError(
+                f"step() takes a dict {{agent: action}}, got {type(actions).__name__}: "
+                f"{actions!r:.80}"
+            )
+        if not self.agents:
+            if actions:
+                raise ValueError(
+                    "step(): the episode has ended (all agents are done); call reset() first"
+                )
+            return {}, {}, {}, {}, {}
+        weights, requested = self._read_actions(actions)
+        acting = self.agents
+        was_up = self.sim.status[0] == UP
+        out = self.sim.step(weights[None, :], requested[None, :])
+        reward = float(out.reward[0])
+        returned = out.returned[0]
+        skipped = 0
+        remove = self.agent_death == "remove"
+        if remove:
+            # Nobody up, the episode not over: the missions until a UAV is back fly no one and
+            # pay nothing (reward 0), so they are flown here rather than handed to no agent.
+            idle = np.zeros((1, self.n_uavs))
+            while (
+                not (self.sim.terminated[0] or self.sim.truncated[0])
+                and not (self.sim.status[0] == UP).any()
+            ):
+                more = self.sim.step(idle)
+                reward += float(more.reward[0])
+                returned = returned | more.returned[0]
+                skipped += 1
+        self.num_moves = int(self.sim.missions_elapsed[0])
+        self._refresh()
+        terminated = bool(self.sim.terminated[0])
+        truncated = bool(self.sim.truncated[0])
+        over = terminated or truncated
+        up_now = self._up
+        if not remove or not np.count_nonzero(was_up != up_now):
+            # Nobody left or came back (or every agent stays, "mask"): the flags are the team's.
+            keys = list(acting) if remove else list(self.possible_agents)
+            next_agents = [] if over else list(keys)
+            terms = dict.fromkeys(keys, terminated)
+            truncs = dict.fromkeys(keys, truncated and not terminated)
+        else:
+            acting_set = set(acting)
+            keys = [
+                a
+                for a, u in zip(self.possible_agents, up_now.tolist(), strict=True)
+                if a in acting_set or (u and not over)
+            ]
+            next_agents = [] if over else [a for a in keys if up_now[self._index[a]]]
+            terms, truncs = {}, {}
+            for a in keys:
+                i = self._index[a]
+                gone_now = bool(was_up[i] and not up_now[i])  # left env.agents
+                term = terminated or bool(self._lost[i] and was_up[i])
+                terms[a], truncs[a] = term, not term and (truncated or gone_now)
+        all_obs = self._observations()
+        obs = {a: all_obs[self._index[a]] for a in keys}
+        rewards = dict.fromkeys(keys, reward)
+        self._infos = self._make_infos(out, requested, reward, skipped, returned, keys)
+        self.agents = next_agents
+        return obs, rewards, terms, truncs, self._infos
+
+    # -- rendering ---------------------------------------------------------------------------
+    def render(self, mode: str | None = None):
+        """Render in ``render_mode``; RLlib passes the mode positionally, which is accepted."""
+        mode = check_render_mode(mode) if mode is not None else self.render_mode
+        if mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; nothing to render")
+            return None
+        if not self._started:
+            raise RuntimeError("render() called before reset()")
+        s = self.sim
+        health = s.health[0]
+        slots = "unlimited" if self.params.hangar_slots is None else str(s.hangar_capacity)
+        title = (
+            f"mission {self.num_moves}/{self.horizon}: next D={s.mission_distance[0]:.1f}, "
+            f"hangar {s.hangar_occupancy[0]}/{slots}, queued {s.queue_length[0]}"
+        )
+        if mode == "rgb_array":
+            return rgb_array(health, self.component_names, title)
+        lines = ansi_table(health, self.component_names, title).splitlines()
+        lines[1] += "  status"
+        labels = {UP: "up", REPAIR: "repair", MAINTENANCE: "maint", QUEUED: "queued", LOST: "lost"}
+        for i, (st, d) in enumerate(
+            zip(s.status[0].tolist(), self._down_for.tolist(), strict=True)
+        ):
+            label = labels[st] + (f" {d}" if st in (REPAIR, MAINTENANCE, QUEUED) else "")
+            lines[2 + i] += f"  {label}"
+        text = "\n".join(lines) + "\n"
+        if mode == "human":
+            print(text, end="")
+            return None
+        return text
+
+    def close(self) -> None:
+        pass

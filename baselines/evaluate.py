@@ -3,6 +3,8 @@
     python -m baselines.evaluate --fleet-sizes 4 8 12 --max-distances 200 100 \\
         --episodes 1000 --seed 0 --out results/baselines.json [--policies ...] [--overwrite]
         [--plots DIR]
+    python -m baselines.evaluate --env uav_fleet_v1 --scenario maintenance \\
+        --fleet-sizes 4 8 12 --episodes 1000 --seed 0 --out results/baselines-v1-maintenance.json
 
 Writes one JSON file: ``config``, ``version`` (``uav_fleet_env.__version__``), ``command``, and
 ``results`` (one record per fleet size x max distance x policy: ``missions_mean``,
@@ -12,6 +14,13 @@ Writes one JSON file: ``config``, ``version`` (``uav_fleet_env.__version__``), `
 overwritten without ``--overwrite``; the committed ``results/*.json`` of the repository are
 refused with a pointer to ``--out runs/<name>.json`` instead. Also installed as
 ``uav-fleet-baselines``.
+
+With ``--env uav_fleet_v1`` the policies are ``<allocation>+<maintenance rule>`` names of
+:mod:`baselines.availability` (default: its tuned set for ``--scenario``; the privileged ones
+start with ``oracle``), each record holds the episode ``return`` (distance flown on completed
+missions minus repair and maintenance costs) and its parts, failures, maintenance visits,
+availability and the policy's compute time per decision, and ``paired`` the paired differences
+of the returns.
 """
 
 from __future__ import annotations
@@ -32,6 +41,7 @@ import uav_fleet_env
 from .harness import DEFAULT_MAX_MISSIONS, EvaluationResult, evaluate
 from .registry import DEFAULT_POLICIES, POLICIES, make_policies
 
+ENVS = ("uav_fleet_v0", "uav_fleet_v1")
 REPO = Path(__file__).resolve().parents[1]
 COMMITTED_RESULTS = REPO / "results"
 """The repository's committed results (a clone's; an installed package has none)."""
@@ -79,21 +89,36 @@ def build_parser() -> argparse.ArgumentParser:
         description="Paired evaluation of UAV fleet allocation policies (common random numbers). "
         "Prints the results table and writes the JSON. Also installed as uav-fleet-baselines.",
     )
+    p.add_argument(
+        "--env",
+        choices=ENVS,
+        default=ENVS[0],
+        help="uav_fleet_v0 (the paper's task) or uav_fleet_v1 (availability changes); "
+        "default: %(default)s",
+    )
+    p.add_argument(
+        "--scenario",
+        default=None,
+        help="uav_fleet_v1 only: attrition, repair or maintenance (default: maintenance)",
+    )
     p.add_argument("--fleet-sizes", type=_positive_int, nargs="+", default=[4, 8, 12])
     p.add_argument(
         "--max-distances",
         type=_positive_float,
         nargs="+",
-        default=[200.0, 100.0],
-        help="upper ends of the mission distance (distance units)",
+        default=None,
+        help="upper ends of the mission distance (distance units; default: 200 100 for "
+        "uav_fleet_v0, 200 for uav_fleet_v1)",
     )
     p.add_argument("--episodes", type=_positive_int, default=1000, help="paired episodes")
     p.add_argument("--seed", type=_seed, default=0, help="root seed of the episode seeds (>= 0)")
     p.add_argument(
         "--policies",
         nargs="+",
-        default=list(DEFAULT_POLICIES),
-        help=f"registry names (default: %(default)s; known: {', '.join(POLICIES)})",
+        default=None,
+        help=f"uav_fleet_v0: registry names (default: {' '.join(DEFAULT_POLICIES)}; known: "
+        f"{', '.join(POLICIES)}); uav_fleet_v1: <allocation>+<rule> names (default: the "
+        "scenario's tuned set, baselines.availability)",
     )
     p.add_argument(
         "--max-missions",
@@ -109,9 +134,31 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
-    unknown = [n for n in args.policies if n not in POLICIES]
-    if unknown:
-        parser.error(f"unknown policy name(s) {unknown}; known: {sorted(POLICIES)}")
+    if args.env == "uav_fleet_v0":
+        if args.scenario is not None:
+            parser.error("--scenario is for --env uav_fleet_v1 (uav_fleet_v0 has no scenarios)")
+        args.max_distances = args.max_distances or [200.0, 100.0]
+        args.policies = args.policies or list(DEFAULT_POLICIES)
+        unknown = [n for n in args.policies if n not in POLICIES]
+        if unknown:
+            parser.error(f"unknown policy name(s) {unknown}; known: {sorted(POLICIES)}")
+    else:
+        from uav_fleet_env.core.maintenance import scenario_params
+
+        from .availability import default_policies, make_fleet_policy
+
+        args.scenario = args.scenario or "maintenance"
+        try:
+            params = scenario_params(args.scenario)
+            args.policies = args.policies or default_policies(args.scenario, params.preventive)
+            for name in args.policies:
+                make_fleet_policy(name)
+        except (ValueError, TypeError) as err:
+            parser.error(str(err))
+        args.max_distances = args.max_distances or [200.0]
+        if args.plots is not None:
+            parser.error("--plots is for uav_fleet_v0 (notebooks/availability_comparison.ipynb "
+                         "plots uav_fleet_v1)")  # fmt: skip
     if len(set(args.policies)) != len(args.policies):
         parser.error(f"--policies lists a name twice: {args.policies}")
     problem = output_problem(args.out, args.overwrite)
@@ -171,6 +218,11 @@ def _console_prog(default: str) -> str:
 def run(args: argparse.Namespace, command: str) -> tuple[dict[str, Any], list[EvaluationResult]]:
     """Evaluate every configuration of ``args``: the JSON document and the full results."""
     from tqdm.auto import tqdm
+
+    if args.env == "uav_fleet_v1":
+        from .availability import availability_document
+
+        return availability_document(args, command), []
 
     configs = [(n, d) for n in args.fleet_sizes for d in args.max_distances]
     total = len(configs) * len(args.policies) * args.episodes
@@ -264,8 +316,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     tmp = args.out.with_name(args.out.name + ".tmp")
     tmp.write_text(json.dumps(doc, indent=1) + "\n")
     os.replace(tmp, args.out)  # atomic: a crash never leaves half a file behind
-    pairs = [(a, b) for a, b in TABLE_PAIRS if a in args.policies and b in args.policies]
-    print(markdown_table(doc, pairs))
+    if args.env == "uav_fleet_v1":
+        from .availability import availability_table
+
+        print(availability_table(doc))
+    else:
+        pairs = [(a, b) for a, b in TABLE_PAIRS if a in args.policies and b in args.policies]
+        print(markdown_table(doc, pairs))
     print(f"wrote {args.out}")
     if args.plots is not None:
         from .plots import save_all

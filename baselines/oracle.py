@@ -7,12 +7,28 @@ baselines to beat.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from uav_fleet_env.observation import FleetObservation
 
 from .fluid import capacity_shares, lookahead_shares, remaining_distance, uav_capacity
 from .policy import Policy
+
+
+def true_remaining(sim: Any) -> np.ndarray:
+    """(B, N, C) expected remaining distance of every component from the simulator's hidden
+    state (PRIVILEGED): a ``FleetSimulator`` or a ``MaintainedFleets``."""
+    hidden = sim.hidden_state()
+    return remaining_distance(
+        sim.health,
+        hidden["factor"],
+        hidden["threshold"],
+        np.log(hidden["severity"]),
+        hidden["wear_mean"],
+        float(np.log(sim.degradation.pre_onset_growth)),
+    )
 
 
 class OraclePolicy(Policy):
@@ -35,15 +51,7 @@ class OraclePolicy(Policy):
         sim = obs.sim
         if sim is None:
             raise ValueError(f"{self.name} is privileged: it needs obs.sim (the simulator)")
-        hidden = sim.hidden_state()
-        remaining = remaining_distance(
-            sim.health,
-            hidden["factor"],
-            hidden["threshold"],
-            np.log(hidden["severity"]),
-            hidden["wear_mean"],
-            float(np.log(sim.degradation.pre_onset_growth)),
-        )
+        remaining = true_remaining(sim)
         hover_cap, cruise_cap = uav_capacity(remaining, sim.layout)
         if self.lookahead:
             p_mean = obs.mean_cruise_fraction

@@ -24,6 +24,16 @@ native SB3 vec env (``make_native_sb3_vec_env``) with 32 fleets x 4 UAVs against
 route ``make_sb3_vec_env(uav_fleet_v0.parallel_env(n_uavs=4), num_vec_envs=32)`` (target >= 10x).
 Every env flies the equal split with the default parameters and auto-resets as it would in
 training, so the resets (one per ~50 missions per fleet) are in the timings.
+
+``uav_fleet_v1`` (the table after the core table, with ``--only all`` or ``core``): its
+ParallelEnv per scenario, 4 and 8 UAVs, both ``agent_death`` modes, against v0's ParallelEnv
+measured in the same interleaved run, as the ratio of the time per mission (target: within
+``V1_TARGET``, 2x, of v0). Every env flies the equal split with no maintenance request and resets
+when its episode ends (v0's at the first failure, v1's at its horizon); a v1 step in which no UAV
+is up flies several missions (``missions_skipped``), and the rate counts missions, not steps.
+Then the batched core ``MaintainedFleets`` per scenario against ``FleetSimulator`` (the same
+batch, equal split, the same timing protocol as the core rows above; the single fleet resets
+when its episode ends), as UAV-missions/s and the ratio of the times.
 """
 
 from __future__ import annotations
@@ -41,12 +51,14 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from uav_fleet_env import uav_fleet_v0
-from uav_fleet_env.core import FleetSimulator, episode_seeds
+from uav_fleet_env import uav_fleet_v0, uav_fleet_v1
+from uav_fleet_env.core import FleetSimulator, MaintainedFleets, episode_seeds
 
 ALLOCATION_ID = "uav_fleet/UAVFleetAllocation-v0"
 VEC_TARGET = (300_000.0, 30.0)  # fleet-missions/s, and x the single env
 SB3_TARGET = 10.0  # x the SuperSuit route
+V1_SCENARIOS = ("attrition", "repair", "maintenance")
+V1_TARGET = 2.0  # v1's ParallelEnv: at most this many times v0's time per mission
 
 
 def parallel_env_rate(n_uavs: int, missions: int) -> float:
@@ -145,6 +157,83 @@ def sb3_rate(venv, num_fleets: int, steps: int) -> float:
     return rate
 
 
+def v1_parallel_env_rate(n_uavs: int, scenario: str, agent_death: str, missions: int) -> float:
+    """Missions/s of uav_fleet_v1's ParallelEnv: the equal split, no maintenance request, a reset
+    when the episode ends; every mission flown counts (a step may fly several)."""
+    env = uav_fleet_v1.parallel_env(n_uavs=n_uavs, scenario=scenario, agent_death=agent_death)
+    action = np.array([1.0, 0.0], np.float32)
+    env.reset(seed=0)
+    flown = 0
+    start = time.perf_counter()
+    while flown + env.num_moves < missions:
+        env.step({a: action for a in env.agents})
+        if not env.agents:
+            flown += env.num_moves
+            env.reset()
+    return (flown + env.num_moves) / (time.perf_counter() - start)
+
+
+def fleet_core_rate(sim, n_uavs: int, batch: int, missions: int) -> float:
+    """UAV-missions/s of a batched core (``FleetSimulator`` or ``MaintainedFleets``) with the
+    equal split; a single fleet resets when its episode ends (as the envs), a batch does not."""
+    seeds = episode_seeds(0, batch) if batch > 1 else [0]
+    sim.reset(seeds)
+    alloc = np.full((batch, n_uavs), 1.0 / n_uavs)
+    episode = 0
+    start = time.perf_counter()
+    for _ in range(missions):
+        sim.step(alloc)
+        if batch == 1 and sim.done[0]:
+            episode += 1
+            sim.reset([episode])
+    return missions * batch * n_uavs / (time.perf_counter() - start)
+
+
+def v1_rows(repeats: int) -> None:
+    """The uav_fleet_v1 table (see the module docstring)."""
+    print(f"load average before the v1 table: {load()}")
+    print(f"| uav_fleet_v1 path | unit | median of {repeats} | vs | v1/v0 time per mission |")
+    print("|---|---|---:|---|---:|")
+    for n in (4, 8):
+        cases = [(s, mode) for s in V1_SCENARIOS for mode in ("remove", "mask")]
+        meds = interleaved(
+            repeats,
+            lambda n=n: parallel_env_rate(n, 3000),
+            *(
+                lambda n=n, s=s, mode=mode: v1_parallel_env_rate(n, s, mode, 3000)
+                for s, mode in cases
+            ),
+        )
+        print(f"| v0 ParallelEnv, {n} UAVs | missions/s | {meds[0]:,.0f} | | 1.0x |")
+        for (s, mode), med in zip(cases, meds[1:], strict=True):
+            ratio = meds[0] / med
+            verdict = "met" if ratio <= V1_TARGET else "MISSED"
+            print(
+                f"| v1 ParallelEnv, {s}, {mode}, {n} UAVs | missions/s | {med:,.0f} | v0 | "
+                f"{ratio:.2f}x (<= {V1_TARGET:.0f}x: {verdict}) |"
+            )
+    print()
+    print(f"| batched core | unit | median of {repeats} | vs | time per mission |")
+    print("|---|---|---:|---|---:|")
+    for n, b, missions in ((4, 1, 600), (4, 1024, 64), (12, 1024, 64)):
+        meds = interleaved(
+            repeats,
+            lambda n=n, b=b, m=missions: fleet_core_rate(FleetSimulator(n), n, b, m),
+            *(
+                lambda n=n, b=b, m=missions, s=s: fleet_core_rate(MaintainedFleets(n, s), n, b, m)
+                for s in V1_SCENARIOS
+            ),
+        )
+        fleets = f"{b} fleet{'s' if b > 1 else ''} x {n} UAVs"
+        print(f"| FleetSimulator, {fleets} | UAV-missions/s | {meds[0]:,.0f} | | 1.0x |")
+        for s, med in zip(V1_SCENARIOS, meds[1:], strict=True):
+            print(
+                f"| MaintainedFleets, {s}, {fleets} | UAV-missions/s | {med:,.0f} | "
+                f"FleetSimulator | {meds[0] / med:.2f}x |"
+            )
+    print(f"load average after: {load()}")
+
+
 def interleaved(repeats: int, *measures) -> list[float]:
     """Median of each measurement, the repeats taken in turn so that load changes hit them all."""
     runs = [[m() for m in measures] for _ in range(repeats)]
@@ -231,8 +320,8 @@ def main() -> None:
         if reference is not None:
             measures.append(lambda n=n: reference_rate(reference, n, max(200, 2000 // n)))
         meds = interleaved(args.repeats, *measures)
-        ratio = f"{meds[0] / meds[1]:,.1f}x" if reference is not None else "-"
-        print(f"| ParallelEnv, {n} UAVs | missions/s | {meds[0]:,.0f} | {ratio} |")
+        speedup = f"{meds[0] / meds[1]:,.1f}x" if reference is not None else "-"
+        print(f"| ParallelEnv, {n} UAVs | missions/s | {meds[0]:,.0f} | {speedup} |")
         if reference is not None:
             print(f"| paper's simulator, {n} UAVs | missions/s | {meds[1]:,.0f} | 1.0x |")
     for n, b in ((12, 1024), (4, 1024), (12, 64)):
@@ -240,6 +329,8 @@ def main() -> None:
         med = interleaved(args.repeats, lambda n=n, b=b: core_rate(n, b, 64))[0]
         print(f"| core, {b} fleets x {n} UAVs | UAV-missions/s | {med:,.0f} | |")
     print(f"load average after: {load()}")
+    print()
+    v1_rows(args.repeats)
 
 
 def load() -> str:

@@ -51,6 +51,7 @@ READS = {
     "simplex_regression.ipynb": simplex_files,
     "allocator_comparison.ipynb": allocator_comparison_files,
     "baseline_comparison.ipynb": list,  # computes everything it shows
+    "availability_comparison.ipynb": list,  # computes everything it shows
 }
 """The committed files each notebook reads."""
 

@@ -111,7 +111,16 @@ def committed_tables(monkeypatch, capsys) -> str:
     monkeypatch.setattr(sys, "argv", ["failure_spread.py", "--runs", "1000", "--seed", "0"])
     load_script("failure_spread").main()
     failures = capsys.readouterr().out
-    return "\n\n".join([baselines, simplex, allocators, failures])
+    from baselines.availability import availability_table
+
+    headroom = load_script("calibrate_v1").headroom_table(
+        json.loads((ROOT / "results" / "v1_calibration.json").read_text())
+    )
+    v1 = [
+        availability_table(json.loads(path.read_text()))
+        for path in sorted((ROOT / "results").glob("baselines-v1-*.json"))
+    ]
+    return "\n\n".join([baselines, simplex, allocators, failures, headroom, *v1])
 
 
 def test_tables_are_the_committed_results(monkeypatch, capsys):

@@ -3,6 +3,7 @@ PettingZoo protocol of agents that leave and come back."""
 
 from __future__ import annotations
 
+import dataclasses
 import doctest
 import itertools
 import math
@@ -13,7 +14,7 @@ import pytest
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test
 
 from uav_fleet_env import uav_fleet_v0, uav_fleet_v1
-from uav_fleet_env.core import episode_seeds
+from uav_fleet_env.core import episode_seeds, integrate_mission, maintenance
 from uav_fleet_env.core.maintenance import (
     LOST,
     MAINTENANCE,
@@ -92,6 +93,8 @@ def test_parallel_api_test_remove(scenario):
         return out
 
     env.step = counting_step
+    for i, agent in enumerate(env.possible_agents):  # the API test samples actions from these
+        env.action_space(agent).seed(i)
     parallel_api_test(env, num_cycles=50)
     assert left, "no UAV left env.agents: the test would not test the removal"
 
@@ -349,6 +352,24 @@ def test_renewals_use_the_kth_draw_of_the_uavs_own_stream_whatever_the_policy():
     assert len(seen) > 10
 
 
+@pytest.mark.parametrize("scheme", ["normalised", "sparse", "uniform"])
+def test_renewal_draw_is_a_whole_uav_of_draw_fleets(scheme):
+    """MaintainedFleets draws renewals itself: the very numbers, and the very generator calls,
+    of draw_fleets([gen], 1, ...) for every initial-health scheme."""
+    core = MaintainedFleets(3, degradation={"initial_health_scheme": scheme})
+    core.reset([4])
+    mine, ref = (_uav_stream(core._renewal_roots[0], 2) for _ in range(2))
+    other = [_uav_stream(core._renewal_roots[0], 0) for _ in range(2)]
+    for _ in range(4):  # several UAVs at once, each from its own stream
+        threshold, severity = core._renewal_draws([mine, other[0]])
+        for row, gen in enumerate((ref, other[1])):
+            draw = draw_fleets([gen], 1, core.layout, core.degradation)
+            np.testing.assert_array_equal(threshold[row], draw["threshold"][0, 0])
+            np.testing.assert_array_equal(severity[row], draw["severity"][0, 0])
+    assert mine.bit_generator.state == ref.bit_generator.state
+    assert other[0].bit_generator.state == other[1].bit_generator.state
+
+
 def test_hangar_capacity_and_refusals():
     env = uav_fleet_v1.parallel_env(
         n_uavs=5, max_distance=400.0, horizon=120, hangar_slots=2, agent_death="mask"
@@ -551,6 +572,60 @@ def test_done_fleets_are_frozen():
     out = core.step(np.ones((2, 2)), np.ones((2, 2), dtype=bool))
     np.testing.assert_array_equal(core.health, health)
     assert (out.reward == 0).all() and not out.active.any() and (core.missions_elapsed == 3).all()
+
+
+def _whole_batch_integration(core):
+    """Make ``core`` integrate every UAV of the batch at every mission, those that do not fly
+    over distance 0 with their own healths (what MaintainedFleets did before it integrated only
+    the UAVs that fly)."""
+
+    def fly_some(fly, hover, cruise):
+        flown = np.where(core._is_hover, hover[..., None], cruise[..., None])
+        health, factor, progress = integrate_mission(
+            core.health, core.factor, core.threshold, core._log_severity, flown, core._noise,
+            *core._wear_full, core._log_pre_growth,
+        )  # fmt: skip
+        core.health, core.factor = health, factor
+        below = health < 0
+        failed = below.any(axis=2) & fly
+        if not failed.any():
+            return None
+        fb, fi = np.nonzero(failed)
+        return failed, fb, fi, below[fb, fi], progress[fb, fi]
+
+    zeros = np.zeros(core.status.shape)
+    core._fly_some = fly_some
+    core._fly_none = lambda: fly_some(zeros.astype(bool), zeros, zeros)
+
+
+@pytest.mark.parametrize("small_batch", [0, 10**9])
+@pytest.mark.parametrize("scenario", SCENARIO_NAMES)
+def test_only_the_uavs_that_fly_are_integrated_with_the_very_same_bits(
+    scenario, small_batch, monkeypatch
+):
+    """A UAV that does not fly wears exactly 0, so integrating those that do not fly at health 1
+    (and putting their healths back) changes no bit of any trajectory: outcomes and states equal
+    those of the whole batch's integration at every mission (failures, waits with healths below
+    0, repairs, maintenance, done fleets), whichever way the batch's size picks."""
+    monkeypatch.setattr(maintenance, "SMALL_BATCH", small_batch)
+    params = scenario_params(scenario, horizon=150, uav_range=90.0)
+    cores = [MaintainedFleets(3, params, mission={"max_distance": 600.0}) for _ in range(2)]
+    for core in cores:
+        core.reset(episode_seeds(5, 6))
+    _whole_batch_integration(cores[1])
+    rng = np.random.default_rng(1)
+    failures = 0
+    while not cores[0].done.all():
+        w = rng.random((6, 3)) * (rng.random((6, 3)) < 0.8)
+        m = rng.random((6, 3)) < 0.15
+        a, b = (core.step(w, m) for core in cores)
+        for field in dataclasses.fields(a):
+            x, y = getattr(a, field.name), getattr(b, field.name)
+            assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), field.name
+        for name in ("health", "factor", "threshold", "severity", "_status", "_clock"):
+            assert getattr(cores[0], name).tobytes() == getattr(cores[1], name).tobytes(), name
+        failures += int(a.failed.sum())
+    assert failures > 5 and cores[1].done.all()
 
 
 def test_state_dict_round_trip_continues_identically():

@@ -1,6 +1,7 @@
 """uav_fleet_env.wrappers: the agent-death wrapper, the checked SuperSuit vector env, the SB3
 adapter (issue 6). Agents that drop out individually are exercised on a tiny test-only env, since
-uav_fleet_v0 ends the whole team at once."""
+uav_fleet_v0 ends the whole team at once, and on uav_fleet_v1 with ``agent_death="remove"``, whose
+UAVs leave when they go down and come back after repair or maintenance."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 # pytest's doctest collection of any module holding it
 from supersuit import black_death_v3, concat_vec_envs_v1, pettingzoo_env_to_vec_env_v1
 
-from uav_fleet_env import uav_fleet_v0
+from uav_fleet_env import uav_fleet_v0, uav_fleet_v1
 from uav_fleet_env.wrappers import (
     AgentSetError,
     black_death_v0,
@@ -127,6 +128,7 @@ def test_black_death_slots_follow_vector_env_semantics():
     obs, rews, terms, truncs, infos = steps[6]
     assert all(terms[a] or truncs[a] for a in env.possible_agents)
     assert terms["a_2"] and rews["a_2"] == 3.0 and infos["a_2"]["final_info"] == {"t": 6}
+    assert terms["a_0"] and infos["a_0"]["final_info"] == {"black_death": True}  # dead at the end
     np.testing.assert_array_equal(obs["a_2"], [0.5, 0.75])
     assert env.agents == []
     # after the end: never steps the env again
@@ -161,6 +163,89 @@ def test_black_death_is_a_passthrough_on_uav_fleet():
             np.testing.assert_array_equal(o1[a], o2[a])
             assert i2[a]["share"] == i1[a]["share"]
     assert wrapped.agents == [] and i2["uav_0"]["final_info"]["share"] == i1["uav_0"]["share"]
+
+
+# Short v1 episodes in which UAVs go down (maintenance requests, failures) and come back.
+V1_BUSY = {"n_uavs": 3, "horizon": 30, "scenario": "maintenance"}
+
+
+def _v1_actions(rng, agents, p_request=0.3):
+    return {a: np.array([rng.random(), rng.random() < p_request], np.float32) for a in agents}
+
+
+def test_black_death_on_v1_remove_uavs_leave_wait_and_rejoin():
+    """Slot by slot against the bare env: a UAV that goes down is done (truncated: it comes back)
+    with its real final obs, then a placeholder, then its first obs when it is back (reward 0:
+    it did not act in that step, its slot held a placeholder)."""
+    raw = uav_fleet_v1.parallel_env(**V1_BUSY)
+    env = black_death_v0(uav_fleet_v1.parallel_env(**V1_BUSY))
+    placeholder = np.zeros(env.observation_space("uav_0").shape, np.float32)
+    left = rejoined = placeholders = 0
+    for seed in range(2):
+        rng = np.random.default_rng(seed)
+        raw.reset(seed=seed)
+        obs, infos = env.reset(seed=seed)
+        assert env.agents == env.possible_agents
+        assert not any(i["black_death"] for i in infos.values())
+        while raw.agents:
+            acting = list(raw.agents)
+            act = _v1_actions(rng, acting)
+            r_obs, r_rew, r_terms, r_truncs, _ = raw.step(act)
+            # the placeholder slots' actions may be given: ignored
+            obs, rews, terms, truncs, infos = env.step(
+                {**act, **{a: np.ones(2, np.float32) for a in env.agents if a not in act}}
+            )
+            assert set(obs) == set(env.possible_agents)
+            over = not raw.agents
+            for a in env.possible_agents:
+                assert env.observation_space(a).contains(obs[a])
+                if over:
+                    assert terms[a] or truncs[a]
+                    assert "final_info" in infos[a]
+                elif a in acting and a not in raw.agents:  # went down in this step
+                    left += 1
+                    assert truncs[a] == r_truncs[a] and terms[a] == r_terms[a]
+                    assert truncs[a] != terms[a] and not infos[a]["black_death"]
+                    np.testing.assert_array_equal(obs[a], placeholder)
+                    np.testing.assert_array_equal(infos[a]["terminal_observation"], r_obs[a])
+                    assert rews[a] == r_rew[a]
+                elif a in acting:  # flew on
+                    np.testing.assert_array_equal(obs[a], r_obs[a])
+                    assert (rews[a], terms[a], truncs[a]) == (r_rew[a], False, False)
+                    assert not infos[a]["black_death"]
+                elif a in raw.agents:  # back from the hangar
+                    rejoined += 1
+                    np.testing.assert_array_equal(obs[a], r_obs[a])
+                    assert (rews[a], terms[a], truncs[a]) == (0.0, False, False)
+                    assert infos[a]["black_death"] and infos[a]["returned"]
+                else:  # down
+                    placeholders += 1
+                    np.testing.assert_array_equal(obs[a], placeholder)
+                    assert (rews[a], terms[a], truncs[a]) == (0.0, False, False)
+                    assert infos[a] == {"black_death": True}
+        assert env.agents == [] and env.step({}) == ({}, {}, {}, {}, {})
+    assert left > 5 and rejoined > 5 and placeholders > 5
+
+
+def test_vec_env_on_v1_remove_needs_the_death_wrapper_and_mask_does_not():
+    venv = make_vec_env(uav_fleet_v1.parallel_env(**V1_BUSY))
+    venv.reset(seed=0)
+    rng = np.random.default_rng(0)
+    with pytest.raises(AgentSetError, match=r"finished while .*black_death_v0\(env\)"):
+        for _ in range(V1_BUSY["horizon"]):
+            venv.step(np.stack([rng.random(3), np.ones(3)], 1).astype(np.float32))
+    # "mask": a fixed agent set, every slot done together at the horizon only
+    venv = make_vec_env(uav_fleet_v1.parallel_env(**V1_BUSY, agent_death="mask"), num_vec_envs=2)
+    venv.reset(seed=0)
+    down = 0
+    for t in range(1, V1_BUSY["horizon"] + 1):
+        _, _, terms, truncs, infos = venv.step(
+            np.stack([rng.random(6), rng.random(6) < 0.3], 1).astype(np.float32)
+        )
+        assert not terms.any() and truncs.all() == truncs.any() == (t == V1_BUSY["horizon"])
+        down += sum(not i["up"] for i in infos)
+    assert down > 5
+    assert all(i["final_info"]["missions_elapsed"] == V1_BUSY["horizon"] for i in infos)
 
 
 def test_black_death_rejects_non_box_spaces():
@@ -306,6 +391,26 @@ def test_sb3_adapter_with_death_wrapper_truncates_single_slot():
     assert dones.tolist() == [False, True, False]
     assert infos[1]["TimeLimit.truncated"]
     np.testing.assert_array_equal(infos[1]["terminal_observation"], [0.5, 0.5])
+
+
+def test_sb3_adapter_on_v1_remove_bootstraps_a_uav_that_comes_back_not_a_lost_one():
+    pytest.importorskip("stable_baselines3", reason="stable-baselines3 not installed")
+    from uav_fleet_env.wrappers import make_sb3_vec_env
+
+    rng = np.random.default_rng(0)
+    for scenario, truncated in (("maintenance", True), ("attrition", False)):
+        kw = {**V1_BUSY, "scenario": scenario, "horizon": 200, "max_distance": 600.0}
+        venv = make_sb3_vec_env(black_death_v0(uav_fleet_v1.parallel_env(**kw)))
+        venv.reset(seed=0)
+        dones = np.zeros(3, bool)
+        while not dones.any():
+            act = np.stack([rng.random(3), np.zeros(3)], 1).astype(np.float32)
+            _, _, dones, infos = venv.step(act)  # no maintenance: the first UAV down failed
+        assert not dones.all()  # one slot alone: the others fly on
+        for i in np.flatnonzero(dones):
+            assert infos[i]["TimeLimit.truncated"] == truncated
+            assert infos[i]["terminal_observation"].shape == (17,)
+            assert infos[i]["failed"] and infos[i]["lost"] != truncated
 
 
 def test_sb3_adapter_rejects_supersuits_sb3_wrapper():

@@ -22,6 +22,7 @@ from .core.maintenance import (
     MAINTENANCE,
     QUEUED,
     REPAIR,
+    STATUS_NAMES,
     UP,
     MaintainedFleets,
     MaintenanceOutcome,
@@ -85,7 +86,7 @@ def state_dim(n_uavs: int, n_components: int) -> int:
 def action_pair(agent: str, value: Any) -> tuple[float, bool]:
     """One agent's action as (share weight, maintenance request); see the spec for what counts."""
     if type(value) is np.ndarray and value.dtype in _FLOATS and value.size == 2:
-        w, m = value.reshape(-1).tolist()
+        w, m = (value if value.ndim == 1 else value.reshape(-1)).tolist()
     else:
         try:
             v = np.asarray(value)
@@ -216,6 +217,9 @@ class MaintainedFleetParallelEnv(ParallelEnv):
         self._up = np.ones(n, dtype=bool)
         self._lost = np.zeros(n, dtype=bool)
         self._occupancy = self._queued = 0
+        self._back = np.zeros(n)  # missions until back, / back_scale, clipped (obs, state)
+        self._team = np.zeros(5)  # upcoming legs, occupancy, queue, elapsed (normalised)
+        self._obs_dim = dim
         self._infos: dict[str, dict[str, Any]] = {}
 
     # -- spaces ------------------------------------------------------------------------------
@@ -255,46 +259,47 @@ class MaintainedFleetParallelEnv(ParallelEnv):
         return dict(zip(self.possible_agents, obs, strict=True)), self._infos
 
     def _observations(self) -> np.ndarray:
-        """(N, obs_dim) float32, agent order."""
-        s = self.sim
-        n, c = self.n_uavs, s.n_components
-        hover, cruise = s.upcoming_legs()
-        max_d = s.mission_params.max_distance
-        fleet = self._fleet_block()  # (N, C + 2): clipped healths, up, missions until back
-        out = np.empty((n, self.observation_spaces[self.possible_agents[0]].shape[0]), np.float32)
-        out[:, :c] = fleet[:, :c]
-        out[:, c] = np.divide(hover[0], max_d)
-        out[:, c + 1] = np.divide(cruise[0], max_d)
-        out[:, c + 2 : c + 4] = fleet[:, c:]
-        out[:, c + 4 : c + 7] = self._team_features()[None, 2:]
+        """(N, obs_dim) float32, agent order (from what :meth:`_refresh` read)."""
+        n, c = self.n_uavs, self.sim.n_components
+        out = np.empty((n, self._obs_dim), np.float32)
+        own = out[:, :c]
+        np.clip(self.sim.health[0], 0.0, 1.0, out=own)  # float64 clipped, then stored
+        team = self._team  # [hover, cruise, occupancy, queued, elapsed], normalised
+        out[:, c : c + 2] = team[:2]
+        out[:, c + 2] = self._up
+        out[:, c + 3] = self._back
+        out[:, c + 4 : c + 7] = team[2:]
         if self.observe_fleet:
-            out[:, c + 7 :] = np.concatenate(
-                [fleet[:, :c].reshape(-1), fleet[:, c], fleet[:, c + 1]]
-            )[None, :]
+            k = c + 7 + n * c
+            out[:, c + 7 : k] = own.reshape(-1)
+            out[:, k : k + n] = out[:, c + 2]
+            out[:, k + n :] = out[:, c + 3]
         return out
 
     def _refresh(self) -> None:
         """Read the availability of the fleet once per step (obs, state, infos use it)."""
         s = self.sim
-        status = s.status[0]
-        self._up = status == UP
-        self._lost = status == LOST
-        self._down_for = s.down_for()[0]
-        if self._up.all():
-            self._occupancy = self._queued = 0
+        n = self.n_uavs
+        status = s._status[0]
+        if np.count_nonzero(status):  # someone is down
+            self._up = status == UP
+            self._lost = status == LOST
+            d = self._down_for = s.down_for()[0]
+            counts = np.bincount(status, minlength=len(STATUS_NAMES)).tolist()
+            self._occupancy = counts[REPAIR] + counts[MAINTENANCE]
+            self._queued = counts[QUEUED]
+            back = np.minimum(d / self.params.back_scale, 1.0)
+            self._back = np.where(d < 0, 1.0, back) if counts[LOST] else back  # lost: d = -1
         else:
-            self._occupancy = int(np.count_nonzero((status == REPAIR) | (status == MAINTENANCE)))
-            self._queued = int(np.count_nonzero(status == QUEUED))
-
-    def _fleet_block(self) -> np.ndarray:
-        s = self.sim
-        c = s.n_components
-        block = np.empty((self.n_uavs, c + 2))
-        block[:, :c] = s.health[0].clip(0.0, 1.0)
-        block[:, c] = self._up
-        d = self._down_for
-        block[:, c + 1] = np.where(d < 0, 1.0, np.minimum(d / self.params.back_scale, 1.0))
-        return block
+            self._up = np.ones(n, dtype=bool)
+            self._lost = np.zeros(n, dtype=bool)
+            d = self._down_for = s._clock[0].copy()  # what down_for() gives when all are up
+            self._occupancy = self._queued = 0
+            if np.count_nonzero(d):
+                self._back = np.minimum(d / self.params.back_scale, 1.0)
+            else:
+                self._back = np.zeros(n)  # (those very numbers)
+        self._team = self._team_features()
 
     def _team_features(self) -> np.ndarray:
         """[hover, cruise (/ max_distance), occupancy, queued, elapsed] (normalised)."""
@@ -315,13 +320,11 @@ class MaintainedFleetParallelEnv(ParallelEnv):
         if not self._started:
             raise RuntimeError("state() called before reset()")
         n, c = self.n_uavs, self.sim.n_components
-        fleet = self._fleet_block()
-        team = self._team_features()
         out = np.empty(state_dim(n, c), dtype=np.float32)
-        out[: n * c] = fleet[:, :c].reshape(-1)
-        out[n * c : n * (c + 1)] = fleet[:, c]
-        out[n * (c + 1) : n * (c + 2)] = fleet[:, c + 1]
-        out[n * (c + 2) :] = team[[2, 3, 0, 1, 4]]
+        np.clip(self.sim.health[0], 0.0, 1.0, out=out[: n * c].reshape(n, c))
+        out[n * c : n * (c + 1)] = self._up
+        out[n * (c + 1) : n * (c + 2)] = self._back
+        out[n * (c + 2) :] = self._team_features()[[2, 3, 0, 1, 4]]
         return out
 
     def _make_infos(
@@ -335,31 +338,33 @@ class MaintainedFleetParallelEnv(ParallelEnv):
     ) -> dict[str, dict[str, Any]]:
         s = self.sim
         n = self.n_uavs
-        zeros, false = np.zeros(n), np.zeros(n, dtype=bool)
+        # One conversion to Python numbers per array, then one dict display per agent (the
+        # team's entries merged in: quicker than spelling them out).
         if out is None:
-            share = hover = cruise = flown = zeros
-            flew = failed = started = refused = ignored = false
-            fc = np.full(n, -1, dtype=np.int64)
-            team = (0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
-            returned = false
+            share = hover = cruise = flown = [0.0] * n
+            flew = failed = started = refused = ignored = rt = [False] * n
+            fc = [-1] * n
+            covered = mission_reward = repair_costs = maint_costs = distance = 0.0
+            n_fail = n_maint = 0
         else:
-            share, hover, cruise = out.share[0], out.hover[0], out.cruise[0]
-            flown = out.flown[0]
-            flew, failed = out.flew[0], out.failed[0]
-            started, refused = out.maintenance_started[0], out.maintenance_refused[0]
-            ignored, fc = out.maintenance_ignored[0], out.failed_component[0]
-            team = (
-                float(out.covered[0]),
-                float(out.mission_reward[0]),
-                float(out.repair_costs[0]),
-                float(out.maintenance_costs[0]),
-                float(out.distance[0]),
-                int(np.count_nonzero(failed)),
-                int(np.count_nonzero(started)),
-            )
-            returned = out.returned[0] if returned is None else returned
-        covered, mission_reward, repair_costs, maint_costs, distance, n_fail, n_maint = team
-        shared = {
+            share, hover = out.share[0].tolist(), out.hover[0].tolist()
+            cruise, flown = out.cruise[0].tolist(), out.flown[0].tolist()
+            failed_row, started_row = out.failed[0], out.maintenance_started[0]
+            flew, failed, started = out.flew[0].tolist(), failed_row.tolist(), started_row.tolist()
+            refused = out.maintenance_refused[0].tolist()
+            ignored = out.maintenance_ignored[0].tolist()
+            fc = out.failed_component[0].tolist()
+            rt = (out.returned[0] if returned is None else returned).tolist()
+            covered = float(out.covered[0])
+            mission_reward = float(out.mission_reward[0])
+            repair_costs = float(out.repair_costs[0])
+            maint_costs = float(out.maintenance_costs[0])
+            distance = float(out.distance[0])
+            n_fail = int(np.count_nonzero(failed_row))
+            n_maint = int(np.count_nonzero(started_row))
+        rq, up, lost = requested.tolist(), self._up.tolist(), self._lost.tolist()
+        down = self._down_for.tolist()
+        team = {
             "mission_distance": distance,
             "covered_distance": covered,
             "mission_reward": mission_reward,
@@ -374,43 +379,29 @@ class MaintainedFleetParallelEnv(ParallelEnv):
             "missions_skipped": int(skipped),
         }
         health = s.health[0]
-        # One conversion to Python numbers per kind (np.stack costs more than these copies).
-        real_cols = np.empty((4, n))
-        real_cols[0], real_cols[1], real_cols[2], real_cols[3] = share, hover, cruise, flown
-        flag_cols = np.empty((9, n), dtype=bool)
-        for k, col in enumerate(
-            (flew, failed, requested, started, refused, ignored, returned, self._up, self._lost)
-        ):
-            flag_cols[k] = col
-        int_cols = np.empty((2, n), dtype=np.int64)
-        int_cols[0], int_cols[1] = fc, self._down_for
-        reals, flags, ints = real_cols.T.tolist(), flag_cols.T.tolist(), int_cols.T.tolist()
+        index = self._index
         infos = {}
-        for i, a in enumerate(self.possible_agents):
-            sh, hv, cr, fd = reals[i]
-            fl, fa, rq, st, rf, ig, rt, up, lo = flags[i]
-            fcc, dn = ints[i]
+        for a in self.possible_agents if keys is None else keys:
+            i = index[a]
             infos[a] = {
                 "health": health[i].copy(),
-                "share": sh,
-                "hover_distance": hv,
-                "cruise_distance": cr,
-                "flown_distance": fd,
-                "flew": fl,
-                "failed": fa,
-                "failed_component": fcc,
-                "maintenance_requested": rq,
-                "maintenance_started": st,
-                "maintenance_refused": rf,
-                "maintenance_ignored": ig,
-                "returned": rt,
-                "up": up,
-                "down_for": dn,
-                "lost": lo,
-                **shared,
+                "share": share[i],
+                "hover_distance": hover[i],
+                "cruise_distance": cruise[i],
+                "flown_distance": flown[i],
+                "flew": flew[i],
+                "failed": failed[i],
+                "failed_component": fc[i],
+                "maintenance_requested": rq[i],
+                "maintenance_started": started[i],
+                "maintenance_refused": refused[i],
+                "maintenance_ignored": ignored[i],
+                "returned": rt[i],
+                "up": up[i],
+                "down_for": down[i],
+                "lost": lost[i],
+                **team,
             }
-        if keys is not None:
-            return {a: infos[a] for a in keys}
         return infos
 
     def _read_actions(self, actions: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
@@ -433,12 +424,12 @@ class MaintainedFleetParallelEnv(ParallelEnv):
             raise ValueError(
                 "step(): " + " and ".join(parts) + "; exactly the agents in env.agents act"
             )
-        w = np.zeros(self.n_uavs)
-        req = np.zeros(self.n_uavs, dtype=bool)
+        w, req = [0.0] * self.n_uavs, [False] * self.n_uavs
+        index = self._index
         for a in self.agents:
-            i = self._index[a]
+            i = index[a]
             w[i], req[i] = action_pair(a, actions[a])
-        return w, req
+        return np.array(w), np.array(req)
 
     def step(self, actions: dict[str, Any]):
         if not self._started:
@@ -456,8 +447,9 @@ class MaintainedFleetParallelEnv(ParallelEnv):
             return {}, {}, {}, {}, {}
         weights, requested = self._read_actions(actions)
         acting = self.agents
-        was_up = self.sim.status[0] == UP
-        out = self.sim.step(weights[None, :], requested[None, :])
+        sim = self.sim
+        was_up = sim._status[0] == UP
+        out = sim.step(weights[None, :], requested[None, :])
         reward = float(out.reward[0])
         returned = out.returned[0]
         skipped = 0
@@ -465,19 +457,19 @@ class MaintainedFleetParallelEnv(ParallelEnv):
         if remove:
             # Nobody up, the episode not over: the missions until a UAV is back fly no one and
             # pay nothing (reward 0), so they are flown here rather than handed to no agent.
-            idle = np.zeros((1, self.n_uavs))
+            n = self.n_uavs
             while (
-                not (self.sim.terminated[0] or self.sim.truncated[0])
-                and not (self.sim.status[0] == UP).any()
+                np.count_nonzero(sim._status[0]) == n  # UP is 0: nobody is up
+                and not (sim.terminated[0] or sim.truncated[0])
             ):
-                more = self.sim.step(idle)
+                more = sim.step(np.zeros((1, n)))
                 reward += float(more.reward[0])
                 returned = returned | more.returned[0]
                 skipped += 1
-        self.num_moves = int(self.sim.missions_elapsed[0])
+        self.num_moves = int(sim.missions_elapsed[0])
         self._refresh()
-        terminated = bool(self.sim.terminated[0])
-        truncated = bool(self.sim.truncated[0])
+        terminated = bool(sim.terminated[0])
+        truncated = bool(sim.truncated[0])
         over = terminated or truncated
         up_now = self._up
         if not remove or not np.count_nonzero(was_up != up_now):
@@ -501,7 +493,10 @@ class MaintainedFleetParallelEnv(ParallelEnv):
                 term = terminated or bool(self._lost[i] and was_up[i])
                 terms[a], truncs[a] = term, not term and (truncated or gone_now)
         all_obs = self._observations()
-        obs = {a: all_obs[self._index[a]] for a in keys}
+        if keys == self.possible_agents:
+            obs = dict(zip(keys, all_obs, strict=True))
+        else:
+            obs = {a: all_obs[self._index[a]] for a in keys}
         rewards = dict.fromkeys(keys, reward)
         self._infos = self._make_infos(out, requested, reward, skipped, returned, keys)
         self.agents = next_agents

@@ -27,8 +27,9 @@ Truncation                  after ``horizon`` missions
 ==========================  ===================================================================
 
 **Scenarios** (``scenario=``; the values are in ``SCENARIOS`` of
-:mod:`uav_fleet_env.core.maintenance`, the one place they are set; they are placeholders, to be
-calibrated): ``attrition`` (a failed UAV is lost for good, no preventive maintenance, no range
+:mod:`uav_fleet_env.core.maintenance`, the one place they are set; ``maintenance``'s costs are
+the candidate of ``scripts/calibrate_v1.py`` with the largest headroom, ``docs/availability.md``):
+``attrition`` (a failed UAV is lost for good, no preventive maintenance, no range
 cap: v0 that goes on after the first failure; the episode terminates when no UAV is left),
 ``repair`` (corrective repair only, unlimited hangar, no range cap), ``maintenance`` (repair and
 preventive maintenance sharing a small hangar, a range cap per UAV). Every field can be overridden
@@ -203,7 +204,7 @@ runs episode ``s`` of ``MaintainedFleets.reset([..., s, ...])``.
 >>> round(infos["uav_0"]["mission_distance"], 2), infos["uav_0"]["flown_distance"]
 (135.44, 80.0)
 >>> rewards["uav_0"], infos["uav_0"]["maintenance_costs"]
-(30.0, 50.0)
+(-220.0, 300.0)
 
 **Version history.**
 

@@ -32,7 +32,7 @@ import heapq
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -51,6 +51,12 @@ from .streams import MissionNoiseStreams, SeedLike, _legs, _readonly, draw_fleet
 
 UP, REPAIR, MAINTENANCE, QUEUED, LOST = 0, 1, 2, 3, 4
 STATUS_NAMES = ("up", "repair", "maintenance", "queued", "lost")
+_HANGAR = frozenset((REPAIR, MAINTENANCE))
+_FAILED = np.array([False, True, False, True, True])
+"""By status: the UAV failed and is not renewed yet (repair, queued, lost): healths below 0."""
+
+SMALL_BATCH = 4096
+"""Components in a batch below which a call costs more than the arithmetic on its arrays."""
 
 MAINTENANCE_BYTES_PER_COMPONENT = 64
 """Estimated memory per component beyond ``BYTES_PER_COMPONENT``: the renewal mask and the
@@ -141,7 +147,8 @@ class MaintenanceParams:
 
 
 SCENARIOS: dict[str, MaintenanceParams] = {
-    # Placeholders, to be calibrated (by a script, here and only here).
+    # Set here and only here. `maintenance` is the setting of scripts/calibrate_v1.py's
+    # candidates with the largest headroom (results/v1_calibration.json: none reaches the goal).
     "attrition": MaintenanceParams(
         horizon=1000, repair_time=None, repair_cost=0.0, maintenance_time=None,
         maintenance_cost=0.0, hangar_slots=None, uav_range=math.inf,
@@ -151,8 +158,8 @@ SCENARIOS: dict[str, MaintenanceParams] = {
         maintenance_cost=0.0, hangar_slots=None, uav_range=math.inf,
     ),
     "maintenance": MaintenanceParams(
-        horizon=300, repair_time=10, repair_cost=400.0, maintenance_time=3,
-        maintenance_cost=50.0, hangar_slots=1, uav_range=80.0,
+        horizon=300, repair_time=10, repair_cost=2000.0, maintenance_time=3,
+        maintenance_cost=300.0, hangar_slots=1, uav_range=80.0,
     ),
 }  # fmt: skip
 """The named scenarios: ``attrition`` (failed UAVs are lost; the episode ends when none is left),
@@ -250,6 +257,11 @@ class MaintenanceOutcome:
     """(B,) bool: the fleet was still running (fleets already done are frozen)."""
 
 
+Failures = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+"""``(failed (B, N), fleets (k,), agents (k,), components below 0 (k, C), progress (k, C))`` of
+the UAVs that failed in a mission, in row-major order (fleet, then agent index)."""
+
+
 class MaintainedFleets:
     """B independent fleets of ``n_uavs`` UAVs with failures, repairs and maintenance.
 
@@ -297,6 +309,7 @@ class MaintainedFleets:
         h = self.layout.n_hover_motors
         # Motor module of each component: hover motor j (bearing j, coil j), then the pusher.
         self._module = np.concatenate([np.arange(h), np.arange(h), [h, h]])
+        self._same_module = _readonly(self._module[:, None] == self._module[None, :])  # (C, C)
         self._slots = n if params.hangar_slots is None else min(params.hangar_slots, n)
         self._wear_full: tuple[np.ndarray, np.ndarray] = (self._wear_mean, self._wear_var)
         self._streams: MissionNoiseStreams | None = None
@@ -348,6 +361,11 @@ class MaintainedFleets:
             )
             self._wear_full = mean, var
         self._status = np.zeros((b, n), dtype=np.int8)
+        self._fill_due = True  # whether the queue must be looked at after the next mission
+        # Constant arrays of the outcomes, copied (a copy is quicker than np.full, np.ones).
+        self._no_component = _readonly(np.full((b, n), -1, dtype=np.int64))
+        self._every_uav = _readonly(np.ones((b, n), dtype=bool))
+        self._every_fleet = _readonly(np.ones(b, dtype=bool))
         self._clock = np.zeros((b, n), dtype=np.int64)
         self._ticket = np.full((b, n), -1, dtype=np.int64)
         self._renewals = np.zeros((b, n), dtype=np.int64)
@@ -442,20 +460,28 @@ class MaintainedFleets:
         if np.count_nonzero(queued):
             r = self.params.repair_time
             assert r is not None
-            occupied = (s == REPAIR) | (s == MAINTENANCE)
-            for b in np.flatnonzero(queued.any(axis=1)):
-                heap = self._clock[b, occupied[b]].tolist()
+            for b in np.flatnonzero(queued.any(axis=1)).tolist():
+                # (one fleet's few UAVs: Python numbers, quicker than numpy calls)
+                status, clock = s[b].tolist(), self._clock[b].tolist()
+                heap = [t for t, x in zip(clock, status, strict=True) if x in _HANGAR]
                 heap += [0] * (self._slots - len(heap))  # (a free slot: none while queued)
                 heapq.heapify(heap)
-                for i in self._queue_order(int(b)):
-                    t = heapq.heappop(heap)  # the queue is non-empty only while the hangar is full
-                    out[b, i] = t + r
-                    heapq.heappush(heap, t + r)
+                order = self._queue_order(b, self._ticket[b].tolist(), status)
+                waits = []
+                for _ in order:  # the queue is non-empty only while the hangar is full
+                    t = heapq.heapreplace(heap, heap[0] + r)  # the first slot to free
+                    waits.append(t + r)
+                out[b, order] = waits
         return out
 
-    def _queue_order(self, b: int) -> np.ndarray:
-        q = np.flatnonzero(self._status[b] == QUEUED)
-        return q[np.argsort(self._ticket[b, q], kind="stable")]
+    def _queue_order(
+        self, b: int, ticket: list[int] | None = None, status: list[int] | None = None
+    ) -> list[int]:
+        """Fleet ``b``'s queued UAVs, first failed first (then lowest index); ``ticket`` and
+        ``status``: that fleet's rows as lists, if at hand."""
+        ticket = self._ticket[b].tolist() if ticket is None else ticket
+        status = self._status[b].tolist() if status is None else status
+        return sorted((i for i, x in enumerate(status) if x == QUEUED), key=ticket.__getitem__)
 
     def hidden_state(self) -> dict[str, np.ndarray]:
         """Privileged view (for an oracle and analysis only), each (B, N, C): the hidden
@@ -487,18 +513,26 @@ class MaintainedFleets:
         mission is flown by the up UAVs, clocks of UAVs in the hangar advance, (4) failed UAVs
         join the queue (or are lost), then (1) for the next mission, UAVs whose time is up come
         back renewed and queued repairs take the freed slots (FIFO).
+
+        A UAV that does not fly (down, starting maintenance, or in a fleet whose episode is over)
+        flies distance 0, which wears exactly 0 and leaves its factor as it is: its state is
+        carried over, bit for bit, without its healths below 0 (if it failed) costing the
+        integration anything (:meth:`_fly_some`); with nobody to fly nothing is integrated. The
+        arrays ``health`` and ``factor`` are new ones after every mission (renewals then write
+        into the new ones), as they always were.
         """
         if self._streams is None:
             raise RuntimeError("step() called before reset()")
-        b, n = self._status.shape
+        status = self._status
+        b, n = status.shape
         allocation = np.asarray(allocation, dtype=np.float64)
         if allocation.shape != (b, n):
             raise ValueError(f"allocation has shape {allocation.shape}; expected {(b, n)}")
         p = self.params
-        status = self._status
         live = ~(self.terminated | self.truncated)
         all_live = np.count_nonzero(live) == b
         started, refused, ignored = (np.zeros((b, n), dtype=bool) for _ in range(3))
+        any_started = False
         if maintain is not None:
             maintain = np.asarray(maintain, dtype=bool)
             if maintain.shape != (b, n):
@@ -516,9 +550,18 @@ class MaintainedFleets:
                     assert p.maintenance_time is not None
                     self._clock[started] = p.maintenance_time
                     self._pending[started] = True  # the whole UAV is renewed
+                    any_started = bool(np.count_nonzero(started))
         quiet = all_live and not np.count_nonzero(status)  # every UAV of every fleet flies
-        fly = None if quiet else (status == UP) & live[:, None]
-        share = self._shares(allocation, fly)
+        fly: np.ndarray | None = None
+        if quiet:
+            share = self._shares(allocation)
+        else:
+            fly = status == UP
+            if not all_live:
+                fly &= live[:, None]
+            n_fly = np.count_nonzero(fly)
+            # (with nobody to fly, _normalise's zeros)
+            share = _masked_shares(allocation, fly) if n_fly else np.zeros((b, n))
         d = self.mission_distance
         hover = share * self._hover[:, None]
         cruise = share * self._cruise[:, None]
@@ -531,79 +574,91 @@ class MaintainedFleets:
                 eff = np.where(over, p.uav_range / np.where(over, d[:, None], 1.0), share)
                 hover = eff * self._hover[:, None]
                 cruise = eff * self._cruise[:, None]
-        flown = np.where(self._is_hover, hover[..., None], cruise[..., None])
         per_uav = share * d[:, None]
         if capped is not None:
             per_uav = np.minimum(per_uav, p.uav_range)
-        health, factor, progress = integrate_mission(
-            self.health,
-            self.factor,
-            self.threshold,
-            self._log_severity,
-            flown,
-            self._noise,
-            self._wear_full[0],
-            self._wear_full[1],
-            self._log_pre_growth,
-        )
-        self.health, self.factor = health, factor
-        below = health < 0
-        if quiet and capped is None and not np.count_nonzero(below):
-            # The usual mission: every UAV flew, none failed, no cap, nobody in the hangar.
-            return self._usual_outcome(share, hover, cruise, per_uav, started, refused, ignored)
-        flew = np.ones((b, n), dtype=bool) if fly is None else fly
+        if quiet:
+            failures = self._fly_all(hover, cruise)
+            if failures is None and capped is None:
+                # The usual mission: every UAV flew, none failed, no cap, nobody in the hangar.
+                return self._usual_outcome(share, hover, cruise, per_uav, started, refused, ignored)
+            flew = self._every_uav.copy()
+        else:
+            assert fly is not None
+            flew = fly
+            if n_fly:
+                failures = self._fly_some(fly, hover, cruise)
+            else:
+                self._fly_none()
+                failures = None
         # covered distance: D where nothing is capped (exactly v0's reward), else the sum
-        has_flyer = flew.any(axis=1)
-        covered = np.where(has_flyer, d, 0.0)
+        covered = np.where(flew.any(axis=1), d, 0.0)
         if capped is not None:
             rows = capped.any(axis=1)
             sums = per_uav.sum(axis=1)
             covered = np.where(rows, sums, covered)
-        failed_component = np.full((b, n), -1, dtype=np.int64)
-        if np.count_nonzero(below):
-            failed = below.any(axis=2) & flew
-        else:
+        failed_component = self._no_component.copy()
+        if failures is None:
             failed = np.zeros((b, n), dtype=bool)
-        n_fail = failed.sum(axis=1)
-        n_started = started.sum(axis=1)
-        mission_reward = np.where(n_fail == 0, covered, 0.0)
+            n_fail = np.zeros(b, dtype=np.int64)
+            mission_reward = covered.copy()
+        else:
+            failed = failures[0]
+            n_fail = failed.sum(axis=1)
+            mission_reward = np.where(n_fail == 0, covered, 0.0)
+            self.total_failures += n_fail
+        if any_started:
+            n_started = started.sum(axis=1)
+            self.total_maintenance += n_started
+        else:
+            n_started = np.zeros(b, dtype=np.int64)
         repair_costs = p.repair_cost * n_fail
         maintenance_costs = p.maintenance_cost * n_started
         reward = mission_reward - repair_costs - maintenance_costs
-        self.total_failures += n_fail
-        self.total_maintenance += n_started
         # end of the mission: clocks of the UAVs in the hangar advance
         in_hangar = None
         if not quiet:
-            in_hangar = ((status == REPAIR) | (status == MAINTENANCE)) & live[:, None]
+            in_hangar = (status == REPAIR) | (status == MAINTENANCE)
+            if not all_live:
+                in_hangar &= live[:, None]
             if np.count_nonzero(in_hangar):
                 self._clock -= in_hangar
             else:
                 in_hangar = None
         # (4) failures: the failed modules are marked for renewal; the UAV queues or is lost
-        if np.count_nonzero(failed):
-            fb, fi = np.nonzero(failed)  # row-major: fleet, then agent index
-            neg = below[fb, fi]  # (k, C)
-            bad_module = np.zeros((len(fb), self.layout.n_hover_motors + 1), dtype=bool)
-            kk, cc = np.nonzero(neg)
-            bad_module[kk, self._module[cc]] = True
-            self._pending[fb, fi] = bad_module[:, self._module]
+        if failures is not None:
+            _, fb, fi, neg, progress_failed = failures  # rows (k, C): fleet, then agent index
+            # every component of a module with a component below 0
+            self._pending[fb, fi] = neg @ self._same_module
             status[fb, fi] = QUEUED if p.repairable else LOST
             if p.repairable:
                 self._ticket[fb, fi] = self.missions_elapsed[fb] * n + fi
-            failed_component[fb, fi] = self._first_crossing(progress[fb, fi], fb)
+            failed_component[fb, fi] = self._first_crossing(progress_failed, fb)
         # (1) for the next mission: returns, then the queue takes the free slots
-        returned = np.zeros((b, n), dtype=bool)
+        returned: np.ndarray | None = None
         if in_hangar is not None:
             back = in_hangar & (self._clock == 0)
             if np.count_nonzero(back):
                 returned = back
                 self._renew(back)
-        if np.count_nonzero(status == QUEUED):
-            self._fill_hangar()
+        # A queue left by the previous mission found no free slot; only a return frees one, and
+        # only a failure starts a queue where there was none.
+        if failures is not None or returned is not None or self._fill_due:
+            queued = status == QUEUED
+            if np.count_nonzero(queued):
+                self._fill_hangar(queued)
+            self._fill_due = False
+        if returned is None:
+            returned = np.zeros((b, n), dtype=bool)
         self.missions_elapsed += live
-        terminated = live & (status == LOST).all(axis=1)
-        truncated = live & ~terminated & (self.missions_elapsed >= p.horizon)
+        if failures is not None and not p.repairable:
+            terminated = live & (status == LOST).all(axis=1)
+            truncated = live & ~terminated & (self.missions_elapsed >= p.horizon)
+        else:  # nobody lost in this mission: a fleet all lost before is done already
+            terminated = np.zeros(b, dtype=bool)
+            truncated = self.missions_elapsed >= p.horizon
+            if not all_live:
+                truncated &= live
         self.terminated = self.terminated | terminated
         self.truncated = self.truncated | truncated
         outcome = MaintenanceOutcome(
@@ -632,6 +687,59 @@ class MaintainedFleets:
         self._draw_mission()
         return outcome
 
+    def _fly_all(self, hover: np.ndarray, cruise: np.ndarray) -> Failures | None:
+        """Integrate the mission of every UAV of the batch; return its failures (None: none)."""
+        flown = np.where(self._is_hover, hover[..., None], cruise[..., None])
+        health, factor, progress = integrate_mission(
+            self.health,
+            self.factor,
+            self.threshold,
+            self._log_severity,
+            flown,
+            self._noise,
+            self._wear_full[0],
+            self._wear_full[1],
+            self._log_pre_growth,
+        )
+        self.health, self.factor = health, factor
+        return _failures(health, progress)
+
+    def _fly_none(self) -> None:
+        """:meth:`_fly_all` where nobody flies: nothing changes (new arrays, as always)."""
+        self.health, self.factor = self.health.copy(), self.factor.copy()
+
+    def _fly_some(self, fly: np.ndarray, hover: np.ndarray, cruise: np.ndarray) -> Failures | None:
+        """:meth:`_fly_all` where only the UAVs ``fly`` (B, N) fly.
+
+        The others fly distance 0 (their shares are 0), which wears exactly 0 and leaves the
+        factor as it is (``h - 0`` and ``f * (1 + 0)``, bit for bit): integrated with the batch,
+        their state is carried over. But a UAV that failed and waits (repair, queue) or is lost
+        has healths below 0, which keep the integration's failure branch busy at every mission:
+        where they are many for the batch, or the batch is small (a few calls cost more than
+        the arrays), the UAVs that do not fly are integrated at health 1 instead and their own
+        healths put back after. The formulas are elementwise, so either way every UAV gets the
+        very bits the integration of the whole batch gives it.
+        """
+        flown = np.where(self._is_hover, hover[..., None], cruise[..., None])
+        waiting = np.count_nonzero(_FAILED.take(self._status))
+        flying = None
+        if waiting and (waiting * 8 >= fly.size or self.health.size <= SMALL_BATCH):
+            flying = fly[..., None]
+        health, factor, progress = integrate_mission(
+            self.health if flying is None else np.where(flying, self.health, 1.0),
+            self.factor,
+            self.threshold,
+            self._log_severity,
+            flown,
+            self._noise,
+            self._wear_full[0],
+            self._wear_full[1],
+            self._log_pre_growth,
+        )
+        self.health = health if flying is None else np.where(flying, health, self.health)
+        self.factor = factor
+        return _failures(health, progress, None if flying is not None else fly)
+
     def _usual_outcome(
         self,
         share: np.ndarray,
@@ -649,7 +757,7 @@ class MaintainedFleets:
         self.missions_elapsed += 1
         zeros = np.zeros(b)
         outcome = MaintenanceOutcome(
-            reward=d - zeros - zeros,  # the general path's operations, so its very bits
+            reward=d.copy(),  # d - 0.0 - 0.0 (the general path's operations) is d, bit for bit
             mission_reward=d.copy(),
             repair_costs=zeros,
             maintenance_costs=zeros.copy(),
@@ -660,29 +768,27 @@ class MaintainedFleets:
             hover=hover,
             cruise=cruise,
             flown=flown,
-            flew=np.ones((b, n), dtype=bool),
+            flew=self._every_uav.copy(),
             failed=np.zeros((b, n), dtype=bool),
-            failed_component=np.full((b, n), -1, dtype=np.int64),
+            failed_component=self._no_component.copy(),
             maintenance_started=started,
             maintenance_refused=refused,
             maintenance_ignored=ignored,
             returned=np.zeros((b, n), dtype=bool),
             terminated=np.zeros(b, dtype=bool),
             truncated=self.missions_elapsed >= self.params.horizon,
-            active=np.ones(b, dtype=bool),
+            active=self._every_fleet.copy(),
         )
         self.truncated = self.truncated | outcome.truncated
         self._draw_mission()
         return outcome
 
-    def _shares(self, weights: np.ndarray, fly: np.ndarray | None) -> np.ndarray:
-        """Normalise ``weights`` over the UAVs that fly (all: ``weights / sum``, as v0)."""
-        if fly is None:
-            total = np.add.reduce(weights, axis=1, keepdims=True)
-            if np.count_nonzero(total) == total.size and np.isfinite(total).all():
-                return weights / total
-            return _normalise(weights, np.ones(weights.shape, dtype=bool))
-        return _normalise(np.where(fly, weights, 0.0), fly)
+    def _shares(self, weights: np.ndarray) -> np.ndarray:
+        """Normalise ``weights`` over every UAV (``weights / sum``, as v0)."""
+        total = np.add.reduce(weights, axis=1, keepdims=True)
+        if _nonzero_finite(total):
+            return weights / total
+        return _normalise(weights, np.ones(weights.shape, dtype=bool))
 
     def _first_crossing(self, progress: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """Index of the component crossing 0 first on the mission's timeline (``progress`` (k,
@@ -697,34 +803,83 @@ class MaintainedFleets:
     def _renew(self, back: np.ndarray) -> None:
         """UAVs ``back`` leave the hangar: their marked components are new (health 1, factor
         ``initial_factor``, threshold and severity of the next draw of their renewal stream)."""
-        d = self.degradation
-        for b, i in zip(*np.nonzero(back), strict=True):
-            b, i = int(b), int(i)
+        fb, fi = np.nonzero(back)  # row-major, as the renewed components below
+        gens = []
+        for b, i in zip(fb.tolist(), fi.tolist(), strict=True):
             gen = self._renewal_gens[b].get(i)
             if gen is None:
                 gen = self._renewal_gens[b][i] = _uav_stream(self._renewal_roots[b], i)
-            new = draw_fleets([gen], 1, self.layout, d)  # always a whole UAV: streams aligned
-            mask = self._pending[b, i]
-            self.health[b, i, mask] = 1.0
-            self.factor[b, i, mask] = d.initial_factor
-            self.threshold[b, i, mask] = new["threshold"][0, 0, mask]
-            self.severity[b, i, mask] = new["severity"][0, 0, mask]
-            self._log_severity[b, i, mask] = np.log(new["severity"][0, 0, mask])
-            self._pending[b, i] = False
-            self._renewals[b, i] += 1
+            gens.append(gen)
+        threshold, severity = self._renewal_draws(gens)  # whole UAVs: streams aligned
+        mask = self._pending[fb, fi]  # (k, C): their components to renew
+        renewed = self._pending & back[..., None]  # the same components, (B, N, C)
+        new_severity = severity[mask]
+        self.health[renewed] = 1.0
+        self.factor[renewed] = self.degradation.initial_factor
+        self.threshold[renewed] = threshold[mask]
+        self.severity[renewed] = new_severity
+        self._log_severity[renewed] = np.log(new_severity)
+        self._pending[back] = False
+        self._renewals[back] += 1
         self._status[back] = UP
         self._clock[back] = 0
 
-    def _fill_hangar(self) -> None:
-        """Queued repairs take the free slots, first failed first (then lowest index)."""
+    def _renewal_draws(self, gens: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
+        """``(threshold, severity)``, each ``(len(gens), C)``: row ``j`` is the next whole new
+        UAV of ``gens[j]``, what ``draw_fleets([gens[j]], 1, layout, degradation)`` draws, with
+        the same generator calls in the same order (its initial healths are drawn and dropped:
+        new parts have health 1) and the same elementwise arithmetic, without the rest of its
+        work."""
+        d = self.degradation
+        c = self.layout.n_components
+        threshold, u = np.empty((len(gens), c)), np.empty((len(gens), c))
+        lo, hi = d.onset_threshold_range
+        for j, gen in enumerate(gens):
+            if d.initial_health_scheme == "sparse":
+                gen.dirichlet(np.full(c, d.sparse_concentration), size=1)
+            else:
+                gen.uniform(*d.initial_health_range, size=(1, c))
+            threshold[j] = gen.uniform(lo, hi, size=c)
+            u[j] = gen.random(c)
+        b_lo, b_hi = d.bearing_severity_range
+        c_lo, c_hi = d.coil_severity_range
+        severity = np.where(
+            self.layout.is_bearing, b_lo + (b_hi - b_lo) * u, c_lo + (c_hi - c_lo) * u
+        )
+        return threshold, severity
+
+    def _fill_hangar(self, queued: np.ndarray) -> None:
+        """Queued repairs (``queued``, (B, N): the status is QUEUED) take the free slots, first
+        failed first (then lowest index)."""
         r = self.params.repair_time
         assert r is not None
-        free = self._slots - self.hangar_occupancy
-        for b in np.flatnonzero((free > 0) & (self._status == QUEUED).any(axis=1)):
-            take = self._queue_order(int(b))[: free[b]]
-            self._status[b, take] = REPAIR
-            self._clock[b, take] = r
-            self._ticket[b, take] = -1
+        s = self._status
+        if self.params.hangar_slots is None:  # unlimited: every queued UAV finds a slot
+            s[queued] = REPAIR
+            self._clock[queued] = r
+            self._ticket[queued] = -1
+            return
+        free = self._slots - ((s == REPAIR) | (s == MAINTENANCE)).sum(axis=1)
+        rows = np.flatnonzero((free > 0) & queued.any(axis=1))
+        if rows.size <= 2:  # a fleet or two: one at a time
+            for b in rows.tolist():
+                q = np.flatnonzero(queued[b])
+                take = q[np.argsort(self._ticket[b, q], kind="stable")][: free[b]]
+                s[b, take] = REPAIR
+                self._clock[b, take] = r
+                self._ticket[b, take] = -1
+            return
+        # Every row at once: each row's UAVs by ticket (tickets are distinct within a fleet),
+        # the queued first; the first free[b] of them take the slots.
+        never = np.iinfo(np.int64).max
+        key = np.where(queued[rows], self._ticket[rows], never)
+        order = np.argsort(key, axis=1, kind="stable")
+        first = np.arange(self.n_uavs) < free[rows, None]
+        k, j = np.nonzero(first & (np.take_along_axis(key, order, axis=1) != never))
+        fleets, agents = rows[k], order[k, j]
+        s[fleets, agents] = REPAIR
+        self._clock[fleets, agents] = r
+        self._ticket[fleets, agents] = -1
 
     # -- saving ------------------------------------------------------------------------------
     def state_dict(self) -> dict:
@@ -770,6 +925,48 @@ class MaintainedFleets:
         self._hover, self._cruise = (
             _readonly(x) for x in _legs(self.mission_distance, self.cruise_fraction)
         )
+
+
+def _failures(
+    health: np.ndarray, progress: np.ndarray, fly: np.ndarray | None = None
+) -> Failures | None:
+    """The failures of a mission from the integrated ``health`` (None: none), among the UAVs
+    ``fly`` (None: all; the others may have healths below 0 from an earlier failure)."""
+    below = health < 0
+    if not np.count_nonzero(below):
+        return None
+    failed = cast(np.ndarray, below.any(axis=2))
+    if fly is not None:
+        failed &= fly
+        if not np.count_nonzero(failed):
+            return None
+    fb, fi = np.nonzero(failed)  # row-major: fleet, then agent index
+    return failed, fb, fi, below[fb, fi], progress[fb, fi]
+
+
+def _masked_shares(weights: np.ndarray, fly: np.ndarray) -> np.ndarray:
+    """Rows of ``weights`` normalised over the UAVs ``fly`` (the others' weights dropped): what
+    :func:`_normalise` gives, without its repairs where no row needs them."""
+    w = np.where(fly, weights, 0.0)
+    with np.errstate(over="ignore"):
+        total = np.add.reduce(w, axis=1, keepdims=True)
+    if _positive_finite(total):
+        return w / total  # _normalise's division where every row's total is > 0 and finite
+    return _normalise(w, fly)
+
+
+def _nonzero_finite(x: np.ndarray) -> bool:
+    """Whether every entry of ``x`` is nonzero and finite (not NaN)."""
+    if x.size <= 8:  # a batch of a few fleets: Python compares them faster than numpy
+        return all(v != 0.0 and -math.inf < v < math.inf for v in x.ravel().tolist())
+    return np.count_nonzero(x) == x.size and bool(np.isfinite(x).all())
+
+
+def _positive_finite(x: np.ndarray) -> bool:
+    """Whether every entry of ``x`` is > 0 and finite (not NaN)."""
+    if x.size <= 8:  # a batch of a few fleets: Python compares them faster than numpy
+        return all(0.0 < v < math.inf for v in x.ravel().tolist())
+    return np.count_nonzero((x > 0) & np.isfinite(x)) == x.size
 
 
 def _normalise(w: np.ndarray, fly: np.ndarray) -> np.ndarray:

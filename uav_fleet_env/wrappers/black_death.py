@@ -15,10 +15,15 @@ Event                           What the slot of agent ``a`` reports
                                 real final obs is in ``info["terminal_observation"]``
 ``a`` is dead, others go on     placeholder obs (zeros clipped into the space), reward 0, not done,
                                 ``info["black_death"] = True``
+``a`` joins (or comes back)     its first real obs, reward 0, not done, the env's info with
+                                ``info["black_death"] = True``: the slot's step started from the
+                                placeholder and its action was ignored (``uav_fleet_v1`` with
+                                ``agent_death="remove"``: a repaired UAV rejoins)
 the whole team ends             every slot is done: live agents with the env's final obs and flags,
                                 dead ones ``terminated=True``; each info keeps a copy of the step's
                                 info under ``"final_info"`` (SuperSuit merges the reset infos over
-                                the step infos when it auto-resets)
+                                the step infos when it auto-resets), ``{"black_death": True}`` for
+                                the dead ones
 after the team end              ``agents == []``; ``step({})`` returns empty dicts without touching
                                 the env (it is never stepped once more); actions raise ValueError
 ==============================  ====================================================================
@@ -26,7 +31,8 @@ after the team end              ``agents == []``; ``step({})`` returns empty dic
 Every info carries ``"black_death"`` (bool): mask those transitions out of a loss if the
 placeholders should not be learned from. The team end is when the wrapped env's ``agents`` is
 empty. Our ``uav_fleet_v0`` ends the whole team at once, so on it this wrapper only adds the info
-keys; it matters for envs (or future options) where UAVs retire individually.
+keys; it matters where UAVs leave individually: ``uav_fleet_v1`` with ``agent_death="remove"``,
+whose UAVs leave when they go down (truncated, or terminated when lost) and rejoin when back.
 
 >>> from uav_fleet_env import uav_fleet_v0
 >>> from uav_fleet_env.wrappers import black_death_v0
@@ -132,14 +138,14 @@ class BlackDeathWrapper(BaseParallelWrapper):
                 else:
                     step_obs = final
                 values = (step_obs, float(rews.get(a, 0.0)), term, trunc, info)
-            elif a in still:  # joined the episode this step
-                info = {**infos.get(a, {}), "black_death": False}
+            elif a in still:  # joined (or came back) this step: it did not act in it
+                info = {**infos.get(a, {}), "black_death": True}
                 step_obs = obs.get(a, self._placeholders[a])
-                values = (step_obs, float(rews.get(a, 0.0)), False, False, info)
+                values = (step_obs, 0.0, False, False, info)
             else:  # dead (or not yet joined): placeholder transition
                 info = {"black_death": True}
                 if team_over:
-                    info["final_info"] = {}
+                    info["final_info"] = {"black_death": True}
                 values = (self._placeholder(a), 0.0, team_over, False, info)
             for d, v in zip(out, values, strict=True):
                 d[a] = v

@@ -1,0 +1,149 @@
+"""Building blocks of a permutation-equivariant allocator over the UAVs that are up (issue 17).
+
+One network for every fleet size and availability: a shared per-UAV encoder of each UAV's own
+features, a context pooled over the UAVs that are up (Deep Sets: the masked mean), and a shared
+head that turns (UAV encoding, context) into that UAV's Dirichlet concentration; the policy is a
+Dirichlet over the up UAVs only (EIIE, Jiang et al. 2017, use the same shared-evaluator pattern
+for portfolio weights). Permuting the UAVs permutes the concentrations, and the network is
+defined for any ``N >= 1``. :class:`SetCritic` is the twin Q over the set of (UAV features, its
+share) pairs, invariant to the order. :func:`set_target_entropy` is the target entropy per
+sample, ``-log Gamma(K) - gap (K - 1)`` with ``K`` the sample's number of UAVs up (the
+Dirichlet's maximum entropy minus the gap per free dimension), so a batch that mixes fleet sizes
+or availabilities has a feasible target in every row.
+
+Not yet wired into ``allocator/train.py`` (see the issue's note): these are the tested parts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import Tensor, nn
+
+from allocator.networks import mlp
+
+MIN_CONCENTRATION = 1e-3
+"""Concentrations are ``softplus(head) + MIN_CONCENTRATION``: finite log-densities everywhere."""
+
+
+def check_mask(features: Tensor, mask: Tensor) -> None:
+    """Shapes ``(B, N, F)`` and ``(B, N)``, ``N >= 1``, at least one UAV up per row; else a
+    ``ValueError`` that says which."""
+    if features.ndim != 3:
+        raise ValueError(f"features must be (batch, n_uavs, features), got {tuple(features.shape)}")
+    b, n, _ = features.shape
+    if n < 1:
+        raise ValueError("a fleet needs at least one UAV (n_uavs = 0)")
+    if tuple(mask.shape) != (b, n) or mask.dtype != torch.bool:
+        raise ValueError(
+            f"mask must be a bool tensor of shape {(b, n)} (batch, n_uavs), got "
+            f"{mask.dtype} {tuple(mask.shape)}"
+        )
+    empty = (~mask.any(dim=1)).nonzero().flatten()
+    if empty.numel():
+        raise ValueError(
+            f"no UAV is up in row(s) {empty.tolist()[:5]} of the batch: there is nothing to "
+            "allocate (skip the decision, as the env does: nothing flies)"
+        )
+
+
+def masked_mean(x: Tensor, mask: Tensor) -> Tensor:
+    """(B, H) mean of ``x`` (B, N, H) over the UAVs with ``mask`` (B, N)."""
+    w = mask.to(x.dtype).unsqueeze(-1)
+    return (x * w).sum(dim=1) / w.sum(dim=1).clamp_min(1.0)
+
+
+def set_target_entropy(k: Tensor, gap: float | Tensor) -> Tensor:
+    """Target entropy per sample: ``-log Gamma(K) - gap (K - 1)`` for ``K`` UAVs up (>= 1)."""
+    k = k.to(torch.float64) if not torch.is_floating_point(k) else k
+    if (k < 1).any():
+        raise ValueError("every sample needs K >= 1 UAVs up")
+    return -torch.lgamma(k) - gap * (k - 1)
+
+
+class MaskedDirichlet:
+    """A Dirichlet over the UAVs with ``mask`` of each row (the others get share 0)."""
+
+    def __init__(self, concentration: Tensor, mask: Tensor) -> None:
+        self.concentration = concentration  # (B, N); entries of down UAVs are ignored
+        self.mask = mask
+        self._alpha = torch.where(mask, concentration, torch.ones_like(concentration))
+
+    @property
+    def k(self) -> Tensor:
+        """(B,) UAVs up per row."""
+        return self.mask.sum(dim=1)
+
+    def rsample(self) -> Tensor:
+        """(B, N) reparameterised sample (Gamma draws normalised over the up UAVs; torch's
+        global generator, as torch.distributions samples)."""
+        g = torch.distributions.Gamma(self._alpha, torch.ones_like(self._alpha)).rsample()
+        g = torch.where(self.mask, g.clamp_min(torch.finfo(g.dtype).tiny), torch.zeros_like(g))
+        return g / g.sum(dim=1, keepdim=True)
+
+    @property
+    def mean(self) -> Tensor:
+        a = torch.where(self.mask, self._alpha, torch.zeros_like(self._alpha))
+        return a / a.sum(dim=1, keepdim=True)
+
+    def log_prob(self, x: Tensor) -> Tensor:
+        """(B,) log density of shares ``x`` (B, N) on the up UAVs' simplex."""
+        a, m = self._alpha, self.mask
+        a0 = torch.where(m, a, torch.zeros_like(a)).sum(dim=1)
+        log_x = torch.where(m, x.clamp_min(torch.finfo(x.dtype).tiny).log(), torch.zeros_like(x))
+        terms = torch.where(m, (a - 1) * log_x - torch.lgamma(a), torch.zeros_like(a))
+        return torch.lgamma(a0) + terms.sum(dim=1)
+
+    def entropy(self) -> Tensor:
+        """(B,) differential entropy over each row's up UAVs."""
+        a, m = self._alpha, self.mask
+        k = m.sum(dim=1).to(a.dtype)
+        a0 = torch.where(m, a, torch.zeros_like(a)).sum(dim=1)
+        log_b = torch.where(m, torch.lgamma(a), torch.zeros_like(a)).sum(dim=1) - torch.lgamma(a0)
+        inner = torch.where(m, (a - 1) * torch.digamma(a), torch.zeros_like(a)).sum(dim=1)
+        return log_b + (a0 - k) * torch.digamma(a0) - inner
+
+
+class SetActor(nn.Module):
+    """Per-UAV features ``(B, N, F)`` and the up mask ``(B, N)`` -> :class:`MaskedDirichlet`."""
+
+    def __init__(
+        self, feature_dim: int, hidden_sizes: Sequence[int] = (128, 128),
+        generator: torch.Generator | None = None,
+    ) -> None:  # fmt: skip
+        super().__init__()
+        width = hidden_sizes[-1] if hidden_sizes else feature_dim
+        self.encoder = mlp(feature_dim, width, hidden_sizes[:-1], generator)
+        self.head = mlp(2 * width, 1, hidden_sizes[:-1], generator)
+
+    def forward(self, features: Tensor, mask: Tensor) -> MaskedDirichlet:
+        check_mask(features, mask)
+        h = self.encoder(features)  # (B, N, H), shared by every UAV
+        context = masked_mean(h, mask).unsqueeze(1).expand_as(h)  # the fleet, order-free
+        raw = self.head(torch.cat([h, context], dim=-1)).squeeze(-1)
+        return MaskedDirichlet(nn.functional.softplus(raw) + MIN_CONCENTRATION, mask)
+
+
+class SetCritic(nn.Module):
+    """Twin Q over the set of (UAV features, its share) of the up UAVs: order-invariant."""
+
+    def __init__(
+        self, feature_dim: int, hidden_sizes: Sequence[int] = (128, 128),
+        generator: torch.Generator | None = None,
+    ) -> None:  # fmt: skip
+        super().__init__()
+        width = hidden_sizes[-1] if hidden_sizes else feature_dim + 1
+        self.encoders = nn.ModuleList(
+            mlp(feature_dim + 1, width, hidden_sizes[:-1], generator) for _ in range(2)
+        )
+        self.heads = nn.ModuleList(mlp(width, 1, hidden_sizes[:-1], generator) for _ in range(2))
+
+    def forward(self, features: Tensor, shares: Tensor, mask: Tensor) -> tuple[Tensor, Tensor]:
+        check_mask(features, mask)
+        x = torch.cat([features, shares.unsqueeze(-1)], dim=-1)
+        q = [
+            head(masked_mean(enc(x), mask)).squeeze(-1)
+            for enc, head in zip(self.encoders, self.heads, strict=True)
+        ]
+        return q[0], q[1]

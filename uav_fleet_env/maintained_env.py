@@ -5,7 +5,6 @@ Its specification is the docstring of :mod:`uav_fleet_env.uav_fleet_v1`.
 
 from __future__ import annotations
 
-import difflib
 import math
 import numbers
 from collections.abc import Mapping
@@ -13,7 +12,6 @@ from typing import Any
 
 import gymnasium
 import numpy as np
-from pettingzoo import ParallelEnv
 
 from .core import ComponentLayout, DegradationParams, MissionParams
 from .core.maintenance import (
@@ -35,9 +33,9 @@ from .uav_fleet import (
     AGENT_BYTES,
     OBS_ENTRY_BYTES,
     RENDER_MODES,
+    FleetAgents,
     check_bool,
     check_render_mode,
-    check_seed,
 )
 
 AGENT_DEATH_MODES = ("remove", "mask")
@@ -129,7 +127,7 @@ def action_pair(agent: str, value: Any) -> tuple[float, bool]:
     return w, m > 0.5
 
 
-class MaintainedFleetParallelEnv(ParallelEnv):
+class MaintainedFleetParallelEnv(FleetAgents):
     """See :mod:`uav_fleet_env.uav_fleet_v1`: its docstring is the specification of this env."""
 
     metadata = {
@@ -222,34 +220,11 @@ class MaintainedFleetParallelEnv(ParallelEnv):
         self._obs_dim = dim
         self._infos: dict[str, dict[str, Any]] = {}
 
-    # -- spaces ------------------------------------------------------------------------------
-    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
-        return self.observation_spaces[self._known(agent)]
-
-    def action_space(self, agent: str) -> gymnasium.spaces.Box:
-        return self.action_spaces[self._known(agent)]
-
-    def _known(self, agent: str) -> str:
-        if agent not in self._agent_set:
-            hint = difflib.get_close_matches(str(agent), self.possible_agents, n=1)
-            extra = f"; did you mean {hint[0]!r}?" if hint else ""
-            raise KeyError(
-                f"unknown agent {agent!r}: this fleet has uav_0..uav_{self.n_uavs - 1}{extra}"
-            )
-        return agent
-
     # -- episode -----------------------------------------------------------------------------
     def reset(
         self, seed: int | None = None, options: dict | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
-        seed = check_seed(seed)
-        if seed is not None or self._seed_seq is None:
-            self._seed_seq = np.random.SeedSequence(seed)
-        # As v0: reset(seed=s) is episode seed s of the batched core; later resets spawn the next.
-        episode = (
-            self._seed_seq if self._seed_seq.n_children_spawned == 0 else self._seed_seq.spawn(1)[0]
-        )
-        self.sim.reset([episode])
+        self.sim.reset([self._next_episode(seed)])  # as v0
         self.agents = list(self.possible_agents)
         self._started = True
         self.num_moves = 0

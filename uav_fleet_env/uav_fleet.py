@@ -213,7 +213,42 @@ def check_render_mode(render_mode: str | None) -> str | None:
     return render_mode
 
 
-class UAVFleetParallelEnv(ParallelEnv):
+class FleetAgents(ParallelEnv):
+    """What the fleet envs share: one agent per UAV (``uav_0 ...``), its spaces by name with a
+    did-you-mean for an unknown one, and the episode seeds of ``reset``."""
+
+    n_uavs: int
+    _agent_set: frozenset[str] | set[str]
+    _seed_seq: np.random.SeedSequence | None
+
+    # -- spaces ------------------------------------------------------------------------------
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        return self.observation_spaces[self._known(agent)]
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Box:
+        return self.action_spaces[self._known(agent)]
+
+    def _known(self, agent: str) -> str:
+        if agent not in self._agent_set:
+            hint = difflib.get_close_matches(str(agent), self.possible_agents, n=1)
+            extra = f"; did you mean {hint[0]!r}?" if hint else ""
+            raise KeyError(
+                f"unknown agent {agent!r}: this fleet has uav_0..uav_{self.n_uavs - 1}{extra}"
+            )
+        return agent
+
+    def _next_episode(self, seed: Any) -> np.random.SeedSequence:
+        """The episode of ``reset(seed)``: ``reset(seed=s)`` is reproducible and equals episode
+        seed ``s`` of the batched core; each later reset spawns the next from the root."""
+        seed = check_seed(seed)
+        if seed is not None or self._seed_seq is None:
+            self._seed_seq = np.random.SeedSequence(seed)
+        return (
+            self._seed_seq if self._seed_seq.n_children_spawned == 0 else self._seed_seq.spawn(1)[0]
+        )
+
+
+class UAVFleetParallelEnv(FleetAgents):
     """See the module docstring: it is the specification of this env."""
 
     metadata = {
@@ -268,35 +303,11 @@ class UAVFleetParallelEnv(ParallelEnv):
         self._started = False
         self._infos: dict[str, dict[str, Any]] = {}
 
-    # -- spaces ------------------------------------------------------------------------------
-    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
-        return self.observation_spaces[self._known(agent)]
-
-    def action_space(self, agent: str) -> gymnasium.spaces.Box:
-        return self.action_spaces[self._known(agent)]
-
-    def _known(self, agent: str) -> str:
-        if agent not in self._agent_set:
-            hint = difflib.get_close_matches(str(agent), self.possible_agents, n=1)
-            extra = f"; did you mean {hint[0]!r}?" if hint else ""
-            raise KeyError(
-                f"unknown agent {agent!r}: this fleet has uav_0..uav_{self.n_uavs - 1}{extra}"
-            )
-        return agent
-
     # -- episode -----------------------------------------------------------------------------
     def reset(
         self, seed: int | None = None, options: dict | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
-        seed = check_seed(seed)
-        if seed is not None or self._seed_seq is None:
-            self._seed_seq = np.random.SeedSequence(seed)
-        # Each reset spawns the next episode from the root: reset(seed=s) is reproducible, and
-        # its episode equals episode seed s of the batched harness.
-        episode = (
-            self._seed_seq if self._seed_seq.n_children_spawned == 0 else self._seed_seq.spawn(1)[0]
-        )
-        self.sim.reset([episode])
+        self.sim.reset([self._next_episode(seed)])
         self.agents = list(self.possible_agents)
         self._started = True
         self.num_moves = 0

@@ -64,8 +64,6 @@ class AvailabilityObservation:
     """(B, N, C) component healths (raw: a failed part below 0 until it is renewed)."""
     up: np.ndarray
     """(B, N) bool: the UAV flies the upcoming mission unless it starts maintenance."""
-    down_for: np.ndarray
-    """(B, N) missions until back (0 if up, -1 if lost)."""
     hover: np.ndarray
     """(B,) hover distance of the upcoming mission."""
     cruise: np.ndarray
@@ -86,7 +84,6 @@ class AvailabilityObservation:
         return cls(
             health=sim.health,
             up=sim.up,
-            down_for=sim.down_for(),
             hover=hover,
             cruise=cruise,
             free_slots=np.maximum(sim.hangar_capacity - occupied, 0),
@@ -94,6 +91,12 @@ class AvailabilityObservation:
             missions_elapsed=sim.missions_elapsed,
             sim=sim,
         )
+
+    @property
+    def down_for(self) -> np.ndarray:
+        """(B, N) missions until back (0 if up, -1 if lost); computed when asked (it walks the
+        hangar queue), no policy here needs it."""
+        return self.sim.down_for()
 
     def v0_view(self) -> FleetObservation:
         """The same fleets as v0's :class:`FleetObservation` (for v0's filters)."""
@@ -188,7 +191,8 @@ def missions_left(remaining: np.ndarray, obs: AvailabilityObservation) -> np.nda
 
 # -- the composed policy --------------------------------------------------------------------------
 ALLOCATIONS = ("equal", "proportional", "wear_aware", "stagger", "oracle", "oracle_stagger")
-_RULE = re.compile(r"^(rtf|health|life|periodic)([0-9.]*)$")
+_KNOB = r"([0-9]+(?:\.[0-9]+)?)"
+_RULE = re.compile(rf"^(rtf|health|life|periodic){_KNOB}?$")
 
 
 @dataclass
@@ -292,7 +296,7 @@ def make_fleet_policy(name: str) -> FleetPolicy:
     ``ValueError`` for anything else."""
     allocation, sep, rule = name.partition("+")
     if allocation in PLANNERS:
-        m = re.match(r"^life([0-9.]+)$", rule)
+        m = re.match(rf"^life{_KNOB}$", rule)
         if m is None:
             raise ValueError(f"{name!r}: a planner is {allocation}+life<k> (its base policy)")
         from .planner import RolloutPolicy
@@ -305,7 +309,7 @@ def make_fleet_policy(name: str) -> FleetPolicy:
             f"{ALLOCATIONS} and rule rtf, health<h>, life<k> or periodic<T> (e.g. "
             "'wear_aware+life10')"
         )
-    kind, knob = m.group(1), m.group(2)
+    kind, knob = m.group(1), m.group(2) or ""
     if (kind == "rtf") != (knob == ""):
         raise ValueError(f"{name!r}: rtf takes no knob, every other rule needs one")
     return ComposedPolicy(allocation, kind, float(knob) if knob else 0.0, name=name)

@@ -123,8 +123,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--max-missions",
         type=_positive_int,
-        default=DEFAULT_MAX_MISSIONS,
-        help="truncate episodes after this many missions (default: %(default)s)",
+        default=None,
+        help=f"uav_fleet_v0: truncate episodes after this many missions (default: "
+        f"{DEFAULT_MAX_MISSIONS}); uav_fleet_v1 episodes end at the scenario's horizon",
     )
     p.add_argument("--out", type=Path, required=True, help="JSON file to write")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
@@ -139,6 +140,7 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
             parser.error("--scenario is for --env uav_fleet_v1 (uav_fleet_v0 has no scenarios)")
         args.max_distances = args.max_distances or [200.0, 100.0]
         args.policies = args.policies or list(DEFAULT_POLICIES)
+        args.max_missions = args.max_missions or DEFAULT_MAX_MISSIONS
         unknown = [n for n in args.policies if n not in POLICIES]
         if unknown:
             parser.error(f"unknown policy name(s) {unknown}; known: {sorted(POLICIES)}")
@@ -156,6 +158,8 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
         except (ValueError, TypeError) as err:
             parser.error(str(err))
         args.max_distances = args.max_distances or [200.0]
+        if args.max_missions is not None:
+            parser.error("--max-missions is for uav_fleet_v0 (a v1 episode lasts its horizon)")
         if args.plots is not None:
             parser.error("--plots is for uav_fleet_v0 (notebooks/availability_comparison.ipynb "
                          "plots uav_fleet_v1)")  # fmt: skip

@@ -27,8 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from uav_fleet_env.core.maintenance import UP, MaintainedFleets
-from uav_fleet_env.core.streams import _legs, _readonly
+from uav_fleet_env.core.maintenance import MaintainedFleets
 
 from .availability import (
     AvailabilityObservation,
@@ -42,26 +41,6 @@ from .wear_filter import ONSET_MIN_EXCESS, ONSET_SIGMAS
 
 CANDIDATES = 3
 """Candidate decisions per fleet: the base policy's, none, the most urgent UAV's request."""
-
-
-FLEET_STATE = (
-    "health", "factor", "threshold", "severity", "_status", "_clock", "_ticket", "_renewals",
-    "_pending", "missions_elapsed", "terminated", "truncated",
-)  # fmt: skip
-"""What a copy takes over of a fleet (besides the upcoming mission)."""
-
-
-def assume_state(copies: MaintainedFleets, src: MaintainedFleets, index: np.ndarray) -> None:
-    """Put copy ``j`` in the state of ``src``'s fleet ``index[j]`` (its fleet, hangar and the
-    upcoming mission), keeping the copy's own random streams for everything after."""
-    for name in FLEET_STATE:
-        setattr(copies, name, np.array(getattr(src, name)[index]))
-    copies._log_severity = np.log(copies.severity)
-    copies.mission_distance = np.array(src.mission_distance[index])
-    copies.cruise_fraction = np.array(src.cruise_fraction[index])
-    copies._hover, copies._cruise = (
-        _readonly(x) for x in _legs(copies.mission_distance, copies.cruise_fraction)
-    )
 
 
 def belief_sample(
@@ -151,15 +130,17 @@ class RolloutPolicy(FleetPolicy):
         r, k, n = options.shape
         reps = self.copies
         copies = self._copies(sim, r)
-        assume_state(copies, sim, np.repeat(rows, k * reps))
+        hidden = None
         if not self.privileged:
             # one belief sample per (fleet, copy), the same for every candidate
             drawn = belief_sample(self._real._filter, obs, np.repeat(rows, reps), self._rng)
-            for name, v in drawn.items():
-                v = v.reshape(r, 1, reps, n, -1)
-                full = np.broadcast_to(v, (r, k, reps, n, v.shape[-1])).reshape(r * k * reps, n, -1)
-                setattr(copies, name, full.copy())
-            copies._log_severity = np.log(copies.severity)
+            hidden = {
+                name: np.broadcast_to(
+                    v.reshape(r, 1, reps, n, -1), (r, k, reps, n, v.shape[-1])
+                ).reshape(r * k * reps, n, -1)
+                for name, v in drawn.items()
+            }
+        copies.assume(sim, np.repeat(rows, k * reps), hidden)
         first = np.repeat(options, reps, axis=1).reshape(r * k * reps, n)
         base = ComposedPolicy("oracle", "life", self.knob)
         base.reset(r * k * reps, n)
@@ -176,4 +157,4 @@ class RolloutPolicy(FleetPolicy):
         return total.reshape(r, k, reps).mean(axis=2)
 
 
-__all__ = ["UP", "RolloutPolicy", "assume_state", "belief_sample"]
+__all__ = ["RolloutPolicy", "belief_sample"]

@@ -139,6 +139,19 @@ def candidate(params: MaintenanceParams, tune_episodes: int, tune_seed: int) -> 
             "screening": screened, "policies": names}  # fmt: skip
 
 
+def _at_least(low: int) -> Any:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"{value} must be >= {low}")
+        return value
+
+    return parse
+
+
 def headroom_table(doc: dict[str, Any]) -> str:
     """Markdown: per scenario, setting and fleet size, equal+rtf, the best non-privileged policy,
     the ceiling, and the paired headroom and gain (means, the headroom's 95 % CI)."""
@@ -172,12 +185,14 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--table", action="store_true", help="print the table of --out and exit")
-    parser.add_argument("--episodes", type=int, default=1000)
-    parser.add_argument("--tune-episodes", type=int, default=100)
-    parser.add_argument("--tune-seed", type=int, default=1)
+    parser.add_argument("--episodes", type=_at_least(1), default=1000)
+    parser.add_argument("--tune-episodes", type=_at_least(1), default=100)
+    parser.add_argument("--tune-seed", type=_at_least(0), default=1)
     parser.add_argument("--overwrite", action="store_true")
     args = parser.parse_args(argv)
     if args.table:
+        if not args.out.is_file():
+            parser.error(f"--table reads --out, and {args.out} is not a file")
         print(headroom_table(json.loads(args.out.read_text())))
         return
     if args.tune_seed == 0:

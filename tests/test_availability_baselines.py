@@ -32,6 +32,8 @@ PARAMS = scenario_params("maintenance", horizon=60)
         ("equal+rtf3", "rtf takes no knob"),
         ("equal+life", "needs one"),
         ("equal+sometimes4", "unknown v1 policy"),
+        ("equal+life.", "unknown v1 policy"),
+        ("equal+lifenan", "unknown v1 policy"),
     ],
 )
 def test_bad_policy_names_are_refused(name, match):
@@ -145,6 +147,8 @@ def test_the_command_line_writes_the_v1_document(tmp_path, capsys):
         (["--env", "uav_fleet_v1", "--scenario", "maintenence"], "did you mean 'maintenance'"),
         (["--env", "uav_fleet_v1", "--policies", "equal+lifee3"], "unknown v1 policy"),
         (["--env", "uav_fleet_v1", "--plots", "p"], "--plots is for uav_fleet_v0"),
+        (["--env", "uav_fleet_v1", "--max-missions", "9"], "--max-missions is for uav_fleet_v0"),
+        (["--env", "uav_fleet_v1", "--policies", "equal+rtf", "equal+rtf"], "a name twice"),
     ],
 )
 def test_the_command_line_refuses_bad_v1_input(tmp_path, capsys, argv, match):
@@ -156,10 +160,8 @@ def test_the_command_line_refuses_bad_v1_input(tmp_path, capsys, argv, match):
 
 # -- the rollout planners -------------------------------------------------------------------
 def test_a_copy_that_assumes_a_fleets_state_flies_on_exactly_like_it():
-    """assume_state copies the whole fleet and the upcoming mission: with the fleet's own
+    """assume() copies the whole fleet and the upcoming mission: with the fleet's own
     streams the copy's future is the fleet's, step for step."""
-    from baselines.planner import assume_state
-
     real = MaintainedFleets(4, PARAMS)
     real.reset([7, 8])
     twin = MaintainedFleets(4, PARAMS)
@@ -170,7 +172,7 @@ def test_a_copy_that_assumes_a_fleets_state_flies_on_exactly_like_it():
     assert not real.renewals.any()
     for _ in range(25):  # the twin's streams are now 25 missions behind: advance them alike
         twin.step(np.ones((2, 4)), np.zeros((2, 4), dtype=bool))
-    assume_state(twin, real, np.arange(2))
+    twin.assume(real, np.arange(2))
     for _ in range(30):
         w, m = rng.random((2, 4)), rng.random((2, 4)) < 0.05
         a, b = real.step(w, m), twin.step(w, m)

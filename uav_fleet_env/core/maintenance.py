@@ -401,9 +401,7 @@ class MaintainedFleets:
     @property
     def status(self) -> np.ndarray:
         """(B, N) int8: ``UP``, ``REPAIR``, ``MAINTENANCE``, ``QUEUED`` or ``LOST`` (read-only)."""
-        v = self._status.view()
-        v.flags.writeable = False
-        return v
+        return _readonly(self._status.view())
 
     @property
     def up(self) -> np.ndarray:
@@ -413,16 +411,12 @@ class MaintainedFleets:
     @property
     def clock(self) -> np.ndarray:
         """(B, N) missions left in the hangar (0 if not in it; read-only)."""
-        v = self._clock.view()
-        v.flags.writeable = False
-        return v
+        return _readonly(self._clock.view())
 
     @property
     def renewals(self) -> np.ndarray:
         """(B, N) renewals so far of each UAV (the draws of its renewal stream used; read-only)."""
-        v = self._renewals.view()
-        v.flags.writeable = False
-        return v
+        return _readonly(self._renewals.view())
 
     @property
     def hangar_occupancy(self) -> np.ndarray:
@@ -482,6 +476,41 @@ class MaintainedFleets:
         ticket = self._ticket[b].tolist() if ticket is None else ticket
         status = self._status[b].tolist() if status is None else status
         return sorted((i for i, x in enumerate(status) if x == QUEUED), key=ticket.__getitem__)
+
+    _FLEET_STATE = (
+        "health", "factor", "threshold", "severity", "_status", "_clock", "_ticket", "_renewals",
+        "_pending", "missions_elapsed", "terminated", "truncated",
+    )  # fmt: skip
+
+    def assume(
+        self,
+        src: MaintainedFleets,
+        index: np.ndarray,
+        hidden: dict[str, np.ndarray] | None = None,
+    ) -> None:
+        """Put fleet ``j`` of this batch in the state of ``src``'s fleet ``index[j]`` (its UAVs,
+        the hangar and the upcoming mission), keeping this batch's own random streams for
+        everything after: copies for a planner that must not see ``src``'s future.
+        ``hidden`` replaces the copies' ``factor``, ``threshold`` and ``severity`` (each
+        ``(len(index), N, C)``: what a planner believes of the hidden parameters)."""
+        index = np.asarray(index)
+        if self._streams is None or len(index) != self.batch_size:
+            raise ValueError(f"assume() needs a reset batch of {len(index)} fleets first")
+        for name in self._FLEET_STATE:
+            setattr(self, name, np.array(getattr(src, name)[index]))
+        for name, value in (hidden or {}).items():
+            if name not in ("factor", "threshold", "severity"):
+                raise ValueError(f"hidden has {name!r}; only factor, threshold, severity")
+            if np.shape(value) != self.health.shape:
+                raise ValueError(f"hidden {name!r} has shape {np.shape(value)}, not "
+                                 f"{self.health.shape}")  # fmt: skip
+            setattr(self, name, np.array(value, dtype=float))
+        self._log_severity = np.log(self.severity)
+        self.mission_distance = np.array(src.mission_distance[index])
+        self.cruise_fraction = np.array(src.cruise_fraction[index])
+        self._hover, self._cruise = (
+            _readonly(x) for x in _legs(self.mission_distance, self.cruise_fraction)
+        )
 
     def hidden_state(self) -> dict[str, np.ndarray]:
         """Privileged view (for an oracle and analysis only), each (B, N, C): the hidden

@@ -36,7 +36,8 @@ ENVS=(
 )
 [ "$RLLIB" = 1 ] && ENVS+=("rllib|ray[rllib]>=2.60||1.2")
 
-TESTS=(tests/test_integrations.py tests/test_wrappers.py tests/test_vector_env.py uav_fleet_env/wrappers uav_fleet_env/batched)
+TESTS=(tests/test_integrations.py tests/test_wrappers.py tests/test_vector_env.py tests/test_marl_benchmark.py
+       uav_fleet_env/wrappers uav_fleet_env/batched)
 status=0
 t_all=$SECONDS
 summary=()

@@ -20,19 +20,33 @@ import torch
 
 import uav_fleet_env
 from allocator.features import FeatureConfig
+from allocator.sac import CHECKPOINT_FORMAT as SAC_FORMAT
 from allocator.sac import SACAgent, SACConfig
 from allocator.scaling import Scaling
+from allocator.set_sac import CHECKPOINT_FORMAT as SET_FORMAT
+from allocator.set_sac import SetSACAgent
 
-TRAIN_FORMAT = "uav-fleet-rl/train-state/3"
-POLICY_FORMAT = "uav-fleet-rl/policy/2"
+TRAIN_FORMAT = "uav-fleet-rl/train-state/4"
+POLICY_FORMAT = "uav-fleet-rl/policy/3"
 OLD_FORMATS = {
     "uav-fleet-rl/train-state/1": TRAIN_FORMAT,
     "uav-fleet-rl/train-state/2": TRAIN_FORMAT,
+    "uav-fleet-rl/train-state/3": TRAIN_FORMAT,
     "uav-fleet-rl/policy/1": POLICY_FORMAT,
+    "uav-fleet-rl/policy/2": POLICY_FORMAT,
 }
-"""Formats of earlier versions (flat configs, fields left to defaults): refused by name."""
-SLIM_AGENT_KEYS = ("format", "obs_dim", "act_dim", "config", "actor", "scaling", "n_updates")
-"""What a slim (act-only) policy checkpoint keeps of the agent."""
+"""Formats of earlier versions (their configs lack settings of this one, e.g. arch): refused by
+name."""
+SIZE_KEYS = {SAC_FORMAT: ("obs_dim", "act_dim"), SET_FORMAT: ("uav_dim", "n_max")}
+"""The sizes each kind of agent state records (an MLP's input and output, a set agent's
+features per UAV and largest trained fleet)."""
+SLIM_KEYS = ("format", "config", "actor", "scaling", "n_updates")
+"""What a slim (act-only) policy checkpoint keeps of the agent, besides its sizes."""
+
+
+def slim_agent_keys(agent_format: str) -> tuple[str, ...]:
+    """The keys a slim checkpoint keeps of an agent state of ``agent_format``."""
+    return (*SLIM_KEYS, *SIZE_KEYS[agent_format])
 
 
 def to_torch(tree: Any) -> Any:
@@ -77,8 +91,8 @@ def read_checkpoint(path: str | os.PathLike, expected_format: str | tuple[str, .
     if found in OLD_FORMATS and OLD_FORMATS[found] in formats:
         raise ValueError(
             f"{path} is a {found!r} checkpoint of an earlier version of uav-fleet-rl (its "
-            f"config is flat and leaves fields to defaults that have changed since); this "
-            f"version reads {OLD_FORMATS[found]!r} only: train it again"
+            f"config lacks settings of this version, or leaves them to defaults that have "
+            f"changed since); this version reads {OLD_FORMATS[found]!r} only: train it again"
         )
     if not isinstance(state, dict) or found not in formats:
         found = found if isinstance(state, dict) else type(state).__name__
@@ -101,7 +115,11 @@ def checkpoint_step(path: str | os.PathLike) -> int:
 
 
 def save_policy(
-    path: Path, agent: SACAgent, features: FeatureConfig, train_config: dict, step: int
+    path: Path,
+    agent: SACAgent | SetSACAgent,
+    features: FeatureConfig,
+    train_config: dict,
+    step: int,
 ) -> None:
     # train_config is TrainConfig.to_dict() of a resolved config (every field explicit).
     """A deployable checkpoint: the agent without its replay buffer, plus its setup.
@@ -132,9 +150,13 @@ def _require(state: Any, keys: tuple[str, ...], path: Path, where: str = "") -> 
         )
 
 
-def load_policy(path: str | os.PathLike) -> tuple[SACAgent, FeatureConfig, dict]:
+def load_policy(
+    path: str | os.PathLike,
+) -> tuple[SACAgent | SetSACAgent, FeatureConfig, dict]:
     """(agent, feature config, training config) from a policy checkpoint (or a ``last.pt``).
 
+    The agent is a :class:`SACAgent` (arch mlp) or a :class:`SetSACAgent` (arch set; the
+    feature config is then for its largest trained fleet, ``for_fleet`` gives any other).
     Raises ``FileNotFoundError``, or ``ValueError`` naming the file for anything else: not a
     checkpoint, a checkpoint of another kind, missing or inconsistent entries, or networks
     beyond ``allocator.sac.MAX_PARAMETERS`` (refused before anything is allocated).
@@ -150,18 +172,36 @@ def load_policy(path: str | os.PathLike) -> tuple[SACAgent, FeatureConfig, dict]
         _require(train_cfg, ("features",), path, "config")
         features = train_cfg["features"]
     saved = state["agent"]
+    _require(saved, ("format",), path, "agent")
+    kind = saved["format"]
+    if kind not in SIZE_KEYS:
+        raise ValueError(
+            f"checkpoint {path} is malformed: its agent is of format {kind!r}, not one of "
+            f"{sorted(SIZE_KEYS)}"
+        )
     slim = bool(state.get("slim"))
-    _require(saved, SLIM_AGENT_KEYS[1:] if slim else _FULL_AGENT_KEYS, path, "agent")
+    keys = slim_agent_keys(kind) if slim else (*slim_agent_keys(kind), *_FULL_AGENT_KEYS)
+    _require(saved, keys[1:], path, "agent")
     try:
         feature_config = FeatureConfig.from_dict(features)
-        obs_dim, act_dim = saved["obs_dim"], saved["act_dim"]
-        if (obs_dim, act_dim) != (feature_config.obs_dim, feature_config.n_uavs):
-            raise ValueError(
-                f"its agent is for obs_dim={obs_dim}, act_dim={act_dim}, its features give "
-                f"{feature_config.obs_dim}, {feature_config.n_uavs}"
-            )
-        # SACAgent refuses networks beyond MAX_PARAMETERS before building any
-        agent = SACAgent(obs_dim, act_dim, SACConfig.from_dict(saved["config"]))
+        config = SACConfig.from_dict(saved["config"])
+        agent: SACAgent | SetSACAgent
+        if kind == SET_FORMAT:
+            if saved["uav_dim"] != feature_config.uav_dim:
+                raise ValueError(
+                    f"its agent has {saved['uav_dim']} features per UAV, its features give "
+                    f"{feature_config.uav_dim}"
+                )
+            agent = SetSACAgent(saved["uav_dim"], saved["n_max"], config)
+        else:
+            obs_dim, act_dim = saved["obs_dim"], saved["act_dim"]
+            if (obs_dim, act_dim) != (feature_config.obs_dim, feature_config.n_uavs):
+                raise ValueError(
+                    f"its agent is for obs_dim={obs_dim}, act_dim={act_dim}, its features give "
+                    f"{feature_config.obs_dim}, {feature_config.n_uavs}"
+                )
+            # SACAgent refuses networks beyond MAX_PARAMETERS before building any
+            agent = SACAgent(obs_dim, act_dim, config)
         if slim:
             agent.actor.load_state_dict(saved["actor"])
             agent.scaling = Scaling.from_state_dict(saved["scaling"])
@@ -176,7 +216,6 @@ def load_policy(path: str | os.PathLike) -> tuple[SACAgent, FeatureConfig, dict]
 
 
 _FULL_AGENT_KEYS = (
-    *SLIM_AGENT_KEYS[1:],
     "critic",
     "critic_target",
     "log_alpha",
@@ -189,4 +228,5 @@ _FULL_AGENT_KEYS = (
     "buffer",
     "buffer_rng",
 )
-"""What a full agent state (``SACAgent.state_dict``) holds besides its format."""
+"""What a full agent state (``SACAgent.state_dict``, ``SetSACAgent.state_dict``) holds besides
+the slim keys."""

@@ -265,12 +265,17 @@ def console_prog(default: str) -> str:
     return name if name.startswith("uav-fleet-") else default
 
 
-def add_config_arguments(parser: argparse.ArgumentParser, cls: type) -> None:
+def add_config_arguments(
+    parser: argparse.ArgumentParser, cls: type, exclude: tuple[str, ...] = ()
+) -> None:
     """An option per setting of ``cls`` (``--fleet-size``, ``--sac.lr``, ...), grouped by
-    section, each with its field's docstring and its default stated once. Options not given
-    are absent from the namespace (:func:`given_settings`)."""
+    section, each with its field's docstring and its default stated once; ``exclude``: settings
+    given no option (the caller's own flag takes the name). Options not given are absent from
+    the namespace (:func:`given_settings`)."""
     groups: dict[str, Any] = {}
     for s in settings(cls).values():
+        if s.name in exclude:
+            continue
         section = s.name.rsplit(".", 1)[0] if "." in s.name else ""
         if section not in groups:
             groups[section] = (

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from allocator.features import FeatureConfig, FleetFeatures
+from allocator.features import FeatureConfig, FleetFeatures, uav_features
 from uav_fleet_env.batched import FleetBatch
 
 SeedSource = Callable[[int], list[np.random.SeedSequence]]
@@ -61,6 +61,8 @@ class AllocatorEnv:
         )
         self.features = FleetFeatures(features, self.fleets.sim.degradation)
         self._next_seeds = next_seeds
+        self._residual = features.action == "residual"
+        self.final_prior: np.ndarray | None = None
 
     @property
     def num_envs(self) -> int:
@@ -83,6 +85,8 @@ class AllocatorEnv:
         out, terminated, truncated = fleets.step(alloc)
         self.features.record(alloc, hover, cruise)
         final_obs = self.features.observe(fleets.observation())
+        # the residual prior on final_obs (a reset below replaces it): the set view reads it
+        self.final_prior = self.features.prior_shares.copy() if self._residual else None
         ended = np.flatnonzero(terminated | truncated)
         missions = sim.missions_completed[ended].copy()
         obs = final_obs
@@ -100,3 +104,93 @@ class AllocatorEnv:
     def load_state_dict(self, state: dict) -> None:
         self.fleets.load_state_dict(state["fleets"])
         self.features.load_state_dict(state["features"])
+
+
+class SetAllocatorEnv:
+    """Fleets of several sizes at once, seen one row per UAV (the set allocator's view).
+
+    The ``num_envs`` fleet slots are split as evenly as possible over ``fleet_sizes`` (the first
+    sizes get the remainder), one :class:`AllocatorEnv` per size. Observations are
+    ``(B, N_max, uav_dim)`` (``allocator.features.uav_features``) with the rows past a fleet's
+    size all zero, their up flag included; actions are ``(B, N_max)`` with zero past the size.
+    Slot order: the sizes in the order given, each size's fleets in order.
+    """
+
+    def __init__(
+        self, features: FeatureConfig, fleet_sizes: tuple[int, ...], num_envs: int,
+        max_cycles: int, next_seeds: SeedSource,
+    ) -> None:  # fmt: skip
+        if not fleet_sizes or min(fleet_sizes) < 1:
+            raise ValueError(f"fleet_sizes must be non-empty, each >= 1, got {fleet_sizes}")
+        if num_envs < len(fleet_sizes):
+            raise ValueError(
+                f"num_envs={num_envs} cannot give each of the {len(fleet_sizes)} fleet sizes a slot"
+            )
+        base, extra = divmod(num_envs, len(fleet_sizes))
+        counts = [base + (i < extra) for i in range(len(fleet_sizes))]
+        self.fleet_sizes = tuple(fleet_sizes)
+        self.n_max = max(fleet_sizes)
+        self.groups = [
+            AllocatorEnv(features.for_fleet(n), count, max_cycles, next_seeds)
+            for n, count in zip(fleet_sizes, counts, strict=True)
+        ]
+        self.uav_dim = features.uav_dim
+        self._starts = np.cumsum([0, *counts])
+
+    @property
+    def num_envs(self) -> int:
+        return int(self._starts[-1])
+
+    @property
+    def sizes(self) -> np.ndarray:
+        """(B,) the fleet size of each slot."""
+        return np.repeat(self.fleet_sizes, np.diff(self._starts))
+
+    def _view(self, g: int, flat: np.ndarray, prior: np.ndarray | None) -> np.ndarray:
+        config = self.groups[g].features.config
+        out = np.zeros((flat.shape[0], self.n_max, self.uav_dim), np.float32)
+        out[:, : config.size] = uav_features(flat, config, prior)
+        return out
+
+    def _prior(self, g: int) -> np.ndarray | None:
+        f = self.groups[g].features
+        return f.prior_shares if f.config.action == "residual" else None
+
+    def reset(self) -> np.ndarray:
+        return np.concatenate(
+            [self._view(g, env.reset(), self._prior(g)) for g, env in enumerate(self.groups)]
+        )
+
+    def observe(self) -> np.ndarray:
+        return np.concatenate(
+            [self._view(g, env.observe(), self._prior(g)) for g, env in enumerate(self.groups)]
+        )
+
+    def step(self, action: np.ndarray) -> AllocatorStep:
+        action = np.asarray(action)
+        if action.shape != (self.num_envs, self.n_max):
+            raise ValueError(
+                f"actions must have shape {(self.num_envs, self.n_max)}, got {action.shape}"
+            )
+        steps = []
+        for g, env in enumerate(self.groups):
+            a = action[self._starts[g] : self._starts[g + 1], : env.features.n_uavs]
+            t = env.step(a)
+            final = self._view(g, t.final_obs, env.final_prior)
+            steps.append((t, final, self._view(g, t.obs, self._prior(g))))
+        return AllocatorStep(
+            obs=np.concatenate([o for _, _, o in steps]),
+            reward=np.concatenate([t.reward for t, _, _ in steps]),
+            terminated=np.concatenate([t.terminated for t, _, _ in steps]),
+            truncated=np.concatenate([t.truncated for t, _, _ in steps]),
+            final_obs=np.concatenate([f for _, f, _ in steps]),
+            ended=np.concatenate([t.ended + self._starts[g] for g, (t, _, _) in enumerate(steps)]),
+            missions=np.concatenate([t.missions for t, _, _ in steps]),
+        )
+
+    def state_dict(self) -> dict:
+        return {"groups": [env.state_dict() for env in self.groups]}
+
+    def load_state_dict(self, state: dict) -> None:
+        for env, s in zip(self.groups, state["groups"], strict=True):
+            env.load_state_dict(s)

@@ -2,6 +2,7 @@
 
     python -m allocator.evaluate allocator/pretrained/uav_fleet_v0-n4.pt --episodes 1000 \\
         --seed 0 --out results/allocator-n4.json
+    python -m allocator.evaluate runs/set-s0/best.pt --fleet-size 16 --out results/set-n16.json
 
 Writes the harness's JSON format (``baselines.evaluate``) with each checkpoint as a policy
 (``allocator`` for one; ``--names`` for several, e.g. to compare policy families), and prints
@@ -90,11 +91,21 @@ def main(argv: list[str] | None = None) -> int:
         default=0,
         help="root seed of the episode seeds, >= 0 (default: %(default)s)",
     )
+    parser.add_argument(
+        "--fleet-size",
+        type=int,
+        help="fly the allocators at this fleet size (an arch 'set' checkpoint flies any; a "
+        "fixed-size one only its own; default: the checkpoint's)",
+    )
     parser.add_argument("--out", type=Path, required=True, help="JSON file to write")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    if args.fleet_size is not None and args.fleet_size < 2:
+        parser.error(
+            f"--fleet-size must be >= 2 (one UAV has nothing to allocate), got {args.fleet_size}"
+        )
     if args.seed < 0:  # np.random.SeedSequence takes non-negative integers only
         parser.error(f"--seed must be >= 0, got {args.seed}")
     problem = output_problem(args.out, args.overwrite)
@@ -119,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     allocators: dict[str, AllocatorPolicy] = {}
     for name, path in zip(names, args.checkpoints, strict=True):
         try:
-            allocators[name] = AllocatorPolicy.from_checkpoint(path)
+            allocators[name] = AllocatorPolicy.from_checkpoint(path, args.fleet_size)
         except (FileNotFoundError, ValueError) as err:
             parser.error(str(err))
     setups = {p.feature_config.fleet for p in allocators.values()}

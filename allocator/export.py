@@ -13,14 +13,15 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from allocator.checkpoint import POLICY_FORMAT, SLIM_AGENT_KEYS, atomic_save, read_checkpoint
+from allocator.checkpoint import POLICY_FORMAT, atomic_save, read_checkpoint, slim_agent_keys
 
 
 def export(src: Path, dst: Path, overwrite: bool = False) -> Path:
     if dst.exists() and not overwrite:
         raise FileExistsError(f"{dst} exists; pass --overwrite to replace it")
     state = read_checkpoint(src, POLICY_FORMAT)
-    state["agent"] = {k: state["agent"][k] for k in SLIM_AGENT_KEYS}
+    agent = state["agent"]
+    state["agent"] = {k: agent[k] for k in slim_agent_keys(agent["format"])}
     state["slim"] = True
     state["exported_from"] = portable_source(src)
     dst.parent.mkdir(parents=True, exist_ok=True)

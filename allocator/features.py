@@ -36,7 +36,7 @@ How the policy's simplex action ``a`` becomes the allocation (``action``):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -138,6 +138,21 @@ class FeatureConfig:
             raise ValueError(f"feature kind {self.kind!r} has no prognostic shares")
         n = self.size
         return slice(self.obs_dim - 1 - n, self.obs_dim - 1)
+
+    @property
+    def uav_dim(self) -> int:
+        """Features per UAV of :func:`uav_features` (the set allocator's rows), the last the
+        up flag; independent of the fleet size."""
+        if self.kind != "prognostic":
+            raise ValueError(
+                f"the per-UAV view needs the prognostic features, not kind {self.kind!r}"
+            )
+        c = ComponentLayout(self.n_hover_motors).n_components
+        return c + 3 + (self.action == "residual") + 3 + 1
+
+    def for_fleet(self, n_uavs: int) -> FeatureConfig:
+        """The same features for a fleet of ``n_uavs`` (a set allocator flies any size)."""
+        return replace(self, n_uavs=n_uavs)
 
     @property
     def obs_dim(self) -> int:
@@ -244,19 +259,10 @@ class FleetFeatures:
     def _prognostic(self, obs: FleetObservation) -> np.ndarray:
         remaining = self._filter.estimated_remaining(obs)
         self._filter.record_flown(np.zeros_like(remaining))  # consumed: record() sets the next
-        hover_cap, cruise_cap = uav_capacity(remaining, obs.layout)
-        shares = capacity_shares(hover_cap, cruise_cap, obs.hover, obs.cruise)
-        if self.config.action == "residual":  # the prior: exactly what its baseline would fly
-            knobs = PRIORS[self.config.prior]
-            self._shares = wear_aware_shares(shares, hover_cap, cruise_cap, obs, *knobs)
-        total = np.minimum(
-            hover_cap.sum(1) / np.maximum(obs.hover, 1e-9),
-            cruise_cap.sum(1) / np.maximum(obs.cruise, 1e-9),
-        )
-        horizon = np.log(np.clip(total, 1e-3, 1e6))[:, None] / LOG_SCALE
-        return np.concatenate(
-            [normalise_shares(hover_cap), normalise_shares(cruise_cap), shares, horizon], axis=1
-        )
+        extra, prior = prognostic_features(remaining, obs, self.config)
+        if prior is not None:  # the prior: exactly what its baseline would fly
+            self._shares = prior
+        return extra
 
     def state_dict(self) -> dict:
         state = {k: getattr(self, k).copy() for k in ("_num", "_den", "_last", "_flown")}
@@ -267,3 +273,70 @@ class FleetFeatures:
         for k in ("_num", "_den", "_last", "_flown"):
             setattr(self, k, np.array(state[k]))
         self._filter.load_filter_state(state.get("filter"))
+
+
+def prognostic_features(
+    remaining: np.ndarray, obs: FleetObservation, config: FeatureConfig,
+    up: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray | None]:  # fmt: skip
+    """(the prognostic features after the state (B, 3 N + 1), the residual prior's (B, N)
+    allocation or None) from estimated ``remaining`` distances (B, N, C). ``up`` (B, N): the
+    UAVs that fly the upcoming mission (v1); the others have no capacity and no share."""
+    hover_cap, cruise_cap = uav_capacity(remaining, obs.layout)
+    if up is not None:
+        hover_cap, cruise_cap = np.where(up, hover_cap, 0.0), np.where(up, cruise_cap, 0.0)
+    shares = capacity_shares(hover_cap, cruise_cap, obs.hover, obs.cruise)
+    prior = None
+    if config.action == "residual":
+        knobs = PRIORS[config.prior]
+        prior = wear_aware_shares(shares, hover_cap, cruise_cap, obs, *knobs)
+    parts = [normalise_shares(hover_cap), normalise_shares(cruise_cap), shares]
+    if up is not None:  # an equal split of nothing would give the down UAVs a share
+        parts = [normalise_shares(x * up) for x in parts]
+        prior = None if prior is None else normalise_shares(prior * up)
+    total = np.minimum(
+        hover_cap.sum(1) / np.maximum(obs.hover, 1e-9),
+        cruise_cap.sum(1) / np.maximum(obs.cruise, 1e-9),
+    )
+    horizon = np.log(np.clip(total, 1e-3, 1e6))[:, None] / LOG_SCALE
+    return np.concatenate([*parts, horizon], axis=1), prior
+
+
+def uav_features(
+    flat: np.ndarray, config: FeatureConfig, prior: np.ndarray | None = None,
+    up: np.ndarray | None = None,
+) -> np.ndarray:  # fmt: skip
+    """(B, N, ``uav_dim``) float32: the flat prognostic features as one row per UAV.
+
+    Each row holds what is that UAV's own (its component healths; its estimated hover and
+    cruise remaining distance and its capacity share for the upcoming mission, each as a share
+    of the fleet's, times the number of UAVs up so that they are about 1 at any fleet size; the
+    residual prior's share the same way), the fleet's context that every UAV sees (the upcoming
+    hover and cruise distance over ``max_distance`` and log(fleet capacity / distance / K) over
+    ``LOG_SCALE``: the missions left per UAV up), and
+    last its up flag (1 = can be allocated). ``prior``: ``FleetFeatures.prior_shares`` (residual
+    actions only); ``up``: (B, N) bool, default every UAV up.
+    """
+    n, c = config.size, ComponentLayout(config.n_hover_motors).n_components
+    b = flat.shape[0]
+    if flat.shape != (b, config.obs_dim):
+        raise ValueError(f"features must have shape (B, {config.obs_dim}), got {flat.shape}")
+    up = np.ones((b, n), bool) if up is None else np.asarray(up, bool)
+    k = up.sum(axis=1, keepdims=True).astype(np.float32)
+    health = flat[:, : n * c].reshape(b, n, c)
+    mission = flat[:, n * c : n * c + 2]
+    extra = flat[:, n * c + 2 :]
+    shares = [extra[:, i * n : (i + 1) * n] * k for i in range(3)]
+    if config.action == "residual":
+        if prior is None or prior.shape != (b, n):
+            raise ValueError("residual actions need the prior's (B, N) shares")
+        shares.append(prior.astype(np.float32) * k)
+    # log(fleet capacity / distance) grows with log K; per UAV up it is about the same at any
+    # fleet size, as every other entry of a row is (a set policy flies sizes it never saw)
+    horizon = extra[:, -1:] - np.log(k) / LOG_SCALE
+    context = np.concatenate([mission, horizon], axis=1)
+    rows = np.concatenate(
+        [health, np.stack(shares, axis=-1), np.broadcast_to(context[:, None], (b, n, 3)),
+         up[..., None]], axis=-1,
+    )  # fmt: skip
+    return rows.astype(np.float32)

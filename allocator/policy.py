@@ -13,16 +13,26 @@ the UAV fleet task of section 4.3); ``docs/allocator.md`` documents our version.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 
 import numpy as np
 
-from allocator.features import FeatureConfig, FleetFeatures
+from allocator.features import FeatureConfig, FleetFeatures, prognostic_features, uav_features
 from allocator.sac import SACAgent
+from allocator.set_sac import SetSACAgent
+from baselines.availability import (
+    AvailabilityObservation,
+    ComposedPolicy,
+    FleetPolicy,
+    RenewingWearFilter,
+    make_fleet_policy,
+)
 from baselines.policy import Policy
 from uav_fleet_env.core import DegradationParams
-from uav_fleet_env.observation import FleetObservation
+from uav_fleet_env.core.maintenance import MaintainedFleets
+from uav_fleet_env.observation import FleetObservation, fleet_state
 
 
 class AllocatorPolicy(Policy):
@@ -34,13 +44,22 @@ class AllocatorPolicy(Policy):
     name = "allocator"
     privileged = False
 
-    def __init__(self, agent: SACAgent, features: FeatureConfig, deterministic: bool = True):
-        if agent.act_dim != features.n_uavs:
+    def __init__(
+        self, agent: SACAgent | SetSACAgent, features: FeatureConfig, deterministic: bool = True
+    ):
+        self.any_size = isinstance(agent, SetSACAgent)
+        if isinstance(agent, SetSACAgent):
+            if agent.uav_dim != features.uav_dim:
+                raise ValueError(
+                    f"set agent expects {agent.uav_dim} features per UAV, config gives "
+                    f"{features.uav_dim}"
+                )
+        elif agent.act_dim != features.n_uavs:
             raise ValueError(
                 f"agent allocates over {agent.act_dim} UAVs but the features are for "
                 f"{features.n_uavs}"
             )
-        if agent.obs_dim != features.obs_dim:
+        elif agent.obs_dim != features.obs_dim:
             raise ValueError(
                 f"agent expects {agent.obs_dim} features, config gives {features.obs_dim}"
             )
@@ -48,7 +67,7 @@ class AllocatorPolicy(Policy):
         self.feature_config = features
         self.features = FleetFeatures(features)
         self.deterministic = deterministic
-        self.n_uavs = features.n_uavs
+        self.n_uavs: int = features.size
         self._fresh = True  # the feature memory starts from the first observed healths
 
     @classmethod
@@ -66,9 +85,13 @@ class AllocatorPolicy(Policy):
             )
         agent, features, _ = load_policy(path)
         if fleet_size is not None and fleet_size != features.n_uavs:
-            raise ValueError(
-                f"checkpoint {path} is for a fleet of {features.n_uavs} UAVs, not {fleet_size}"
-            )
+            if not isinstance(agent, SetSACAgent):
+                raise ValueError(
+                    f"checkpoint {path} is a fixed-size (arch mlp) allocator for a fleet of "
+                    f"{features.n_uavs} UAVs, not {fleet_size}; only an arch 'set' allocator "
+                    "flies any fleet size"
+                )
+            features = features.for_fleet(check_fleet_size(fleet_size))
         return cls(agent, features)
 
     @classmethod
@@ -83,9 +106,32 @@ class AllocatorPolicy(Policy):
         with pretrained.checkpoint(name) as path:
             return cls.from_checkpoint(path, fleet_size)
 
+    def resize(self, n_uavs: int) -> None:
+        """Fly fleets of ``n_uavs`` from now on (a set allocator only; a fixed-size one refuses
+        another size)."""
+        if n_uavs == self.n_uavs:
+            return
+        if not self.any_size:
+            raise ValueError(
+                f"allocator trained for {self.n_uavs} UAVs (arch mlp, one fleet size) asked to "
+                f"fly {n_uavs}; an arch 'set' allocator flies any size"
+            )
+        self.feature_config = self.feature_config.for_fleet(check_fleet_size(n_uavs))
+        self.features = FleetFeatures(self.feature_config)
+        self.n_uavs = n_uavs
+        self._fresh = True
+
+    def set_rows(self, remaining: np.ndarray, obs: FleetObservation, up: np.ndarray) -> np.ndarray:
+        """(B, N, uav_dim) scaled set observations from estimated ``remaining`` distances
+        (B, N, C) with only the UAVs ``up`` (B, N) to allocate (v1: the filter is the caller's)."""
+        assert isinstance(self.agent, SetSACAgent), "a set allocator's rows"
+        extra, prior = prognostic_features(remaining, obs, self.feature_config, up)
+        state = fleet_state(obs.health, obs.hover, obs.cruise, obs.mission.max_distance)
+        flat = self.agent.scaling.obs(np.concatenate([state, extra.astype(np.float32)], axis=1))
+        return uav_features(flat, self.feature_config, prior, up)
+
     def reset(self, batch: int, n_uavs: int) -> None:
-        if n_uavs != self.n_uavs:
-            raise ValueError(f"allocator trained for {self.n_uavs} UAVs asked to fly {n_uavs}")
+        self.resize(n_uavs)
         self._fresh = True  # the feature memory starts from the first observed healths
 
     def act(self, obs: FleetObservation) -> np.ndarray:
@@ -94,35 +140,62 @@ class AllocatorPolicy(Policy):
             self.features.reset(obs)
             self._fresh = False
         features = self.agent.scaling.obs(self.features.observe(obs))
+        if isinstance(self.agent, SetSACAgent):
+            residual = self.feature_config.action == "residual"
+            prior = self.features.prior_shares if residual else None
+            features = uav_features(features, self.feature_config, prior)
         action = self.agent.act(features, deterministic=self.deterministic)
         alloc = self.features.allocation(action)
         self.features.record(alloc * obs.active[:, None], obs.hover, obs.cruise)
         return alloc
 
 
-def paired_evaluation(agent: SACAgent, features: FeatureConfig, episodes: int, seed: int) -> dict:
-    """The deterministic allocator against ``proportional`` on the same episodes (harness)."""
+def check_fleet_size(n_uavs: int) -> int:
+    """``n_uavs`` if it is an integer >= 1, else a ``ValueError`` that says so."""
+    if isinstance(n_uavs, bool) or not isinstance(n_uavs, int | np.integer) or n_uavs < 1:
+        raise ValueError(f"a fleet needs at least one UAV: fleet size {n_uavs!r}")
+    return int(n_uavs)
+
+
+def paired_evaluation(
+    agent: SACAgent | SetSACAgent, features: FeatureConfig, episodes: int, seed: int,
+    fleet_sizes: tuple[int, ...] | None = None,
+) -> dict:  # fmt: skip
+    """The deterministic allocator against ``proportional`` on the same episodes (harness).
+
+    With several ``fleet_sizes`` (a set allocator), the same episodes' seeds at every size and
+    each size's figures as ``n<N>_...`` columns; the unprefixed ones are the means over the
+    sizes (the selection score of ``best.pt``)."""
     from baselines.harness import evaluate
     from baselines.registry import make_policy
 
-    policy = AllocatorPolicy(agent, features)
-    fleet_size, max_distance = features.fleet
-    result = evaluate(
-        {"allocator": policy, "proportional": make_policy("proportional")},
-        fleet_size=fleet_size,
-        max_distance=max_distance,
-        episodes=episodes,
-        seed=seed,
-    )
-    mine, theirs = result.summary("allocator"), result.summary("proportional")
-    diff = result.paired("allocator", "proportional")
-    return {
-        "allocator_missions_mean": mine.mean,
-        "proportional_missions_mean": theirs.mean,
-        "diff_mean": diff.mean,
-        "diff_ci95_lo": diff.ci95[0],
-        "diff_ci95_hi": diff.ci95[1],
-    }
+    sizes = fleet_sizes if fleet_sizes is not None else (features.size,)
+    out: dict[str, float] = {}
+    per_size = []
+    for n in sizes:
+        result = evaluate(
+            {"allocator": AllocatorPolicy(agent, features.for_fleet(n)),
+             "proportional": make_policy("proportional")},
+            fleet_size=n, max_distance=features.fleet[1], episodes=episodes, seed=seed,
+        )  # fmt: skip
+        mine, theirs = result.summary("allocator"), result.summary("proportional")
+        diff = result.paired("allocator", "proportional")
+        row = {
+            "allocator_missions_mean": mine.mean,
+            "proportional_missions_mean": theirs.mean,
+            "diff_mean": diff.mean,
+            "diff_ci95_lo": diff.ci95[0],
+            "diff_ci95_hi": diff.ci95[1],
+        }
+        per_size.append(row)
+        if len(sizes) > 1:
+            out.update({f"n{n}_{k}": v for k, v in row.items()})
+    if len(sizes) == 1:
+        return per_size[0]
+    # CI bounds do not average; the mean row keeps only the means
+    keys = ("allocator_missions_mean", "proportional_missions_mean", "diff_mean")
+    means = {k: float(np.mean([r[k] for r in per_size])) for k in keys}
+    return {**means, **out}
 
 
 class FleetController:
@@ -140,14 +213,31 @@ class FleetController:
     ``FleetController(path, env)`` takes a checkpoint file (or an ``AllocatorPolicy``) instead.
     Call it once per step: each call records its allocation as flown. The memory restarts by
     itself at the first mission of an episode (``env.num_moves == 0``).
+
+    An arch ``set`` allocator flies a fleet of any size, and a ``uav_fleet_v1`` env too: each
+    agent in ``env.agents`` gets ``[share, maintenance request]``, the shares over the UAVs
+    that fly the mission (:class:`SetFleetPolicy`, maintenance by ``rule``).
     """
 
-    def __init__(self, policy: AllocatorPolicy | str | os.PathLike, env) -> None:
+    def __init__(
+        self, policy: AllocatorPolicy | str | os.PathLike, env, rule: str = "life10"
+    ) -> None:
         if not isinstance(policy, AllocatorPolicy):
             policy = AllocatorPolicy.from_checkpoint(policy)
         sim = env.unwrapped.sim
+        self.v1 = isinstance(sim, MaintainedFleets)
+        if self.v1 and not policy.any_size:
+            raise ValueError(
+                "a uav_fleet_v1 env needs an arch 'set' allocator (UAVs go down and come back); "
+                "this one is a fixed-size MLP trained on uav_fleet_v0"
+            )
+        if policy.any_size:  # a set allocator flies the env's fleet, whatever its size
+            policy.resize(sim.n_uavs)
         if sim.n_uavs != policy.n_uavs:
-            raise ValueError(f"the allocator is for {policy.n_uavs} UAVs, the env has {sim.n_uavs}")
+            raise ValueError(
+                f"the allocator is for {policy.n_uavs} UAVs, the env has {sim.n_uavs} (arch mlp: "
+                "one fleet size; an arch 'set' allocator flies any)"
+            )
         if sim.layout.n_hover_motors != policy.feature_config.n_hover_motors:
             raise ValueError(
                 f"the allocator is for UAVs with {policy.feature_config.n_hover_motors} hover "
@@ -164,6 +254,7 @@ class FleetController:
                 f"the allocator was trained at max_distance={trained}, env has {flown}"
             )
         self.policy = policy
+        self.fleet_policy = SetFleetPolicy(policy, rule) if self.v1 else None
         self._sim = sim
         # Published configuration only (the model's ranges and the layout), no hidden draws.
         self._mission, self._layout, self._degradation = (
@@ -190,6 +281,8 @@ class FleetController:
             ) from err
         if not env.unwrapped.agents:  # an allocation now would be recorded as flown
             raise RuntimeError("the env's episode has ended: reset the env first (env.reset())")
+        if self.fleet_policy is not None:
+            return self._v1_actions(env, moves)
         if moves == 0:
             self.policy.reset(1, self.policy.n_uavs)
         n, max_distance = self.policy.n_uavs, self._mission.max_distance
@@ -204,3 +297,65 @@ class FleetController:
         )
         alloc = self.policy.act(obs)[0]
         return {a: np.array([alloc[i]], np.float32) for i, a in enumerate(env.possible_agents)}
+
+    def _v1_actions(self, env, moves: int) -> dict[str, np.ndarray]:
+        policy = self.fleet_policy
+        assert policy is not None
+        if moves == 0:
+            policy.reset(1, self.policy.n_uavs)
+        shares, maintain = policy.act(AvailabilityObservation.of(self._sim))
+        index = {a: i for i, a in enumerate(env.possible_agents)}
+        return {
+            a: np.array([shares[0, index[a]], float(maintain[0, index[a]])], np.float32)
+            for a in env.agents
+        }
+
+
+class SetFleetPolicy(FleetPolicy):
+    """A set allocator flying ``uav_fleet_v1``: its shares over the UAVs that fly the upcoming
+    mission, maintenance by a rule of :mod:`baselines.availability`.
+
+    The allocator's features come from the renewing wear filter of the v1 baselines (a renewed
+    part starts afresh) with the UAVs that are down or start maintenance masked out; the
+    maintenance requests are those of ``wear_aware+<rule>`` (default ``life10``, the tuned rule
+    of the ``maintenance`` scenario) on the same filter, so that against that baseline the
+    paired difference is the allocation's alone. A fleet with no UAV to fly gets no shares.
+    """
+
+    privileged = False
+
+    def __init__(self, policy: AllocatorPolicy, rule: str = "life10") -> None:
+        if not policy.any_size:
+            raise ValueError("uav_fleet_v1 needs an arch 'set' allocator (UAVs come and go)")
+        composed = make_fleet_policy(f"wear_aware+{rule}")
+        assert isinstance(composed, ComposedPolicy), "a rule name gives a composed policy"
+        self.policy, self.rule = policy, composed
+        self.name = f"set+{rule}"
+        self._filter = RenewingWearFilter()
+
+    def reset(self, batch: int, n_uavs: int) -> None:
+        self.policy.resize(n_uavs)
+        self.rule.reset(batch, n_uavs)
+        self._filter.reset()
+
+    def act(self, obs: AvailabilityObservation) -> tuple[np.ndarray, np.ndarray]:
+        remaining = self._filter.remaining(obs)
+        maintain = self.rule.maintenance(obs, remaining)
+        flying = obs.up & ~maintain
+        shares = np.zeros(flying.shape)
+        some = flying.any(axis=1)
+        if some.any():
+            view = obs.v0_view()
+            rows = self.policy.set_rows(remaining[some], _rows_of(view, some), flying[some])
+            action = self.policy.agent.act(rows, deterministic=self.policy.deterministic)
+            shares[some] = np.where(flying[some], action, 0.0)
+        self._filter.record(shares * (obs.hover + obs.cruise)[:, None], obs)
+        return shares, maintain
+
+
+def _rows_of(obs: FleetObservation, rows: np.ndarray) -> FleetObservation:
+    """The fleets ``rows`` of a batch observation."""
+    return dataclasses.replace(
+        obs, health=obs.health[rows], hover=obs.hover[rows], cruise=obs.cruise[rows],
+        active=obs.active[rows],
+    )  # fmt: skip

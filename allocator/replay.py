@@ -37,12 +37,15 @@ class ReplayBuffer:
 
     Args:
         capacity: number of transitions kept.
-        obs_dim: observation features.
+        obs_dim: observation features, or the observation's shape (the set allocator's
+            ``(N, F)`` rows per UAV).
         act_dim: action entries (K).
         rng: the buffer's own generator (sampling indices), e.g. from ``SeedSequence.spawn``.
     """
 
-    def __init__(self, capacity: int, obs_dim: int, act_dim: int, rng: np.random.Generator):
+    def __init__(
+        self, capacity: int, obs_dim: int | tuple[int, ...], act_dim: int, rng: np.random.Generator
+    ):
         if capacity < 1:
             raise ValueError(f"replay capacity must be >= 1, got {capacity}")
         self.capacity = capacity
@@ -50,10 +53,11 @@ class ReplayBuffer:
         self.act_dim = act_dim
         self.rng = rng
         f32 = np.float32
-        self.obs = np.zeros((capacity, obs_dim), f32)
+        shape = (obs_dim,) if isinstance(obs_dim, int | np.integer) else tuple(obs_dim)
+        self.obs = np.zeros((capacity, *shape), f32)
         self.action = np.zeros((capacity, act_dim), f32)
         self.reward = np.zeros(capacity, f32)
-        self.next_obs = np.zeros((capacity, obs_dim), f32)
+        self.next_obs = np.zeros((capacity, *shape), f32)
         self.terminated = np.zeros(capacity, f32)  # float: used directly as a mask
         self.truncated = np.zeros(capacity, f32)
         self.pos = 0  # next write index
@@ -78,10 +82,10 @@ class ReplayBuffer:
         """
         # atleast_2d turns one transition into a batch of one; scalars become shape (1,).
         columns = {
-            "obs": np.atleast_2d(np.asarray(obs, np.float32)),
+            "obs": self._batch(obs, self.obs),
             "action": np.atleast_2d(np.asarray(action, np.float32)),
             "reward": np.asarray(reward, np.float32).reshape(-1),
-            "next_obs": np.atleast_2d(np.asarray(next_obs, np.float32)),
+            "next_obs": self._batch(next_obs, self.next_obs),
             "terminated": np.asarray(terminated, np.float32).reshape(-1),
             "truncated": np.asarray(truncated, np.float32).reshape(-1),
         }
@@ -100,6 +104,11 @@ class ReplayBuffer:
             getattr(self, name)[idx] = value
         self.pos = (self.pos + n) % self.capacity
         self.size = min(self.size + n, self.capacity)
+
+    @staticmethod
+    def _batch(value: np.ndarray, storage: np.ndarray) -> np.ndarray:
+        out = np.asarray(value, np.float32)
+        return out[None] if out.ndim == storage.ndim - 1 else out
 
     def sample(self, batch_size: int) -> Batch:
         """Uniformly sample ``batch_size`` transitions (with replacement)."""

@@ -21,7 +21,7 @@ import numpy as np
 
 import uav_fleet_env
 
-RUN_FORMAT = "uav-fleet-rl/run/2"
+RUN_FORMAT = "uav-fleet-rl/run/3"
 """``config.json``'s format: the resolved ``TrainConfig`` as a nested dict, every field."""
 
 
@@ -37,8 +37,9 @@ def read_run_config(meta_path: Path) -> dict:
     if found != RUN_FORMAT:
         raise ValueError(
             f"{meta_path} is of format {found!r}, not {RUN_FORMAT!r}: the run was made by an "
-            "earlier version of uav-fleet-rl (a flat config that left fields to defaults that "
-            "have changed since) and this version cannot read it; train it again"
+            "earlier version of uav-fleet-rl (a config without settings of this version, such "
+            "as arch, or with defaults that have changed since) and this version cannot read "
+            "it; train it again"
         )
     if not isinstance(config, dict):
         raise ValueError(f"{meta_path} is malformed: its 'config' is not a dict")

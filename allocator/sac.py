@@ -374,21 +374,7 @@ class SACAgent:
             "format": CHECKPOINT_FORMAT,
             "obs_dim": self.obs_dim,
             "act_dim": self.act_dim,
-            "config": self.config.to_dict(),
-            "n_updates": self.n_updates,
-            "actor": self.actor.state_dict(),
-            "critic": self.critic.state_dict(),
-            "critic_target": self.critic_target.state_dict(),
-            "log_alpha": self.log_alpha.detach().clone(),
-            "actor_opt": self.actor_opt.state_dict(),
-            "critic_opt": self.critic_opt.state_dict(),
-            "alpha_opt": self.alpha_opt.state_dict(),
-            "entropy_schedule": self.entropy_schedule.state_dict(),
-            "torch_generator": self.generator.get_state(),
-            "warmup_rng": self.warmup_rng.bit_generator.state,
-            "buffer": self.buffer.state_dict() if include_buffer else None,
-            "buffer_rng": self.buffer.rng_state_dict(),
-            "scaling": self.scaling.state_dict(),
+            **learner_state(self, include_buffer),
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
@@ -403,22 +389,7 @@ class SACAgent:
         theirs = state["config"]["policy"]
         if theirs != self.config.policy:
             raise ValueError(f"checkpoint policy {theirs!r} != agent policy {self.config.policy!r}")
-        self.actor.load_state_dict(state["actor"])
-        self.critic.load_state_dict(state["critic"])
-        self.critic_target.load_state_dict(state["critic_target"])
-        with torch.no_grad():
-            self.log_alpha.copy_(state["log_alpha"])
-        self.actor_opt.load_state_dict(state["actor_opt"])
-        self.critic_opt.load_state_dict(state["critic_opt"])
-        self.alpha_opt.load_state_dict(state["alpha_opt"])
-        self.entropy_schedule.load_state_dict(state["entropy_schedule"])
-        self.generator.set_state(state["torch_generator"])
-        self.warmup_rng.bit_generator.state = state["warmup_rng"]
-        if state["buffer"] is not None:
-            self.buffer.load_state_dict(state["buffer"])
-        self.buffer.rng.bit_generator.state = state["buffer_rng"]
-        self.scaling = Scaling.from_state_dict(state["scaling"])
-        self.n_updates = state["n_updates"]
+        load_learner_state(self, state)
 
     def save(self, path: str | os.PathLike, include_buffer: bool = True) -> None:
         """``torch.save`` the ``state_dict`` (loadable with ``torch.load(weights_only=True)``)."""
@@ -443,6 +414,49 @@ class SACAgent:
         agent = cls(state["obs_dim"], state["act_dim"], SACConfig.from_dict(state["config"]), seed)
         agent.load_state_dict(state)
         return agent
+
+
+def learner_state(agent: Any, include_buffer: bool) -> dict[str, Any]:
+    """What every SAC agent here saves besides its format and sizes (``SACAgent``,
+    ``allocator.set_sac.SetSACAgent``): config, networks, optimisers, temperature, entropy
+    schedule, random streams, replay and scaling."""
+    return {
+        "config": agent.config.to_dict(),
+        "n_updates": agent.n_updates,
+        "actor": agent.actor.state_dict(),
+        "critic": agent.critic.state_dict(),
+        "critic_target": agent.critic_target.state_dict(),
+        "log_alpha": agent.log_alpha.detach().clone(),
+        "actor_opt": agent.actor_opt.state_dict(),
+        "critic_opt": agent.critic_opt.state_dict(),
+        "alpha_opt": agent.alpha_opt.state_dict(),
+        "entropy_schedule": agent.entropy_schedule.state_dict(),
+        "torch_generator": agent.generator.get_state(),
+        "warmup_rng": agent.warmup_rng.bit_generator.state,
+        "buffer": agent.buffer.state_dict() if include_buffer else None,
+        "buffer_rng": agent.buffer.rng_state_dict(),
+        "scaling": agent.scaling.state_dict(),
+    }
+
+
+def load_learner_state(agent: Any, state: Mapping[str, Any]) -> None:
+    """Restore what :func:`learner_state` saved (the caller has checked format and sizes)."""
+    agent.actor.load_state_dict(state["actor"])
+    agent.critic.load_state_dict(state["critic"])
+    agent.critic_target.load_state_dict(state["critic_target"])
+    with torch.no_grad():
+        agent.log_alpha.copy_(state["log_alpha"])
+    agent.actor_opt.load_state_dict(state["actor_opt"])
+    agent.critic_opt.load_state_dict(state["critic_opt"])
+    agent.alpha_opt.load_state_dict(state["alpha_opt"])
+    agent.entropy_schedule.load_state_dict(state["entropy_schedule"])
+    agent.generator.set_state(state["torch_generator"])
+    agent.warmup_rng.bit_generator.state = state["warmup_rng"]
+    if state["buffer"] is not None:
+        agent.buffer.load_state_dict(state["buffer"])
+    agent.buffer.rng.bit_generator.state = state["buffer_rng"]
+    agent.scaling = Scaling.from_state_dict(state["scaling"])
+    agent.n_updates = state["n_updates"]
 
 
 def _torch_seed(seq: np.random.SeedSequence) -> int:

@@ -11,7 +11,7 @@ sample, ``-log Gamma(K) - gap (K - 1)`` with ``K`` the sample's number of UAVs u
 Dirichlet's maximum entropy minus the gap per free dimension), so a batch that mixes fleet sizes
 or availabilities has a feasible target in every row.
 
-Not yet wired into ``allocator/train.py`` (see the issue's note): these are the tested parts.
+``allocator.set_sac.SetSACAgent`` trains them (``allocator/train.py --arch set``).
 """
 
 from __future__ import annotations
@@ -21,10 +21,12 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor, nn
 
+from allocator.distributions import DIRICHLET_CONCENTRATION_OFFSET
 from allocator.networks import mlp
 
-MIN_CONCENTRATION = 1e-3
-"""Concentrations are ``softplus(head) + MIN_CONCENTRATION``: finite log-densities everywhere."""
+MIN_CONCENTRATION = DIRICHLET_CONCENTRATION_OFFSET
+"""Concentrations are ``softplus(head) + MIN_CONCENTRATION``, as the MLP's Dirichlet: at least 1,
+so the density is bounded and its samples never pile into a corner of the simplex."""
 
 
 def check_mask(features: Tensor, mask: Tensor) -> None:
@@ -52,6 +54,11 @@ def masked_mean(x: Tensor, mask: Tensor) -> Tensor:
     """(B, H) mean of ``x`` (B, N, H) over the UAVs with ``mask`` (B, N)."""
     w = mask.to(x.dtype).unsqueeze(-1)
     return (x * w).sum(dim=1) / w.sum(dim=1).clamp_min(1.0)
+
+
+def masked_max(x: Tensor, mask: Tensor) -> Tensor:
+    """(B, H) maximum of ``x`` (B, N, H) over the UAVs with ``mask`` (B, N)."""
+    return torch.where(mask.unsqueeze(-1), x, torch.finfo(x.dtype).min).amax(dim=1)
 
 
 def set_target_entropy(k: Tensor, gap: float | Tensor) -> Tensor:
@@ -126,7 +133,15 @@ class SetActor(nn.Module):
 
 
 class SetCritic(nn.Module):
-    """Twin Q over the set of (UAV features, its share) of the up UAVs: order-invariant."""
+    """Twin Q over the set of (UAV features, its share) of the up UAVs: order-invariant.
+
+    Each UAV's (features, share x K) is encoded by a shared network and pooled over the up
+    UAVs by mean and by max: the mean carries the fleet's average, the max its weakest UAV (a
+    mission fails when any one component does), which a mean alone resolves poorly. The share
+    enters times K so that it is about 1 at any fleet size. The head also sees log K: a fleet's
+    value grows with its size (twice the UAVs fly about twice the missions), which neither
+    pooled statistic carries; without it one critic cannot tell a 4-UAV fleet's value from a
+    12-UAV one's (measured: the mixed-size policy then degrades after some 4000 steps)."""
 
     def __init__(
         self, feature_dim: int, hidden_sizes: Sequence[int] = (128, 128),
@@ -137,13 +152,18 @@ class SetCritic(nn.Module):
         self.encoders = nn.ModuleList(
             mlp(feature_dim + 1, width, hidden_sizes[:-1], generator) for _ in range(2)
         )
-        self.heads = nn.ModuleList(mlp(width, 1, hidden_sizes[:-1], generator) for _ in range(2))
+        self.heads = nn.ModuleList(
+            mlp(2 * width + 1, 1, hidden_sizes[:-1], generator) for _ in range(2)
+        )
 
     def forward(self, features: Tensor, shares: Tensor, mask: Tensor) -> tuple[Tensor, Tensor]:
         check_mask(features, mask)
-        x = torch.cat([features, shares.unsqueeze(-1)], dim=-1)
-        q = [
-            head(masked_mean(enc(x), mask)).squeeze(-1)
-            for enc, head in zip(self.encoders, self.heads, strict=True)
-        ]
+        k = mask.sum(dim=1, keepdim=True).to(shares.dtype)
+        x = torch.cat([features, (shares * k).unsqueeze(-1)], dim=-1)
+        size = k.log()
+        q = []
+        for enc, head in zip(self.encoders, self.heads, strict=True):
+            h = enc(x)
+            pooled = torch.cat([masked_mean(h, mask), masked_max(h, mask), size], dim=-1)
+            q.append(head(pooled).squeeze(-1))
         return q[0], q[1]

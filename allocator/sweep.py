@@ -323,7 +323,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--spec", type=Path, help="YAML or JSON search space (see the docstring)")
     parser.add_argument("--seeds", type=int, nargs="+", help="grid axis: seed")
-    parser.add_argument("--fleet-sizes", type=int, nargs="+", help="grid axis: fleet_size")
+    parser.add_argument(
+        "--fleet-sizes", dest="fleet_size_axis", type=int, nargs="+",
+        help="grid axis: fleet_size (the set arch's fleet_sizes setting: --grid or the spec)",
+    )  # fmt: skip
     parser.add_argument("--policies", nargs="+", help="grid axis: sac.policy")
     parser.add_argument(
         "--grid",
@@ -354,7 +357,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--dry-run", action="store_true", help="print the trials and exit (needs no Ray)"
     )
     # fixed TrainConfig settings (the same in every trial), as train.py takes them
-    add_config_arguments(parser, TrainConfig)
+    add_config_arguments(parser, TrainConfig, exclude=("fleet_sizes",))
     return parser
 
 
@@ -362,7 +365,7 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec | None:
     """The spec file (if any) overridden by the command line; None when nothing was given."""
     given_fixed = {n: getattr(args, n) for n in FIELD_NAMES if hasattr(args, n)}
     axes: dict[str, list[Any]] = {}
-    axes_flags = (("seeds", "seed"), ("fleet_sizes", "fleet_size"), ("policies", "sac.policy"))
+    axes_flags = (("seeds", "seed"), ("fleet_size_axis", "fleet_size"), ("policies", "sac.policy"))
     for flag, name in axes_flags:
         if getattr(args, flag):
             axes[name] = list(getattr(args, flag))

@@ -3,6 +3,8 @@
     python allocator/train.py --fleet-size 4 --sac.policy dirichlet --seed 0 --total-steps 10000 \\
         --out runs/n4-dirichlet-s0
     python allocator/train.py --resume runs/n4-dirichlet-s0      # continue exactly
+    python allocator/train.py --arch set --fleet-sizes 4 8 12 --features.action direct \\
+        --out runs/set-s0       # one policy for every fleet size (docs/set_allocator.md)
 
 (``uav-fleet-train`` and ``python -m allocator.train`` are the same command.) The method is the
 Dirichlet SAC of Sahin, Gürsoy and Schuller, "Prescriptive Dirichlet Task Allocation Policy with
@@ -71,7 +73,7 @@ from allocator.cli import (
     settings,
     to_dict,
 )
-from allocator.env import AllocatorEnv
+from allocator.env import AllocatorEnv, SetAllocatorEnv
 from allocator.features import FeatureConfig
 from allocator.policy import paired_evaluation
 from allocator.run_directory import RunDirectory, actor_learned
@@ -83,9 +85,11 @@ from allocator.sac import (
     set_torch_threads,
 )
 from allocator.scaling import Scaling
+from allocator.set_sac import DEFAULT_SET_HIDDEN, SET_POLICIES, SetSACAgent
 from uav_fleet_env.core import MissionParams
 
 ENV_VERSION = "uav_fleet_v0"
+ARCHES = ("mlp", "set")
 WARMUP_POLICIES = ("random", "prognostic", "policy")
 PROGRESS_LINES = 20
 """Plain progress lines per run when stdout is not a terminal (one every 5 % of total_steps)."""
@@ -100,7 +104,15 @@ class TrainConfig:
     ``--sac.entropy.initial-gap``, ``--features.action`` (``allocator.cli``)."""
 
     fleet_size: int = 4
-    """Number of UAVs N (the allocation has N entries)."""
+    """Number of UAVs N (the allocation has N entries); with arch set and fleet_sizes given,
+    the largest of them (derived)."""
+    arch: str = "mlp"
+    """Networks: 'mlp', the paper's, on a flat vector of one fleet size; 'set', one
+    permutation-equivariant policy for any fleet size (allocator.set_sac), trained on
+    fleet_sizes at once."""
+    fleet_sizes: tuple[int, ...] | None = None
+    """Fleet sizes trained on at once (arch set): the num_envs fleet slots are split evenly
+    over them. Default: fleet_size alone."""
     seed: int = 0
     """Root seed: networks, sampling, replay, warm-up and training episodes all derive from it."""
     total_steps: int = 10_000
@@ -160,8 +172,13 @@ class TrainConfig:
         scale = self.reward_scale
         if scale is None and _finite_number(self.max_distance) and self.max_distance > 0:
             scale = 2.0 / self.max_distance  # 0 is refused by validate, never replaced
+        sizes = self.fleet_sizes if self.fleet_sizes is not None else (self.fleet_size,)
+        resolved = dataclasses.replace(
+            self, reward_scale=scale, fleet_sizes=tuple(sizes),
+            fleet_size=max(sizes) if self.arch == "set" and sizes else self.fleet_size,
+        )  # fmt: skip
         return dataclasses.replace(
-            self, reward_scale=scale, sac=self.sac_config(), features=self.feature_config()
+            resolved, sac=resolved.sac_config(), features=resolved.feature_config()
         )
 
     def validate(self) -> None:
@@ -187,6 +204,24 @@ class TrainConfig:
             raise ValueError(f"reward_scale must be > 0, got {self.reward_scale}")
         if self.fleet_size < 2:
             raise ValueError("fleet_size must be >= 2: one UAV has nothing to allocate")
+        if self.arch not in ARCHES:
+            raise ValueError(f"arch {self.arch!r} is not one of {ARCHES}")
+        sizes = self.fleet_sizes
+        if sizes is not None:
+            if not sizes or min(sizes) < 2 or len(set(sizes)) != len(sizes):
+                raise ValueError(
+                    f"fleet_sizes must be distinct sizes >= 2 (one UAV has nothing to "
+                    f"allocate), got {list(sizes)}"
+                )
+            if self.arch == "mlp" and tuple(sizes) != (self.fleet_size,):
+                raise ValueError(
+                    f"fleet_sizes={list(sizes)} needs arch 'set': an MLP flies one fleet size "
+                    f"(fleet_size={self.fleet_size}); pass --arch set"
+                )
+            if self.num_envs < len(sizes):
+                raise ValueError(f"num_envs={self.num_envs} is fewer than the fleet sizes")
+        if self.arch == "set":
+            self._validate_set()
         for name, run_value in (("n_uavs", self.fleet_size), ("max_distance", self.max_distance)):
             value = getattr(self.features, name)
             if value is not None and value != run_value:
@@ -216,15 +251,38 @@ class TrainConfig:
                 f"total_steps or lower warmup_steps / actor_delay"
             )
         features = self.feature_config()  # validates the feature kind
-        check_network_size(features.obs_dim, self.fleet_size, sac)
-        check_buffer_memory(sac.buffer_size, features.obs_dim, self.fleet_size)
+        if self.arch == "mlp":
+            check_network_size(features.obs_dim, self.fleet_size, sac)
+            check_buffer_memory(sac.buffer_size, features.obs_dim, self.fleet_size)
+        else:
+            check_buffer_memory(sac.buffer_size, features.uav_dim * self.fleet_size,
+                                self.fleet_size)  # fmt: skip
+
+    def _validate_set(self) -> None:
+        if self.features.kind != "prognostic":
+            raise ValueError(
+                f"arch 'set' reads each UAV's prognostic features: features.kind must be "
+                f"'prognostic', not {self.features.kind!r}"
+            )
+        if self.sac.policy not in SET_POLICIES:
+            raise ValueError(f"arch 'set' has the policies {SET_POLICIES}, not {self.sac.policy!r}")
+        if self.warmup_policy == "prognostic" or self.bc_updates:
+            raise ValueError(
+                "arch 'set' warms up with 'policy' or 'random' and has no behaviour cloning "
+                "(bc_updates 0)"
+            )
 
     def sac_config(self) -> SACConfig:
         """The agent's config with the run's defaults made explicit."""
         symmetric = self.sac.symmetric_start
+        hidden = self.sac.hidden_sizes
+        if hidden is None:
+            hidden = (
+                DEFAULT_SET_HIDDEN if self.arch == "set" else self.sac.hidden_for(self.fleet_size)
+            )
         return dataclasses.replace(
             self.sac,
-            hidden_sizes=self.sac.hidden_for(self.fleet_size),
+            hidden_sizes=hidden,
             symmetric_start=self.features.action == "residual" if symmetric is None else symmetric,
         )
 
@@ -295,12 +353,18 @@ class Trainer:
         set_torch_threads(cfg.torch_threads)
         # Training episodes get their own seed stream, apart from the agent's and evaluation's.
         self.episode_root = np.random.SeedSequence(cfg.seed, spawn_key=(7,))
-        self.envs = AllocatorEnv(
-            cfg.feature_config(), cfg.num_envs, cfg.max_cycles, self._next_seeds
-        )
-        self.agent = SACAgent(
-            cfg.feature_config().obs_dim, cfg.fleet_size, cfg.sac_config(), cfg.seed
-        )
+        features = cfg.feature_config()
+        self.envs: AllocatorEnv | SetAllocatorEnv
+        self.agent: SACAgent | SetSACAgent
+        if cfg.arch == "set":
+            assert cfg.fleet_sizes is not None, "call TrainConfig.resolved() first"
+            self.envs = SetAllocatorEnv(
+                features, cfg.fleet_sizes, cfg.num_envs, cfg.max_cycles, self._next_seeds
+            )
+            self.agent = SetSACAgent(features.uav_dim, cfg.fleet_size, cfg.sac_config(), cfg.seed)
+        else:
+            self.envs = AllocatorEnv(features, cfg.num_envs, cfg.max_cycles, self._next_seeds)
+            self.agent = SACAgent(features.obs_dim, cfg.fleet_size, cfg.sac_config(), cfg.seed)
         assert cfg.reward_scale is not None, "call TrainConfig.resolved() first"
         self.agent.scaling = Scaling(reward_scale=cfg.reward_scale)
         self.progress = Progress()
@@ -413,6 +477,8 @@ class Trainer:
     def _warmup_actions(self, obs: np.ndarray) -> np.ndarray:
         cfg, agent = self.cfg, self.agent
         if cfg.warmup_policy == "random":
+            if isinstance(agent, SetSACAgent):
+                return agent.random_actions(obs)
             return agent.random_actions(cfg.num_envs)
         if cfg.warmup_policy == "policy":
             return agent.act(obs)
@@ -427,6 +493,9 @@ class Trainer:
         """Regress the actor's deterministic action on the warm-up actions (their mean is the
         warm-up policy), so SAC starts from it instead of from an arbitrary allocation."""
         agent = self.agent
+        if not self.cfg.bc_updates:
+            return
+        assert isinstance(agent, SACAgent), "validate() refuses bc_updates with arch set"
         for _ in range(self.cfg.bc_updates):
             batch = agent.buffer.sample(self.cfg.sac.batch_size)
             pred = agent.actor(batch.obs.to(agent.device)).deterministic
@@ -471,8 +540,9 @@ class Trainer:
     def _evaluate(self) -> None:
         cfg, prog = self.cfg, self.progress
         result = paired_evaluation(
-            self.agent, cfg.feature_config(), episodes=cfg.eval_episodes, seed=cfg.eval_seed
-        )
+            self.agent, cfg.feature_config(), episodes=cfg.eval_episodes, seed=cfg.eval_seed,
+            fleet_sizes=cfg.fleet_sizes,
+        )  # fmt: skip
         row = {"step": prog.step, **result}
         self.run.append_csv("eval.csv", list(row), [list(row.values())])
         # best.pt is the best policy the actor has learned: during the critic burn-in the actor
@@ -482,11 +552,19 @@ class Trainer:
             prog.best_eval = result["allocator_missions_mean"]
             save_policy(self.run.path / "best.pt", self.agent, cfg.feature_config(), cfg.to_dict(),
                         prog.step)  # fmt: skip
+        if "diff_ci95_lo" in result:
+            versus = (f"(diff {result['diff_mean']:+.2f}, 95% CI [{result['diff_ci95_lo']:+.2f}, "
+                      f"{result['diff_ci95_hi']:+.2f}])")  # fmt: skip
+        else:  # several fleet sizes: each one's difference
+            versus = (
+                "("
+                + ", ".join(f"n{n} {result[f'n{n}_diff_mean']:+.2f}" for n in cfg.fleet_sizes or ())
+                + ")"
+            )
         tqdm_write(
             f"step {prog.step}: allocator {result['allocator_missions_mean']:.2f} missions vs "
-            f"proportional {result['proportional_missions_mean']:.2f} "
-            f"(diff {result['diff_mean']:+.2f}, 95% CI [{result['diff_ci95_lo']:+.2f}, "
-            f"{result['diff_ci95_hi']:+.2f}])" + ("" if learned else " [critic burn-in]")
+            f"proportional {result['proportional_missions_mean']:.2f} {versus}"
+            + ("" if learned else " [critic burn-in]")
         )
 
 
@@ -585,7 +663,9 @@ def resume(path: str | os.PathLike, total_steps: int | None = None) -> Path:
 
 def default_run_name(cfg: TrainConfig) -> str:
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    return f"runs/{ENV_VERSION}-n{cfg.fleet_size}-{cfg.sac.policy}-s{cfg.seed}-{stamp}"
+    sizes = "n" + "-".join(map(str, cfg.fleet_sizes or (cfg.fleet_size,)))
+    arch = "-set" if cfg.arch == "set" else ""
+    return f"runs/{ENV_VERSION}-{sizes}{arch}-{cfg.sac.policy}-s{cfg.seed}-{stamp}"
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -610,6 +690,8 @@ def main(argv: list[str] | None = None) -> None:
     args = parse_config_args(parser, TrainConfig, argv)
     given = given_settings(TrainConfig, args)
     extra = sorted(k for k in given if k != "total_steps")
+    if "fleet_size" in given and "fleet_sizes" in given:
+        parser.error("give --fleet-size (one fleet) or --fleet-sizes (arch set: several), not both")
     if args.resume and (extra or args.out):
         parser.error(f"--resume takes only --total-steps; the run's config is fixed ({extra})")
     try:

@@ -230,8 +230,7 @@ class ComposedPolicy(FleetPolicy):
             remaining = self._filter.remaining(obs) if needs_filter else None
         self._remaining = remaining
         weights = self._weights(obs, remaining)
-        urgency = self._urgency(obs, remaining)  # lower: more urgent; inf: no request
-        maintain = _most_urgent(urgency, obs)
+        maintain = self.maintenance(obs, remaining)
         if needs_filter:
             flying = obs.up & ~maintain
             w = np.where(flying, weights, 0.0)
@@ -239,6 +238,13 @@ class ComposedPolicy(FleetPolicy):
             share = np.divide(w, tot, out=np.zeros_like(w), where=tot > 0)
             self._filter.record(share * (obs.hover + obs.cruise)[:, None], obs)
         return weights, maintain
+
+    def maintenance(self, obs: AvailabilityObservation, remaining: Any) -> np.ndarray:
+        """(B, N) bool requests of this policy's rule, at most the hangar's free slots, most
+        urgent first; ``remaining``: the (B, N, C) estimate the ``life`` rule reads (another
+        allocation, e.g. a trained one, may pass its own filter's). Call once per decision:
+        the ``periodic`` rule counts the calls."""
+        return _most_urgent(self._urgency(obs, remaining), obs)
 
     def _filter_estimate(self) -> np.ndarray:
         """The remaining distance (B, N, C) the last ``act`` used."""

@@ -120,7 +120,10 @@ def committed_tables(monkeypatch, capsys) -> str:
         availability_table(json.loads(path.read_text()))
         for path in sorted((ROOT / "results").glob("baselines-v1-*.json"))
     ]
-    return "\n\n".join([baselines, simplex, allocators, failures, headroom, *v1])
+    set_table = load_script("set_allocator_table")
+    set_doc = json.loads((ROOT / "results" / "set-allocator.json").read_text())
+    sets = [set_table.table(set_doc), set_table.v1_table(set_doc)]
+    return "\n\n".join([baselines, simplex, allocators, failures, headroom, *v1, *sets])
 
 
 def test_tables_are_the_committed_results(monkeypatch, capsys):

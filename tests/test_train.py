@@ -612,7 +612,7 @@ def test_a_pretrained_checkpoints_command_trains_its_recorded_config(name, comma
     """The command in allocator/pretrained/README.md, run today, trains the very config the
     checkpoint holds (every field explicit; a resume only extends total_steps)."""
     state = torch.load(REPO / "allocator" / "pretrained" / name, weights_only=True)
-    assert state["format"] == "uav-fleet-rl/policy/2"
+    assert state["format"] == "uav-fleet-rl/policy/3"
     first, *resumed = command.split(" && ")
     want = dict(state["train_config"])
     if resumed:

@@ -1,7 +1,28 @@
-"""Turning share weights into allocations, and checking allocations: one place for every API."""
+"""Turning share actions into allocations, and checking allocations: one place for every API.
+
+**Action encodings** (the ``action_encoding`` argument of every env): how the share part of an
+agent's action becomes its share weight, which the env then normalises over the UAVs that fly.
+
+- ``"weight"`` (default; the paper's task): the action is the share weight ``w_i >= 0`` itself,
+  ``Box(0, 1)``; the allocation is ``w / sum(w)``, all weights zero an equal split. Every point
+  where all weights are 0 is the same allocation (the equal split).
+- ``"logit"``: the action is a logit ``l_i``, ``Box(-LOGIT_BOUND, LOGIT_BOUND)`` (5); the
+  allocation is the softmax of the logits over the UAVs that fly (v0: all of them; v1: the up
+  UAVs that do not start maintenance), ``a_i = exp(l_i) / sum_j exp(l_j)``, and 0 for the others.
+  Logits beyond the bounds are clipped to them (as SB3 clips a Gaussian's sample to the Box), NaN
+  and inf are a ``ValueError``. Raising one UAV's logit strictly raises its share and lowers every
+  other's, so no region of the Box is flat (the only actions that give the same allocation differ
+  by the same constant on every flying UAV: softmax's shift invariance); equal logits are the
+  equal split, and the smallest share is ``1 / (1 + (N - 1) e^(2 LOGIT_BOUND))``.
+
+Internally a logit becomes the weight ``exp(clip(l, -L, L) - L)`` in ``[e^(-2L), 1]``
+(:func:`logits_to_weights`, one UAV at a time), which the usual normalisation over the flying UAVs
+turns into exactly that softmax: the v1 core's masked normalisation needs nothing new.
+"""
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -12,9 +33,80 @@ _MAX_FLOAT = float(np.finfo(np.float64).max)
 SIMPLEX_TOL = 1e-6
 """How far an allocation's sum may stray from 1 before it is rejected."""
 
+ACTION_ENCODINGS = ("weight", "logit")
+"""The values of ``action_encoding`` (module docstring); ``"weight"`` is the default."""
+LOGIT_BOUND = 5.0
+"""``action_encoding="logit"``: every share logit lies in ``[-LOGIT_BOUND, LOGIT_BOUND]``, so one
+UAV's share is at most ``e^10`` (about 22 000) times another's."""
+
 
 def _label(i: int, names: Sequence[str] | None) -> str:
     return names[i] if names is not None else f"entry {i}"
+
+
+def check_action_encoding(value: Any) -> str:
+    """``value`` if it is one of :data:`ACTION_ENCODINGS`: ``TypeError`` for a non-string,
+    ``ValueError`` naming the option (with a did-you-mean hint) for an unknown one."""
+    if not isinstance(value, str):
+        raise TypeError(
+            f"action_encoding must be one of {ACTION_ENCODINGS}, got {value!r} "
+            f"({type(value).__name__})"
+        )
+    if value not in ACTION_ENCODINGS:
+        hint = difflib.get_close_matches(value, ACTION_ENCODINGS, n=1)
+        extra = f"; did you mean {hint[0]!r}?" if hint else ""
+        raise ValueError(
+            f"action_encoding={value!r} is unknown; choose one of {ACTION_ENCODINGS}{extra}"
+        )
+    return value
+
+
+def share_bounds(encoding: str) -> tuple[float, float]:
+    """(low, high) of one share action under ``encoding``: ``(0, 1)`` or ``(-5, 5)``."""
+    if check_action_encoding(encoding) == "weight":
+        return 0.0, 1.0
+    return -LOGIT_BOUND, LOGIT_BOUND
+
+
+def logits_to_weights(logits: Any, names: Sequence[str] | None = None) -> np.ndarray:
+    """Share logits ``(..., N)`` (or any shape) as share weights ``exp(clip(l, -L, L) - L)``, each
+    in ``[e^(-2L), 1]``: normalised over any subset of the UAVs they are the softmax of the
+    clipped logits over that subset (``L`` = :data:`LOGIT_BOUND`; module docstring).
+
+    NaN and inf are a ``ValueError`` naming the entry (``names[i]`` along the last axis) and the
+    option; values that are not real numbers a ``TypeError``.
+    """
+    x = np.asarray(logits)
+    if x.dtype.kind not in "iuf":
+        raise TypeError(
+            f"share logits must be real numbers (an integer or float dtype), got dtype {x.dtype}"
+        )
+    x = x.astype(float, copy=False)
+    if np.count_nonzero(np.isfinite(x)) != x.size:
+        where = tuple(np.argwhere(~np.isfinite(x))[0])
+        v = float(x[where])
+        i = int(where[-1]) if where else 0
+        what = "NaN" if np.isnan(v) else "inf"
+        raise ValueError(
+            f"invalid share logit for {_label(i, names)}: {v!r} is {what}; with "
+            f"action_encoding='logit' every share action must be a finite logit (values beyond "
+            f"[-{LOGIT_BOUND:g}, {LOGIT_BOUND:g}] are clipped to it)"
+        )
+    return np.exp(np.clip(x, -LOGIT_BOUND, LOGIT_BOUND) - LOGIT_BOUND)
+
+
+def actions_to_weights(
+    actions: Any, encoding: str = "weight", names: Sequence[str] | None = None
+) -> Any:
+    """The share weights of share actions under ``encoding``: the actions themselves for
+    ``"weight"`` (untouched: :func:`weights_to_allocation` checks them), else
+    :func:`logits_to_weights`."""
+    if encoding == "weight":
+        return actions
+    if encoding == "logit":
+        return logits_to_weights(actions, names)
+    check_action_encoding(encoding)
+    raise AssertionError(encoding)  # pragma: no cover
 
 
 def real_weights(actions: Any, shapes: tuple, what: str) -> np.ndarray:
@@ -80,10 +172,27 @@ def weights_to_allocation(weights: np.ndarray, names: Sequence[str] | None = Non
 
 
 def batch_to_allocation(
-    weights: np.ndarray, names: Sequence[str], where: Callable[[int, int], str]
+    weights: np.ndarray,
+    names: Sequence[str],
+    where: Callable[[int, int], str],
+    encoding: str = "weight",
 ) -> np.ndarray:
-    """:func:`weights_to_allocation` of (B, N) rows; an invalid weight in row ``b``, entry ``i``
-    is named ``where(b, i)`` before the single env's message for it."""
+    """:func:`weights_to_allocation` of (B, N) rows of share actions under ``encoding``; an
+    invalid action in row ``b``, entry ``i`` is named ``where(b, i)`` before the single env's
+    message for it."""
+    if encoding != "weight":
+        try:
+            weights = actions_to_weights(weights, encoding)
+        except ValueError:
+            bad = np.argwhere(~np.isfinite(weights))
+            if not bad.size:
+                raise
+            b, i = (int(x) for x in bad[0])
+            try:
+                actions_to_weights(weights[b], encoding, names)
+            except ValueError as e:
+                raise ValueError(f"{where(b, i)}: {e}") from None
+            raise  # pragma: no cover  (row b holds the bad logit)
     try:
         return weights_to_allocation(weights)
     except ValueError:

@@ -8,15 +8,19 @@ ID                          ``uav_fleet/UAVFleetAllocation-v0``
 Observation                 the PettingZoo env's ``state()``: ``Box(0, 1, (N C + 2,), float32)``
 Action                      ``Box(0, 1, (N,), float32)``: share weights, normalised to the simplex
                             (all zero: equal split); NaN, inf, negative or mis-shaped: ValueError;
-                            not real numbers (bool, str, complex, object): TypeError
+                            not real numbers (bool, str, complex, object): TypeError;
+                            ``action_encoding="logit"``: ``Box(-5, 5, (N,), float32)``, share
+                            logits, the allocation is their softmax (NaN, inf: ValueError)
 Reward                      ``D`` if the mission completed, else 0 (distance units, unscaled)
 Termination / truncation    as ``uav_fleet_v0``: failure / ``max_cycles`` missions
 ==========================  ====================================================================
 
 Arguments are those of ``uav_fleet_v0.parallel_env`` except ``observe_fleet``, validated the same
-way. The action is an array-like of exactly ``N`` real numbers, of any integer or floating dtype
-(float32 as in the action space, float64, int64, ...). The info holds the
-raw healths ``(N, C)`` (negative once failed), the allocation, the hover/cruise flown, the
+way; ``action_encoding`` (``"weight"``, the default, or ``"logit"``) is v0's (its **Actions**
+paragraph: with logits every action is an allocation of its own up to a common shift, clipped to
+``[-5, 5]``). The action is an array-like of exactly ``N`` real numbers, of any integer or
+floating dtype (float32 as in the action space, float64, int64, ...). The info holds the raw
+healths ``(N, C)`` (negative once failed), the allocation, the hover/cruise flown, the
 per-UAV failed component (or -1) and the mission distance, with the same keys at reset and step.
 
 >>> import gymnasium as gym, uav_fleet_env
@@ -33,7 +37,13 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from .allocation import real_weights, weights_to_allocation
+from .allocation import (
+    actions_to_weights,
+    check_action_encoding,
+    real_weights,
+    share_bounds,
+    weights_to_allocation,
+)
 from .core import DegradationParams, MissionParams
 from .observation import fleet_state, state_dim
 from .render import ansi_table, rgb_array
@@ -61,7 +71,9 @@ class UAVFleetAllocationEnv(gymnasium.Env):
         degradation: DegradationParams | dict | None = None,
         mission: MissionParams | dict | None = None,
         render_mode: str | None = None,
+        action_encoding: str = "weight",
     ) -> None:
+        self.action_encoding = check_action_encoding(action_encoding)
         self.sim = build_simulator(
             n_uavs,
             max_distance=max_distance,
@@ -74,7 +86,8 @@ class UAVFleetAllocationEnv(gymnasium.Env):
         self.n_uavs = self.sim.n_uavs
         dim = state_dim(self.n_uavs, self.sim.n_components)
         self.observation_space = gymnasium.spaces.Box(0.0, 1.0, (dim,), np.float32)
-        self.action_space = gymnasium.spaces.Box(0.0, 1.0, (self.n_uavs,), np.float32)
+        low, high = share_bounds(self.action_encoding)
+        self.action_space = gymnasium.spaces.Box(low, high, (self.n_uavs,), np.float32)
         self._seed_seq: np.random.SeedSequence | None = None
         self._started = False
         self._done = False
@@ -110,7 +123,9 @@ class UAVFleetAllocationEnv(gymnasium.Env):
             raise RuntimeError("step() called before reset()")
         if self._done:
             raise RuntimeError("step() called after the episode ended; call reset() first")
-        alloc = weights_to_allocation(self._weights(action))
+        alloc = weights_to_allocation(
+            actions_to_weights(self._weights(action), self.action_encoding)
+        )
         out = self.sim.step(alloc[None])
         self.num_moves += 1
         terminated = bool(out.failed[0])

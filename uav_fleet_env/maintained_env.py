@@ -13,6 +13,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 
+from .allocation import check_action_encoding, logits_to_weights, share_bounds
 from .core import ComponentLayout, DegradationParams, MissionParams
 from .core.maintenance import (
     DEFAULT_SCENARIO,
@@ -81,8 +82,10 @@ def state_dim(n_uavs: int, n_components: int) -> int:
     return n_uavs * (n_components + 2) + 5
 
 
-def action_pair(agent: str, value: Any) -> tuple[float, bool]:
-    """One agent's action as (share weight, maintenance request); see the spec for what counts."""
+def action_pair(agent: str, value: Any, encoding: str = "weight") -> tuple[float, bool]:
+    """One agent's action as (share action, maintenance request); see the spec for what counts.
+    The share action is a weight (``encoding="weight"``: finite, >= 0) or a logit (``"logit"``:
+    finite; :func:`uav_fleet_env.allocation.logits_to_weights` makes it a weight)."""
     if type(value) is np.ndarray and value.dtype in _FLOATS and value.size == 2:
         w, m = (value if value.ndim == 1 else value.reshape(-1)).tolist()
     else:
@@ -114,7 +117,14 @@ def action_pair(agent: str, value: Any) -> tuple[float, bool]:
                 "weight, maintenance request]: shape (2,) or any other shape of size 2"
             )
         w, m = (float(x) for x in v.reshape(-1).tolist())
-    if not (math.isfinite(w) and w >= 0):
+    if encoding != "weight":
+        if not math.isfinite(w):
+            raise ValueError(
+                f"step(): invalid share logit for {agent}: {w!r} is "
+                f"{'NaN' if math.isnan(w) else 'inf'}; with action_encoding='logit' the share "
+                "logit must be finite (values beyond the Box's bounds are clipped to them)"
+            )
+    elif not (math.isfinite(w) and w >= 0):
         what = "NaN" if math.isnan(w) else ("inf" if math.isinf(w) else "negative")
         raise ValueError(
             f"step(): invalid share weight for {agent}: {w!r} is {what}; weights must be finite "
@@ -156,7 +166,9 @@ class MaintainedFleetParallelEnv(FleetAgents):
         mission: MissionParams | dict | None = None,
         agent_death: str = "remove",
         render_mode: str | None = None,
+        action_encoding: str = "weight",
     ) -> None:
+        self.action_encoding = check_action_encoding(action_encoding)
         given = {
             "horizon": horizon,
             "repair_time": repair_time,
@@ -204,8 +216,16 @@ class MaintainedFleetParallelEnv(FleetAgents):
         self.observation_spaces = {
             a: gymnasium.spaces.Box(0.0, 1.0, (dim,), np.float32) for a in self.possible_agents
         }
+        low: float | np.ndarray
+        high: float | np.ndarray
+        if self.action_encoding == "weight":
+            low, high = 0.0, 1.0
+        else:  # [share logit, maintenance request]: only the share's bounds change
+            w_low, w_high = share_bounds(self.action_encoding)
+            low = np.array([w_low, 0.0], np.float32)
+            high = np.array([w_high, 1.0], np.float32)
         self.action_spaces = {
-            a: gymnasium.spaces.Box(0.0, 1.0, (2,), np.float32) for a in self.possible_agents
+            a: gymnasium.spaces.Box(low, high, (2,), np.float32) for a in self.possible_agents
         }
         self.state_space = gymnasium.spaces.Box(0.0, 1.0, (state_dim(n, c),), np.float32)
         self._seed_seq: np.random.SeedSequence | None = None
@@ -401,10 +421,15 @@ class MaintainedFleetParallelEnv(FleetAgents):
             )
         w, req = [0.0] * self.n_uavs, [False] * self.n_uavs
         index = self._index
+        encoding = self.action_encoding
         for a in self.agents:
             i = index[a]
-            w[i], req[i] = action_pair(a, actions[a])
-        return np.array(w), np.array(req)
+            w[i], req[i] = action_pair(a, actions[a], encoding)
+        if encoding == "weight":
+            return np.array(w), np.array(req)
+        # exp(clip(l) - L) per UAV: the core's normalisation over the UAVs that fly makes it the
+        # softmax over them (down UAVs' entries, here exp(-L) or their ignored logit, drop out)
+        return logits_to_weights(np.array(w)), np.array(req)
 
     def step(self, actions: dict[str, Any]):
         if not self._started:

@@ -13,7 +13,8 @@ Property                    Value
 Import                      ``from uav_fleet_env import uav_fleet_v0``
 API                         ``parallel_env`` (native), ``env`` / ``raw_env`` (AEC)
 Agents                      ``uav_0 ... uav_{N-1}``, ``N = n_uavs >= 1``
-Action space (each agent)   ``Box(0, 1, (1,), float32)``: share weight
+Action space (each agent)   ``Box(0, 1, (1,), float32)``: share weight; with
+                            ``action_encoding="logit"``: ``Box(-5, 5, (1,), float32)``, a logit
 Observation space           ``Box(0, 1, (C + 2,), float32)``; ``(C + 2 + N C,)`` with
                             ``observe_fleet=True``
 State space                 ``Box(0, 1, (N C + 2,), float32)``
@@ -31,6 +32,16 @@ as in the action space, ``()``, ``(1, 1)``; agents may mix forms in one step). T
 first, which keeps their ratios). Weights above 1 are accepted as weights; NaN, inf and negative
 weights and a size other than 1 raise ``ValueError``; bools, strings, bytes, complex numbers,
 None and other objects raise ``TypeError``, each naming the agent.
+
+With ``action_encoding="logit"`` agent ``i``'s action (read the same way) is a logit ``l_i``
+instead, in ``Box(-LOGIT_BOUND, LOGIT_BOUND)`` (``LOGIT_BOUND = 5``, in
+:mod:`uav_fleet_env.allocation`), and the allocation is the softmax ``a_i = exp(l_i) / sum_j
+exp(l_j)``: every action inside the Box is an allocation of its own up to a common shift of all
+logits (equal logits: the equal split), so a Gaussian policy's noise never stops mattering, where
+with weights every action whose weights are all 0 (the Box's lower corner, where a clipped
+Gaussian lands) is the equal split. Logits beyond the bounds are clipped to them; NaN and inf are
+a ``ValueError`` naming the agent and the option. Infos, rewards and everything else are the
+same; the default, ``"weight"``, is the paper's task, unchanged.
 
 **Observation of agent i** (``C = 2 * n_hover_motors + 2`` components):
 
@@ -67,6 +78,9 @@ component that crossed 0 first, or -1), ``mission_distance``.
 - ``max_distance`` (float, 200): shortcut for ``mission={"max_distance": ...}``; in
   ``(0, 1e6]`` (``MAX_DISTANCE``: no single mission is longer than a million minutes).
 - ``observe_fleet`` (bool, False): append all UAVs' healths to each observation.
+- ``action_encoding`` (str, ``"weight"``): ``"weight"`` (share weights in ``[0, 1]``) or
+  ``"logit"`` (share logits in ``[-5, 5]``, softmax; see **Actions**); another value is a
+  ``ValueError`` naming the option.
 - ``n_hover_motors`` (int, 4), >= 1.
 - ``degradation`` (``DegradationParams`` | dict | None): hidden dynamics, see
   :class:`uav_fleet_env.core.DegradationParams` (units, the paper's defaults and the bounds on
@@ -112,7 +126,12 @@ import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from .allocation import weights_to_allocation
+from .allocation import (
+    actions_to_weights,
+    check_action_encoding,
+    share_bounds,
+    weights_to_allocation,
+)
 from .core import ComponentLayout, DegradationParams, FleetSimulator, MissionParams
 from .core.params import check_int, check_real, coerce
 from .core.simulator import check_fleet_memory
@@ -269,7 +288,9 @@ class UAVFleetParallelEnv(FleetAgents):
         degradation: DegradationParams | dict | None = None,
         mission: MissionParams | dict | None = None,
         render_mode: str | None = None,
+        action_encoding: str = "weight",
     ) -> None:
+        self.action_encoding = check_action_encoding(action_encoding)
         self.sim = build_simulator(
             n_uavs,
             max_distance=max_distance,
@@ -295,8 +316,9 @@ class UAVFleetParallelEnv(FleetAgents):
         self.observation_spaces = {
             a: gymnasium.spaces.Box(0.0, 1.0, obs_box, np.float32) for a in self.possible_agents
         }
+        low, high = share_bounds(self.action_encoding)
         self.action_spaces = {
-            a: gymnasium.spaces.Box(0.0, 1.0, (1,), np.float32) for a in self.possible_agents
+            a: gymnasium.spaces.Box(low, high, (1,), np.float32) for a in self.possible_agents
         }
         self.state_space = gymnasium.spaces.Box(0.0, 1.0, (state_dim(n, c),), np.float32)
         self._seed_seq: np.random.SeedSequence | None = None
@@ -385,7 +407,12 @@ class UAVFleetParallelEnv(FleetAgents):
                 )
             # SuperSuit and the AEC conversion step a finished env with no actions.
             return {}, {}, {}, {}, {}
-        alloc = weights_to_allocation(self._weights(actions), self.possible_agents)
+        if self.action_encoding == "weight":
+            alloc = weights_to_allocation(self._weights(actions), self.possible_agents)
+        else:
+            names = self.possible_agents
+            w = actions_to_weights(self._weights(actions), self.action_encoding, names)
+            alloc = weights_to_allocation(w, names)
         out = self.sim.step(alloc[None, :])
         self.num_moves += 1
         failed = bool(out.failed[0])

@@ -14,7 +14,9 @@ Import                      ``from uav_fleet_env import uav_fleet_v1``
 API                         ``parallel_env`` (native), ``env`` / ``raw_env`` (AEC)
 Agents                      ``uav_0 ... uav_{N-1}``, ``N = n_uavs >= 1``; with
                             ``agent_death="remove"`` only the up UAVs are in ``env.agents``
-Action space (each agent)   ``Box(0, 1, (2,), float32)``: [share weight, maintenance request]
+Action space (each agent)   ``Box(0, 1, (2,), float32)``: [share weight, maintenance request];
+                            ``action_encoding="logit"``: ``Box([-5, 0], [5, 1], (2,), float32)``,
+                            [share logit, maintenance request]
 Observation space           ``Box(0, 1, (C + 7,), float32)``; ``(C + 7 + N (C + 2),)`` with
                             ``observe_fleet=True``
 State space                 ``Box(0, 1, (N (C + 2) + 5,), float32)``
@@ -125,6 +127,14 @@ maintenance request, *requested iff* ``m_i > 0.5`` (a ``Box`` rather than a ``Di
 ``ValueError``). A size other than 2 is a ``ValueError``; bools, strings, bytes, complex numbers,
 None and other objects are a ``TypeError``, each naming the agent.
 
+With ``action_encoding="logit"`` the first number is a share logit ``l_i`` in ``[-5, 5]``
+(``LOGIT_BOUND`` of :mod:`uav_fleet_env.allocation`; beyond it clipped to it; NaN and inf are a
+``ValueError`` naming the agent and the option) and the allocation is the softmax over the UAVs
+that fly, ``a_i = exp(l_i) / sum_{j flies} exp(l_j)``, 0 for the others (down, or starting
+maintenance): every action is an allocation of its own up to a common shift of the flying UAVs'
+logits, and no weight-0 corner collapses onto the equal split (v0's docstring says why that
+matters). The maintenance request is unchanged (``m_i > 0.5``, Box ``[0, 1]``).
+
 **Observation of agent i** (``C = 2 * n_hover_motors + 2``, ``h = n_hover_motors``):
 
 ==============  ==============================================  ==============  ======
@@ -182,6 +192,8 @@ fields describe the moment of the observation; the others the mission flown in t
   The memory guard is v0's (``MAX_FLEET_BYTES``, 2 GiB per fleet): about 233 000 UAVs, or about
   3000 with ``observe_fleet=True``.
 - ``agent_death`` (str, ``"remove"``): ``"remove"`` or ``"mask"`` (above).
+- ``action_encoding`` (str, ``"weight"``): ``"weight"`` or ``"logit"`` (**Actions**); another
+  value is a ``ValueError`` naming the option.
 
 Unknown keyword arguments raise ``TypeError`` with a did-you-mean hint, and so does a value of
 the wrong type, naming the argument (as in v0).

@@ -15,7 +15,9 @@ Observation (each slot)     the ParallelEnv's: ``Box(0, 1, (C + 2,), float32)``,
                             ``(C + 2 + N C,)`` with ``observe_fleet=True``; batched ``(N B, D)``
 Action (each slot)          ``Box(0, 1, (1,), float32)``: the agent's share weight; ``step``
                             takes ``(N B, 1)`` or ``(N B,)``; NaN, inf, negative or mis-shaped:
-                            ``ValueError`` naming the slot, its fleet and its agent
+                            ``ValueError`` naming the slot, its fleet and its agent. With
+                            ``action_encoding="logit"``: ``Box(-5, 5, (1,), float32)``, the
+                            agent's share logit (softmax over its fleet, as the ParallelEnv)
 Reward                      ``(N B,)`` float64, cooperative: every agent of a fleet gets ``D``
 Terminated / truncated      ``(N B,)`` bool; all slots of a fleet end together (failure /
                             ``max_cycles``)
@@ -24,9 +26,10 @@ Autoreset                   same step: an ended fleet restarts in the step that 
 
 **Arguments**: ``num_fleets`` (B) and those of ``uav_fleet_v0.parallel_env`` (``n_uavs``,
 ``max_cycles``, ``max_distance``, ``observe_fleet``, ``n_hover_motors``, ``degradation``,
-``mission``, ``render_mode``); or :meth:`UAVFleetAgentBatch.from_parallel_env`, which copies a
-ParallelEnv's configuration. Unknown keyword arguments raise ``TypeError`` with a did-you-mean hint
-(through :func:`~uav_fleet_env.wrappers.make_native_sb3_vec_env`).
+``mission``, ``render_mode``, ``action_encoding``); or
+:meth:`UAVFleetAgentBatch.from_parallel_env`, which copies a ParallelEnv's configuration. Unknown
+keyword arguments raise ``TypeError`` with a did-you-mean hint (through
+:func:`~uav_fleet_env.wrappers.make_native_sb3_vec_env`).
 
 **Infos**: a list of ``N B`` dicts. Slot ``k`` holds agent ``k % N``'s ParallelEnv info
 (``health`` (C,), ``share``, ``hover_distance``, ``cruise_distance``, ``failed_component``,
@@ -61,7 +64,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from ..allocation import batch_to_allocation, real_weights
+from ..allocation import batch_to_allocation, check_action_encoding, real_weights, share_bounds
 from ..core import DegradationParams, MissionParams
 from ..observation import agent_obs_dim, agent_observations
 from ..render import ansi_table, rgb_array
@@ -93,7 +96,9 @@ class UAVFleetAgentBatch:
         degradation: DegradationParams | dict | None = None,
         mission: MissionParams | dict | None = None,
         render_mode: str | None = None,
+        action_encoding: str = "weight",
     ) -> None:
+        self.action_encoding = check_action_encoding(action_encoding)
         self._fleets = FleetBatch(
             check_num_envs(num_fleets, "num_fleets"),
             n_uavs,
@@ -115,7 +120,8 @@ class UAVFleetAgentBatch:
         self.possible_agents = [f"uav_{i}" for i in range(n)]
         dim = agent_obs_dim(n, self.sim.n_components, self.observe_fleet)
         self.observation_space = gymnasium.spaces.Box(0.0, 1.0, (dim,), np.float32)
-        self.action_space = gymnasium.spaces.Box(0.0, 1.0, (1,), np.float32)
+        low, high = share_bounds(self.action_encoding)
+        self.action_space = gymnasium.spaces.Box(low, high, (1,), np.float32)
         self.reset_infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         self.closed = False
 
@@ -138,6 +144,7 @@ class UAVFleetAgentBatch:
             degradation=par_env.sim.degradation,
             mission=par_env.sim.mission_params,
             render_mode=par_env.render_mode,
+            action_encoding=par_env.action_encoding,
         )
 
     @property
@@ -210,7 +217,10 @@ class UAVFleetAgentBatch:
         layout = f"one share weight per slot; slot k = fleet k // {n}, uav_(k % {n})"
         w = real_weights(actions, ((s, 1), (s,)), layout).reshape(self.num_fleets, n)
         return batch_to_allocation(
-            w, self.possible_agents, lambda b, i: f"slot {b * n + i} (fleet {b}, uav_{i})"
+            w,
+            self.possible_agents,
+            lambda b, i: f"slot {b * n + i} (fleet {b}, uav_{i})",
+            self.action_encoding,
         )
 
     # -- observations and infos --------------------------------------------------------------

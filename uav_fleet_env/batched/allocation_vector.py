@@ -16,7 +16,8 @@ single_observation_space    the single env's: ``Box(0, 1, (N C + 2,), float32)``
 observation_space           ``Box(0, 1, (B, N C + 2), float32)`` (``batch_space``)
 single_action_space         ``Box(0, 1, (N,), float32)``: share weights, normalised to the simplex
 action_space                ``Box(0, 1, (B, N), float32)``; NaN, inf, negative or mis-shaped:
-                            ``ValueError`` naming the slot and the UAV
+                            ``ValueError`` naming the slot and the UAV; with
+                            ``action_encoding="logit"`` ``Box(-5, 5)``: logits, softmax
 Rewards                     ``(B,)`` float64: ``D`` if the slot's mission completed, else 0
 Terminated / truncated      ``(B,)`` bool: failure / ``max_cycles`` missions, per slot
 Autoreset                   ``metadata["autoreset_mode"]``: ``SameStep`` (default), ``NextStep``
@@ -25,7 +26,8 @@ Render modes                ``"ansi"``, ``"rgb_array"``: a tuple of B frames
 ==========================  ====================================================================
 
 **Arguments**: those of ``UAVFleetAllocationEnv`` (``n_uavs``, ``max_cycles``, ``max_distance``,
-``n_hover_motors``, ``degradation``, ``mission``, ``render_mode``), ``num_envs``, and
+``n_hover_motors``, ``degradation``, ``mission``, ``render_mode``, ``action_encoding``),
+``num_envs``, and
 ``autoreset_mode`` (an ``AutoresetMode`` or its value ``"SameStep"``, ``"NextStep"``,
 ``"Disabled"``). Unknown keyword arguments raise ``TypeError`` with a did-you-mean hint.
 
@@ -92,7 +94,7 @@ import gymnasium
 import numpy as np
 from gymnasium.vector.utils import batch_space
 
-from ..allocation import batch_to_allocation, real_weights
+from ..allocation import batch_to_allocation, check_action_encoding, real_weights, share_bounds
 from ..core import DegradationParams, MissionOutcome, MissionParams
 from ..kwargs import check_kwargs
 from ..observation import fleet_state, state_dim
@@ -151,7 +153,9 @@ class UAVFleetAllocationVectorEnv(gymnasium.vector.VectorEnv):
         mission: MissionParams | dict | None = None,
         render_mode: str | None = None,
         autoreset_mode: str | Enum = AutoresetMode.SAME_STEP,
+        action_encoding: str = "weight",
     ) -> None:
+        self.action_encoding = check_action_encoding(action_encoding)
         self._fleets = FleetBatch(
             num_envs,
             n_uavs,
@@ -177,7 +181,8 @@ class UAVFleetAllocationVectorEnv(gymnasium.vector.VectorEnv):
         self._names = [f"uav_{i}" for i in range(n)]
         dim = state_dim(n, self.sim.n_components)
         self.single_observation_space = gymnasium.spaces.Box(0.0, 1.0, (dim,), np.float32)
-        self.single_action_space = gymnasium.spaces.Box(0.0, 1.0, (n,), np.float32)
+        low, high = share_bounds(self.action_encoding)
+        self.single_action_space = gymnasium.spaces.Box(low, high, (n,), np.float32)
         self.observation_space = batch_space(self.single_observation_space, b)
         self.action_space = batch_space(self.single_action_space, b)
         self._same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
@@ -278,7 +283,7 @@ class UAVFleetAllocationVectorEnv(gymnasium.vector.VectorEnv):
     def _allocation(self, actions) -> np.ndarray:
         b, n = self.num_envs, self.n_uavs
         w = real_weights(actions, (b, n), "one row of share weights per slot")
-        return batch_to_allocation(w, self._names, lambda j, _: f"slot {j}")
+        return batch_to_allocation(w, self._names, lambda j, _: f"slot {j}", self.action_encoding)
 
     # -- observations and infos --------------------------------------------------------------
     def _obs(self, idx: np.ndarray | None = None) -> np.ndarray:

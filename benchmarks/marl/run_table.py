@@ -1,0 +1,301 @@
+"""The MARL benchmark table: every (learner, scenario, seed) cell, then the aggregate and its
+markdown table.
+
+    python -m benchmarks.marl.run_table                    # the full table (hours; resumable)
+    python -m benchmarks.marl.run_table --reduced          # CI: tiny budgets, one seed
+
+Each cell is one subprocess ``python -m benchmarks.marl.<learner> ... --out
+<runs-dir>/<learner>/<scenario>-s<seed>.json``, run with the interpreter of ``--python
+LEARNER=PATH`` (default: this one; RLlib lives in its own environment). A cell whose JSON exists
+is not run again, so an interrupted table resumes where it stopped. The aggregate (``--out``)
+holds, per learner and scenario, the seeds' scores and metrics with their mean and 95 % t
+interval over seeds (:func:`baselines.stats.mean_ci`), the environment steps and wall times of
+every run, and every baseline (and the pretrained allocator on v0) evaluated by the same harness
+on the same episodes. Cells a learner cannot run are listed with the reason.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from baselines.availability import make_fleet_policy
+from baselines.registry import make_policies
+from baselines.stats import mean_ci
+from benchmarks.marl import common
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@dataclass(frozen=True)
+class Learner:
+    name: str
+    module: str
+    full_steps: int
+    reduced_steps: int
+    library: str
+    not_run: dict[str, str] = field(default_factory=dict)
+    """scenario -> why the learner cannot run it."""
+
+
+NO_V1_VIEW = (
+    "uav_fleet_v1 has no centralized Gymnasium view (uav_fleet/UAVFleetAllocation-v0 is v0's); "
+    "SB3's SAC is single-agent"
+)
+LEARNERS: dict[str, Learner] = {
+    lr.name: lr
+    for lr in (
+        Learner("ippo_sb3", "benchmarks.marl.ippo_sb3", 1_000_000, 2_048, "stable_baselines3"),
+        Learner("mappo_torchrl", "benchmarks.marl.mappo_torchrl", 150_000, 400, "torchrl"),
+        Learner(
+            "sac_sb3",
+            "benchmarks.marl.sac_sb3",
+            40_000,
+            300,
+            "stable_baselines3",
+            not_run={"v1-maintenance-n4": NO_V1_VIEW, "v1-maintenance-n8": NO_V1_VIEW},
+        ),
+    )
+}
+REDUCED_EPISODES = 20
+FULL_SEEDS = (0, 1, 2)
+
+
+def cell_path(runs: Path, learner: str, scenario: str, seed: int) -> Path:
+    return runs / learner / f"{scenario}-s{seed}.json"
+
+
+def run_cell(
+    python: str, learner: Learner, scenario: str, seed: int, steps: int, args: argparse.Namespace
+) -> tuple[Path, str | None]:
+    """(the cell's JSON, None) or (path, why it failed); an existing JSON is kept."""
+    out = cell_path(args.runs_dir, learner.name, scenario, seed)
+    if out.exists():
+        return out, None
+    cmd = [python, "-m", learner.module, "--scenario", scenario, "--seed", str(seed),
+           "--steps", str(steps), "--episodes", str(args.episodes),
+           "--eval-seed", str(args.eval_seed), "--out", str(out),
+           "--action-encoding", args.action_encoding]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO),
+           os.environ.get("PYTHONPATH")]))}  # fmt: skip
+    print("$", shlex.join(cmd), flush=True)
+    t0 = time.perf_counter()
+    done = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True)
+    if done.returncode != 0:
+        tail = "\n".join(done.stderr.strip().splitlines()[-5:])
+        print(f"  FAILED ({done.returncode}) after {time.perf_counter() - t0:.0f} s:\n{tail}")
+        return out, f"exit status {done.returncode}: {tail}"
+    print(" ", done.stdout.strip().splitlines()[-1] if done.stdout.strip() else "done", flush=True)
+    return out, None
+
+
+def baseline_rows(scenario: common.Scenario, episodes: int, seed: int) -> dict[str, Any]:
+    """Every baseline (and, on v0, the pretrained allocator) on the cells' episodes."""
+    names = scenario.baselines()
+    policies: dict[str, Any] = (
+        {n: make_fleet_policy(n) for n in names} if scenario.is_v1 else make_policies(names)
+    )
+    notes = {}
+    if not scenario.is_v1:
+        try:
+            from allocator.policy import AllocatorPolicy
+
+            policies["allocator"] = AllocatorPolicy.from_pretrained(
+                f"uav_fleet_v0-n{scenario.n_uavs}"
+            )
+        except Exception as e:  # the table stands without it; say why it is missing
+            notes["allocator"] = f"not evaluated: {type(e).__name__}: {e}"
+    ev = common.evaluate_policies(scenario, policies, episodes, seed)
+    return {"evaluation": ev, "notes": notes}
+
+
+def aggregate(records: list[dict[str, Any]]) -> dict[str, Any]:
+    """Seeds of one (learner, scenario): their values and mean with a 95 % t interval."""
+    metric = records[0]["metric"]
+    out: dict[str, Any] = {"seeds": [r["seed"] for r in records], "metric": metric}
+    for key in ("score", f"{metric}_mean"):
+        values = [r[key] for r in records]
+        s = mean_ci(values)
+        name = "score" if key == "score" else metric
+        out[name] = {
+            "values": values,
+            "mean": s.mean,
+            "ci95": [common._finite(v) for v in s.ci95],
+        }
+    out["env_steps"] = [r["env_steps"] for r in records]
+    out["agent_steps"] = [r["agent_steps"] for r in records]
+    out["train_seconds"] = [r["train_seconds"] for r in records]
+    out["eval_seconds"] = [r["eval_seconds"] for r in records]
+    out["commands"] = [r["command"] for r in records]
+    return out
+
+
+def fmt(value: float | None, digits: int) -> str:
+    return "nan" if value is None else f"{value:+.{digits}f}" if digits == 2 else f"{value:.0f}"
+
+
+def markdown(doc: dict[str, Any]) -> str:
+    """Score mean [95 % CI over seeds] and the metric per learner and scenario; baselines
+    (one evaluation, no seeds) below."""
+    scenarios = doc["config"]["scenarios"]
+    head = ["policy", *scenarios]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for learner in doc["config"]["learners"]:
+        cells = []
+        for sc in scenarios:
+            cell = doc["cells"].get(learner, {}).get(sc)
+            if cell is None:
+                why = doc["not_run"].get(learner, {}).get(sc, "not run")
+                cells.append(f"not run ({why.split(':')[0].split(';')[0]})")
+                continue
+            s, m = cell["score"], cell[cell["metric"]]
+            lo, hi = s["ci95"]
+            ci = f" [{fmt(lo, 2)}, {fmt(hi, 2)}]" if lo is not None else ""
+            digits = 0 if cell["metric"] == "return" else 1
+            cells.append(
+                f"{s['mean']:+.2f}{ci} ({m['mean']:.{digits}f}; {len(cell['seeds'])} seeds)"
+            )
+        lines.append("| " + " | ".join([learner, *cells]) + " |")
+    names: list[str] = []
+    for sc in scenarios:
+        for n in doc["baselines"][sc]["evaluation"]["policies"]:
+            if n not in names:
+                names.append(n)
+    for n in names:
+        cells = []
+        for sc in scenarios:
+            row = doc["baselines"][sc]["evaluation"]["policies"].get(n)
+            if row is None:
+                cells.append("")
+                continue
+            metric = doc["baselines"][sc]["evaluation"]["metric"]
+            digits = 0 if metric == "return" else 1
+            cells.append(f"{row['score']:+.2f} ({row[metric]['mean']:.{digits}f})")
+        lines.append("| " + " | ".join([n, *cells]) + " |")
+    return "\n".join(lines)
+
+
+def parse_python(values: Sequence[str]) -> dict[str, str]:
+    out = {}
+    for v in values:
+        name, sep, path = v.partition("=")
+        if not sep or name not in LEARNERS or not path:
+            raise SystemExit(
+                f"--python {v!r}: expected LEARNER=PATH with LEARNER in {list(LEARNERS)}"
+            )
+        out[name] = path
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("--learners", nargs="+", default=list(LEARNERS), choices=list(LEARNERS))
+    p.add_argument("--scenarios", nargs="+", default=list(common.SCENARIOS),
+                   choices=list(common.SCENARIOS))  # fmt: skip
+    p.add_argument("--seeds", nargs="+", type=int, default=None, help="default 0 1 2 (reduced: 0)")
+    p.add_argument("--steps-scale", type=float, default=1.0,
+                   help="multiply every learner's step budget (default 1)")  # fmt: skip
+    p.add_argument("--episodes", type=int, default=None, help="default 1000 (reduced: 20)")
+    p.add_argument("--eval-seed", type=int, default=common.DEFAULT_EVAL_SEED)
+    p.add_argument("--runs-dir", type=Path, default=None,
+                   help="cell JSONs (default runs/marl, reduced: runs/marl-reduced)")  # fmt: skip
+    p.add_argument("--out", type=Path, default=None,
+                   help="aggregate (default results/marl_learners.json, reduced: "
+                        "<runs-dir>/marl_learners.json)")  # fmt: skip
+    p.add_argument("--python", nargs="*", default=[], metavar="LEARNER=PATH")
+    p.add_argument("--reduced", action="store_true", help="tiny budgets, one seed, 20 episodes")
+    p.add_argument("--action-encoding", choices=common.ACTION_ENCODINGS,
+                   default=common.DEFAULT_ACTION_ENCODING,
+                   help="every cell's --action-encoding (default "
+                        f"{common.DEFAULT_ACTION_ENCODING!r})")  # fmt: skip
+    args = p.parse_args(argv)
+    reduced = args.reduced
+    args.seeds = args.seeds or ([0] if reduced else list(FULL_SEEDS))
+    args.episodes = args.episodes or (REDUCED_EPISODES if reduced else common.DEFAULT_EVAL_EPISODES)
+    args.runs_dir = args.runs_dir or Path("runs/marl-reduced" if reduced else "runs/marl")
+    args.out = args.out or (
+        args.runs_dir / "marl_learners.json" if reduced else Path("results/marl_learners.json")
+    )
+    if min(args.seeds) < 0 or args.episodes < 1 or args.steps_scale <= 0 or args.eval_seed < 0:
+        p.error("seeds and --eval-seed must be >= 0, --episodes >= 1, --steps-scale > 0")
+    pythons = parse_python(args.python)
+    t0 = time.perf_counter()
+    cells: dict[str, dict[str, Any]] = {}
+    not_run: dict[str, dict[str, str]] = {}
+    for name in args.learners:
+        learner = LEARNERS[name]
+        budget = learner.reduced_steps if reduced else learner.full_steps
+        steps = max(1, round(budget * args.steps_scale))
+        for sc in args.scenarios:
+            if sc in learner.not_run:
+                not_run.setdefault(name, {})[sc] = learner.not_run[sc]
+                continue
+            records, failures = [], []
+            for seed in args.seeds:
+                path, failed = run_cell(pythons.get(name, sys.executable), learner, sc, seed,
+                                        steps, args)  # fmt: skip
+                if failed:
+                    failures.append(f"seed {seed}: {failed}")
+                else:
+                    records.append(json.loads(path.read_text()))
+            for r in records:
+                ev = r["evaluation"]
+                if (ev["episodes"], ev["seed"]) != (args.episodes, args.eval_seed):
+                    p.error(
+                        f"{path}: evaluated on {ev['episodes']} episodes of seed {ev['seed']}, "
+                        "not this table's; delete it or pass its settings"
+                    )
+                enc = r["config"].get("action_encoding", "weight")  # record version 1: weights
+                if enc != args.action_encoding:
+                    p.error(
+                        f"{path}: trained with --action-encoding {enc}, not this table's "
+                        f"{args.action_encoding}; delete it or pass --action-encoding {enc}"
+                    )
+            if failures:
+                not_run.setdefault(name, {})[sc] = "failed: " + " | ".join(failures)
+            elif records:
+                cells.setdefault(name, {})[sc] = aggregate(records)
+    baselines = {
+        sc: baseline_rows(common.SCENARIOS[sc], args.episodes, args.eval_seed)
+        for sc in args.scenarios
+    }
+    doc = {
+        "command": common.command_line("benchmarks.marl.run_table", argv),
+        "config": {
+            "learners": args.learners,
+            "scenarios": args.scenarios,
+            "seeds": args.seeds,
+            "episodes": args.episodes,
+            "eval_seed": args.eval_seed,
+            "reduced": reduced,
+            "steps_scale": args.steps_scale,
+            "action_encoding": args.action_encoding,
+            "score": "(m - m_zero) / (m_one - m_zero) on the same episodes; zero: equal "
+            "(v1: equal+rtf), one: oracle (v1: oracle+life10)",
+        },
+        "cells": cells,
+        "not_run": not_run,
+        "baselines": baselines,
+        "wall_seconds": round(time.perf_counter() - t0, 1),
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
+    print(markdown(doc))
+    print(f"wrote {args.out} ({doc['wall_seconds']} s)")
+    any_failed = any(v.startswith("failed") for d in not_run.values() for v in d.values())
+    return 1 if any_failed else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,282 @@
+"""The MARL benchmark's pipeline (issue 18, benchmarks/marl/): the reduced table end to end for
+every learner whose library is installed (tiny budgets: it checks the pipeline, not the figures),
+and the shared pieces in the core environment: the observations the harness rebuilds are the
+env's, the score's scale, the cell record's refusal to overwrite and the command line's errors.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmarks.marl import common, run_table
+from uav_fleet_env import uav_fleet_v0, uav_fleet_v1
+from uav_fleet_env.observation import fleet_observation
+
+REPO = Path(__file__).resolve().parents[1]
+LIBRARY = {name: learner.library for name, learner in run_table.LEARNERS.items()}
+
+
+# -- core environment: no learning library needed ---------------------------------------------
+@pytest.mark.parametrize("n", [4, 8])
+def test_v1_observations_rebuilt_from_the_batch_are_the_envs(n):
+    """What SharedAgentFleetPolicy feeds the learner is, bit for bit, what the learner trained on
+    (the v1 env with agent_death="mask"), through failures, repairs and maintenance."""
+    env = uav_fleet_v1.parallel_env(**common.SCENARIOS[f"v1-maintenance-n{n}"].env_kwargs())
+    obs, _ = env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    seen_down = False
+    while env.agents:
+        mine = common.v1_agent_observations(env.sim)[0]
+        np.testing.assert_array_equal(mine, np.stack([obs[a] for a in env.possible_agents]))
+        seen_down |= not env.sim.up.all()
+        acts = {a: np.array([rng.random(), rng.random() < 0.1], np.float32) for a in env.agents}
+        obs, *_ = env.step(acts)
+    assert seen_down and env.num_moves == env.horizon
+
+
+def test_v0_observations_rebuilt_from_the_batch_are_the_envs():
+    env = uav_fleet_v0.parallel_env(**common.SCENARIOS["v0-n4"].env_kwargs())
+    obs, _ = env.reset(seed=5)
+    rng = np.random.default_rng(1)
+    while env.agents:
+        mine = common.v0_agent_observations(fleet_observation(env.sim))[0]
+        np.testing.assert_array_equal(mine, np.stack([obs[a] for a in env.possible_agents]))
+        obs, *_ = env.step({a: rng.random(1).astype(np.float32) for a in env.agents})
+
+
+@pytest.mark.parametrize("scenario", sorted(common.SCENARIOS))
+def test_equal_weights_through_the_adapters_score_zero(scenario):
+    """A learner that outputs the same weight for every UAV is the equal split: score 0 and a
+    paired difference of exactly 0 on the same episodes (the reference is evaluated with it)."""
+    sc = common.SCENARIOS[scenario]
+    dim = 2 if sc.is_v1 else 1
+    const = lambda o: np.tile(np.array([0.7, 0.0][:dim]), (len(o), 1))  # noqa: E731
+    cls = common.SharedAgentFleetPolicy if sc.is_v1 else common.SharedAgentPolicy
+    ev = common.evaluate_policies(sc, {"const": cls(const, "const")}, 5, 0)
+    row = ev["policies"]["const"]
+    assert row["score"] == 0.0 and row[f"minus_{sc.zero}"]["mean"] == 0.0
+    assert ev["policies"][sc.zero]["score"] == 0.0 and ev["policies"][sc.one]["score"] == 1.0
+
+
+def test_logit_adapter_is_the_logit_env_v0():
+    """With ``encoding="logit"`` the harness adapter gives, from the same observations, exactly
+    the allocation the ``action_encoding="logit"`` env makes of the same actions."""
+    sc = common.SCENARIOS["v0-n4"]
+    f = lambda o: (12 * o[:, :1] - 9 + 3 * o[:, 10:11]).astype(np.float32)  # noqa: E731
+    env = uav_fleet_v0.parallel_env(**sc.env_kwargs(action_encoding="logit"))
+    assert env.action_space("uav_0").low.tolist() == [-5.0]
+    obs, _ = env.reset(seed=5)
+    policy = common.SharedAgentPolicy(f, "f", "logit")
+    while env.agents:
+        alloc = policy.act(fleet_observation(env.sim))[0]
+        acts = f(np.stack([obs[a] for a in env.possible_agents]))
+        obs, _, _, _, infos = env.step({a: acts[i] for i, a in enumerate(env.possible_agents)})
+        assert alloc.tolist() == [infos[a]["share"] for a in env.possible_agents]
+    stats = policy.stats.record()
+    assert stats["encoding"] == "logit" and stats["bounds"] == [-5.0, 5.0]
+    assert stats["weights"] > 0 and -5.0 <= stats["mean"] <= 5.0
+
+
+def test_logit_adapter_is_the_logit_env_v1():
+    """v1: the adapter's weights, normalised over the UAVs that fly, are the env's shares (its
+    softmax over them), and its requests the env's, through maintenance and repairs."""
+    from baselines.availability import AvailabilityObservation
+
+    sc = common.SCENARIOS["v1-maintenance-n4"]
+    env = uav_fleet_v1.parallel_env(**sc.env_kwargs(action_encoding="logit"))
+    rng = np.random.default_rng(0)
+    env.reset(seed=2)
+    flew_some = down_some = False
+    while env.agents:
+        x = rng.uniform(-7, 7, (4, 2))  # beyond the Box too: both clip
+        policy = common.SharedAgentFleetPolicy(lambda o, x=x: x, "x", "logit")
+        w, req = policy.act(AvailabilityObservation.of(env.sim))
+        *_, infos = env.step({a: x[i] for i, a in enumerate(env.possible_agents)})
+        flew = np.array([infos[a]["flew"] for a in env.possible_agents])
+        share = np.array([infos[a]["share"] for a in env.possible_agents])
+        if flew.any():
+            expected = np.where(flew, w[0], 0.0) / w[0][flew].sum()
+            np.testing.assert_allclose(share, expected, rtol=1e-12, atol=0)
+            clipped = np.clip(x[flew, 0], -5, 5)
+            np.testing.assert_allclose(share[flew], np.exp(clipped) / np.exp(clipped).sum())
+        requested = np.array([infos[a]["maintenance_requested"] for a in env.possible_agents])
+        np.testing.assert_array_equal(requested, req[0])
+        flew_some |= bool(flew.all())
+        down_some |= not flew.all()
+    assert flew_some and down_some
+
+
+def test_action_stats_bounds():
+    weights, logits = common.ActionStats("weight"), common.ActionStats("logit")
+    weights.add(np.array([0.0, 0.5, 1.0, 1.0]))
+    logits.add(np.array([-5.0, 0.0, 5.0, 4.0]))
+    assert weights.record() == {"encoding": "weight", "bounds": [0.0, 1.0], "weights": 4,
+                                "at_low": 0.25, "at_high": 0.5, "mean": 0.625}  # fmt: skip
+    assert logits.record()["at_low"] == logits.record()["at_high"] == 0.25
+
+
+def test_central_adapter_matches_state_policy():
+    from baselines.harness import evaluate
+    from baselines.policy import StatePolicy
+
+    sc = common.SCENARIOS["v0-n4"]
+    fn = lambda s: 0.9 * s[:, : 4 * 10 : 10]  # noqa: E731  (first component of each UAV)
+    ours = common.evaluate_policies(sc, {"c": common.CentralPolicy(fn, "c")}, 8, 0)
+    ref = evaluate({"s": StatePolicy(fn, output="weights")}, 4, 200, 8, 0)
+    assert ours["policies"]["c"]["missions"]["mean"] == ref.summary("s").mean
+
+
+def test_adapters_refuse_nan_actions():
+    sc = common.SCENARIOS["v0-n4"]
+    bad = common.SharedAgentPolicy(lambda o: np.full((len(o), 1), np.nan), "bad")
+    with pytest.raises(ValueError, match="NaN"):
+        common.evaluate_policies(sc, {"bad": bad}, 2, 0)
+
+
+def test_normalised_score():
+    assert common.normalised_score(3.0, 1.0, 5.0) == 0.5
+    with pytest.raises(ValueError, match="no scale"):
+        common.normalised_score(1.0, 2.0, 2.0)
+    with pytest.raises(ValueError, match="unknown scenario"):
+        common.get_scenario("v0-n5")
+
+
+def test_write_new_refuses_to_overwrite(tmp_path):
+    path = tmp_path / "a" / "cell.json"
+    common.write_new(path, {"x": 1})
+    with pytest.raises(FileExistsError, match="delete it"):
+        common.write_new(path, {"x": 2})
+    assert json.loads(path.read_text()) == {"x": 1}
+    assert [p.name for p in path.parent.iterdir()] == ["cell.json"]  # no temporary left
+
+
+def _cli(module: str, *args: str) -> subprocess.CompletedProcess:
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]),
+    }
+    return subprocess.run([sys.executable, "-m", module, *args], cwd=REPO, capture_output=True,
+                          text=True, env=env)  # fmt: skip
+
+
+def _errors(module: str, args: list[str], capsys) -> str:
+    """``main(args)`` of a learner script in-process: the argparse error (status 2) it gives."""
+    import importlib
+
+    main = importlib.import_module(module).main
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as e:
+        main(args)
+    assert e.value.code == 2
+    return capsys.readouterr().err
+
+
+@pytest.mark.parametrize("learner", sorted(LIBRARY))
+def test_learner_command_line_errors(learner, tmp_path, capsys):
+    """Bad input is refused before any training, with the reason (exit status 2)."""
+    pytest.importorskip(LIBRARY[learner], reason=f"{LIBRARY[learner]} not installed")
+    module = run_table.LEARNERS[learner].module
+    out = str(tmp_path / "c.json")
+    exists = tmp_path / "exists.json"
+    exists.write_text("{}")
+    cases = {
+        ("--scenario", "v0-n5", "--out", out): "unknown --scenario 'v0-n5'",
+        ("--scenario", "v0-n4", "--steps", "0", "--out", out): "--steps must be >= 1",
+        ("--scenario", "v0-n4", "--episodes", "0", "--out", out): "--episodes must be >= 1",
+        ("--scenario", "v0-n4", "--seed", "-1", "--out", out): "--seed must be >= 0",
+        ("--scenario", "v0-n4", "--out", str(tmp_path / "c.txt")): "must be a .json file",
+        ("--scenario", "v0-n4", "--out", str(exists)): "exists; delete it",
+        ("--scenario", "v0-n4"): "--out",
+        ("--scenario", "v0-n4", "--action-encoding", "softmax", "--out", out): "invalid choice",
+    }
+    for args, message in cases.items():
+        err = _errors(module, list(args), capsys)
+        assert message in err, (args, err[-500:])
+    assert exists.read_text() == "{}" and not Path(out).exists()
+
+
+def test_sac_refuses_v1_with_the_reason(tmp_path, capsys):
+    pytest.importorskip("stable_baselines3", reason="stable-baselines3 not installed")
+    args = ["--scenario", "v1-maintenance-n4", "--out", str(tmp_path / "c.json")]
+    assert "no centralized Gymnasium view" in _errors("benchmarks.marl.sac_sb3", args, capsys)
+
+
+# -- the reduced table, end to end ------------------------------------------------------------
+def _available() -> list[str]:
+    import importlib.util
+
+    return [n for n, lib in LIBRARY.items() if importlib.util.find_spec(lib) is not None]
+
+
+@pytest.fixture(scope="module")
+def reduced(tmp_path_factory):
+    learners = _available()
+    if not learners:
+        pytest.skip("no learning library installed (stable-baselines3, torchrl)")
+    runs = tmp_path_factory.mktemp("marl")
+    out = runs / "table.json"
+    argv = ["--reduced", "--learners", *learners, "--runs-dir", str(runs), "--out", str(out),
+            "--episodes", "6"]  # fmt: skip
+    assert run_table.main(argv) == 0
+    return learners, runs, out, argv
+
+
+def test_reduced_table_records(reduced):
+    learners, runs, out, _ = reduced
+    doc = json.loads(out.read_text())
+    assert doc["config"]["reduced"] and doc["config"]["seeds"] == [0]
+    for name in learners:
+        learner = run_table.LEARNERS[name]
+        for sc_name, sc in common.SCENARIOS.items():
+            if sc_name in learner.not_run:
+                assert doc["not_run"][name][sc_name] == learner.not_run[sc_name]
+                continue
+            rec = json.loads(run_table.cell_path(runs, name, sc_name, 0).read_text())
+            assert rec["learner"] == name and rec["scenario"] == sc_name and rec["seed"] == 0
+            assert rec["env_steps"] >= learner.reduced_steps
+            assert rec["agent_steps"] == rec["env_steps"] * (1 if name == "sac_sb3" else sc.n_uavs)
+            assert rec["train_seconds"] > 0 and rec["eval_seconds"] > 0
+            assert rec["command"].startswith(f"python -m {learner.module} --scenario {sc_name}")
+            assert rec["versions"]["torch"] and rec["metric"] == sc.metric
+            ev = rec["evaluation"]
+            assert ev["episodes"] == 6 and ev["seed"] == 0
+            assert set(ev["policies"]) == {name, sc.zero, sc.one}
+            assert math.isfinite(rec["score"]) and math.isfinite(rec[f"{sc.metric}_mean"])
+            assert ev["policies"][sc.zero]["score"] == 0.0
+            assert ev["policies"][sc.one]["score"] == 1.0
+            # the learner met the baselines' episodes: the table's equal on the same 6 episodes
+            base = doc["baselines"][sc_name]["evaluation"]["policies"]
+            assert base[sc.zero][sc.metric] == ev["policies"][sc.zero][sc.metric]
+            assert set(sc.baselines()) <= set(base)
+            cell = doc["cells"][name][sc_name]
+            assert cell["score"]["values"] == [rec["score"]] and cell["seeds"] == [0]
+
+
+def test_reduced_table_resumes_and_cells_refuse_to_overwrite(reduced, capsys):
+    learners, runs, _, _ = reduced
+    path = run_table.cell_path(runs, learners[0], "v0-n4", 0)
+    before = path.read_text()
+    capsys.readouterr()
+    again = ["--reduced", "--learners", learners[0], "--runs-dir", str(runs), "--out",
+             str(runs / "again.json"), "--episodes", "6"]  # fmt: skip
+    assert run_table.main(again) == 0
+    assert "$ " not in capsys.readouterr().out  # every cell existed: nothing ran again
+    assert path.read_text() == before
+    done = _cli(run_table.LEARNERS[learners[0]].module, "--scenario", "v0-n4", "--steps", "1",
+                "--out", str(path))  # fmt: skip
+    assert done.returncode == 2 and "exists" in done.stderr and path.read_text() == before
+
+
+def test_markdown_table_names_every_row(reduced):
+    learners, _, out, _ = reduced
+    text = run_table.markdown(json.loads(out.read_text()))
+    for name in [*learners, "equal", "oracle", "equal+rtf", "oracle+life10"]:
+        assert f"| {name} |" in text

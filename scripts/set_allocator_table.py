@@ -45,6 +45,12 @@ BASELINES = ("equal", "proportional", "wear_aware_tuned", "oracle")
 SEEDS = (0, 1, 2, 3, 4)
 
 
+def portable(path: Path) -> str:
+    """``path`` as given when relative (``runs/set/set-s0/best.pt``), else from its run
+    directory's parent on: no absolute path of this machine in the results."""
+    return path.as_posix() if not path.is_absolute() else Path(*path.parts[-3:]).as_posix()
+
+
 def runs_at(runs: Path, n: int) -> dict[str, list[Path]]:
     """The checkpoints flown at fleet size ``n``, by kind: the mixed-size set runs, the MLP at
     ``n`` and the set run trained at ``n`` alone (where they exist)."""
@@ -78,7 +84,7 @@ def evaluate_size(runs: Path, n: int, episodes: int, seed: int) -> dict[str, Any
     for kind, ps in paths.items():
         names = [f"{kind}{i}" for i in range(len(ps))]
         row[kind] = {
-            "checkpoints": [p.relative_to(runs.parent).as_posix() for p in ps],
+            "checkpoints": [portable(p) for p in ps],
             "missions": [missions[k] for k in names],
             "score": [score(missions[k]) for k in names],
         }
@@ -123,7 +129,7 @@ def evaluate_v1_size(runs: Path, n: int, episodes: int, seed: int) -> dict[str, 
         "fleet_size": n,
         "scenario": "maintenance",
         "returns": ret,
-        "checkpoints": [p.relative_to(runs.parent).as_posix() for p in paths],
+        "checkpoints": [portable(p) for p in paths],
         "diff_vs_best": [{"mean": x.mean, "ci95": list(x.ci95)} for x in diffs],
         "diff_vs_best_mean": d.mean,
         "diff_vs_best_ci95": list(d.ci95),

@@ -233,14 +233,9 @@ class SACAgent:
         self.critic_target = TwinQ(obs_dim, act_dim, hidden).to(self.device)
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.requires_grad_(False)
-        self.log_alpha = torch.tensor(
-            float(np.log(config.initial_alpha)), device=self.device, requires_grad=True
+        self.log_alpha, self.actor_opt, self.critic_opt, self.alpha_opt = optimisers(
+            self.actor, self.critic, config, self.device
         )
-        actor_lr = config.actor_lr if config.actor_lr is not None else config.lr
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=actor_lr)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.lr)
-        alpha_lr = config.alpha_lr if config.alpha_lr is not None else config.lr
-        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=alpha_lr)
         self.entropy_schedule = TargetEntropySchedule(
             config.entropy, act_dim, self.family.reference_entropy, self.family.max_entropy
         )
@@ -414,6 +409,22 @@ class SACAgent:
         agent = cls(state["obs_dim"], state["act_dim"], SACConfig.from_dict(state["config"]), seed)
         agent.load_state_dict(state)
         return agent
+
+
+def optimisers(
+    actor: torch.nn.Module, critic: torch.nn.Module, config: SACConfig, device: torch.device
+) -> tuple[Tensor, torch.optim.Adam, torch.optim.Adam, torch.optim.Adam]:
+    """(log-alpha started at ``initial_alpha``, and the Adam optimisers of the actor, the critic
+    and the temperature) of an agent (``SACAgent``, ``allocator.set_sac.SetSACAgent``)."""
+    log_alpha = torch.tensor(float(np.log(config.initial_alpha)), device=device, requires_grad=True)
+    actor_lr = config.actor_lr if config.actor_lr is not None else config.lr
+    alpha_lr = config.alpha_lr if config.alpha_lr is not None else config.lr
+    return (
+        log_alpha,
+        torch.optim.Adam(actor.parameters(), lr=actor_lr),
+        torch.optim.Adam(critic.parameters(), lr=config.lr),
+        torch.optim.Adam([log_alpha], lr=alpha_lr),
+    )
 
 
 def learner_state(agent: Any, include_buffer: bool) -> dict[str, Any]:

@@ -40,6 +40,7 @@ from allocator.sac import (
     _torch_seed,
     learner_state,
     load_learner_state,
+    optimisers,
 )
 from allocator.scaling import Scaling
 from allocator.set_policy import MIN_CONCENTRATION, SetActor, SetCritic, set_target_entropy
@@ -104,14 +105,9 @@ class SetSACAgent:
                 f"set networks of hidden_sizes={list(hidden)} have {n_params:.3g} parameters, "
                 f"more than the {MAX_PARAMETERS:.0e} allowed"
             )
-        self.log_alpha = torch.tensor(
-            float(np.log(config.initial_alpha)), device=self.device, requires_grad=True
+        self.log_alpha, self.actor_opt, self.critic_opt, self.alpha_opt = optimisers(
+            self.actor, self.critic, config, self.device
         )
-        actor_lr = config.actor_lr if config.actor_lr is not None else config.lr
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=actor_lr)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.lr)
-        alpha_lr = config.alpha_lr if config.alpha_lr is not None else config.lr
-        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=alpha_lr)
         # One free dimension from a reference of 0: the schedule's target is -gap, which the
         # update compares with the entropy per free dimension below the maximum.
         self.entropy_schedule = TargetEntropySchedule(config.entropy, 2, 0.0)

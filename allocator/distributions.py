@@ -54,7 +54,7 @@ LOG_STD_MIN = -5.0
 LOG_STD_MAX = 2.0
 # Concentration offset of the Dirichlet head (paper section 4.1): softplus(logits) + 1.
 DIRICHLET_CONCENTRATION_OFFSET = 1.0
-_HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
+HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 
 
 def clamp_to_simplex(action: Tensor, eps: float = SIMPLEX_EPS) -> Tensor:
@@ -199,15 +199,15 @@ class _DiagonalGaussian:
         )
         sample = self.mean + self.std * noise
         # log N(x) with x = mean + std * noise, written in terms of the noise (exact, cheaper).
-        log_prob = -(0.5 * noise.square() + self.log_std + _HALF_LOG_2PI).sum(-1)
+        log_prob = -(0.5 * noise.square() + self.log_std + HALF_LOG_2PI).sum(-1)
         return sample, log_prob
 
     def log_prob(self, x: Tensor) -> Tensor:
         z = (x - self.mean) / self.std
-        return -(0.5 * z.square() + self.log_std + _HALF_LOG_2PI).sum(-1)
+        return -(0.5 * z.square() + self.log_std + HALF_LOG_2PI).sum(-1)
 
     def entropy(self) -> Tensor:
-        return (0.5 + _HALF_LOG_2PI + self.log_std).sum(-1)
+        return (0.5 + HALF_LOG_2PI + self.log_std).sum(-1)
 
 
 class GaussianSoftmaxPolicy(SimplexDistribution):

@@ -21,7 +21,12 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor, nn
 
-from allocator.distributions import DIRICHLET_CONCENTRATION_OFFSET
+from allocator.distributions import (
+    DIRICHLET_CONCENTRATION_OFFSET,
+    HALF_LOG_2PI,
+    LOG_STD_MAX,
+    LOG_STD_MIN,
+)
 from allocator.networks import mlp
 
 MIN_CONCENTRATION = DIRICHLET_CONCENTRATION_OFFSET
@@ -61,12 +66,13 @@ def masked_max(x: Tensor, mask: Tensor) -> Tensor:
     return torch.where(mask.unsqueeze(-1), x, torch.finfo(x.dtype).min).amax(dim=1)
 
 
-def set_target_entropy(k: Tensor, gap: float | Tensor) -> Tensor:
-    """Target entropy per sample: ``-log Gamma(K) - gap (K - 1)`` for ``K`` UAVs up (>= 1)."""
+def set_target_entropy(k: Tensor, gap: float | Tensor, policy: str = "dirichlet") -> Tensor:
+    """Target entropy per sample: ``-log Gamma(K) - gap (K - 1)`` for ``K`` UAVs up (>= 1);
+    gaussian-softmax: ``-K - gap (K - 1)`` (:func:`reference_entropy`)."""
     k = k.to(torch.float64) if not torch.is_floating_point(k) else k
     if (k < 1).any():
         raise ValueError("every sample needs K >= 1 UAVs up")
-    return -torch.lgamma(k) - gap * (k - 1)
+    return reference_entropy(policy, k) - gap * (k - 1)
 
 
 class MaskedDirichlet:
@@ -94,6 +100,10 @@ class MaskedDirichlet:
         a = torch.where(self.mask, self._alpha, torch.zeros_like(self._alpha))
         return a / a.sum(dim=1, keepdim=True)
 
+    def rsample_with_log_prob(self) -> tuple[Tensor, Tensor]:
+        x = self.rsample()
+        return x, self.log_prob(x)
+
     def log_prob(self, x: Tensor) -> Tensor:
         """(B,) log density of shares ``x`` (B, N) on the up UAVs' simplex."""
         a, m = self._alpha, self.mask
@@ -112,24 +122,89 @@ class MaskedDirichlet:
         return log_b + (a0 - k) * torch.digamma(a0) - inner
 
 
+class MaskedGaussianSoftmax:
+    """Gaussian logits per UAV, softmax over the UAVs with ``mask`` (the others get share 0).
+
+    As the MLP's gaussian-softmax (:class:`allocator.distributions.GaussianSoftmaxPolicy`),
+    ``log_prob`` and ``entropy`` are of the up UAVs' logits, not a density of the shares (softmax
+    ignores a common shift); a shared per-UAV mean and log-std keep it equivariant. The additive
+    logistic-normal has no set counterpart: it pins one UAV's logit at 0, a reference UAV that
+    breaks the permutation symmetry."""
+
+    def __init__(self, mean: Tensor, raw_log_std: Tensor, mask: Tensor) -> None:
+        self.mask = mask
+        self.loc = mean
+        half_range = 0.5 * (LOG_STD_MAX - LOG_STD_MIN)  # the MLP family's smooth bounds
+        self.log_std = LOG_STD_MIN + half_range * (torch.tanh(raw_log_std) + 1.0)
+
+    @property
+    def k(self) -> Tensor:
+        return self.mask.sum(dim=1)
+
+    def _shares(self, logits: Tensor) -> Tensor:
+        return torch.softmax(logits.masked_fill(~self.mask, -torch.inf), dim=1)
+
+    def rsample_with_log_prob(self) -> tuple[Tensor, Tensor]:
+        """(B, N) shares and (B,) log-density of their logits (torch's global generator)."""
+        noise = torch.randn_like(self.loc)
+        per_uav = -(0.5 * noise.square() + self.log_std + HALF_LOG_2PI)
+        log_prob = torch.where(self.mask, per_uav, torch.zeros_like(per_uav)).sum(dim=1)
+        return self._shares(self.loc + self.log_std.exp() * noise), log_prob
+
+    def rsample(self) -> Tensor:
+        return self.rsample_with_log_prob()[0]
+
+    @property
+    def mean(self) -> Tensor:
+        """The deterministic action: softmax of the mean logits (not the shares' mean)."""
+        return self._shares(self.loc)
+
+    def entropy(self) -> Tensor:
+        per_uav = 0.5 + HALF_LOG_2PI + self.log_std
+        return torch.where(self.mask, per_uav, torch.zeros_like(per_uav)).sum(dim=1)
+
+
+SET_FAMILIES = ("dirichlet", "gaussian-softmax")
+"""Policy families with a set form (outputs per UAV: 1 concentration; mean and log-std)."""
+SetDistribution = MaskedDirichlet | MaskedGaussianSoftmax
+
+
+def reference_entropy(policy: str, k: Tensor) -> Tensor:
+    """Per sample, the entropy the target is measured from (as ``PolicyFamily``'s): the flat
+    Dirichlet's ``-log Gamma(K)``; for gaussian-softmax, whose logit entropy is unbounded, SAC's
+    heuristic ``-K``."""
+    k = k.to(torch.float64) if not torch.is_floating_point(k) else k
+    return -k if policy == "gaussian-softmax" else -torch.lgamma(k)
+
+
 class SetActor(nn.Module):
-    """Per-UAV features ``(B, N, F)`` and the up mask ``(B, N)`` -> :class:`MaskedDirichlet`."""
+    """Per-UAV features ``(B, N, F)`` and the up mask ``(B, N)`` -> a masked distribution of
+    the family ``policy`` (:data:`SET_FAMILIES`)."""
 
     def __init__(
         self, feature_dim: int, hidden_sizes: Sequence[int] = (128, 128),
-        generator: torch.Generator | None = None,
+        generator: torch.Generator | None = None, policy: str = "dirichlet",
     ) -> None:  # fmt: skip
         super().__init__()
+        if policy not in SET_FAMILIES:
+            raise ValueError(
+                f"the set actor has the policy families {SET_FAMILIES}, not {policy!r} "
+                "(logistic-normal pins one UAV's logit at 0, which breaks the symmetry)"
+            )
+        self.policy = policy
         width = hidden_sizes[-1] if hidden_sizes else feature_dim
         self.encoder = mlp(feature_dim, width, hidden_sizes[:-1], generator)
-        self.head = mlp(2 * width, 1, hidden_sizes[:-1], generator)
+        outputs = 1 if policy == "dirichlet" else 2
+        self.head = mlp(2 * width, outputs, hidden_sizes[:-1], generator)
 
-    def forward(self, features: Tensor, mask: Tensor) -> MaskedDirichlet:
+    def forward(self, features: Tensor, mask: Tensor) -> SetDistribution:
         check_mask(features, mask)
         h = self.encoder(features)  # (B, N, H), shared by every UAV
         context = masked_mean(h, mask).unsqueeze(1).expand_as(h)  # the fleet, order-free
-        raw = self.head(torch.cat([h, context], dim=-1)).squeeze(-1)
-        return MaskedDirichlet(nn.functional.softplus(raw) + MIN_CONCENTRATION, mask)
+        raw = self.head(torch.cat([h, context], dim=-1))
+        if self.policy == "gaussian-softmax":
+            return MaskedGaussianSoftmax(raw[..., 0], raw[..., 1], mask)
+        return MaskedDirichlet(nn.functional.softplus(raw[..., 0]) + MIN_CONCENTRATION, mask)
 
 
 class SetCritic(nn.Module):

@@ -21,7 +21,6 @@ and checkpoints that resume exactly.
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Mapping
 from typing import Any
@@ -31,7 +30,7 @@ import torch
 from torch import Tensor
 from torch.nn import functional as F
 
-from allocator.distributions import symmetric_dirichlet_concentration
+from allocator.distributions import make_policy_family
 from allocator.entropy import TargetEntropySchedule
 from allocator.replay import ReplayBuffer
 from allocator.sac import (
@@ -43,10 +42,17 @@ from allocator.sac import (
     optimisers,
 )
 from allocator.scaling import Scaling
-from allocator.set_policy import MIN_CONCENTRATION, SetActor, SetCritic, set_target_entropy
+from allocator.set_policy import (
+    SET_FAMILIES,
+    SetActor,
+    SetCritic,
+    SetDistribution,
+    reference_entropy,
+    set_target_entropy,
+)
 
 CHECKPOINT_FORMAT = "uav-fleet-rl/set-sac/1"
-SET_POLICIES = ("dirichlet",)
+SET_POLICIES = SET_FAMILIES
 """Policy families of the set allocator (a masked Dirichlet is a Dirichlet over the up UAVs)."""
 DEFAULT_SET_HIDDEN = (64, 64)
 """Widths of the set networks: they run once per UAV, so N times the rows of an MLP's."""
@@ -76,7 +82,8 @@ class SetSACAgent:
         if config.policy not in SET_POLICIES:
             raise ValueError(
                 f"the set allocator has the policies {SET_POLICIES}, not {config.policy!r} "
-                "(gaussian-softmax and logistic-normal: --arch mlp)"
+                "(logistic-normal pins one UAV's logit at 0, which breaks the permutation "
+                "symmetry: --arch mlp)"
             )
         for name, value in (("uav_dim", uav_dim), ("n_max", n_max)):
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
@@ -92,7 +99,7 @@ class SetSACAgent:
         self.warmup_rng = np.random.default_rng(warmup_seq)
 
         f = uav_dim - 1
-        self.actor = SetActor(f, hidden, init_gen).to(self.device)
+        self.actor = SetActor(f, hidden, init_gen, config.policy).to(self.device)
         self.critic = SetCritic(f, hidden, init_gen).to(self.device)
         self.critic_target = SetCritic(f, hidden).to(self.device)
         self.critic_target.load_state_dict(self.critic.state_dict())
@@ -124,16 +131,19 @@ class SetSACAgent:
         self._target_params = list(self.critic_target.parameters())
 
     def _symmetric_start(self) -> None:
-        """Zero output weights and the bias of the symmetric Dirichlet at the initial gap: the
-        first policy is the same for every UAV of every fleet (the concentration per UAV that
-        meets the gap hardly depends on K; solved at K = 4)."""
+        """Zero output weights and the bias of the symmetric member at the initial gap: the
+        first policy is the same for every UAV of every fleet (Dirichlet: the concentration per
+        UAV that meets the gap hardly depends on K, solved at K = 4; gaussian-softmax: zero
+        means and the log-std whose entropy per UAV meets it, as ``PolicyFamily``'s)."""
         head = self.actor.head[-1]
         assert isinstance(head, torch.nn.Linear)
         gap = self.config.entropy.initial_gap
-        c = symmetric_dirichlet_concentration(4, -math.lgamma(4) - 3 * gap)
+        family = make_policy_family(self.config.policy, 4)
+        params = family.symmetric_params(family.reference_entropy - 3 * gap)
         with torch.no_grad():
             head.weight.zero_()
-            head.bias.fill_(math.log(math.expm1(max(c - MIN_CONCENTRATION, 1e-6))))
+            # the first UAV's raw outputs: the Dirichlet's one, the Gaussian's mean and log-std
+            head.bias.copy_(params.view(-1, 4)[:, 0])
 
     # ----------------------------------------------------------------------------------- acting
     @property
@@ -157,16 +167,17 @@ class SetSACAgent:
         features, mask = split(self._obs(obs))
         with torch.inference_mode():
             dist = self.actor(features, mask)
-            action = dist.mean if deterministic else self._rsample(dist)
+            action = dist.mean if deterministic else self._rsample(dist)[0]
         return action.cpu().numpy()
 
-    def _rsample(self, dist: Any) -> Tensor:
+    def _rsample(self, dist: SetDistribution) -> tuple[Tensor, Tensor]:
+        """A reparameterised sample and its log-probability (the family's measure)."""
         # torch's Gamma sampler has no generator argument: fork the global RNG around it,
         # seeded from the agent's own generator, so no global state leaks in or out.
         seed = int(torch.randint(2**62, (), generator=self.generator))
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
-            return dist.rsample()
+            return dist.rsample_with_log_prob()
 
     def random_actions(self, obs: np.ndarray) -> np.ndarray:
         """Flat-Dirichlet shares over the up UAVs of each row, for warm-up."""
@@ -191,8 +202,7 @@ class SetSACAgent:
             if cfg.gamma > 0.0:
                 next_features, next_mask = split(batch.next_obs.to(self.device))
                 next_dist = self.actor(next_features, next_mask)
-                next_action = self._rsample(next_dist)
-                next_logp = next_dist.log_prob(next_action)
+                next_action, next_logp = self._rsample(next_dist)
                 q1_next, q2_next = self.critic_target(next_features, next_action, next_mask)
                 soft_v = torch.minimum(q1_next, q2_next) - alpha * next_logp
                 not_done = 1.0 - batch.terminated.to(self.device)
@@ -207,11 +217,10 @@ class SetSACAgent:
 
         k = mask.sum(dim=1)
         gap = self.entropy_schedule.gap
-        target = set_target_entropy(k.to(q1.dtype), gap.to(q1.dtype))
+        target = set_target_entropy(k.to(q1.dtype), gap.to(q1.dtype), cfg.policy)
         with torch.set_grad_enabled(update_actor):
             dist = self.actor(features, mask)
-            new_action = self._rsample(dist)
-            logp = dist.log_prob(new_action)
+            new_action, logp = self._rsample(dist)
             q1_pi, q2_pi = self.critic(features, new_action, mask)
             actor_loss = (alpha * logp - torch.minimum(q1_pi, q2_pi)).mean()
         logp_detached = logp.detach()
@@ -227,7 +236,8 @@ class SetSACAgent:
                 self.alpha_opt.step()
             with torch.no_grad():
                 free = (k - 1).to(q1.dtype)
-                per_dim = (dist.entropy() + torch.lgamma(k.to(q1.dtype))) / free.clamp_min(1)
+                below = dist.entropy() - reference_entropy(cfg.policy, k.to(q1.dtype))
+                per_dim = below / free.clamp_min(1)
                 rows = free > 0
                 self.entropy_schedule.update((per_dim * rows).sum() / rows.sum().clamp_min(1))
         with torch.no_grad():

@@ -265,7 +265,10 @@ class TrainConfig:
                 f"'prognostic', not {self.features.kind!r}"
             )
         if self.sac.policy not in SET_POLICIES:
-            raise ValueError(f"arch 'set' has the policies {SET_POLICIES}, not {self.sac.policy!r}")
+            raise ValueError(
+                f"arch 'set' has the policies {SET_POLICIES}, not {self.sac.policy!r} (the "
+                "logistic-normal pins one UAV's logit at 0, which breaks the permutation symmetry)"
+            )
         if self.warmup_policy == "prognostic" or self.bc_updates:
             raise ValueError(
                 "arch 'set' warms up with 'policy' or 'random' and has no behaviour cloning "

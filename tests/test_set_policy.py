@@ -7,18 +7,26 @@ import math
 import pytest
 import torch
 
-from allocator.set_policy import MaskedDirichlet, SetActor, SetCritic, set_target_entropy
+from allocator.set_policy import (
+    SET_FAMILIES,
+    MaskedDirichlet,
+    MaskedGaussianSoftmax,
+    SetActor,
+    SetCritic,
+    set_target_entropy,
+)
 
 F = 6
 
 
-def nets() -> tuple[SetActor, SetCritic]:
+def nets(policy: str = "dirichlet") -> tuple[SetActor, SetCritic]:
     g = torch.Generator().manual_seed(0)
-    return SetActor(F, (32, 32), g), SetCritic(F, (32, 32), g)
+    return SetActor(F, (32, 32), g, policy), SetCritic(F, (32, 32), g)
 
 
-def test_permuting_the_uavs_permutes_the_policy_and_leaves_q_alone():
-    actor, critic = nets()
+@pytest.mark.parametrize("policy", SET_FAMILIES)
+def test_permuting_the_uavs_permutes_the_policy_and_leaves_q_alone(policy):
+    actor, critic = nets(policy)
     x = torch.randn(5, 7, F, generator=torch.Generator().manual_seed(1))
     mask = torch.rand(5, 7, generator=torch.Generator().manual_seed(2)) < 0.7
     mask[:, 0] = True
@@ -33,9 +41,10 @@ def test_permuting_the_uavs_permutes_the_policy_and_leaves_q_alone():
     torch.testing.assert_close(q2, p2)
 
 
+@pytest.mark.parametrize("policy", SET_FAMILIES)
 @pytest.mark.parametrize("n", [1, 2, 5, 32])
-def test_one_network_for_any_fleet_size(n):
-    actor, critic = nets()
+def test_one_network_for_any_fleet_size(n, policy):
+    actor, critic = nets(policy)
     x, mask = torch.randn(3, n, F), torch.ones(3, n, dtype=torch.bool)
     a = actor(x, mask).rsample()
     assert a.shape == (3, n)
@@ -62,8 +71,35 @@ def test_no_share_for_a_uav_that_is_down_and_mixed_k_densities_are_dirichlets():
         torch.testing.assert_close(d.entropy()[row], ref.entropy())
 
 
-def test_samples_are_reparameterised():
-    actor, _ = nets()
+def test_gaussian_softmax_shares_are_the_softmax_of_gaussian_logits_over_the_up_uavs():
+    actor, _ = nets("gaussian-softmax")
+    torch.manual_seed(0)
+    x = torch.randn(3, 5, F)
+    mask = torch.tensor([[1, 1, 1, 1, 1], [1, 0, 1, 0, 1], [0, 0, 0, 1, 0]]).bool()
+    d = actor(x, mask)
+    assert isinstance(d, MaskedGaussianSoftmax)
+    torch.manual_seed(1)
+    a, logp = d.rsample_with_log_prob()
+    torch.manual_seed(1)
+    logits = d.loc + d.log_std.exp() * torch.randn_like(d.loc)  # the same noise
+    assert (a[~mask] == 0).all() and (d.mean[~mask] == 0).all()
+    for row in range(3):
+        up = mask[row]
+        torch.testing.assert_close(a[row, up], torch.softmax(logits[row, up], 0))
+        normal = torch.distributions.Normal(d.loc[row, up], d.log_std[row, up].exp())
+        torch.testing.assert_close(logp[row], normal.log_prob(logits[row, up]).sum())
+        torch.testing.assert_close(d.entropy()[row], normal.entropy().sum())
+        torch.testing.assert_close(d.mean[row, up], torch.softmax(d.loc[row, up], 0))
+
+
+def test_the_logistic_normal_has_no_set_form():
+    with pytest.raises(ValueError, match="logistic-normal pins one UAV's logit"):
+        SetActor(F, (8,), policy="logistic-normal")
+
+
+@pytest.mark.parametrize("policy", SET_FAMILIES)
+def test_samples_are_reparameterised(policy):
+    actor, _ = nets(policy)
     x, mask = torch.randn(8, 4, F), torch.ones(8, 4, dtype=torch.bool)
     loss = actor(x, mask).rsample()[:, 0].sum()
     loss.backward()
@@ -82,6 +118,10 @@ def test_the_target_entropy_is_per_sample_and_always_feasible():
     assert (t[k > 1] < uniform.entropy().double()[k > 1]).all()
     with pytest.raises(ValueError, match="K >= 1"):
         set_target_entropy(torch.tensor([0, 3]), 1.0)
+    # gaussian-softmax's logit entropy is unbounded: measured from SAC's -K, as the MLP's
+    torch.testing.assert_close(
+        set_target_entropy(k, 0.5, "gaussian-softmax"), -k.double() - 0.5 * (k.double() - 1)
+    )
 
 
 @pytest.mark.parametrize(

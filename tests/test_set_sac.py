@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import shutil
 from pathlib import Path
 
@@ -20,7 +21,7 @@ from allocator.env import AllocatorEnv, SetAllocatorEnv
 from allocator.features import FeatureConfig, uav_features
 from allocator.policy import AllocatorPolicy, FleetController, SetFleetPolicy
 from allocator.sac import SACConfig
-from allocator.set_sac import SetSACAgent
+from allocator.set_sac import SET_POLICIES, SetSACAgent
 from baselines.availability import run_fleet_policy
 from baselines.harness import evaluate
 from baselines.registry import make_policy
@@ -168,8 +169,8 @@ def test_bad_set_input_is_named():
     bad[0, 0, 0] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         a.act(bad)
-    with pytest.raises(ValueError, match="gaussian-softmax"):
-        SetSACAgent(7, 6, SACConfig(policy="gaussian-softmax"))
+    with pytest.raises(ValueError, match="logistic-normal pins one UAV's logit"):
+        SetSACAgent(7, 6, SACConfig(policy="logistic-normal"))
 
 
 def fill(a: SetSACAgent, seed: int = 0) -> None:
@@ -178,17 +179,18 @@ def fill(a: SetSACAgent, seed: int = 0) -> None:
         a.buffer.add(obs, a.random_actions(obs), np.ones(20), obs, np.zeros(20), np.zeros(20))
 
 
-def test_updates_on_mixed_sizes_are_finite_seeded_and_resume_exactly():
-    a, b = agent(3), agent(3)
+@pytest.mark.parametrize("policy", SET_POLICIES)
+def test_updates_on_mixed_sizes_are_finite_seeded_and_resume_exactly(policy):
+    a, b = agent(3, policy=policy), agent(3, policy=policy)
     fill(a), fill(b)
     for _ in range(5):
         ma, mb = a.update(), b.update()
     assert all(torch.isfinite(v) for v in ma.values())
     for k in ma:
         assert torch.equal(ma[k], mb[k]), k
-    # the target is the mean over the batch of each row's -log Gamma(K) - gap (K - 1)
-    assert math_target(6, 1.0) < float(ma["target_entropy"]) < math_target(2, 1.0)
-    c = agent(99)
+    # the target is the mean over the batch of each row's reference(K) - gap (K - 1)
+    assert math_target(6, 1.0, policy) < float(ma["target_entropy"]) < math_target(2, 1.0, policy)
+    c = agent(99, policy=policy)
     checkpoint = io.BytesIO()  # through a file, as a resume reads it (no tensors shared with a)
     torch.save(a.state_dict(), checkpoint)
     checkpoint.seek(0)
@@ -196,22 +198,28 @@ def test_updates_on_mixed_sizes_are_finite_seeded_and_resume_exactly():
     for _ in range(3):
         mc, ma = c.update(), a.update()
         assert all(torch.equal(mc[k], ma[k]) for k in ma)
-    other = agent(4)
+    other = agent(4, policy=policy)
     fill(other)
     assert not torch.equal(other.update()["critic_loss"], a.update()["critic_loss"])
 
 
-def math_target(k: int, gap: float) -> float:
-    import math
+def math_target(k: int, gap: float, policy: str = "dirichlet") -> float:
+    reference = -k if policy == "gaussian-softmax" else -math.lgamma(k)
+    return reference - gap * (k - 1)
 
-    return -math.lgamma(k) - gap * (k - 1)
 
-
-def test_the_symmetric_start_is_the_uniform_point_at_every_size():
-    a = agent(symmetric_start=True)
+@pytest.mark.parametrize("policy", SET_POLICIES)
+def test_the_symmetric_start_is_the_uniform_point_at_every_size(policy):
+    a = agent(symmetric_start=True, policy=policy)
     for n in (2, 5):
         np.testing.assert_allclose(a.act(set_obs(4, n), deterministic=True)[:, :n], 1 / n,
                                    rtol=1e-6)  # fmt: skip
+    # and its entropy meets the initial target at K = 4 (per free dimension, the schedule's gap)
+    obs = torch.as_tensor(set_obs(1, 4))
+    with torch.no_grad():
+        entropy = float(a.actor(obs[..., :-1], obs[..., -1] > 0.5).entropy()[0])
+    np.testing.assert_allclose(entropy, math_target(4, a.config.entropy.initial_gap, policy),
+                               rtol=1e-4)  # fmt: skip
 
 
 # -- train.py --arch set ----------------------------------------------------------------------
@@ -225,6 +233,15 @@ def test_a_set_run_trains_on_mixed_sizes_and_evaluates_each(trained):
     )
     agent_, features, _ = load_policy(trained / "last.pt")
     assert isinstance(agent_, SetSACAgent) and features.uav_dim == agent_.uav_dim
+
+
+def test_a_gaussian_softmax_set_run_trains_and_flies_another_fleet_size(tmp_path):
+    run = set_run(tmp_path / "gs", 40, "--sac.policy", "gaussian-softmax")
+    agent_, _, _ = load_policy(run / "last.pt")
+    assert isinstance(agent_, SetSACAgent) and agent_.config.policy == "gaussian-softmax"
+    policy = AllocatorPolicy.from_checkpoint(run / "last.pt", fleet_size=5)
+    result = evaluate({"set": policy}, fleet_size=5, max_distance=200.0, episodes=2, seed=0)
+    assert result.summary("set").mean > 0
 
 
 def test_two_seeded_set_runs_are_identical_and_a_resume_continues_exactly(tmp_path):

@@ -42,6 +42,20 @@ def test_v1_observations_rebuilt_from_the_batch_are_the_envs(n):
     assert seen_down and env.num_moves == env.horizon
 
 
+@pytest.mark.parametrize("n", [4, 8])
+def test_v1_states_rebuilt_from_the_batch_are_the_envs(n):
+    """What CentralFleetPolicy feeds the centralized learner is the env's state(), bit for bit."""
+    env = uav_fleet_v1.parallel_env(**common.SCENARIOS[f"v1-maintenance-n{n}"].env_kwargs())
+    env.reset(seed=4)
+    rng = np.random.default_rng(2)
+    seen_down = False
+    while env.agents:
+        np.testing.assert_array_equal(common.v1_state(env.sim)[0], env.state())
+        seen_down |= not env.sim.up.all()
+        env.step({a: np.array([rng.random(), rng.random() < 0.1], np.float32) for a in env.agents})
+    assert seen_down
+
+
 def test_v0_observations_rebuilt_from_the_batch_are_the_envs():
     env = uav_fleet_v0.parallel_env(**common.SCENARIOS["v0-n4"].env_kwargs())
     obs, _ = env.reset(seed=5)
@@ -109,6 +123,42 @@ def test_logit_adapter_is_the_logit_env_v1():
             np.testing.assert_allclose(share[flew], np.exp(clipped) / np.exp(clipped).sum())
         requested = np.array([infos[a]["maintenance_requested"] for a in env.possible_agents])
         np.testing.assert_array_equal(requested, req[0])
+        flew_some |= bool(flew.all())
+        down_some |= not flew.all()
+    assert flew_some and down_some
+
+
+@pytest.mark.parametrize("encoding", ["weight", "logit"])
+def test_central_fleet_adapter_is_the_centralized_v1_env(encoding):
+    """SAC's v1 adapter sees the centralized env's observation and makes its shares and requests
+    of the same flat action, through maintenance and repairs."""
+    import gymnasium as gym
+
+    from baselines.availability import AvailabilityObservation
+
+    sc = common.SCENARIOS["v1-maintenance-n4"]
+    kw = sc.env_kwargs(action_encoding=encoding)
+    del kw["agent_death"]
+    env = gym.make("uav_fleet/MaintainedFleetAllocation-v0", **kw)
+    rng = np.random.default_rng(1)
+    obs, _ = env.reset(seed=6)
+    done = flew_some = down_some = False
+    while not done:
+        x = rng.uniform(-1, 6, 8) if encoding == "logit" else rng.uniform(-0.2, 1.2, 8)
+        x[4:] = rng.random(4) < 0.05  # rare requests, so that the fleet flies
+        sim = env.unwrapped.fleet_env.sim
+        np.testing.assert_array_equal(common.v1_state(sim)[0], obs)
+        policy = common.CentralFleetPolicy(lambda s, x=x: x[None], "x", encoding)
+        w, req = policy.act(AvailabilityObservation.of(sim))
+        obs, _, terminated, truncated, info = env.step(np.clip(x, env.action_space.low,
+                                                               env.action_space.high))  # fmt: skip
+        done = terminated or truncated
+        flew = info["flew"]
+        if flew.any():
+            mine = np.where(flew, w[0], 0.0)
+            mine = mine / mine.sum() if mine.sum() > 0 else flew / flew.sum()  # all 0: equal
+            np.testing.assert_allclose(info["share"], mine, rtol=1e-12, atol=1e-15)
+        np.testing.assert_array_equal(info["maintenance_requested"], req[0])
         flew_some |= bool(flew.all())
         down_some |= not flew.all()
     assert flew_some and down_some
@@ -203,24 +253,87 @@ def test_learner_command_line_errors(learner, tmp_path, capsys):
     assert exists.read_text() == "{}" and not Path(out).exists()
 
 
-def test_sac_refuses_v1_with_the_reason(tmp_path, capsys):
-    pytest.importorskip("stable_baselines3", reason="stable-baselines3 not installed")
-    args = ["--scenario", "v1-maintenance-n4", "--out", str(tmp_path / "c.json")]
-    assert "no centralized Gymnasium view" in _errors("benchmarks.marl.sac_sb3", args, capsys)
+def test_run_table_default_learners():
+    """RLlib lives in its own venv: the default table (the integ venv, no ray) leaves it out
+    unless ``--python ppo_rllib=PATH`` gives its interpreter."""
+    assert run_table.LEARNERS["ppo_rllib"].library == "ray.rllib"
+    default = run_table.default_learners({})
+    assert "ppo_rllib" not in default and {"ippo_sb3", "mappo_torchrl", "sac_sb3"} <= set(default)
+    with_rllib = run_table.default_learners(run_table.parse_python(["ppo_rllib=/x/python"]))
+    assert set(with_rllib) == {*default, "ppo_rllib"}
+
+
+def test_rllib_adapter_is_rllibs_own_inference():
+    """ppo_rllib's harness adapter gives, on the observations RLlib's env runner saw, exactly the
+    actions RLlib's deterministic inference (``explore=False``) computed, clipped to the Box as
+    its connector does; the module it reads holds the learner's policy."""
+    pytest.importorskip("ray.rllib", reason="RLlib not installed (the rllib venv)")
+    import argparse
+
+    import ray
+    from ray.tune.registry import register_env
+
+    from benchmarks.marl import ppo_rllib
+
+    sc = common.SCENARIOS["v1-maintenance-n4"]
+    args = argparse.Namespace(steps=256, train_batch=256, num_envs=2, seed=0,
+                              action_encoding="logit")  # fmt: skip
+    register_env(ppo_rllib.ENV_NAME, ppo_rllib.env_creator)
+    config, hyper = ppo_rllib.build_config(args, sc)
+    assert (hyper["normalize_actions"], hyper["clip_actions"]) == (False, True)
+    started = not ray.is_initialized()
+    if started:
+        ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+    try:
+        algo = config.build_algo()
+        algo.train()
+        module = algo.get_module(ppo_rllib.MODULE_ID)
+        learned = algo.learner_group.get_weights()[ppo_rllib.MODULE_ID]
+        # the policy's parameters (the env runner's critic is not synced: inference only)
+        policy_keys = [k for k in module.get_state() if k.startswith(("encoder.actor", "pi."))]
+        assert len(policy_keys) >= 4
+        for k in policy_keys:
+            np.testing.assert_array_equal(module.get_state()[k], learned[k])
+        space = ppo_rllib.env_creator(config.env_config).action_space["uav_0"]
+        assert space.low.tolist() == [-5.0, 0.0] and space.high.tolist() == [5.0, 1.0]
+        act = ppo_rllib.module_act(module, space, False, True)
+        clipped = 0
+        for episode in algo.env_runner.sample(num_episodes=1, explore=False):
+            for sa in episode.agent_episodes.values():
+                obs = np.asarray(sa.get_observations(slice(0, len(sa))))
+                raw = np.asarray(sa.get_actions())
+                sent = np.clip(raw, space.low, space.high)
+                np.testing.assert_array_equal(act(obs), sent)
+                clipped += int((raw != sent).sum())
+        assert clipped > 0  # the clipping was exercised
+        algo.stop()
+    finally:
+        if started:
+            ray.shutdown()
 
 
 # -- the reduced table, end to end ------------------------------------------------------------
-def _available() -> list[str]:
-    import importlib.util
+def _importable(lib: str) -> bool:
+    """``lib`` imports (a ``ray.rllib`` that ``ray[tune]`` ships without RLlib's dependencies,
+    the core environment's, does not; ``find_spec`` would find it)."""
+    import importlib
 
-    return [n for n, lib in LIBRARY.items() if importlib.util.find_spec(lib) is not None]
+    try:
+        importlib.import_module(lib)
+    except ImportError:
+        return False
+    return True
+
+
+def _available() -> list[str]:
+    return [n for n, lib in LIBRARY.items() if _importable(lib)]
 
 
 @pytest.fixture(scope="module")
 def reduced(tmp_path_factory):
     learners = _available()
     if not learners:
-        pytest.skip("no learning library installed (stable-baselines3, torchrl)")
+        pytest.skip("no learning library installed (stable-baselines3, torchrl, RLlib)")
     runs = tmp_path_factory.mktemp("marl")
     out = runs / "table.json"
     argv = ["--reduced", "--learners", *learners, "--runs-dir", str(runs), "--out", str(out),
@@ -280,3 +393,22 @@ def test_markdown_table_names_every_row(reduced):
     text = run_table.markdown(json.loads(out.read_text()))
     for name in [*learners, "equal", "oracle", "equal+rtf", "oracle+life10"]:
         assert f"| {name} |" in text
+
+
+def test_rllib_cell_is_reproducible(reduced, tmp_path):
+    """The same command gives the same policy: RLlib's seed, and ``PYTHONHASHSEED`` fixed by the
+    script (RLlib batches agents in the order of sets of their string ids)."""
+    learners, runs, _, _ = reduced
+    if "ppo_rllib" not in learners:
+        pytest.skip("RLlib not installed (the rllib venv)")
+    sc = "v1-maintenance-n4"
+    first = json.loads(run_table.cell_path(runs, "ppo_rllib", sc, 0).read_text())
+    out = tmp_path / "again.json"
+    steps = str(run_table.LEARNERS["ppo_rllib"].reduced_steps)
+    done = _cli("benchmarks.marl.ppo_rllib", "--scenario", sc, "--steps", steps, "--episodes", "6",
+                "--out", str(out))  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    again = json.loads(out.read_text())
+    assert again["config"]["pythonhashseed"] == first["config"]["pythonhashseed"] == "0"
+    assert again["env_steps"] == first["env_steps"]
+    assert again["evaluation"]["policies"] == first["evaluation"]["policies"]

@@ -3,6 +3,7 @@
 - ``uav_fleet_v0``: the multi-agent PettingZoo env (one agent per UAV).
 - ``uav_fleet_v1``: the same fleet with failures, repairs and preventive maintenance.
 - ``UAVFleetAllocationEnv``: the centralized single-agent Gymnasium view of the same fleet.
+- ``MaintainedFleetAllocationEnv``: the centralized single-agent Gymnasium view of v1's fleet.
 - ``SimplexRegressionEnv``: the paper's simplex regression task.
 - ``core``: the vectorised numpy simulator underneath all of them.
 """
@@ -13,11 +14,13 @@ import pettingzoo
 from . import uav_fleet_v0, uav_fleet_v1
 from .allocation_env import UAVFleetAllocationEnv
 from .core import DegradationParams, FleetSimulator, MissionParams, episode_seeds
+from .maintained_allocation_env import MaintainedFleetAllocationEnv
 
 __version__ = "0.1.0"
 __all__ = [
     "DegradationParams",
     "FleetSimulator",
+    "MaintainedFleetAllocationEnv",
     "MissionParams",
     "UAVFleetAllocationEnv",
     "__version__",
@@ -31,6 +34,11 @@ _GYM_IDS = {
     "uav_fleet/UAVFleetAllocation-v0": (
         "uav_fleet_env.allocation_env:UAVFleetAllocationEnv",
         "uav_fleet_env.batched.allocation_vector:make_allocation_vec_env",
+    ),
+    # its own name, not UAVFleetAllocation-v1: Gymnasium would read that as v0's successor
+    "uav_fleet/MaintainedFleetAllocation-v0": (
+        "uav_fleet_env.maintained_allocation_env:MaintainedFleetAllocationEnv",
+        None,
     ),
     "uav_fleet/SimplexRegression-v0": (
         "uav_fleet_env.simplex_regression:SimplexRegressionEnv",

@@ -191,6 +191,19 @@ def v1_agent_observations(sim: MaintainedFleets) -> np.ndarray:
     return out
 
 
+def v1_state(sim: MaintainedFleets) -> np.ndarray:
+    """(B, N (C + 2) + 5) float32: every fleet's ``uav_fleet_v1`` ``state()`` (the observation
+    of ``uav_fleet/MaintainedFleetAllocation-v0``): healths, availability, missions until back,
+    then the hangar occupancy, queued repairs, upcoming hover and cruise and missions elapsed."""
+    own = v1_agent_observations(sim)  # the same features, per UAV, in the same float64 steps
+    b, n, _ = own.shape
+    c = sim.n_components
+    team = own[:, 0, [c + 4, c + 5, c, c + 1, c + 6]]
+    return np.concatenate(
+        [own[:, :, :c].reshape(b, n * c), own[:, :, c + 2], own[:, :, c + 3], team], axis=1
+    )
+
+
 class ActionStats:
     """How often the learner's deterministic share actions sit on the Box's bounds (``low``,
     ``high``): with weights, all at 0 is the env's equal split, all at 1 too (a policy can hide
@@ -288,6 +301,27 @@ class SharedAgentFleetPolicy(FleetPolicy):
         a = _shared_actions(self.act_fn, v1_agent_observations(obs.sim), 2, self.encoding)
         self.stats.add(a[~obs.sim.done][..., 0])
         return actions_to_weights(a[..., 0], self.encoding), a[..., 1] > 0.5
+
+
+class CentralFleetPolicy(FleetPolicy):
+    """A centralized controller on ``uav_fleet/MaintainedFleetAllocation-v0`` (SAC) as a v1 harness
+    policy: the flat action ``[w_0..w_{N-1}, m_0..m_{N-1}]`` from the fleet's ``state()``, the
+    share actions decoded as the env decodes them, a request iff ``m_i > 0.5``."""
+
+    def __init__(self, act: ActFn, name: str, encoding: str = "weight") -> None:
+        self.act_fn = act
+        self.name = name
+        self.encoding = encoding
+        self.stats = ActionStats(encoding)
+
+    def act(self, obs: AvailabilityObservation) -> tuple[np.ndarray, np.ndarray]:
+        n = obs.sim.up.shape[1]
+        a = np.asarray(self.act_fn(v1_state(obs.sim)), dtype=np.float64).reshape(-1, 2, n)
+        if not np.isfinite(a).all():
+            raise ValueError("the learner returned NaN or inf actions")
+        w = np.clip(a[:, 0], *share_bounds(self.encoding))
+        self.stats.add(w[~obs.sim.done])
+        return actions_to_weights(w, self.encoding), np.clip(a[:, 1], 0.0, 1.0) > 0.5
 
 
 # -- evaluation and score -------------------------------------------------------------------------

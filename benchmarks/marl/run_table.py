@@ -6,12 +6,16 @@ markdown table.
 
 Each cell is one subprocess ``python -m benchmarks.marl.<learner> ... --out
 <runs-dir>/<learner>/<scenario>-s<seed>.json``, run with the interpreter of ``--python
-LEARNER=PATH`` (default: this one; RLlib lives in its own environment). A cell whose JSON exists
-is not run again, so an interrupted table resumes where it stopped. The aggregate (``--out``)
-holds, per learner and scenario, the seeds' scores and metrics with their mean and 95 % t
-interval over seeds (:func:`baselines.stats.mean_ci`), the environment steps and wall times of
-every run, and every baseline (and the pretrained allocator on v0) evaluated by the same harness
-on the same episodes. Cells a learner cannot run are listed with the reason.
+LEARNER=PATH`` (default: this one; RLlib lives in its own environment). The default
+``--learners`` are those of this interpreter's environment (``ippo_sb3``, ``mappo_torchrl``,
+``sac_sb3``: the integ venv), plus ``ppo_rllib`` when ``--python ppo_rllib=PATH`` names its
+interpreter (``.venvs/rllib/bin/python``); ``--learners ppo_rllib`` runs it with this one (the
+rllib venv). A cell whose JSON exists is not run again, so an interrupted table resumes where it
+stopped. The aggregate (``--out``) holds, per learner and scenario, the seeds' scores and metrics
+with their mean and 95 % t interval over seeds (:func:`baselines.stats.mean_ci`), the environment
+steps and wall times of every run, and every baseline (and the pretrained allocator on v0)
+evaluated by the same harness on the same episodes. Cells a learner cannot run are listed with
+the reason.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ import shlex
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -43,26 +47,22 @@ class Learner:
     full_steps: int
     reduced_steps: int
     library: str
+    """The module the learner needs (``ray.rllib``: ``ray[tune]`` alone is not RLlib)."""
     not_run: dict[str, str] = field(default_factory=dict)
     """scenario -> why the learner cannot run it."""
+    default: bool = True
+    """In the default ``--learners``; False (RLlib, its own venv): only when ``--learners`` or
+    ``--python NAME=PATH`` names it, so that the default table runs where ray is missing."""
 
 
-NO_V1_VIEW = (
-    "uav_fleet_v1 has no centralized Gymnasium view (uav_fleet/UAVFleetAllocation-v0 is v0's); "
-    "SB3's SAC is single-agent"
-)
 LEARNERS: dict[str, Learner] = {
     lr.name: lr
     for lr in (
         Learner("ippo_sb3", "benchmarks.marl.ippo_sb3", 1_000_000, 2_048, "stable_baselines3"),
-        Learner("mappo_torchrl", "benchmarks.marl.mappo_torchrl", 150_000, 400, "torchrl"),
+        Learner("mappo_torchrl", "benchmarks.marl.mappo_torchrl", 50_000, 400, "torchrl"),
+        Learner("sac_sb3", "benchmarks.marl.sac_sb3", 15_000, 300, "stable_baselines3"),
         Learner(
-            "sac_sb3",
-            "benchmarks.marl.sac_sb3",
-            40_000,
-            300,
-            "stable_baselines3",
-            not_run={"v1-maintenance-n4": NO_V1_VIEW, "v1-maintenance-n8": NO_V1_VIEW},
+            "ppo_rllib", "benchmarks.marl.ppo_rllib", 500_000, 1_024, "ray.rllib", default=False
         ),
     )
 }
@@ -96,6 +96,22 @@ def run_cell(
         return out, f"exit status {done.returncode}: {tail}"
     print(" ", done.stdout.strip().splitlines()[-1] if done.stdout.strip() else "done", flush=True)
     return out, None
+
+
+def cell_mismatch(record: dict[str, Any], steps: int, args: argparse.Namespace) -> str | None:
+    """Why an existing cell does not belong in this table (None if it does): another evaluation,
+    budget or action encoding than the table's."""
+    ev = record["evaluation"]
+    if (ev["episodes"], ev["seed"]) != (args.episodes, args.eval_seed):
+        return f"evaluated on {ev['episodes']} episodes of seed {ev['seed']}, not this table's"
+    ran = shlex.split(record["command"])
+    budget = int(ran[ran.index("--steps") + 1]) if "--steps" in ran else None
+    if budget != steps:
+        return f"trained with --steps {budget}, not this table's {steps} (--steps-scale)"
+    enc = record["config"].get("action_encoding", "weight")  # record version 1: weights
+    if enc != args.action_encoding:
+        return f"trained with --action-encoding {enc}, not this table's {args.action_encoding}"
+    return None
 
 
 def baseline_rows(scenario: common.Scenario, episodes: int, seed: int) -> dict[str, Any]:
@@ -161,9 +177,8 @@ def markdown(doc: dict[str, Any]) -> str:
             lo, hi = s["ci95"]
             ci = f" [{fmt(lo, 2)}, {fmt(hi, 2)}]" if lo is not None else ""
             digits = 0 if cell["metric"] == "return" else 1
-            cells.append(
-                f"{s['mean']:+.2f}{ci} ({m['mean']:.{digits}f}; {len(cell['seeds'])} seeds)"
-            )
+            n = len(cell["seeds"])
+            cells.append(f"{s['mean']:+.2f}{ci} ({m['mean']:.{digits}f}; {n} seed{'s' * (n > 1)})")
         lines.append("| " + " | ".join([learner, *cells]) + " |")
     names: list[str] = []
     for sc in scenarios:
@@ -196,11 +211,19 @@ def parse_python(values: Sequence[str]) -> dict[str, str]:
     return out
 
 
+def default_learners(pythons: Mapping[str, str]) -> list[str]:
+    """``--learners`` when not given: every learner of this interpreter's environment, and every
+    learner ``--python`` gives an interpreter (``ppo_rllib``: the rllib venv's)."""
+    return [n for n, lr in LEARNERS.items() if lr.default or n in pythons]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    p.add_argument("--learners", nargs="+", default=list(LEARNERS), choices=list(LEARNERS))
+    p.add_argument("--learners", nargs="+", default=None, choices=list(LEARNERS),
+                   help="default: " + " ".join(default_learners({}))
+                   + " and every learner --python names")  # fmt: skip
     p.add_argument("--scenarios", nargs="+", default=list(common.SCENARIOS),
                    choices=list(common.SCENARIOS))  # fmt: skip
     p.add_argument("--seeds", nargs="+", type=int, default=None, help="default 0 1 2 (reduced: 0)")
@@ -230,14 +253,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     if min(args.seeds) < 0 or args.episodes < 1 or args.steps_scale <= 0 or args.eval_seed < 0:
         p.error("seeds and --eval-seed must be >= 0, --episodes >= 1, --steps-scale > 0")
     pythons = parse_python(args.python)
+    args.learners = args.learners or default_learners(pythons)
     t0 = time.perf_counter()
     cells: dict[str, dict[str, Any]] = {}
     not_run: dict[str, dict[str, str]] = {}
     for name in args.learners:
         learner = LEARNERS[name]
-        budget = learner.reduced_steps if reduced else learner.full_steps
-        steps = max(1, round(budget * args.steps_scale))
         for sc in args.scenarios:
+            budget = learner.reduced_steps if reduced else learner.full_steps
+            steps = max(1, round(budget * args.steps_scale))
             if sc in learner.not_run:
                 not_run.setdefault(name, {})[sc] = learner.not_run[sc]
                 continue
@@ -247,21 +271,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                                         steps, args)  # fmt: skip
                 if failed:
                     failures.append(f"seed {seed}: {failed}")
-                else:
-                    records.append(json.loads(path.read_text()))
-            for r in records:
-                ev = r["evaluation"]
-                if (ev["episodes"], ev["seed"]) != (args.episodes, args.eval_seed):
-                    p.error(
-                        f"{path}: evaluated on {ev['episodes']} episodes of seed {ev['seed']}, "
-                        "not this table's; delete it or pass its settings"
-                    )
-                enc = r["config"].get("action_encoding", "weight")  # record version 1: weights
-                if enc != args.action_encoding:
-                    p.error(
-                        f"{path}: trained with --action-encoding {enc}, not this table's "
-                        f"{args.action_encoding}; delete it or pass --action-encoding {enc}"
-                    )
+                    continue
+                record = json.loads(path.read_text())
+                mismatch = cell_mismatch(record, steps, args)
+                if mismatch:
+                    p.error(f"{path}: {mismatch}; move it away or pass its settings")
+                records.append(record)
             if failures:
                 not_run.setdefault(name, {})[sc] = "failed: " + " | ".join(failures)
             elif records:

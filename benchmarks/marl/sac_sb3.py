@@ -4,13 +4,14 @@
         --out runs/marl/sac_sb3/v0-n4-s0.json
 
 One controller sees the fleet's ``state()`` (every UAV's healths and the upcoming mission, in [0,
-1]) and outputs all N share actions (``uav_fleet/UAVFleetAllocation-v0``, SB3's tanh-squashed
-Gaussian rescaled to the Box: ``--action-encoding weight``, the default, share weights in [0, 1];
-``logit``, share logits in [-5, 5] whose softmax is the allocation); rewards are scaled by 0.01
-(``TransformReward``: ~1 per mission, so that SAC's entropy term is not negligible). ``--steps``
-counts environment steps (missions). uav_fleet_v1 has no centralized Gymnasium view: its scenarios
-are refused (the table marks them not run). The evaluation is the harness's
-(:mod:`benchmarks.marl.common`), with deterministic actions (the squashed mean).
+1]; on v1 also every UAV's availability and the hangar) and outputs all N share actions
+(``uav_fleet/UAVFleetAllocation-v0``; on v1 ``uav_fleet/MaintainedFleetAllocation-v0``, the N
+shares then the N maintenance requests), SB3's tanh-squashed Gaussian rescaled to the Box
+(``--action-encoding weight``, the default, share weights in [0, 1]; ``logit``, share logits in
+[-5, 5] whose softmax is the allocation); rewards are scaled by 0.01 (``TransformReward``: ~1 per
+mission, so that SAC's entropy term is not negligible). ``--steps`` counts environment steps
+(missions). The evaluation is the harness's (:mod:`benchmarks.marl.common`), with deterministic
+actions (the squashed mean).
 """
 
 from __future__ import annotations
@@ -30,15 +31,15 @@ LEARNER = "sac_sb3"
 DEFAULT_STEPS = 40_000
 """Missions of a full-budget run; docs/marl_benchmark.md times it."""
 REWARD_SCALE = 0.01
-NOT_V1 = (
-    "uav_fleet_v1 has no centralized Gymnasium view (uav_fleet/UAVFleetAllocation-v0 is v0's); "
-    "SB3's SAC is single-agent"
-)
 
 
 def make_env(scenario: common.Scenario, action_encoding: str = "weight") -> gym.Env:
     kw = scenario.env_kwargs(action_encoding=action_encoding)
-    env = gym.make("uav_fleet/UAVFleetAllocation-v0", **kw)
+    if scenario.is_v1:
+        del kw["agent_death"]  # the centralized view is v1's "mask" env seen by one agent
+        env = gym.make("uav_fleet/MaintainedFleetAllocation-v0", **kw)
+    else:
+        env = gym.make("uav_fleet/UAVFleetAllocation-v0", **kw)
     return gym.wrappers.TransformReward(env, lambda r: REWARD_SCALE * r)
 
 
@@ -47,8 +48,6 @@ def main(argv: Sequence[str] | None = None) -> dict:
     p.add_argument("--learning-starts", type=int, default=1000, help="random steps first (1000)")
     args = p.parse_args(argv)
     scenario = common.check_args(p, args)
-    if scenario.is_v1:
-        p.error(f"--scenario {scenario.name}: {NOT_V1}")
     if args.learning_starts < 0:
         p.error("--learning-starts must be >= 0")
     return run(args, scenario, argv)
@@ -75,14 +74,13 @@ def run(args: argparse.Namespace, scenario: common.Scenario, argv: Sequence[str]
 
     def act(state: np.ndarray) -> np.ndarray:
         a, _ = model.predict(state, deterministic=True)
-        return np.asarray(a).reshape(len(state), scenario.n_uavs)
+        return np.asarray(a).reshape(len(state), -1)
 
+    central = common.CentralFleetPolicy if scenario.is_v1 else common.CentralPolicy
     evaluation = common.evaluate_policies(
-        scenario,
-        {LEARNER: common.CentralPolicy(act, LEARNER, enc)},
-        args.episodes,
-        args.eval_seed,
+        scenario, {LEARNER: central(act, LEARNER, enc)}, args.episodes, args.eval_seed
     )
+    v1 = scenario.is_v1
     record = common.cell_record(
         learner=LEARNER,
         library="stable-baselines3 SAC",
@@ -94,10 +92,17 @@ def run(args: argparse.Namespace, scenario: common.Scenario, argv: Sequence[str]
         evaluation=evaluation,
         command=common.command_line("benchmarks.marl.sac_sb3", argv),
         config={"reward_scale": REWARD_SCALE, "action_encoding": enc, **hyper},
-        observation="the fleet's state(): N C healths + upcoming hover and cruise (N C + 2)",
-        action=f"all N share {'logits, softmax' if enc == 'logit' else 'weights'}, "
-        "tanh-squashed Gaussian rescaled to the Box",
-        reward=f"mission distance x {REWARD_SCALE} (TransformReward)",
+        observation="the fleet's state(): "
+        + (
+            "N (C + 2) + 5: healths, availability, missions until back, hangar, mission, time"
+            if v1
+            else "N C healths + upcoming hover and cruise (N C + 2)"
+        ),
+        action=f"all N share {'logits, softmax' if enc == 'logit' else 'weights'}"
+        + (" then all N maintenance requests (> 0.5)" if v1 else "")
+        + ", tanh-squashed Gaussian rescaled to the Box",
+        reward=f"{'the team reward' if v1 else 'mission distance'} x {REWARD_SCALE} "
+        "(TransformReward)",
         versions=common.library_versions("stable-baselines3"),
     )
     common.write_new(args.out, record)

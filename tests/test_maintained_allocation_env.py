@@ -189,6 +189,30 @@ def test_bad_actions_raise_value_error_naming_it(action, match):
     assert env.num_moves == 0
 
 
+def test_a_down_uavs_pair_is_validated_before_it_is_ignored():
+    env = MaintainedFleetAllocationEnv(**BUSY)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(BUSY["horizon"]):
+        _, _, terminated, truncated, info = env.step(_random_action(rng, BUSY["n_uavs"]))
+        assert not (terminated or truncated), "no UAV went down in a whole episode"
+        if not info["up"].all():
+            break
+    down = int(np.flatnonzero(~info["up"])[0])
+    action = np.ones(2 * BUSY["n_uavs"])
+    action[down] = np.nan
+    moves = env.num_moves
+    with pytest.raises(ValueError, match=rf"share weight for uav_{down}: nan is NaN"):
+        env.step(action)
+    assert env.num_moves == moves
+
+
+@pytest.mark.filterwarnings("ignore:.*symmetric and normalized space")
+def test_stable_baselines3_check_env():
+    checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    checker.check_env(MaintainedFleetAllocationEnv(n_uavs=3), warn=True)
+
+
 @pytest.mark.parametrize(
     "action",
     [np.ones(6, bool), ["1"] * 6, np.ones(6, complex), [1.0] * 5 + [None], None, "abcdef"],

@@ -6,9 +6,12 @@ env's, the score's scale, the cell record's refusal to overwrite and the command
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
+import re
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -253,6 +256,96 @@ def test_learner_command_line_errors(learner, tmp_path, capsys):
     assert exists.read_text() == "{}" and not Path(out).exists()
 
 
+def test_run_table_refuses_to_replace_its_aggregate(tmp_path, capsys):
+    """An existing ``--out`` stops the table before any cell runs (no library needed)."""
+    out = tmp_path / "table.json"
+    out.write_text("{}")
+    argv = ["--reduced", "--learners", "sac_sb3", "--runs-dir", str(tmp_path / "runs"),
+            "--out", str(out)]  # fmt: skip
+    with pytest.raises(SystemExit) as stop:
+        run_table.main(argv)
+    assert stop.value.code == 2 and "pass --overwrite" in capsys.readouterr().err
+    assert out.read_text() == "{}" and not (tmp_path / "runs").exists()
+
+
+def _table_args(**kw) -> argparse.Namespace:
+    return argparse.Namespace(**{"episodes": 1000, "eval_seed": 0, "action_encoding": "weight",
+                                 **kw})  # fmt: skip
+
+
+def _record(learner: str, scenario: str, seed: int, args: list[str]) -> dict:
+    module = run_table.LEARNERS[learner].module
+    return {"learner": learner, "scenario": scenario, "seed": seed,
+            "command": shlex.join(["python", "-m", module, *args])}  # fmt: skip
+
+
+def test_cell_mismatch_accepts_only_the_tables_own_command():
+    """A cell joins the table only if its record is the one its path names and its command is
+    the table's, whatever its --out: another budget, evaluation, encoding or extra option (SAC's
+    random steps), a repeated --steps (argparse takes the last) or a missing one is refused."""
+    lr, table = run_table.LEARNERS["sac_sb3"], _table_args()
+    own = run_table.cell_args("v0-n4", 0, 15000, Path("elsewhere/x.json"), table)
+    assert run_table.cell_mismatch(_record("sac_sb3", "v0-n4", 0, own), lr, "v0-n4", 0, 15000,
+                                   table) is None  # fmt: skip
+    bad = {
+        "another budget": [*own[:5], "300", *own[6:]],
+        "repeated --steps": ["--steps", "300", *own],
+        "no --steps": own[:4] + own[6:],
+        "extra option": [*own, "--learning-starts", "14000"],
+        "other episodes": run_table.cell_args("v0-n4", 0, 15000, Path("x"), _table_args(
+            episodes=20)),
+        "other encoding": run_table.cell_args("v0-n4", 0, 15000, Path("x"), _table_args(
+            action_encoding="logit")),
+    }  # fmt: skip
+    for why, argv in bad.items():
+        msg = run_table.cell_mismatch(_record("sac_sb3", "v0-n4", 0, argv), lr, "v0-n4", 0, 15000,
+                                      table)  # fmt: skip
+        assert msg and "not by this table's" in msg, why
+    for ident in (("ippo_sb3", "v0-n4", 0), ("sac_sb3", "v0-n8", 0), ("sac_sb3", "v0-n4", 1)):
+        msg = run_table.cell_mismatch(_record(*ident, own), lr, "v0-n4", 0, 15000, table)
+        assert msg and "it is the record of" in msg, ident
+
+
+def test_run_table_checks_every_existing_cell_before_training(tmp_path, capsys):
+    """A foreign cell stops the table at once (exit status 2, its path and reason), before any
+    other cell runs; duplicate --seeds are refused (they would count twice in the interval)."""
+    runs, out = tmp_path / "runs", tmp_path / "table.json"
+    lr = run_table.LEARNERS["sac_sb3"]
+    cell = run_table.cell_path(runs, "sac_sb3", "v1-maintenance-n8", 0)
+    cell.parent.mkdir(parents=True)
+    foreign = run_table.cell_args("v1-maintenance-n8", 0, 1, cell,
+                                  _table_args(episodes=run_table.REDUCED_EPISODES))  # fmt: skip
+    cell.write_text(json.dumps(_record("sac_sb3", "v1-maintenance-n8", 0, foreign)))
+    argv = ["--reduced", "--learners", "sac_sb3", "--runs-dir", str(runs), "--out", str(out)]
+    with pytest.raises(SystemExit) as stop:
+        run_table.main(argv)
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and str(cell) in err and "not by this table's" in err
+    assert sorted(p.name for p in cell.parent.iterdir()) == [cell.name] and not out.exists()
+    assert lr.reduced_steps != 1
+    with pytest.raises(SystemExit) as stop:
+        run_table.main([*argv, "--seeds", "0", "1", "0"])
+    assert stop.value.code == 2 and "--seeds names [0] twice" in capsys.readouterr().err
+
+
+def test_baseline_rows_say_which_allocator_did_not_fly(monkeypatch):
+    def broken():
+        raise RuntimeError("no such checkpoint")
+
+    monkeypatch.setattr(run_table, "allocators", lambda scenario: {"broken": broken})
+    rows = run_table.baseline_rows(common.SCENARIOS["v0-n4"], 4, 0)
+    assert rows["notes"] == {"broken": "not evaluated: RuntimeError: no such checkpoint"}
+    assert "broken" not in rows["evaluation"]["policies"]
+
+
+def test_script_budgets_are_the_tables():
+    """Each learner script's default --steps is its full budget in the table (read from the
+    source: the scripts import libraries this environment may lack)."""
+    for lr in run_table.LEARNERS.values():
+        src = (REPO / (lr.module.replace(".", "/") + ".py")).read_text()
+        assert f"DEFAULT_STEPS = {lr.full_steps:_}\n" in src, lr.name
+
+
 def test_run_table_default_learners():
     """RLlib lives in its own venv: the default table (the integ venv, no ray) leaves it out
     unless ``--python ppo_rllib=PATH`` gives its interpreter."""
@@ -369,6 +462,7 @@ def test_reduced_table_records(reduced):
             base = doc["baselines"][sc_name]["evaluation"]["policies"]
             assert base[sc.zero][sc.metric] == ev["policies"][sc.zero][sc.metric]
             assert set(sc.baselines()) <= set(base)
+            assert not doc["baselines"][sc_name]["notes"]  # every pretrained allocator flew
             cell = doc["cells"][name][sc_name]
             assert cell["score"]["values"] == [rec["score"]] and cell["seeds"] == [0]
 
@@ -391,8 +485,13 @@ def test_reduced_table_resumes_and_cells_refuse_to_overwrite(reduced, capsys):
 def test_markdown_table_names_every_row(reduced):
     learners, _, out, _ = reduced
     text = run_table.markdown(json.loads(out.read_text()))
-    for name in [*learners, "equal", "oracle", "equal+rtf", "oracle+life10"]:
+    # our pretrained allocators sit next to the baselines: the MLP and set ones on v0, set on v1
+    for name in [*learners, "equal", "oracle", "equal+rtf", "oracle+life10", "allocator",
+                 "set allocator", "set+life10"]:  # fmt: skip
         assert f"| {name} |" in text
+    costs = run_table.costs_markdown(json.loads(out.read_text()))
+    for name in learners:
+        assert re.search(rf"\| {name} \| [\d,]+ steps; \d+ s \|", costs), costs
 
 
 def test_rllib_cell_is_reproducible(reduced, tmp_path):

@@ -1,7 +1,7 @@
 """IPPO: Stable-Baselines3 PPO with one policy shared by every UAV, then the paired harness.
 
     python -m benchmarks.marl.ippo_sb3 --scenario v0-n4 --seed 0 \
-        --out runs/marl/ippo_sb3/v0-n4-s0.json
+        --out runs/cells/ippo_sb3/v0-n4-s0.json
 
 Each UAV is one slot of an SB3 ``VecEnv`` (``num_fleets x N`` slots): on v0 the native batched vec
 env (``make_native_sb3_vec_env``: every fleet in one core call), on v1 the SuperSuit route
@@ -30,7 +30,7 @@ from benchmarks.marl import common
 
 LEARNER = "ippo_sb3"
 DEFAULT_STEPS = 1_000_000
-"""Missions (summed over the fleets) of a full-budget run; docs/marl_benchmark.md times it."""
+"""Missions (summed over the fleets) of a full-budget run (``run_table``'s budget)."""
 
 
 def make_venv(scenario: common.Scenario, num_fleets: int, action_encoding: str = "weight"):

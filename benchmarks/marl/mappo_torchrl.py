@@ -2,7 +2,7 @@
 paired harness.
 
     python -m benchmarks.marl.mappo_torchrl --scenario v0-n4 --seed 0 \
-        --out runs/marl/mappo_torchrl/v0-n4-s0.json
+        --out runs/cells/mappo_torchrl/v0-n4-s0.json
 
 The recipe of TorchRL's multi-agent PPO tutorial: ``PettingZooWrapper(return_state=True)`` (one
 group ``"uav"``), a ``MultiAgentMLP`` actor shared by every UAV (``share_params=True``,
@@ -14,7 +14,8 @@ availability and hangar too) and gives every UAV the same value. Rewards are sca
 (TorchRL's ``RewardScaling``: ~1 per mission). v1 runs with ``agent_death="mask"`` (a fixed agent
 set that ends together: TorchRL's defaults fit). ``--steps`` counts environment steps (missions;
 TorchRL's frames). The evaluation is the harness's (:mod:`benchmarks.marl.common`), with
-deterministic actions (the ``TanhNormal``'s mode).
+deterministic actions (TorchRL's deterministic sample of the ``TanhNormal``: the tanh of
+the Gaussian's mean, rescaled to the Box).
 """
 
 from __future__ import annotations
@@ -38,8 +39,8 @@ from torchrl.objectives import ClipPPOLoss, ValueEstimators
 from benchmarks.marl import common
 
 LEARNER = "mappo_torchrl"
-DEFAULT_STEPS = 150_000
-"""Missions of a full-budget run; docs/marl_benchmark.md times it."""
+DEFAULT_STEPS = 50_000
+"""Missions of a full-budget run (``run_table``'s budget); docs/marl_benchmark.md times it."""
 REWARD_SCALE = 0.01
 GROUP = "uav"
 

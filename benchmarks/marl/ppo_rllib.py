@@ -2,7 +2,7 @@
 harness.
 
     python -m benchmarks.marl.ppo_rllib --scenario v0-n4 --seed 0 \
-        --out runs/marl/ppo_rllib/v0-n4-s0.json
+        --out runs/cells/ppo_rllib/v0-n4-s0.json
 
 In the RLlib venv (``.venvs/rllib``: RLlib pins gymnasium 1.2.2, docs/integrations.md). The
 recipe of ``examples/rllib_ppo.py``: the PettingZoo ParallelEnv (v1 with ``agent_death="mask"``:

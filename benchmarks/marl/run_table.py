@@ -11,9 +11,10 @@ LEARNER=PATH`` (default: this one; RLlib lives in its own environment). The defa
 ``sac_sb3``: the integ venv), plus ``ppo_rllib`` when ``--python ppo_rllib=PATH`` names its
 interpreter (``.venvs/rllib/bin/python``); ``--learners ppo_rllib`` runs it with this one (the
 rllib venv). A cell whose JSON exists is not run again, so an interrupted table resumes where it
-stopped. The aggregate (``--out``) holds, per learner and scenario, the seeds' scores and metrics
-with their mean and 95 % t interval over seeds (:func:`baselines.stats.mean_ci`), the environment
-steps and wall times of every run, and every baseline (and the pretrained allocator on v0)
+stopped. The aggregate (``--out``; an existing one is refused before any cell runs, unless
+``--overwrite``) holds, per learner and scenario, the seeds' scores and metrics with their mean
+and 95 % t interval over seeds (:func:`baselines.stats.mean_ci`), the environment steps and wall
+times of every run, and every baseline and our pretrained allocators (:func:`allocators`),
 evaluated by the same harness on the same episodes. Cells a learner cannot run are listed with
 the reason.
 """
@@ -33,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from baselines.availability import make_fleet_policy
+from baselines.evaluate import output_problem
 from baselines.registry import make_policies
 from baselines.stats import mean_ci
 from benchmarks.marl import common
@@ -66,12 +68,23 @@ LEARNERS: dict[str, Learner] = {
         ),
     )
 }
+SET = "uav_fleet_v0-set"
+"""The pretrained set allocator (issue 17: one policy for every fleet size and for v1)."""
 REDUCED_EPISODES = 20
 FULL_SEEDS = (0, 1, 2)
 
 
 def cell_path(runs: Path, learner: str, scenario: str, seed: int) -> Path:
     return runs / learner / f"{scenario}-s{seed}.json"
+
+
+def cell_args(
+    scenario: str, seed: int, steps: int, out: Path, args: argparse.Namespace
+) -> list[str]:
+    """The arguments of the table's command for one cell (after ``python -m <module>``)."""
+    return ["--scenario", scenario, "--seed", str(seed), "--steps", str(steps),
+            "--episodes", str(args.episodes), "--eval-seed", str(args.eval_seed),
+            "--out", str(out), "--action-encoding", args.action_encoding]  # fmt: skip
 
 
 def run_cell(
@@ -81,15 +94,13 @@ def run_cell(
     out = cell_path(args.runs_dir, learner.name, scenario, seed)
     if out.exists():
         return out, None
-    cmd = [python, "-m", learner.module, "--scenario", scenario, "--seed", str(seed),
-           "--steps", str(steps), "--episodes", str(args.episodes),
-           "--eval-seed", str(args.eval_seed), "--out", str(out),
-           "--action-encoding", args.action_encoding]  # fmt: skip
+    cmd = [python, "-m", learner.module, *cell_args(scenario, seed, steps, out, args)]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO),
            os.environ.get("PYTHONPATH")]))}  # fmt: skip
     print("$", shlex.join(cmd), flush=True)
     t0 = time.perf_counter()
-    done = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True)
+    # in the driver's directory, so that a relative --runs-dir means the same to both
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True)
     if done.returncode != 0:
         tail = "\n".join(done.stderr.strip().splitlines()[-5:])
         print(f"  FAILED ({done.returncode}) after {time.perf_counter() - t0:.0f} s:\n{tail}")
@@ -98,38 +109,60 @@ def run_cell(
     return out, None
 
 
-def cell_mismatch(record: dict[str, Any], steps: int, args: argparse.Namespace) -> str | None:
-    """Why an existing cell does not belong in this table (None if it does): another evaluation,
-    budget or action encoding than the table's."""
-    ev = record["evaluation"]
-    if (ev["episodes"], ev["seed"]) != (args.episodes, args.eval_seed):
-        return f"evaluated on {ev['episodes']} episodes of seed {ev['seed']}, not this table's"
+def without_out(argv: list[str]) -> list[str]:
+    i = argv.index("--out") if "--out" in argv else len(argv)
+    return argv[:i] + argv[i + 2 :]
+
+
+def cell_mismatch(
+    record: dict[str, Any], learner: Learner, scenario: str, seed: int, steps: int,
+    args: argparse.Namespace,
+) -> str | None:  # fmt: skip
+    """Why an existing cell does not belong in this table (None if it does): a record of another
+    learner, scenario or seed than its path says, or one whose command is not the table's (another
+    budget, evaluation, encoding or any other option; where it was written aside)."""
+    ident = (record.get("learner"), record.get("scenario"), record.get("seed"))
+    if ident != (learner.name, scenario, seed):
+        return f"it is the record of {ident}, not of {(learner.name, scenario, seed)}"
     ran = shlex.split(record["command"])
-    budget = int(ran[ran.index("--steps") + 1]) if "--steps" in ran else None
-    if budget != steps:
-        return f"trained with --steps {budget}, not this table's {steps} (--steps-scale)"
-    enc = record["config"].get("action_encoding", "weight")  # record version 1: weights
-    if enc != args.action_encoding:
-        return f"trained with --action-encoding {enc}, not this table's {args.action_encoding}"
+    expected = ["python", "-m", learner.module, *cell_args(scenario, seed, steps, Path(), args)]
+    if without_out(ran) != without_out(expected):
+        return (
+            f"it was made by `{record['command']}`, not by this table's "
+            f"`{shlex.join(without_out(expected))} --out ...` (another --steps, --episodes, "
+            "--eval-seed, --action-encoding or option)"
+        )
     return None
 
 
+def allocators(scenario: common.Scenario) -> dict[str, Any]:
+    """Our pretrained allocators for the scenario (name -> constructor): on v0 the residual MLP
+    of that fleet size and the set allocator; on v1 the set allocator's shares with the
+    ``life10`` maintenance rule (``set+life10``: against ``wear_aware+life10`` the allocation is
+    the only difference)."""
+    from allocator.policy import AllocatorPolicy, SetFleetPolicy
+
+    n = scenario.n_uavs
+    if scenario.is_v1:
+        return {"set+life10": lambda: SetFleetPolicy(AllocatorPolicy.from_pretrained(SET, n))}
+    return {
+        "allocator": lambda: AllocatorPolicy.from_pretrained(f"uav_fleet_v0-n{n}"),
+        "set allocator": lambda: AllocatorPolicy.from_pretrained(SET, n),
+    }
+
+
 def baseline_rows(scenario: common.Scenario, episodes: int, seed: int) -> dict[str, Any]:
-    """Every baseline (and, on v0, the pretrained allocator) on the cells' episodes."""
+    """Every baseline and our pretrained allocators on the cells' episodes."""
     names = scenario.baselines()
     policies: dict[str, Any] = (
         {n: make_fleet_policy(n) for n in names} if scenario.is_v1 else make_policies(names)
     )
     notes = {}
-    if not scenario.is_v1:
+    for name, make in allocators(scenario).items():
         try:
-            from allocator.policy import AllocatorPolicy
-
-            policies["allocator"] = AllocatorPolicy.from_pretrained(
-                f"uav_fleet_v0-n{scenario.n_uavs}"
-            )
+            policies[name] = make()
         except Exception as e:  # the table stands without it; say why it is missing
-            notes["allocator"] = f"not evaluated: {type(e).__name__}: {e}"
+            notes[name] = f"not evaluated: {type(e).__name__}: {e}"
     ev = common.evaluate_policies(scenario, policies, episodes, seed)
     return {"evaluation": ev, "notes": notes}
 
@@ -199,6 +232,25 @@ def markdown(doc: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def costs_markdown(doc: dict[str, Any]) -> str:
+    """Per learner and scenario: the environment steps of a run and the training wall time of
+    each seed's run (seconds, on the machine and load of the run)."""
+    scenarios = doc["config"]["scenarios"]
+    lines = ["| learner | " + " | ".join(scenarios) + " |", "|" + "---|" * (len(scenarios) + 1)]
+    for learner in doc["config"]["learners"]:
+        cells = []
+        for sc in scenarios:
+            cell = doc["cells"].get(learner, {}).get(sc)
+            if cell is None:
+                cells.append("-")
+                continue
+            steps = ", ".join(f"{s:,}" for s in sorted(set(cell["env_steps"])))
+            times = " / ".join(f"{t:.0f}" for t in cell["train_seconds"])
+            cells.append(f"{steps} steps; {times} s")
+        lines.append("| " + " | ".join([learner, *cells]) + " |")
+    return "\n".join(lines)
+
+
 def parse_python(values: Sequence[str]) -> dict[str, str]:
     out = {}
     for v in values:
@@ -236,6 +288,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=None,
                    help="aggregate (default results/marl_learners.json, reduced: "
                         "<runs-dir>/marl_learners.json)")  # fmt: skip
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     p.add_argument("--python", nargs="*", default=[], metavar="LEARNER=PATH")
     p.add_argument("--reduced", action="store_true", help="tiny budgets, one seed, 20 episodes")
     p.add_argument("--action-encoding", choices=common.ACTION_ENCODINGS,
@@ -252,35 +305,48 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     if min(args.seeds) < 0 or args.episodes < 1 or args.steps_scale <= 0 or args.eval_seed < 0:
         p.error("seeds and --eval-seed must be >= 0, --episodes >= 1, --steps-scale > 0")
+    for name in ("learners", "scenarios", "seeds"):
+        values = getattr(args, name) or []
+        if len(set(values)) != len(values):  # a seed twice would count twice in its interval
+            p.error(f"--{name} names {sorted({v for v in values if values.count(v) > 1})} twice")
+    problem = output_problem(args.out, args.overwrite)
+    if problem:  # before hours of cells, not after
+        p.error(f"--out {problem}")
     pythons = parse_python(args.python)
     args.learners = args.learners or default_learners(pythons)
-    t0 = time.perf_counter()
-    cells: dict[str, dict[str, Any]] = {}
+    plan = []  # (learner, scenario, steps), the cells of the runnable ones
     not_run: dict[str, dict[str, str]] = {}
     for name in args.learners:
         learner = LEARNERS[name]
+        budget = learner.reduced_steps if reduced else learner.full_steps
         for sc in args.scenarios:
-            budget = learner.reduced_steps if reduced else learner.full_steps
-            steps = max(1, round(budget * args.steps_scale))
             if sc in learner.not_run:
                 not_run.setdefault(name, {})[sc] = learner.not_run[sc]
-                continue
-            records, failures = [], []
-            for seed in args.seeds:
-                path, failed = run_cell(pythons.get(name, sys.executable), learner, sc, seed,
-                                        steps, args)  # fmt: skip
-                if failed:
-                    failures.append(f"seed {seed}: {failed}")
-                    continue
-                record = json.loads(path.read_text())
-                mismatch = cell_mismatch(record, steps, args)
+            else:
+                plan.append((learner, sc, max(1, round(budget * args.steps_scale))))
+    for learner, sc, steps in plan:  # every existing cell is checked before any cell trains
+        for seed in args.seeds:
+            path = cell_path(args.runs_dir, learner.name, sc, seed)
+            if path.exists():
+                mismatch = cell_mismatch(json.loads(path.read_text()), learner, sc, seed, steps,
+                                         args)  # fmt: skip
                 if mismatch:
                     p.error(f"{path}: {mismatch}; move it away or pass its settings")
-                records.append(record)
-            if failures:
-                not_run.setdefault(name, {})[sc] = "failed: " + " | ".join(failures)
-            elif records:
-                cells.setdefault(name, {})[sc] = aggregate(records)
+    t0 = time.perf_counter()
+    cells: dict[str, dict[str, Any]] = {}
+    for learner, sc, steps in plan:
+        records, failures = [], []
+        for seed in args.seeds:
+            python = pythons.get(learner.name, sys.executable)
+            path, failed = run_cell(python, learner, sc, seed, steps, args)
+            if failed:
+                failures.append(f"seed {seed}: {failed}")
+                continue
+            records.append(json.loads(path.read_text()))
+        if failures:
+            not_run.setdefault(learner.name, {})[sc] = "failed: " + " | ".join(failures)
+        elif records:
+            cells.setdefault(learner.name, {})[sc] = aggregate(records)
     baselines = {
         sc: baseline_rows(common.SCENARIOS[sc], args.episodes, args.eval_seed)
         for sc in args.scenarios
@@ -305,11 +371,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         "wall_seconds": round(time.perf_counter() - t0, 1),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
+    with open(args.out, "w" if args.overwrite else "x") as f:  # "x": not one that appeared since
+        f.write(json.dumps(doc, indent=2, allow_nan=False) + "\n")
     print(markdown(doc))
+    print()
+    print(costs_markdown(doc))
     print(f"wrote {args.out} ({doc['wall_seconds']} s)")
     any_failed = any(v.startswith("failed") for d in not_run.values() for v in d.values())
-    return 1 if any_failed else 0
+    notes = [f"{sc}: {n}: {why}" for sc, b in baselines.items() for n, why in b["notes"].items()]
+    for note in notes:
+        print(f"  allocator {note}", file=sys.stderr)
+    return 1 if any_failed or notes else 0
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """Centralized SAC: Stable-Baselines3 SAC on the Gymnasium allocation view, then the paired harness.
 
     python -m benchmarks.marl.sac_sb3 --scenario v0-n4 --seed 0 \
-        --out runs/marl/sac_sb3/v0-n4-s0.json
+        --out runs/cells/sac_sb3/v0-n4-s0.json
 
 One controller sees the fleet's ``state()`` (every UAV's healths and the upcoming mission, in [0,
 1]; on v1 also every UAV's availability and the hangar) and outputs all N share actions
@@ -28,8 +28,8 @@ import uav_fleet_env  # noqa: F401  (registers the Gymnasium ids)
 from benchmarks.marl import common
 
 LEARNER = "sac_sb3"
-DEFAULT_STEPS = 40_000
-"""Missions of a full-budget run; docs/marl_benchmark.md times it."""
+DEFAULT_STEPS = 15_000
+"""Missions of a full-budget run (``run_table``'s budget); docs/marl_benchmark.md times it."""
 REWARD_SCALE = 0.01
 
 

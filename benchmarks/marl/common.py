@@ -285,17 +285,21 @@ class CentralPolicy(Policy):
         return weights_to_allocation(actions_to_weights(w, self.encoding))
 
 
-class SharedAgentFleetPolicy(FleetPolicy):
-    """A parameter-shared per-UAV policy on ``uav_fleet_v1`` as a v1 harness policy: action
-    ``[w, m]`` per UAV, ``w`` the share action (weight or logit, decoded as the env decodes it),
-    a maintenance request iff ``m > 0.5``; the simulator ignores down UAVs' weights and requests
-    and normalises over the UAVs that fly, as the env does."""
+class _LearnedFleetPolicy(FleetPolicy):
+    """A trained learner's act function as a v1 harness policy, with its share actions' stats."""
 
     def __init__(self, act: ActFn, name: str, encoding: str = "weight") -> None:
         self.act_fn = act
         self.name = name
         self.encoding = encoding
         self.stats = ActionStats(encoding)
+
+
+class SharedAgentFleetPolicy(_LearnedFleetPolicy):
+    """A parameter-shared per-UAV policy on ``uav_fleet_v1`` as a v1 harness policy: action
+    ``[w, m]`` per UAV, ``w`` the share action (weight or logit, decoded as the env decodes it),
+    a maintenance request iff ``m > 0.5``; the simulator ignores down UAVs' weights and requests
+    and normalises over the UAVs that fly, as the env does."""
 
     def act(self, obs: AvailabilityObservation) -> tuple[np.ndarray, np.ndarray]:
         a = _shared_actions(self.act_fn, v1_agent_observations(obs.sim), 2, self.encoding)
@@ -303,20 +307,15 @@ class SharedAgentFleetPolicy(FleetPolicy):
         return actions_to_weights(a[..., 0], self.encoding), a[..., 1] > 0.5
 
 
-class CentralFleetPolicy(FleetPolicy):
+class CentralFleetPolicy(_LearnedFleetPolicy):
     """A centralized controller on ``uav_fleet/MaintainedFleetAllocation-v0`` (SAC) as a v1 harness
     policy: the flat action ``[w_0..w_{N-1}, m_0..m_{N-1}]`` from the fleet's ``state()``, the
     share actions decoded as the env decodes them, a request iff ``m_i > 0.5``."""
 
-    def __init__(self, act: ActFn, name: str, encoding: str = "weight") -> None:
-        self.act_fn = act
-        self.name = name
-        self.encoding = encoding
-        self.stats = ActionStats(encoding)
-
     def act(self, obs: AvailabilityObservation) -> tuple[np.ndarray, np.ndarray]:
+        state = v1_state(obs.sim)
         n = obs.sim.up.shape[1]
-        a = np.asarray(self.act_fn(v1_state(obs.sim)), dtype=np.float64).reshape(-1, 2, n)
+        a = np.asarray(self.act_fn(state), dtype=np.float64).reshape(len(state), 2, n)
         if not np.isfinite(a).all():
             raise ValueError("the learner returned NaN or inf actions")
         w = np.clip(a[:, 0], *share_bounds(self.encoding))

@@ -492,6 +492,11 @@ def test_markdown_table_names_every_row(reduced):
     costs = run_table.costs_markdown(json.loads(out.read_text()))
     for name in learners:
         assert re.search(rf"\| {name} \| [\d,]+ steps; \d+ s \|", costs), costs
+    upkeep = run_table.upkeep_markdown(json.loads(out.read_text()))
+    for name in [*learners, "equal+rtf", "oracle+life10", "set+life10"]:
+        assert re.search(rf"\| {re.escape(name)} \| \d+\.\d / \d+\.\d / [01]\.\d\d \|", upkeep), (
+            name
+        )
 
 
 def test_rllib_cell_is_reproducible(reduced, tmp_path):

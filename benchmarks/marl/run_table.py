@@ -180,6 +180,13 @@ def aggregate(records: list[dict[str, Any]]) -> dict[str, Any]:
             "mean": s.mean,
             "ci95": [common._finite(v) for v in s.ci95],
         }
+    rows = [r["evaluation"]["policies"][r["learner"]] for r in records]
+    # per seed, the episode means the harness adds (v1: failures, maintenance, availability)
+    out["per_episode"] = {
+        k: [row[k] for row in rows]
+        for k, v in rows[0].items()
+        if isinstance(v, float) and k != "score"
+    }
     out["env_steps"] = [r["env_steps"] for r in records]
     out["agent_steps"] = [r["agent_steps"] for r in records]
     out["train_seconds"] = [r["train_seconds"] for r in records]
@@ -248,6 +255,42 @@ def costs_markdown(doc: dict[str, Any]) -> str:
             times = " / ".join(f"{t:.0f}" for t in cell["train_seconds"])
             cells.append(f"{steps} steps; {times} s")
         lines.append("| " + " | ".join([learner, *cells]) + " |")
+    return "\n".join(lines)
+
+
+UPKEEP = ("failures", "maintenance", "availability")
+"""Per-episode means of v1 (:func:`baselines.availability.evaluate_availability`)."""
+
+
+def upkeep_markdown(doc: dict[str, Any]) -> str:
+    """On the v1 scenarios: failures and maintenance visits per episode and the availability,
+    the learners' as the mean over seeds, next to the baselines': how each one runs the fleet."""
+    scenarios = [sc for sc in doc["config"]["scenarios"] if common.SCENARIOS[sc].is_v1]
+    if not scenarios:
+        return ""
+    lines = ["| policy (failures / maintenance / availability) | " + " | ".join(scenarios) + " |",
+             "|" + "---|" * (len(scenarios) + 1)]  # fmt: skip
+
+    def text(values: Mapping[str, float]) -> str:
+        return (
+            f"{values['failures']:.1f} / {values['maintenance']:.1f} / {values['availability']:.2f}"
+        )
+
+    for learner in doc["config"]["learners"]:
+        cells = []
+        for sc in scenarios:
+            cell = doc["cells"].get(learner, {}).get(sc)
+            per = cell and cell["per_episode"]
+            cells.append(
+                text({k: float(sum(per[k]) / len(per[k])) for k in UPKEEP}) if per else "-"
+            )
+        lines.append("| " + " | ".join([learner, *cells]) + " |")
+    names: list[str] = []
+    for sc in scenarios:
+        names += [n for n in doc["baselines"][sc]["evaluation"]["policies"] if n not in names]
+    for n in names:
+        rows = [doc["baselines"][sc]["evaluation"]["policies"].get(n) for sc in scenarios]
+        lines.append("| " + " | ".join([n, *(text(r) if r else "" for r in rows)]) + " |")
     return "\n".join(lines)
 
 
@@ -376,6 +419,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(markdown(doc))
     print()
     print(costs_markdown(doc))
+    print()
+    print(upkeep_markdown(doc))
+    runs = [t for d in cells.values() for c in d.values() for t in c["train_seconds"]]
+    print(f"{len(runs)} runs, {sum(runs) / 3600:.2f} h of training in all (one core each)")
     print(f"wrote {args.out} ({doc['wall_seconds']} s)")
     any_failed = any(v.startswith("failed") for d in not_run.values() for v in d.values())
     notes = [f"{sc}: {n}: {why}" for sc, b in baselines.items() for n, why in b["notes"].items()]

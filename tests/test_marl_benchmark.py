@@ -326,6 +326,9 @@ def test_run_table_checks_every_existing_cell_before_training(tmp_path, capsys):
     with pytest.raises(SystemExit) as stop:
         run_table.main([*argv, "--seeds", "0", "1", "0"])
     assert stop.value.code == 2 and "--seeds names [0] twice" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as stop:
+        run_table.main([*argv, "--jobs", "0"])
+    assert stop.value.code == 2 and "--jobs must be >= 1, got 0" in capsys.readouterr().err
 
 
 def test_baseline_rows_say_which_allocator_did_not_fly(monkeypatch):
@@ -430,7 +433,7 @@ def reduced(tmp_path_factory):
     runs = tmp_path_factory.mktemp("marl")
     out = runs / "table.json"
     argv = ["--reduced", "--learners", *learners, "--runs-dir", str(runs), "--out", str(out),
-            "--episodes", "6"]  # fmt: skip
+            "--episodes", "6", "--jobs", "2"]  # fmt: skip
     assert run_table.main(argv) == 0
     return learners, runs, out, argv
 

@@ -123,7 +123,12 @@ def committed_tables(monkeypatch, capsys) -> str:
     set_table = load_script("set_allocator_table")
     set_doc = json.loads((ROOT / "results" / "set-allocator.json").read_text())
     sets = [set_table.table(set_doc), set_table.v1_table(set_doc)]
-    return "\n\n".join([baselines, simplex, allocators, failures, headroom, *v1, *sets])
+    from benchmarks.marl import run_table
+
+    marl_doc = json.loads((ROOT / "results" / "marl_learners.json").read_text())
+    marl = [run_table.markdown(marl_doc), run_table.costs_markdown(marl_doc),
+            run_table.upkeep_markdown(marl_doc)]  # fmt: skip
+    return "\n\n".join([baselines, simplex, allocators, failures, headroom, *v1, *sets, *marl])
 
 
 def test_tables_are_the_committed_results(monkeypatch, capsys):

@@ -1,22 +1,22 @@
 """The MARL benchmark table: every (learner, scenario, seed) cell, then the aggregate and its
 markdown table.
 
-    python -m benchmarks.marl.run_table                    # the full table (hours; resumable)
+    python -m benchmarks.marl.run_table --jobs 2           # the full table (hours; resumable)
     python -m benchmarks.marl.run_table --reduced          # CI: tiny budgets, one seed
 
 Each cell is one subprocess ``python -m benchmarks.marl.<learner> ... --out
 <runs-dir>/<learner>/<scenario>-s<seed>.json``, run with the interpreter of ``--python
-LEARNER=PATH`` (default: this one; RLlib lives in its own environment). The default
-``--learners`` are those of this interpreter's environment (``ippo_sb3``, ``mappo_torchrl``,
-``sac_sb3``: the integ venv), plus ``ppo_rllib`` when ``--python ppo_rllib=PATH`` names its
-interpreter (``.venvs/rllib/bin/python``); ``--learners ppo_rllib`` runs it with this one (the
-rllib venv). A cell whose JSON exists is not run again, so an interrupted table resumes where it
-stopped. The aggregate (``--out``; an existing one is refused before any cell runs, unless
-``--overwrite``) holds, per learner and scenario, the seeds' scores and metrics with their mean
-and 95 % t interval over seeds (:func:`baselines.stats.mean_ci`), the environment steps and wall
-times of every run, and every baseline and our pretrained allocators (:func:`allocators`),
-evaluated by the same harness on the same episodes. Cells a learner cannot run are listed with
-the reason.
+LEARNER=PATH`` (default: this one; RLlib lives in its own environment), ``--jobs`` of them at a
+time. The default ``--learners`` are those of this interpreter's environment (``ippo_sb3``,
+``mappo_torchrl``, ``sac_sb3``: the integ venv), plus ``ppo_rllib`` when ``--python
+ppo_rllib=PATH`` names its interpreter (``.venvs/rllib/bin/python``); ``--learners ppo_rllib``
+runs it with this one (the rllib venv). A cell whose JSON exists is not run again, so an
+interrupted table resumes where it stopped. The aggregate (``--out``; an existing one is refused
+before any cell runs, unless ``--overwrite``) holds, per learner and scenario, the seeds' scores
+and metrics with their mean and 95 % t interval over seeds (:func:`baselines.stats.mean_ci`),
+the environment steps and wall times of every run, and every baseline and our pretrained
+allocators (:func:`allocators`), evaluated by the same harness on the same episodes. Cells a
+learner cannot run are listed with the reason.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -332,6 +333,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="aggregate (default results/marl_learners.json, reduced: "
                         "<runs-dir>/marl_learners.json)")  # fmt: skip
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="cells trained at a time, one process each (default 1)")  # fmt: skip
     p.add_argument("--python", nargs="*", default=[], metavar="LEARNER=PATH")
     p.add_argument("--reduced", action="store_true", help="tiny budgets, one seed, 20 episodes")
     p.add_argument("--action-encoding", choices=common.ACTION_ENCODINGS,
@@ -348,6 +351,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     if min(args.seeds) < 0 or args.episodes < 1 or args.steps_scale <= 0 or args.eval_seed < 0:
         p.error("seeds and --eval-seed must be >= 0, --episodes >= 1, --steps-scale > 0")
+    if args.jobs < 1:
+        p.error(f"--jobs must be >= 1, got {args.jobs}")
     for name in ("learners", "scenarios", "seeds"):
         values = getattr(args, name) or []
         if len(set(values)) != len(values):  # a seed twice would count twice in its interval
@@ -376,12 +381,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                 if mismatch:
                     p.error(f"{path}: {mismatch}; move it away or pass its settings")
     t0 = time.perf_counter()
+    tasks = [(lr, sc, steps, seed) for lr, sc, steps in plan for seed in args.seeds]
+    with ThreadPoolExecutor(args.jobs) as pool:  # each cell is its own process
+        done = list(pool.map(lambda t: run_cell(pythons.get(t[0].name, sys.executable), t[0],
+                                                t[1], t[3], t[2], args), tasks))  # fmt: skip
+    results = dict(zip([(t[0].name, t[1], t[3]) for t in tasks], done, strict=True))
     cells: dict[str, dict[str, Any]] = {}
-    for learner, sc, steps in plan:
+    for learner, sc, _ in plan:
         records, failures = [], []
         for seed in args.seeds:
-            python = pythons.get(learner.name, sys.executable)
-            path, failed = run_cell(python, learner, sc, seed, steps, args)
+            path, failed = results[learner.name, sc, seed]
             if failed:
                 failures.append(f"seed {seed}: {failed}")
                 continue

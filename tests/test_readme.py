@@ -123,6 +123,8 @@ def committed_tables(monkeypatch, capsys) -> str:
     set_table = load_script("set_allocator_table")
     set_doc = json.loads((ROOT / "results" / "set-allocator.json").read_text())
     sets = [set_table.table(set_doc), set_table.v1_table(set_doc)]
+    gs_doc = json.loads((ROOT / "results" / "set-allocator-gaussian-softmax.json").read_text())
+    sets.append(set_table.table(gs_doc))
     from benchmarks.marl import run_table
 
     marl_doc = json.loads((ROOT / "results" / "marl_learners.json").read_text())

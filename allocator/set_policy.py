@@ -173,6 +173,8 @@ def reference_entropy(policy: str, k: Tensor) -> Tensor:
     """Per sample, the entropy the target is measured from (as ``PolicyFamily``'s): the flat
     Dirichlet's ``-log Gamma(K)``; for gaussian-softmax, whose logit entropy is unbounded, SAC's
     heuristic ``-K``."""
+    if policy not in SET_FAMILIES:
+        raise ValueError(f"unknown set policy family {policy!r}; choose one of {SET_FAMILIES}")
     k = k.to(torch.float64) if not torch.is_floating_point(k) else k
     return -k if policy == "gaussian-softmax" else -torch.lgamma(k)
 

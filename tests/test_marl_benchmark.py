@@ -329,6 +329,10 @@ def test_run_table_checks_every_existing_cell_before_training(tmp_path, capsys):
     with pytest.raises(SystemExit) as stop:
         run_table.main([*argv, "--jobs", "0"])
     assert stop.value.code == 2 and "--jobs must be >= 1, got 0" in capsys.readouterr().err
+    missing = str(tmp_path / "no-venv" / "python")
+    with pytest.raises(SystemExit) as stop:
+        run_table.main([*argv, "--python", f"sac_sb3={missing}"])
+    assert stop.value.code == 2 and "no executable interpreter there" in capsys.readouterr().err
 
 
 def test_baseline_rows_say_which_allocator_did_not_fly(monkeypatch):

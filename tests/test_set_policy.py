@@ -122,6 +122,8 @@ def test_the_target_entropy_is_per_sample_and_always_feasible():
     torch.testing.assert_close(
         set_target_entropy(k, 0.5, "gaussian-softmax"), -k.double() - 0.5 * (k.double() - 1)
     )
+    with pytest.raises(ValueError, match="unknown set policy family 'logistic-normal'"):
+        set_target_entropy(k, 0.5, "logistic-normal")
 
 
 @pytest.mark.parametrize(

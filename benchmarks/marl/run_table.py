@@ -25,6 +25,7 @@ import argparse
 import json
 import os
 import shlex
+import shutil
 import subprocess
 import sys
 import time
@@ -361,6 +362,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if problem:  # before hours of cells, not after
         p.error(f"--out {problem}")
     pythons = parse_python(args.python)
+    for name, path in pythons.items():
+        if shutil.which(path) is None:
+            p.error(f"--python {name}={path}: no executable interpreter there")
     args.learners = args.learners or default_learners(pythons)
     plan = []  # (learner, scenario, steps), the cells of the runnable ones
     not_run: dict[str, dict[str, str]] = {}

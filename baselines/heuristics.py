@@ -46,7 +46,7 @@ class ProportionalPolicy(Policy):
 class SoftmaxMinPolicy(Policy):
     """``softmax(min health / temperature)``: what the paper's public code actually ran.
 
-    With healths in [0, 1] and temperature 1 it is nearly an equal split (REFERENCE.md §2.14).
+    With healths in [0, 1] and temperature 1 it is nearly an equal split (docs/baselines.md).
     """
 
     name = "softmax_min"

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 import uav_fleet_env
-from allocator.features import FeatureConfig
+from allocator.features import MAINTENANCE_COLUMNS, FeatureConfig
 from allocator.sac import CHECKPOINT_FORMAT as SAC_FORMAT
 from allocator.sac import SACAgent, SACConfig
 from allocator.scaling import Scaling
@@ -37,15 +37,21 @@ OLD_FORMATS = {
 }
 """Formats of earlier versions (their configs lack settings of this one, e.g. arch): refused by
 name."""
-SIZE_KEYS = {SAC_FORMAT: ("obs_dim", "act_dim"), SET_FORMAT: ("uav_dim", "n_max")}
+SIZE_KEYS = {SAC_FORMAT: ("obs_dim", "act_dim"), SET_FORMAT: ("uav_dim", "n_max", "maintenance")}
 """The sizes each kind of agent state records (an MLP's input and output, a set agent's
-features per UAV and largest trained fleet)."""
+features per UAV, largest trained fleet and maintenance head)."""
 SLIM_KEYS = ("format", "config", "actor", "scaling", "n_updates")
 """What a slim (act-only) policy checkpoint keeps of the agent, besides its sizes."""
 
 
 def slim_agent_keys(agent_format: str) -> tuple[str, ...]:
-    """The keys a slim checkpoint keeps of an agent state of ``agent_format``."""
+    """The keys a slim checkpoint keeps of an agent state of ``agent_format`` (``ValueError``
+    for a format this version does not read, e.g. one written before a format change)."""
+    if agent_format not in SIZE_KEYS:
+        raise ValueError(
+            f"an agent of format {agent_format!r} is not one this version reads "
+            f"({sorted(SIZE_KEYS)}): retrain it, or export it with the version that wrote it"
+        )
     return (*SLIM_KEYS, *SIZE_KEYS[agent_format])
 
 
@@ -187,12 +193,17 @@ def load_policy(
         config = SACConfig.from_dict(saved["config"])
         agent: SACAgent | SetSACAgent
         if kind == SET_FORMAT:
-            if saved["uav_dim"] != feature_config.uav_dim:
+            # a maintenance head reads uav_fleet_v1's columns besides the features' rows
+            expect = feature_config.uav_dim + MAINTENANCE_COLUMNS * (
+                saved["maintenance"] is not None
+            )
+            if saved["uav_dim"] != expect:
                 raise ValueError(
-                    f"its agent has {saved['uav_dim']} features per UAV, its features give "
-                    f"{feature_config.uav_dim}"
+                    f"its agent has {saved['uav_dim']} features per UAV, its features give {expect}"
                 )
-            agent = SetSACAgent(saved["uav_dim"], saved["n_max"], config)
+            agent = SetSACAgent(
+                saved["uav_dim"], saved["n_max"], config, maintenance=saved["maintenance"]
+            )
         else:
             obs_dim, act_dim = saved["obs_dim"], saved["act_dim"]
             if (obs_dim, act_dim) != (feature_config.obs_dim, feature_config.n_uavs):

@@ -333,10 +333,31 @@ def uav_features(
         shares.append(prior.astype(np.float32) * k)
     # log(fleet capacity / distance) grows with log K; per UAV up it is about the same at any
     # fleet size, as every other entry of a row is (a set policy flies sizes it never saw)
-    horizon = extra[:, -1:] - np.log(k) / LOG_SCALE
+    horizon = extra[:, -1:] - np.log(np.maximum(k, 1.0)) / LOG_SCALE  # v1: a fleet all down
     context = np.concatenate([mission, horizon], axis=1)
     rows = np.concatenate(
         [health, np.stack(shares, axis=-1), np.broadcast_to(context[:, None], (b, n, 3)),
          up[..., None]], axis=-1,
     )  # fmt: skip
     return rows.astype(np.float32)
+
+
+MAINTENANCE_COLUMNS = 3
+"""Entries a ``uav_fleet_v1`` row has besides :func:`uav_features`' (:func:`maintenance_rows`)."""
+
+
+def maintenance_rows(
+    rows: np.ndarray, missions_left: np.ndarray, time_left: np.ndarray, free_slots: np.ndarray
+) -> np.ndarray:
+    """(B, N, ``uav_dim + MAINTENANCE_COLUMNS``) float32: set ``rows`` (B, N, uav_dim) of a
+    ``uav_fleet_v1`` fleet with, before the up flag, what a maintenance decision needs and no
+    v0 row has: the UAV's own missions left at an equal share (``missions_left`` (B, N), the
+    quantity ``wear_aware+life<k>`` thresholds; as log(1 + m) / ``LOG_SCALE``), the fraction of
+    the episode left (``time_left`` (B,): a visit late in the episode cannot pay for itself)
+    and the hangar's free fraction (``free_slots`` (B,): a request finds no slot otherwise)."""
+    b, n, _ = rows.shape
+    left = np.log1p(np.clip(missions_left, 0.0, 1e6)) / LOG_SCALE
+    fleet = np.broadcast_to(np.stack([time_left, free_slots], axis=-1)[:, None], (b, n, 2))
+    return np.concatenate([rows[..., :-1], left[..., None], fleet, rows[..., -1:]], axis=-1).astype(
+        np.float32
+    )

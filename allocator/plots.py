@@ -22,11 +22,14 @@ def rolling(values: np.ndarray, window: int = WINDOW) -> tuple[np.ndarray, np.nd
     return means, stds
 
 
-def read_episodes(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
-    """(training step at episode end, missions completed) from a run's episodes.csv."""
+def read_episodes(
+    path: str | os.PathLike, column: str = "missions"
+) -> tuple[np.ndarray, np.ndarray]:
+    """(training step at episode end, ``column``: missions completed or the return) from a
+    run's episodes.csv."""
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
-    return np.array([int(r["step"]) for r in rows]), np.array([float(r["missions"]) for r in rows])
+    return np.array([int(r["step"]) for r in rows]), np.array([float(r[column]) for r in rows])
 
 
 def training_curve(
@@ -34,8 +37,10 @@ def training_curve(
     out: str | os.PathLike,
     title: str = "",
     labels: Sequence[str] | None = None,
+    column: str = "missions",
 ) -> Path:
-    """One curve per run: missions completed vs training step, rolling mean +- std."""
+    """One curve per run: missions completed (or ``column``: "return") vs training step,
+    rolling mean +- std."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -43,7 +48,7 @@ def training_curve(
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
     for k, path in enumerate(episode_files):
-        steps, missions = read_episodes(path)
+        steps, missions = read_episodes(path, column)
         if not len(steps):
             continue
         mean, std = rolling(missions)
@@ -51,7 +56,8 @@ def training_curve(
         (line,) = ax.plot(steps, mean, lw=1.2, label=label)
         ax.fill_between(steps, mean - std, mean + std, color=line.get_color(), alpha=0.2)
     ax.set_xlabel("training step")
-    ax.set_ylabel(f"missions completed (rolling mean of {WINDOW} episodes)")
+    what = "missions completed" if column == "missions" else "episode return"
+    ax.set_ylabel(f"{what} (rolling mean of {WINDOW} episodes)")
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)

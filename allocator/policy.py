@@ -19,7 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
-from allocator.features import FeatureConfig, FleetFeatures, prognostic_features, uav_features
+from allocator.features import (
+    MAINTENANCE_COLUMNS,
+    FeatureConfig,
+    FleetFeatures,
+    prognostic_features,
+    uav_features,
+)
+from allocator.maintained import MaintenanceHeadPolicy
 from allocator.sac import SACAgent
 from allocator.set_sac import SetSACAgent
 from baselines.availability import (
@@ -48,11 +55,12 @@ class AllocatorPolicy(Policy):
         self, agent: SACAgent | SetSACAgent, features: FeatureConfig, deterministic: bool = True
     ):
         self.any_size = isinstance(agent, SetSACAgent)
+        self.maintenance = isinstance(agent, SetSACAgent) and agent.maintenance is not None
         if isinstance(agent, SetSACAgent):
-            if agent.uav_dim != features.uav_dim:
+            expect = features.uav_dim + MAINTENANCE_COLUMNS * self.maintenance
+            if agent.uav_dim != expect:
                 raise ValueError(
-                    f"set agent expects {agent.uav_dim} features per UAV, config gives "
-                    f"{features.uav_dim}"
+                    f"set agent expects {agent.uav_dim} features per UAV, config gives {expect}"
                 )
         elif agent.act_dim != features.n_uavs:
             raise ValueError(
@@ -136,6 +144,12 @@ class AllocatorPolicy(Policy):
 
     def act(self, obs: FleetObservation) -> np.ndarray:
         """(B, N) allocation for the upcoming mission of every fleet."""
+        if self.maintenance:
+            raise ValueError(
+                "this allocator was trained on uav_fleet_v1 with a maintenance head: its rows "
+                "read the hangar and the episode's horizon, which uav_fleet_v0 does not have; "
+                "fly it on uav_fleet_v1 (FleetController, allocator.maintained)"
+            )
         if self._fresh:
             self.features.reset(obs)
             self._fresh = False
@@ -216,7 +230,8 @@ class FleetController:
 
     An arch ``set`` allocator flies a fleet of any size, and a ``uav_fleet_v1`` env too: each
     agent in ``env.agents`` gets ``[share, maintenance request]``, the shares over the UAVs
-    that fly the mission (:class:`SetFleetPolicy`, maintenance by ``rule``).
+    that fly the mission (:class:`SetFleetPolicy`, maintenance by ``rule``); one trained on
+    ``uav_fleet_v1`` makes its own requests (``allocator.maintained.MaintenanceHeadPolicy``).
     """
 
     def __init__(
@@ -253,8 +268,19 @@ class FleetController:
             raise ValueError(
                 f"the allocator was trained at max_distance={trained}, env has {flown}"
             )
+        if policy.maintenance and not self.v1:
+            raise ValueError(
+                "this allocator was trained on uav_fleet_v1 with a maintenance head: its rows "
+                "read the hangar and the horizon, which a uav_fleet_v0 env does not have"
+            )
         self.policy = policy
-        self.fleet_policy = SetFleetPolicy(policy, rule) if self.v1 else None
+        self.fleet_policy: FleetPolicy | None = None
+        if self.v1:
+            self.fleet_policy = (
+                MaintenanceHeadPolicy(policy.agent, policy.feature_config)  # type: ignore[arg-type]
+                if policy.maintenance
+                else SetFleetPolicy(policy, rule)
+            )
         self._sim = sim
         # Published configuration only (the model's ranges and the layout), no hidden draws.
         self._mission, self._layout, self._degradation = (

@@ -206,11 +206,12 @@ class RunDirectory:
         if not path.is_file():
             return None, None
         cfg = self.config
+        key = self.score[0]
         start, best = None, None
         with path.open(newline="") as f:
             for row in csv.DictReader(f):
                 try:
-                    step, score = int(row["step"]), float(row["allocator_missions_mean"])
+                    step, score = int(row["step"]), float(row[key])
                 except (KeyError, TypeError, ValueError) as err:
                     raise ValueError(f"{path} is not an eval.csv of train.py: {err!r}") from err
                 if actor_learned(step, cfg["warmup_steps"], cfg["updates_per_step"],
@@ -221,12 +222,20 @@ class RunDirectory:
                     start = score
         return start, best
 
+    @property
+    def score(self) -> tuple[str, str]:
+        """(eval.csv's column that picks best.pt, its unit): missions on uav_fleet_v0, the
+        return (distance net of costs) on uav_fleet_v1."""
+        if self.config["env"] == "uav_fleet_v1":
+            return "allocator_return_mean", "return"
+        return "allocator_missions_mean", "missions"
+
     def selection_report(self) -> str:
         """One line on best.pt against the starting policy, for the end of a run."""
         start, best = self.evaluations()
         if best is None:
             return "no evaluation of a learned policy yet: no best.pt"
-        text = f"best.pt: step {best[0]}, {best[1]:.2f} missions on the evaluation episodes"
+        text = f"best.pt: step {best[0]}, {best[1]:.2f} {self.score[1]} on the evaluation episodes"
         if start is None:
             return text
         prior = self.config["features"]["action"] == "residual" and not self.config["bc_updates"]
@@ -242,7 +251,8 @@ class RunDirectory:
         episodes = self.path / "episodes.csv"
         if episodes.exists():
             title = f"N = {self.config['fleet_size']}, {self.config['sac']['policy']}"
-            training_curve([episodes], self.path / "training_curve.png", title=title)
+            column = "return" if self.config["env"] == "uav_fleet_v1" else "missions"
+            training_curve([episodes], self.path / "training_curve.png", title=title, column=column)
 
 
 def _lock_holder(fd: int) -> str:

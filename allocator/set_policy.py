@@ -20,6 +20,7 @@ from collections.abc import Sequence
 
 import torch
 from torch import Tensor, nn
+from torch.nn import functional as F
 
 from allocator.distributions import (
     DIRICHLET_CONCENTRATION_OFFSET,
@@ -164,6 +165,48 @@ class MaskedGaussianSoftmax:
         return torch.where(self.mask, per_uav, torch.zeros_like(per_uav)).sum(dim=1)
 
 
+class MaskedBernoulli:
+    """Maintenance requests: an independent Bernoulli per UAV up, of ``logits`` (B, N); a UAV
+    that is down, or a row of padding, requests nothing."""
+
+    def __init__(self, logits: Tensor, mask: Tensor) -> None:
+        self.logits = logits
+        self.mask = mask
+
+    @property
+    def probs(self) -> Tensor:
+        return torch.where(self.mask, torch.sigmoid(self.logits), torch.zeros_like(self.logits))
+
+    @property
+    def mode(self) -> Tensor:
+        """(B, N) the deterministic requests: probability above 1/2."""
+        return ((self.logits > 0) & self.mask).to(self.logits.dtype)
+
+    def sample(self, uniform: Tensor) -> Tensor:
+        """(B, N) 0/1 requests from ``uniform`` noise in [0, 1) of the same shape (the
+        caller's generator)."""
+        asks = (uniform < torch.sigmoid(self.logits)) & self.mask
+        return asks.to(self.logits.dtype)
+
+    def log_prob(self, requests: Tensor) -> Tensor:
+        """(B,) log-probability of 0/1 ``requests`` over each row's up UAVs."""
+        x, lg = requests, self.logits
+        per_uav = -(x * F.softplus(-lg) + (1.0 - x) * F.softplus(lg))
+        return torch.where(self.mask, per_uav, torch.zeros_like(per_uav)).sum(dim=1)
+
+    def entropy(self) -> Tensor:
+        """(B,) entropy of the requests over each row's up UAVs (nats)."""
+        p, lg = torch.sigmoid(self.logits), self.logits
+        per_uav = p * F.softplus(-lg) + (1.0 - p) * F.softplus(lg)
+        return torch.where(self.mask, per_uav, torch.zeros_like(per_uav)).sum(dim=1)
+
+
+INITIAL_REQUEST_LOGIT = -4.0
+"""The request head's starting bias: a request probability of 1.8 % per UAV and mission, so the
+first policies send a UAV of 4 to the hangar about every 14 missions (``wear_aware+life10``
+sends one every 15 on ``maintenance``), not half of the fleet every mission."""
+
+
 SET_FAMILIES = ("dirichlet", "gaussian-softmax")
 """Policy families with a set form (outputs per UAV: 1 concentration; mean and log-std)."""
 SetDistribution = MaskedDirichlet | MaskedGaussianSoftmax
@@ -181,11 +224,13 @@ def reference_entropy(policy: str, k: Tensor) -> Tensor:
 
 class SetActor(nn.Module):
     """Per-UAV features ``(B, N, F)`` and the up mask ``(B, N)`` -> a masked distribution of
-    the family ``policy`` (:data:`SET_FAMILIES`)."""
+    the family ``policy`` (:data:`SET_FAMILIES`); with ``requests``, also a maintenance request
+    per UAV (:meth:`with_requests`: one more output of the same shared head)."""
 
     def __init__(
         self, feature_dim: int, hidden_sizes: Sequence[int] = (128, 128),
         generator: torch.Generator | None = None, policy: str = "dirichlet",
+        requests: bool = False,
     ) -> None:  # fmt: skip
         super().__init__()
         if policy not in SET_FAMILIES:
@@ -196,14 +241,34 @@ class SetActor(nn.Module):
         self.policy = policy
         width = hidden_sizes[-1] if hidden_sizes else feature_dim
         self.encoder = mlp(feature_dim, width, hidden_sizes[:-1], generator)
-        outputs = 1 if policy == "dirichlet" else 2
-        self.head = mlp(2 * width, outputs, hidden_sizes[:-1], generator)
+        self.share_outputs = 1 if policy == "dirichlet" else 2
+        self.requests = requests
+        self.head = mlp(2 * width, self.share_outputs + requests, hidden_sizes[:-1], generator)
+        if requests:
+            last = self.head[-1]
+            assert isinstance(last, nn.Linear)
+            with torch.no_grad():
+                last.bias[-1] = INITIAL_REQUEST_LOGIT
 
-    def forward(self, features: Tensor, mask: Tensor) -> SetDistribution:
+    def _raw(self, features: Tensor, mask: Tensor) -> Tensor:
         check_mask(features, mask)
         h = self.encoder(features)  # (B, N, H), shared by every UAV
         context = masked_mean(h, mask).unsqueeze(1).expand_as(h)  # the fleet, order-free
-        raw = self.head(torch.cat([h, context], dim=-1))
+        return self.head(torch.cat([h, context], dim=-1))
+
+    def forward(self, features: Tensor, mask: Tensor) -> SetDistribution:
+        return self._shares(self._raw(features, mask), mask)
+
+    def with_requests(
+        self, features: Tensor, mask: Tensor
+    ) -> tuple[SetDistribution, MaskedBernoulli]:
+        """The shares' distribution and the maintenance requests' (an actor with ``requests``)."""
+        if not self.requests:
+            raise ValueError("this set actor has no maintenance head (built without requests)")
+        raw = self._raw(features, mask)
+        return self._shares(raw, mask), MaskedBernoulli(raw[..., -1], mask)
+
+    def _shares(self, raw: Tensor, mask: Tensor) -> SetDistribution:
         if self.policy == "gaussian-softmax":
             return MaskedGaussianSoftmax(raw[..., 0], raw[..., 1], mask)
         return MaskedDirichlet(nn.functional.softplus(raw[..., 0]) + MIN_CONCENTRATION, mask)
@@ -218,25 +283,39 @@ class SetCritic(nn.Module):
     enters times K so that it is about 1 at any fleet size. The head also sees log K: a fleet's
     value grows with its size (twice the UAVs fly about twice the missions), which neither
     pooled statistic carries; without it one critic cannot tell a 4-UAV fleet's value from a
-    12-UAV one's (measured: the mixed-size policy then degrades after some 4000 steps)."""
+    12-UAV one's (measured: the mixed-size policy then degrades after some 4000 steps).
+    With ``requests``, each UAV's maintenance request (0/1) is one more entry of its pair."""
 
     def __init__(
         self, feature_dim: int, hidden_sizes: Sequence[int] = (128, 128),
-        generator: torch.Generator | None = None,
+        generator: torch.Generator | None = None, requests: bool = False,
     ) -> None:  # fmt: skip
         super().__init__()
-        width = hidden_sizes[-1] if hidden_sizes else feature_dim + 1
+        self.requests = requests
+        inputs = feature_dim + 1 + requests
+        width = hidden_sizes[-1] if hidden_sizes else inputs
         self.encoders = nn.ModuleList(
-            mlp(feature_dim + 1, width, hidden_sizes[:-1], generator) for _ in range(2)
+            mlp(inputs, width, hidden_sizes[:-1], generator) for _ in range(2)
         )
         self.heads = nn.ModuleList(
             mlp(2 * width + 1, 1, hidden_sizes[:-1], generator) for _ in range(2)
         )
 
-    def forward(self, features: Tensor, shares: Tensor, mask: Tensor) -> tuple[Tensor, Tensor]:
+    def forward(
+        self, features: Tensor, shares: Tensor, mask: Tensor, requests: Tensor | None = None
+    ) -> tuple[Tensor, Tensor]:
         check_mask(features, mask)
+        if (requests is not None) != self.requests:
+            raise ValueError(
+                "this critic scores (shares, requests) pairs: pass requests"
+                if self.requests
+                else "this critic has no maintenance requests: pass shares only"
+            )
         k = mask.sum(dim=1, keepdim=True).to(shares.dtype)
-        x = torch.cat([features, (shares * k).unsqueeze(-1)], dim=-1)
+        pair = [(shares * k).unsqueeze(-1)] + (
+            [requests.unsqueeze(-1)] if requests is not None else []
+        )
+        x = torch.cat([features, *pair], dim=-1)
         size = k.log()
         q = []
         for enc, head in zip(self.encoders, self.heads, strict=True):
@@ -244,3 +323,19 @@ class SetCritic(nn.Module):
             pooled = torch.cat([masked_mean(h, mask), masked_max(h, mask), size], dim=-1)
             q.append(head(pooled).squeeze(-1))
         return q[0], q[1]
+
+
+def request_advantages(
+    critic: SetCritic, features: Tensor, shares: Tensor, mask: Tensor, requests: Tensor,
+    uav: Tensor,
+) -> Tensor:  # fmt: skip
+    """(B,) for UAV ``uav[b]`` (up) of each row, the twin-minimum Q with its request on minus
+    with it off, the other UAVs' requests as given: the critic's advantage of sending that UAV
+    to the hangar now. Exact, two critic rows per row: a gradient of Q along a 0/1 input would
+    read the critic between the points it was trained on."""
+    rows = torch.arange(features.shape[0], device=features.device)
+    on, off = requests.clone(), requests.clone()
+    on[rows, uav], off[rows, uav] = 1.0, 0.0
+    twice = [torch.cat([x, x]) for x in (features, shares, mask)]
+    q = torch.minimum(*critic(*twice, torch.cat([on, off])))
+    return q[: len(rows)] - q[len(rows) :]

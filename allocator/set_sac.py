@@ -14,6 +14,21 @@ gradient the batch mean of ``-(log pi + target)``. The gap is annealed as for th
 ``(H - H_max(K)) / (K - 1)`` against the target ``-gap`` (rows with ``K = 1`` have no free
 dimension and are left out).
 
+With ``maintenance`` (``uav_fleet_v1``), the agent is a hybrid SAC (Delalleau et al. 2019): the
+shared head also gives each UAV a maintenance request (a Bernoulli, :class:`~allocator.
+set_policy.MaskedBernoulli`), the critic scores (shares, requests), the joint log-probability is
+the sum of the two parts', and each part has its own temperature and target: the shares' as
+above, the requests' a fixed entropy per UAV up (``maintenance["target_entropy"]``, nats).
+The shares learn as above, through Q at the requests sampled. The requests learn by the
+discrete part's soft policy improvement, one UAV up drawn per row: the critic's exact
+advantage ``Delta_i`` of that UAV's request on over off (the others as sampled;
+:func:`~allocator.set_policy.request_advantages`) gives the Boltzmann target
+``sigmoid(Delta_i / alpha_r)``, and its logit is fitted to it by cross-entropy (one UAV per
+row, not all N: two critic rows per row instead of 2 N). The reverse KL of SAC's actor loss
+has the same minimiser, but its gradient carries a factor ``p (1 - p)`` that all but
+vanishes at the rare requests a good maintenance policy makes (measured: a run with it never
+learned to request). Actions are then ``(B, 2 N)``: the shares, then the 0/1 requests.
+
 Everything else is :class:`~allocator.sac.SACAgent`'s: twin critics with Polyak targets, the
 temperature started at ``initial_alpha``, a slow actor (``actor_lr``), randomness from one seed,
 and checkpoints that resume exactly.
@@ -43,19 +58,45 @@ from allocator.sac import (
 )
 from allocator.scaling import Scaling
 from allocator.set_policy import (
+    INITIAL_REQUEST_LOGIT,
     SET_FAMILIES,
+    MaskedBernoulli,
     SetActor,
     SetCritic,
     SetDistribution,
     reference_entropy,
+    request_advantages,
     set_target_entropy,
 )
 
-CHECKPOINT_FORMAT = "uav-fleet-rl/set-sac/1"
+CHECKPOINT_FORMAT = "uav-fleet-rl/set-sac/2"
 SET_POLICIES = SET_FAMILIES
 """Policy families of the set allocator (a masked Dirichlet is a Dirichlet over the up UAVs)."""
 DEFAULT_SET_HIDDEN = (64, 64)
 """Widths of the set networks: they run once per UAV, so N times the rows of an MLP's."""
+
+
+DEFAULT_REQUEST_ENTROPY = 0.05
+"""Target entropy of the maintenance requests per UAV up (nats): a request probability of
+about 1 % where the policy is undecided; ``log 2`` would be a coin flip for every UAV."""
+
+
+def check_maintenance(maintenance: Mapping[str, Any] | None) -> dict[str, float] | None:
+    """The maintenance head's settings ``{"target_entropy": nats per UAV up}`` or None,
+    validated; a ``ValueError`` names what is wrong."""
+    if maintenance is None:
+        return None
+    if not isinstance(maintenance, Mapping) or set(maintenance) != {"target_entropy"}:
+        raise ValueError(
+            f"maintenance must be None or {{'target_entropy': float}}, got {maintenance!r}"
+        )
+    h = maintenance["target_entropy"]
+    if isinstance(h, bool) or not isinstance(h, int | float) or not 0.0 < h < float(np.log(2)):
+        raise ValueError(
+            f"maintenance target_entropy must be in (0, log 2) nats per UAV (a Bernoulli's "
+            f"entropy is at most log 2), got {h!r}"
+        )
+    return {"target_entropy": float(h)}
 
 
 def split(obs: Tensor) -> tuple[Tensor, Tensor]:
@@ -72,11 +113,15 @@ class SetSACAgent:
         config: hyperparameters (``policy`` must be ``dirichlet``; ``hidden_sizes`` None:
             DEFAULT_SET_HIDDEN).
         seed: root seed of all randomness.
+        maintenance: None (v0: shares only), or the maintenance head's settings
+            (``{"target_entropy": nats per UAV up}``, module docstring): actions are then
+            ``(B, 2 N)``, the shares and the requests.
     """
 
     def __init__(
-        self, uav_dim: int, n_max: int, config: SACConfig | None = None, seed: int | None = None
-    ) -> None:
+        self, uav_dim: int, n_max: int, config: SACConfig | None = None, seed: int | None = None,
+        maintenance: Mapping[str, Any] | None = None,
+    ) -> None:  # fmt: skip
         self.config = config = config if config is not None else SACConfig()
         config.validate()
         if config.policy not in SET_POLICIES:
@@ -89,6 +134,8 @@ class SetSACAgent:
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
         self.uav_dim, self.n_max = int(uav_dim), int(n_max)
+        self.maintenance = check_maintenance(maintenance)
+        hybrid = self.maintenance is not None
         self.device = torch.device(config.device)
         hidden = config.hidden_sizes if config.hidden_sizes is not None else DEFAULT_SET_HIDDEN
         self.hidden_sizes = hidden
@@ -99,9 +146,9 @@ class SetSACAgent:
         self.warmup_rng = np.random.default_rng(warmup_seq)
 
         f = uav_dim - 1
-        self.actor = SetActor(f, hidden, init_gen, config.policy).to(self.device)
-        self.critic = SetCritic(f, hidden, init_gen).to(self.device)
-        self.critic_target = SetCritic(f, hidden).to(self.device)
+        self.actor = SetActor(f, hidden, init_gen, config.policy, hybrid).to(self.device)
+        self.critic = SetCritic(f, hidden, init_gen, hybrid).to(self.device)
+        self.critic_target = SetCritic(f, hidden, requests=hybrid).to(self.device)
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.requires_grad_(False)
         n_params = sum(p.numel() for p in self.actor.parameters()) + 2 * sum(
@@ -118,10 +165,16 @@ class SetSACAgent:
         # One free dimension from a reference of 0: the schedule's target is -gap, which the
         # update compares with the entropy per free dimension below the maximum.
         self.entropy_schedule = TargetEntropySchedule(config.entropy, 2, 0.0)
+        # the requests' own temperature (hybrid SAC), started and learned as the shares'
+        self.log_alpha_requests = torch.tensor(
+            float(np.log(config.initial_alpha)), device=self.device, requires_grad=True
+        )
+        alpha_lr = config.alpha_lr if config.alpha_lr is not None else config.lr
+        self.alpha_requests_opt = torch.optim.Adam([self.log_alpha_requests], lr=alpha_lr)
         if config.symmetric_start:
             self._symmetric_start()
         self.buffer = ReplayBuffer(
-            config.buffer_size, (self.n_max, uav_dim), self.n_max,
+            config.buffer_size, (self.n_max, uav_dim), self.act_entries(self.n_max),
             np.random.default_rng(buffer_seq),
         )  # fmt: skip
         self.scaling = Scaling()
@@ -129,6 +182,10 @@ class SetSACAgent:
         self._actor_params = list(self.actor.parameters())
         self._critic_params = list(self.critic.parameters())
         self._target_params = list(self.critic_target.parameters())
+
+    def act_entries(self, n: int) -> int:
+        """Action entries of a fleet of ``n``: the shares, and with maintenance the requests."""
+        return 2 * n if self.maintenance is not None else n
 
     def _symmetric_start(self) -> None:
         """Zero output weights and the bias of the symmetric member at the initial gap: the
@@ -143,7 +200,7 @@ class SetSACAgent:
         with torch.no_grad():
             head.weight.zero_()
             # the first UAV's raw outputs: the Dirichlet's one, the Gaussian's mean and log-std
-            head.bias.copy_(params.view(-1, 4)[:, 0])
+            head.bias[: self.actor.share_outputs] = params.view(-1, 4)[:, 0]
 
     # ----------------------------------------------------------------------------------- acting
     @property
@@ -163,12 +220,21 @@ class SetSACAgent:
 
     def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
         """(B, N) shares for ``(B, N, uav_dim)`` observations: 0 for UAVs that are down, the
-        others on their simplex. Deterministic: the Dirichlet's mean."""
+        others on their simplex. Deterministic: the Dirichlet's mean. With maintenance,
+        ``(B, 2 N)``: the shares, then the 0/1 requests (deterministic: probability > 1/2)."""
         features, mask = split(self._obs(obs))
         with torch.inference_mode():
-            dist = self.actor(features, mask)
-            action = dist.mean if deterministic else self._rsample(dist)[0]
-        return action.cpu().numpy()
+            if self.maintenance is None:
+                dist = self.actor(features, mask)
+                action = dist.mean if deterministic else self._rsample(dist)[0]
+                return action.cpu().numpy()
+            dist, requests = self.actor.with_requests(features, mask)
+            shares = dist.mean if deterministic else self._rsample(dist)[0]
+            asks = requests.mode if deterministic else requests.sample(self._uniform(mask))
+        return torch.cat([shares, asks], dim=1).cpu().numpy()
+
+    def _uniform(self, like: Tensor) -> Tensor:
+        return torch.rand(like.shape, generator=self.generator, device=self.device)
 
     def _rsample(self, dist: SetDistribution) -> tuple[Tensor, Tensor]:
         """A reparameterised sample and its log-probability (the family's measure)."""
@@ -183,7 +249,13 @@ class SetSACAgent:
         """Flat-Dirichlet shares over the up UAVs of each row, for warm-up."""
         up = np.asarray(obs)[..., -1] > 0.5
         g = self.warmup_rng.gamma(1.0, size=up.shape) * up
-        return (g / g.sum(axis=1, keepdims=True)).astype(np.float32)
+        shares = (g / g.sum(axis=1, keepdims=True)).astype(np.float32)
+        if self.maintenance is None:
+            return shares
+        # requests at the initial head's rate: a coin per UAV would keep the hangar full
+        p = 1.0 / (1.0 + np.exp(-INITIAL_REQUEST_LOGIT))
+        asks = (self.warmup_rng.random(up.shape) < p) & up
+        return np.concatenate([shares, asks.astype(np.float32)], axis=1)
 
     # --------------------------------------------------------------------------------- learning
     def update(self, update_actor: bool = True) -> dict[str, Tensor]:
@@ -197,19 +269,31 @@ class SetSACAgent:
         batch = self.buffer.sample(cfg.batch_size)
         features, mask = split(batch.obs.to(self.device))
         action, reward = batch.action.to(self.device), batch.reward.to(self.device)
-        alpha = self.alpha
+        hybrid = self.maintenance is not None
+        n = features.shape[1]
+        action, asked = (action[:, :n], action[:, n:]) if hybrid else (action, None)
+        alpha, alpha_r = self.alpha, self.log_alpha_requests.detach().exp()
         with torch.no_grad():
             if cfg.gamma > 0.0:
                 next_features, next_mask = split(batch.next_obs.to(self.device))
-                next_dist = self.actor(next_features, next_mask)
+                next_req: Tensor | None = None
+                if hybrid:
+                    next_dist, next_bern = self.actor.with_requests(next_features, next_mask)
+                    next_req = next_bern.sample(self._uniform(next_mask))
+                else:
+                    next_dist = self.actor(next_features, next_mask)
                 next_action, next_logp = self._rsample(next_dist)
-                q1_next, q2_next = self.critic_target(next_features, next_action, next_mask)
+                q1_next, q2_next = self.critic_target(
+                    next_features, next_action, next_mask, next_req
+                )
                 soft_v = torch.minimum(q1_next, q2_next) - alpha * next_logp
+                if next_req is not None:
+                    soft_v = soft_v - alpha_r * next_bern.log_prob(next_req)
                 not_done = 1.0 - batch.terminated.to(self.device)
                 target_q = reward + cfg.gamma * not_done * soft_v
             else:
                 target_q = reward
-        q1, q2 = self.critic(features, action, mask)
+        q1, q2 = self.critic(features, action, mask, asked)
         critic_loss = F.mse_loss(q1, target_q) + F.mse_loss(q2, target_q)
         self.critic_opt.zero_grad(set_to_none=True)
         critic_loss.backward()
@@ -219,10 +303,27 @@ class SetSACAgent:
         gap = self.entropy_schedule.gap
         target = set_target_entropy(k.to(q1.dtype), gap.to(q1.dtype), cfg.policy)
         with torch.set_grad_enabled(update_actor):
-            dist = self.actor(features, mask)
+            bern: MaskedBernoulli | None = None
+            if hybrid:
+                dist, bern = self.actor.with_requests(features, mask)
+            else:
+                dist = self.actor(features, mask)
             new_action, logp = self._rsample(dist)
-            q1_pi, q2_pi = self.critic(features, new_action, mask)
+            new_req = bern.sample(self._uniform(mask)) if bern is not None else None
+            q1_pi, q2_pi = self.critic(features, new_action, mask, new_req)
             actor_loss = (alpha * logp - torch.minimum(q1_pi, q2_pi)).mean()
+            if bern is not None and new_req is not None:
+                req_entropy = bern.entropy()
+                with torch.no_grad():
+                    # one UAV up per row, uniformly (the generator's noise ranks them)
+                    uav = self._uniform(mask).masked_fill(~mask, -1.0).argmax(dim=1)
+                    delta = request_advantages(
+                        self.critic, features, new_action.detach(), mask, new_req, uav
+                    )
+                    boltzmann = torch.sigmoid(delta / alpha_r)
+                rows = torch.arange(len(uav), device=uav.device)
+                fit = F.binary_cross_entropy_with_logits(bern.logits[rows, uav], boltzmann)
+                actor_loss = actor_loss + fit
         logp_detached = logp.detach()
         if update_actor:
             grads = torch.autograd.grad(actor_loss, self._actor_params)
@@ -234,6 +335,13 @@ class SetSACAgent:
                 self.alpha_opt.zero_grad(set_to_none=True)
                 alpha_loss.backward()
                 self.alpha_opt.step()
+                if bern is not None and self.maintenance is not None:
+                    want = self.maintenance["target_entropy"] * k.to(q1.dtype)
+                    gap_r = (req_entropy.detach() - want).mean()
+                    alpha_r_loss = self.log_alpha_requests * gap_r
+                    self.alpha_requests_opt.zero_grad(set_to_none=True)
+                    alpha_r_loss.backward()
+                    self.alpha_requests_opt.step()
             with torch.no_grad():
                 free = (k - 1).to(q1.dtype)
                 below = dist.entropy() - reference_entropy(cfg.policy, k.to(q1.dtype))
@@ -243,7 +351,7 @@ class SetSACAgent:
         with torch.no_grad():
             torch._foreach_lerp_(self._target_params, self._critic_params, cfg.tau)  # type: ignore[arg-type]
         self.n_updates += 1
-        return {
+        metrics = {
             "critic_loss": critic_loss.detach(),
             "actor_loss": actor_loss.detach(),
             "alpha": alpha,
@@ -251,6 +359,12 @@ class SetSACAgent:
             "target_entropy": target.detach().mean(),
             "q_mean": q1.detach().mean(),
         }
+        if bern is not None:
+            up = mask.sum().clamp_min(1)
+            metrics["alpha_requests"] = alpha_r
+            metrics["request_entropy"] = bern.entropy().detach().sum() / up
+            metrics["request_rate"] = bern.probs.detach().sum() / up
+        return metrics
 
     # ---------------------------------------------------------------------------- checkpoints
     def state_dict(self, include_buffer: bool = True) -> dict[str, Any]:
@@ -258,7 +372,10 @@ class SetSACAgent:
             "format": CHECKPOINT_FORMAT,
             "uav_dim": self.uav_dim,
             "n_max": self.n_max,
+            "maintenance": self.maintenance,
             **learner_state(self, include_buffer),
+            "log_alpha_requests": self.log_alpha_requests.detach().clone(),
+            "alpha_requests_opt": self.alpha_requests_opt.state_dict(),
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
@@ -270,7 +387,15 @@ class SetSACAgent:
             raise ValueError(
                 f"checkpoint has {state['uav_dim']} features per UAV, this agent {self.uav_dim}"
             )
+        if state["maintenance"] != self.maintenance:
+            raise ValueError(
+                f"checkpoint's maintenance head is {state['maintenance']!r}, this agent's "
+                f"{self.maintenance!r}"
+            )
         load_learner_state(self, state)
+        with torch.no_grad():
+            self.log_alpha_requests.copy_(state["log_alpha_requests"])
+        self.alpha_requests_opt.load_state_dict(state["alpha_requests_opt"])
 
     def save(self, path: str | os.PathLike, include_buffer: bool = True) -> None:
         torch.save(self.state_dict(include_buffer), path)

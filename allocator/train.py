@@ -5,6 +5,9 @@
     python allocator/train.py --resume runs/n4-dirichlet-s0      # continue exactly
     python allocator/train.py --arch set --fleet-sizes 4 8 12 --features.action direct \\
         --out runs/set-s0       # one policy for every fleet size (docs/set_allocator.md)
+    python allocator/train.py --env uav_fleet_v1 --arch set --fleet-sizes 4 8 12 \\
+        --features.action direct --total-steps 9000 --checkpoint-every 3000 \\
+        --out runs/v1-s0        # shares and maintenance requests, learned together
 
 (``uav-fleet-train`` and ``python -m allocator.train`` are the same command.) The method is the
 Dirichlet SAC of Sahin, Gürsoy and Schuller, "Prescriptive Dirichlet Task Allocation Policy with
@@ -16,7 +19,10 @@ deterministic evaluation paired against ``proportional``, checkpoints. The envir
 ``allocator.env.AllocatorEnv``: the batched fleet every API steps
 (``uav_fleet_env.batched.FleetBatch``, ``num_envs`` fleets in one core call, auto-reset) seen
 through the allocator's features (the fleet state plus the observed wear history,
-``allocator.features``), its actions mapped to each UAV's share.
+``allocator.features``), its actions mapped to each UAV's share. ``--env uav_fleet_v1`` trains
+the set allocator with its maintenance head on ``allocator.maintained.MaintainedSetAllocatorEnv``
+instead (failures, repairs and preventive maintenance; evaluations paired against
+``wear_aware+life10``; docs/set_allocator.md).
 
 Writes to the run directory: ``config.json`` (resolved), ``metrics.csv`` (training),
 ``episodes.csv`` (one row per finished training episode, labelled like every log row with the
@@ -74,7 +80,14 @@ from allocator.cli import (
     to_dict,
 )
 from allocator.env import AllocatorEnv, SetAllocatorEnv
-from allocator.features import FeatureConfig
+from allocator.features import MAINTENANCE_COLUMNS, FeatureConfig
+from allocator.maintained import (
+    REFERENCE_POLICY,
+    TRAINABLE_SCENARIOS,
+    MaintainedSetAllocatorEnv,
+    act_on_up,
+    paired_v1_evaluation,
+)
 from allocator.policy import paired_evaluation
 from allocator.run_directory import RunDirectory, actor_learned
 from allocator.sac import (
@@ -85,10 +98,11 @@ from allocator.sac import (
     set_torch_threads,
 )
 from allocator.scaling import Scaling
-from allocator.set_sac import DEFAULT_SET_HIDDEN, SET_POLICIES, SetSACAgent
+from allocator.set_sac import DEFAULT_REQUEST_ENTROPY, DEFAULT_SET_HIDDEN, SET_POLICIES, SetSACAgent
 from uav_fleet_env.core import MissionParams
+from uav_fleet_env.core.maintenance import MaintenanceParams, scenario_params
 
-ENV_VERSION = "uav_fleet_v0"
+ENVS = ("uav_fleet_v0", "uav_fleet_v1")
 ARCHES = ("mlp", "set")
 WARMUP_POLICIES = ("random", "prognostic", "policy")
 PROGRESS_LINES = 20
@@ -103,6 +117,16 @@ class TrainConfig:
     each setting declared once, in its own class; on the command line they are ``--sac.lr``,
     ``--sac.entropy.initial-gap``, ``--features.action`` (``allocator.cli``)."""
 
+    env: str = "uav_fleet_v0"
+    """The task: 'uav_fleet_v0' (the paper's: allocate until the first failure) or
+    'uav_fleet_v1' (arch set: failures, repairs and preventive maintenance over the scenario's
+    horizon; the policy also requests maintenance per UAV, allocator.maintained)."""
+    scenario: str = "maintenance"
+    """uav_fleet_v1's scenario (uav_fleet_env.core.maintenance.SCENARIOS): 'maintenance' or
+    'repair' (in 'attrition' each episode ends at its own mission). Unused on uav_fleet_v0."""
+    request_entropy: float = DEFAULT_REQUEST_ENTROPY
+    """uav_fleet_v1: target entropy of the maintenance requests per UAV up (nats, in (0, log 2));
+    the requests have their own temperature (hybrid SAC). Unused on uav_fleet_v0."""
     fleet_size: int = 4
     """Number of UAVs N (the allocation has N entries); with arch set and fleet_sizes given,
     the largest of them (derived)."""
@@ -206,6 +230,10 @@ class TrainConfig:
             raise ValueError("fleet_size must be >= 2: one UAV has nothing to allocate")
         if self.arch not in ARCHES:
             raise ValueError(f"arch {self.arch!r} is not one of {ARCHES}")
+        if self.env not in ENVS:
+            raise ValueError(f"env {self.env!r} is not one of {ENVS}")
+        if self.env == "uav_fleet_v1":
+            self._validate_v1()
         sizes = self.fleet_sizes
         if sizes is not None:
             if not sizes or min(sizes) < 2 or len(set(sizes)) != len(sizes):
@@ -255,8 +283,46 @@ class TrainConfig:
             check_network_size(features.obs_dim, self.fleet_size, sac)
             check_buffer_memory(sac.buffer_size, features.obs_dim, self.fleet_size)
         else:
-            check_buffer_memory(sac.buffer_size, features.uav_dim * self.fleet_size,
-                                self.fleet_size)  # fmt: skip
+            v1 = self.env == "uav_fleet_v1"
+            check_buffer_memory(sac.buffer_size, self.uav_dim() * self.fleet_size,
+                                self.fleet_size * (1 + v1))  # fmt: skip
+
+    def uav_dim(self) -> int:
+        """Entries of a set row (uav_fleet_v1's rows have its maintenance columns too)."""
+        extra = MAINTENANCE_COLUMNS if self.env == "uav_fleet_v1" else 0
+        return self.feature_config().uav_dim + extra
+
+    def _validate_v1(self) -> None:
+        if self.arch != "set":
+            raise ValueError(
+                "env 'uav_fleet_v1' needs arch 'set': its UAVs go down and come back, and an "
+                "MLP's flat vector has one slot per UAV, always there"
+            )
+        if self.scenario not in TRAINABLE_SCENARIOS:
+            raise ValueError(
+                f"scenario {self.scenario!r} is not one of {TRAINABLE_SCENARIOS} (training "
+                "needs episodes that all end at the horizon)"
+            )
+        if self.features.action != "direct":
+            raise ValueError(
+                "env 'uav_fleet_v1' trains direct actions (features.action 'direct'): the "
+                "residual prior is a v0 policy"
+            )
+        if not 0.0 < self.request_entropy < math.log(2):
+            raise ValueError(
+                f"request_entropy must be in (0, log 2) nats per UAV, got {self.request_entropy}"
+            )
+        horizon = self.v1_params().horizon
+        for name in ("total_steps", "checkpoint_every"):
+            if getattr(self, name) % horizon:
+                raise ValueError(
+                    f"{name}={getattr(self, name)} must be a multiple of the scenario's horizon "
+                    f"({horizon}): uav_fleet_v1 fleets are checkpointed between episodes"
+                )
+
+    def v1_params(self) -> MaintenanceParams:
+        """The uav_fleet_v1 scenario's parameters (its mission distances are v0's)."""
+        return scenario_params(self.scenario)
 
     def _validate_set(self) -> None:
         if self.features.kind != "prognostic":
@@ -357,9 +423,19 @@ class Trainer:
         # Training episodes get their own seed stream, apart from the agent's and evaluation's.
         self.episode_root = np.random.SeedSequence(cfg.seed, spawn_key=(7,))
         features = cfg.feature_config()
-        self.envs: AllocatorEnv | SetAllocatorEnv
+        self.envs: AllocatorEnv | SetAllocatorEnv | MaintainedSetAllocatorEnv
         self.agent: SACAgent | SetSACAgent
-        if cfg.arch == "set":
+        self.v1 = cfg.env == "uav_fleet_v1"
+        if self.v1:
+            assert cfg.fleet_sizes is not None, "call TrainConfig.resolved() first"
+            self.envs = MaintainedSetAllocatorEnv(
+                features, cfg.fleet_sizes, cfg.num_envs, cfg.v1_params(), self._next_seeds
+            )
+            self.agent = SetSACAgent(
+                cfg.uav_dim(), cfg.fleet_size, cfg.sac_config(), cfg.seed,
+                maintenance={"target_entropy": cfg.request_entropy},
+            )  # fmt: skip
+        elif cfg.arch == "set":
             assert cfg.fleet_sizes is not None, "call TrainConfig.resolved() first"
             self.envs = SetAllocatorEnv(
                 features, cfg.fleet_sizes, cfg.num_envs, cfg.max_cycles, self._next_seeds
@@ -447,10 +523,19 @@ class Trainer:
         start_time = time.perf_counter() - prog.elapsed_s
         while prog.step < cfg.total_steps:
             warm = prog.step < cfg.warmup_steps
-            action = self._warmup_actions(obs) if warm else agent.act(obs)
-            t = envs.step(action)
-            agent.buffer.add(obs, action, scale.reward(t.reward), scale.obs(t.final_obs),
-                             t.terminated, t.truncated)  # fmt: skip
+            act = self._warmup_actions if warm else agent.act
+            if isinstance(envs, MaintainedSetAllocatorEnv):
+                # fleets with every UAV down decide nothing; their transitions span the wait
+                action = act_on_up(act, obs, 2 * cfg.fleet_size)
+                t = envs.step(action)
+                o, a, r, nxt, term, trunc = envs.ready
+                if len(r):
+                    agent.buffer.add(scale.obs(o), a, scale.reward(r), scale.obs(nxt), term, trunc)
+            else:
+                action = act(obs)
+                t = envs.step(action)
+                agent.buffer.add(obs, action, scale.reward(t.reward), scale.obs(t.final_obs),
+                                 t.terminated, t.truncated)  # fmt: skip
             obs = scale.obs(t.obs)
             self.ep_return += t.reward
             prog.step += 1  # this step's count: the label of everything it logs
@@ -458,7 +543,7 @@ class Trainer:
                 self._log_episodes(t.ended, t.missions)
             if prog.step == cfg.warmup_steps + 1:
                 self._behaviour_cloning()
-            if prog.step > cfg.warmup_steps:
+            if prog.step > cfg.warmup_steps and len(agent.buffer) >= cfg.sac.batch_size:
                 for _ in range(cfg.updates_per_step):
                     m = agent.update(update_actor=agent.n_updates >= cfg.actor_delay)
                 latest = m
@@ -529,18 +614,22 @@ class Trainer:
     def _log(self, metrics: dict[str, float], elapsed: float) -> None:
         prog = self.progress
         recent = prog.lengths[-10:]
+        keys = ["critic_loss", "actor_loss", "alpha", "entropy", "target_entropy", "q_mean"]
+        if self.v1:
+            keys += ["alpha_requests", "request_entropy", "request_rate"]
         row = {
             "step": prog.step,
             "episodes": prog.episodes,
             "missions_recent10": float(recent.mean()) if recent.size else float("nan"),
             "elapsed_s": round(elapsed, 2),
-            **{k: metrics.get(k, float("nan")) for k in
-               ("critic_loss", "actor_loss", "alpha", "entropy", "target_entropy", "q_mean")},
-        }  # fmt: skip
+            **{k: metrics.get(k, float("nan")) for k in keys},
+        }
         self.run.append_csv("metrics.csv", list(row), [list(row.values())])
         self.run.tensorboard(row, prog.step)
 
     def _evaluate(self) -> None:
+        if self.v1:
+            return self._evaluate_v1()
         cfg, prog = self.cfg, self.progress
         result = paired_evaluation(
             self.agent, cfg.feature_config(), episodes=cfg.eval_episodes, seed=cfg.eval_seed,
@@ -568,6 +657,30 @@ class Trainer:
             f"step {prog.step}: allocator {result['allocator_missions_mean']:.2f} missions vs "
             f"proportional {result['proportional_missions_mean']:.2f} {versus}"
             + ("" if learned else " [critic burn-in]")
+        )
+
+    def _evaluate_v1(self) -> None:
+        cfg, prog = self.cfg, self.progress
+        assert isinstance(self.agent, SetSACAgent) and cfg.fleet_sizes is not None
+        result = paired_v1_evaluation(
+            self.agent, cfg.feature_config(), cfg.v1_params(), cfg.fleet_sizes,
+            cfg.eval_episodes, cfg.eval_seed,
+        )  # fmt: skip
+        row = {"step": prog.step, **result}
+        self.run.append_csv("eval.csv", list(row), [list(row.values())])
+        learned = actor_learned(prog.step, cfg.warmup_steps, cfg.updates_per_step, cfg.actor_delay)
+        if learned and result["allocator_return_mean"] > prog.best_eval:
+            prog.best_eval = result["allocator_return_mean"]
+            save_policy(self.run.path / "best.pt", self.agent, cfg.feature_config(), cfg.to_dict(),
+                        prog.step)  # fmt: skip
+        versus = ", ".join(
+            f"n{n} {result[f'n{n}_diff_mean']:+.0f} ({result[f'n{n}_maintenance_mean']:.1f} "
+            f"visits, {result[f'n{n}_failures_mean']:.1f} failures)"
+            for n in cfg.fleet_sizes
+        )
+        tqdm_write(
+            f"step {prog.step}: allocator return {result['allocator_return_mean']:.0f} vs "
+            f"{REFERENCE_POLICY} ({versus})" + ("" if learned else " [critic burn-in]")
         )
 
 
@@ -668,7 +781,7 @@ def default_run_name(cfg: TrainConfig) -> str:
     stamp = time.strftime("%Y%m%d-%H%M%S")
     sizes = "n" + "-".join(map(str, cfg.fleet_sizes or (cfg.fleet_size,)))
     arch = "-set" if cfg.arch == "set" else ""
-    return f"runs/{ENV_VERSION}-{sizes}{arch}-{cfg.sac.policy}-s{cfg.seed}-{stamp}"
+    return f"runs/{cfg.env}-{sizes}{arch}-{cfg.sac.policy}-s{cfg.seed}-{stamp}"
 
 
 def main(argv: list[str] | None = None) -> None:

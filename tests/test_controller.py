@@ -123,5 +123,5 @@ def test_the_pretrained_readme_snippet_runs_from_another_directory(tmp_path, mon
     exec(compile(code, str(PRETRAINED / "README.md"), "exec"), scope)
     assert scope["policy"].n_uavs == 4
     # every file the README's table lists is a name from_pretrained knows
-    listed = re.findall(r"^\| `(uav_fleet_v0-[^`]+)\.pt` \|", text, flags=re.M)
+    listed = re.findall(r"^\| `(uav_fleet_v[01]-[^`]+)\.pt` \|", text, flags=re.M)
     assert sorted(listed) == sorted(scope["available"]())

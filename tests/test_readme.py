@@ -124,7 +124,11 @@ def committed_tables(monkeypatch, capsys) -> str:
     set_doc = json.loads((ROOT / "results" / "set-allocator.json").read_text())
     sets = [set_table.table(set_doc), set_table.v1_table(set_doc)]
     gs_doc = json.loads((ROOT / "results" / "set-allocator-gaussian-softmax.json").read_text())
-    sets.append(set_table.table(gs_doc))
+    sets += [set_table.table(gs_doc), set_table.v1_table(gs_doc)]
+    gs15 = json.loads((ROOT / "results" / "set-allocator-gaussian-softmax-15k.json").read_text())
+    sets.append(set_table.table(gs15))
+    v1_doc = json.loads((ROOT / "results" / "set-allocator-v1.json").read_text())
+    sets.append(load_script("v1_allocator_table").table(v1_doc))
     from benchmarks.marl import run_table
 
     marl_doc = json.loads((ROOT / "results" / "marl_learners.json").read_text())

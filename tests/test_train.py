@@ -88,7 +88,7 @@ def test_cli_smoke_run_writes_everything(tmp_path):
 
 def test_the_end_of_a_run_says_when_best_pt_is_below_its_starting_policy(tmp_path):
     config = {"warmup_steps": 1000, "updates_per_step": 1, "actor_delay": 3000, "bc_updates": 0,
-              "features": {"action": "residual"}}  # fmt: skip
+              "features": {"action": "residual"}, "env": "uav_fleet_v0"}  # fmt: skip
     run_dir = RunDirectory(tmp_path, config)
     # steps 2000 and 4000 are the critic burn-in (the prior); 6000 on is the learned actor
     run_dir.append_csv("eval.csv", ["step", "allocator_missions_mean"],
@@ -102,7 +102,7 @@ def test_the_end_of_a_run_says_when_best_pt_is_below_its_starting_policy(tmp_pat
 
 
 def test_an_eval_csv_that_is_not_train_pys_is_named(tmp_path):
-    config = {"warmup_steps": 10, "updates_per_step": 1, "actor_delay": 0}
+    config = {"warmup_steps": 10, "updates_per_step": 1, "actor_delay": 0, "env": "uav_fleet_v0"}
     run_dir = RunDirectory(tmp_path, config)
     run_dir.append_csv("eval.csv", ["step", "missions"], [[20, 50.1]])
     with pytest.raises(ValueError, match=r"eval\.csv is not an eval\.csv of train\.py"):

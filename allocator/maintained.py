@@ -1,0 +1,346 @@
+"""The set allocator with its maintenance head on ``uav_fleet_v1`` (issue 17): what it sees,
+the batched fleets it trains on, and the :class:`~baselines.availability.FleetPolicy` that flies
+it through the v1 paired harness.
+
+One :class:`MaintainedRows` builds the rows in training and in evaluation alike: the renewing
+wear filter of the v1 baselines (a renewed part starts afresh), the set rows of
+``allocator.features.uav_features`` over the UAVs that are up, and the three v1 columns of
+``allocator.features.maintenance_rows``. The policy's shares and requests go to the simulator
+as they are (it drops the weights of UAVs that do not fly and refuses requests beyond the free
+hangar slots, lowest index first); the filter is told what each UAV really flew.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from allocator.env import AllocatorStep
+from allocator.features import FeatureConfig, maintenance_rows, prognostic_features, uav_features
+from allocator.set_sac import SetSACAgent
+from baselines.availability import (
+    AvailabilityObservation,
+    ComposedPolicy,
+    FleetPolicy,
+    RenewingWearFilter,
+    evaluate_availability,
+    make_fleet_policy,
+    missions_left,
+)
+from baselines.stats import paired_ci
+from uav_fleet_env.core.maintenance import MaintainedFleets, MaintenanceOutcome, MaintenanceParams
+from uav_fleet_env.observation import fleet_state
+
+SeedSource = Callable[[int], list[np.random.SeedSequence]]
+TRAINABLE_SCENARIOS = ("maintenance", "repair")
+"""Scenarios a run can train on: their episodes all end at the horizon together. In
+``attrition`` fleets end when their last UAV is lost, each at its own mission."""
+REFERENCE_POLICY = "wear_aware+life10"
+"""The baseline every evaluation is paired against: the best tuned non-privileged policy of the
+``maintenance`` scenario (docs/availability.md)."""
+
+
+def accepted_requests(requests: np.ndarray, obs: AvailabilityObservation) -> np.ndarray:
+    """(B, N) bool: the requests the simulator accepts, the up UAVs' in index order up to the
+    hangar's free slots (``uav_fleet_env.uav_fleet_v1``, step 2)."""
+    asked = np.asarray(requests, bool) & obs.up
+    return asked & (np.cumsum(asked, axis=1) <= obs.free_slots[:, None])
+
+
+class MaintainedRows:
+    """Set rows of a batch of ``uav_fleet_v1`` fleets, and the wear filter behind them."""
+
+    def __init__(self, features: FeatureConfig) -> None:
+        if features.action != "direct":
+            raise ValueError(
+                "the maintenance head flies direct actions (features.action 'direct'): the "
+                f"residual prior is a v0 policy, got {features.action!r}"
+            )
+        self.config = features
+        self._filter = RenewingWearFilter()
+
+    def reset(self, n_uavs: int) -> None:
+        if n_uavs != self.config.size:
+            self.config = self.config.for_fleet(n_uavs)
+        self._filter.reset()
+
+    def rows(self, obs: AvailabilityObservation) -> np.ndarray:
+        """(B, N, uav_dim + MAINTENANCE_COLUMNS) raw rows for the upcoming decision (updates the
+        filter with the last mission: call once per decision)."""
+        self.remaining = remaining = self._filter.remaining(obs)
+        view = obs.v0_view()
+        extra, _ = prognostic_features(remaining, view, self.config, obs.up)
+        state = fleet_state(view.health, view.hover, view.cruise, view.mission.max_distance)
+        flat = np.concatenate([state, extra.astype(np.float32)], axis=1)
+        rows = uav_features(flat, self.config, None, obs.up)
+        params = obs.sim.params
+        time_left = 1.0 - obs.missions_elapsed / params.horizon
+        free = obs.free_slots / max(obs.sim.hangar_capacity, 1)
+        return maintenance_rows(rows, missions_left(remaining, obs), time_left, free)
+
+    def record(self, shares: np.ndarray, requests: np.ndarray, obs: AvailabilityObservation):
+        """Fold in the mission just decided: what each UAV flies of ``shares`` (B, N) once the
+        accepted ``requests`` (B, N) are in the hangar (the simulator's normalisation and
+        range cap)."""
+        flying = obs.up & ~accepted_requests(requests, obs)
+        w = np.where(flying, shares, 0.0)
+        total = w.sum(axis=1, keepdims=True)
+        equal = flying / np.maximum(flying.sum(axis=1, keepdims=True), 1)
+        share = np.where(total > 0, w / np.where(total > 0, total, 1.0), equal)
+        distance = (obs.hover + obs.cruise)[:, None]
+        self._filter.record(np.minimum(share * distance, obs.sim.params.uav_range), obs)
+
+
+def split_action(action: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(shares (B, n), bool requests (B, n)) of a maintenance agent's ``(B, 2 n)`` actions."""
+    action = np.asarray(action)
+    if action.ndim != 2 or action.shape[1] != 2 * n:
+        raise ValueError(
+            f"maintenance actions must have shape (B, {2 * n}) (shares, then requests), got "
+            f"{action.shape}"
+        )
+    if not np.isfinite(action).all():
+        raise ValueError("maintenance actions contain NaN or inf")
+    return action[:, :n], action[:, n:] > 0.5
+
+
+def act_on_up(act: Callable[[np.ndarray], np.ndarray], obs: np.ndarray, width: int) -> np.ndarray:
+    """(B, width) actions of ``act`` for the rows of ``obs`` (B, N, F) with a UAV up, zeros for
+    the others: a fleet with every UAV down has nothing to decide (nothing flies)."""
+    out = np.zeros((obs.shape[0], width), np.float32)
+    some = obs[..., -1].max(axis=1) > 0.5
+    if some.any():
+        out[some] = act(obs[some])
+    return out
+
+
+class MaintainedSetAllocatorEnv:
+    """``num_envs`` ``uav_fleet_v1`` fleets over ``fleet_sizes`` (one batched simulator per
+    size, slots split as :class:`~allocator.env.SetAllocatorEnv`'s), seen as padded set rows.
+
+    Every episode lasts the scenario's horizon, so all fleets end together and start again
+    together. The time left is in each row, so the horizon is a true end of the episode: the
+    last transition is ``terminated`` (no bootstrap, as Pardo et al. 2018 argue for a
+    time-aware state).
+
+    A fleet whose UAVs are all down has no decision to make (nothing flies, nothing is paid):
+    its transition runs from its last decision to its next (``ready``: the transitions
+    complete after a step, to store), so the networks never see a fleet without a UAV up. (The
+    wait is discounted as one step: it is rare and short, and its rewards are all 0.)"""
+
+    def __init__(
+        self, features: FeatureConfig, fleet_sizes: Sequence[int], num_envs: int,
+        params: MaintenanceParams, next_seeds: SeedSource,
+    ) -> None:  # fmt: skip
+        if not fleet_sizes or min(fleet_sizes) < 1:
+            raise ValueError(f"fleet_sizes must be non-empty, each >= 1, got {fleet_sizes}")
+        if num_envs < len(fleet_sizes):
+            raise ValueError(
+                f"num_envs={num_envs} cannot give each of the {len(fleet_sizes)} fleet sizes a slot"
+            )
+        if params.repair_time is None:
+            raise ValueError(
+                "training needs a scenario whose fleets are repaired (one of "
+                f"{TRAINABLE_SCENARIOS}): in attrition each episode ends at its own mission"
+            )
+        base, extra = divmod(num_envs, len(fleet_sizes))
+        self.counts = [base + (i < extra) for i in range(len(fleet_sizes))]
+        self.fleet_sizes = tuple(int(n) for n in fleet_sizes)
+        self.n_max = max(self.fleet_sizes)
+        self.params = params
+        self.sims = [MaintainedFleets(n, params) for n in self.fleet_sizes]
+        self.rows = [MaintainedRows(features.for_fleet(n)) for n in self.fleet_sizes]
+        self._next_seeds = next_seeds
+        self._starts = np.cumsum([0, *self.counts])
+        self._obs: list[AvailabilityObservation] = []
+
+    @property
+    def num_envs(self) -> int:
+        return int(self._starts[-1])
+
+    def _pad(self, rows: np.ndarray) -> np.ndarray:
+        out = np.zeros((rows.shape[0], self.n_max, rows.shape[2]), np.float32)
+        out[:, : rows.shape[1]] = rows
+        return out
+
+    def _observe(self) -> np.ndarray:
+        self._obs = [AvailabilityObservation.of(sim) for sim in self.sims]
+        return np.concatenate(
+            [self._pad(r.rows(o)) for r, o in zip(self.rows, self._obs, strict=True)]
+        )
+
+    def reset(self) -> np.ndarray:
+        self._start([self._next_seeds(count) for count in self.counts])
+        return self._current
+
+    def _start(self, seeds: list[list[np.random.SeedSequence]]) -> None:
+        self._seeds = seeds
+        self._held = np.zeros(sum(len(g) for g in seeds), bool)  # a transition awaits its next
+        for sim, rows, group in zip(self.sims, self.rows, seeds, strict=True):
+            sim.reset(group)
+            rows.reset(sim.n_uavs)
+        self._current = self._observe()
+        self._from = np.zeros_like(self._current)  # the held transitions' rows, action, reward
+        self._action = np.zeros((self.num_envs, 2 * self.n_max), np.float32)
+        self._reward = np.zeros(self.num_envs, np.float32)
+
+    def observe(self) -> np.ndarray:
+        return self._current
+
+    def step(self, action: np.ndarray) -> AllocatorStep:
+        action = np.asarray(action)
+        if action.shape != (self.num_envs, 2 * self.n_max):
+            raise ValueError(
+                f"actions must have shape {(self.num_envs, 2 * self.n_max)} (shares, then "
+                f"requests, padded to {self.n_max} UAVs), got {action.shape}"
+            )
+        bad = ~np.isfinite(action).all(axis=1) | (action[:, : self.n_max] < 0).any(axis=1)
+        if bad.any():
+            raise ValueError(
+                f"actions of fleet slot(s) {np.flatnonzero(bad)[:5].tolist()} are NaN, inf or "
+                "negative shares: shares must be finite weights >= 0"
+            )
+        rewards = []
+        for g, (sim, rows, seen) in enumerate(zip(self.sims, self.rows, self._obs, strict=True)):
+            part = action[self._starts[g] : self._starts[g + 1]]
+            n = sim.n_uavs
+            shares, asks = part[:, :n], part[:, self.n_max : self.n_max + n] > 0.5
+            rows.record(shares, asks, seen)
+            out: MaintenanceOutcome = sim.step(shares.astype(float), asks)
+            rewards.append(out.reward)
+        final = self._observe()
+        reward = np.concatenate(rewards)
+        ended = np.zeros(0, np.int64)
+        missions = np.zeros(0, np.int64)
+        done = np.concatenate([sim.done for sim in self.sims])
+        self._gather(action, reward, final, done)
+        obs = final
+        if done.all():
+            ended = np.arange(self.num_envs)
+            missions = np.concatenate([sim.missions_elapsed for sim in self.sims]).copy()
+            obs = self.reset()
+        self._current = obs
+        return AllocatorStep(
+            obs=obs, reward=reward, terminated=done,
+            truncated=np.zeros_like(done), final_obs=final, ended=ended, missions=missions,
+        )  # fmt: skip
+
+    def _gather(
+        self, action: np.ndarray, reward: np.ndarray, final: np.ndarray, done: np.ndarray
+    ) -> None:
+        """Fill ``ready`` (obs, action, reward, next obs, terminated) with the transitions that
+        end at this step's ``final`` rows: the fleets with a UAV up again, or at the horizon."""
+        decided = self._current[..., -1].max(axis=1) > 0.5
+        self._from[decided] = self._current[decided]
+        self._action[decided] = action[decided]
+        self._reward[decided] = 0.0
+        self._reward += reward
+        self._held |= decided
+        some = final[..., -1].max(axis=1) > 0.5
+        close = self._held & (some | done)
+        # at the horizon with every UAV down the next rows are never acted on (no bootstrap):
+        # the transition's own rows stand in for them
+        nxt = np.where(some[:, None, None], final, self._from)
+        self.ready = (
+            self._from[close].copy(), self._action[close].copy(), self._reward[close].copy(),
+            nxt[close].copy(), done[close].copy(), np.zeros(int(close.sum()), bool),
+        )  # fmt: skip
+        self._held &= ~close
+
+    def state_dict(self) -> dict[str, Any]:
+        """The seeds of the episodes under way; only at their start (the trainer checkpoints
+        every whole number of horizons), where they are the fleets' whole state."""
+        if any(sim.missions_elapsed.any() for sim in self.sims):
+            raise ValueError(
+                "uav_fleet_v1 fleets are checkpointed at the start of their episodes only: "
+                f"checkpoint_every must be a multiple of the horizon ({self.params.horizon})"
+            )
+        return {
+            "seeds": [[[int(s.entropy), list(s.spawn_key)] for s in g] for g in self._seeds]  # type: ignore[arg-type]
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self._start(
+            [
+                [np.random.SeedSequence(e, spawn_key=tuple(k)) for e, k in group]
+                for group in state["seeds"]
+            ]
+        )
+
+
+class MaintenanceHeadPolicy(FleetPolicy):
+    """A set agent with a maintenance head flying ``uav_fleet_v1`` (its own shares and requests,
+    deterministic by default). A fleet with no UAV up gets no shares and no requests.
+
+    ``rule`` (e.g. ``"life10"``), an ablation: its shares with the requests of
+    ``wear_aware+<rule>`` on the same filter instead of its own (the paired difference with
+    that baseline is then the shares' alone)."""
+
+    privileged = False
+
+    def __init__(
+        self, agent: SetSACAgent, features: FeatureConfig, deterministic: bool = True,
+        rule: str | None = None,
+    ) -> None:  # fmt: skip
+        if agent.maintenance is None:
+            raise ValueError(
+                "this set allocator has no maintenance head (trained on uav_fleet_v0): fly it "
+                "with allocator.policy.SetFleetPolicy, which adds a maintenance rule"
+            )
+        self.agent, self.deterministic = agent, deterministic
+        self.name = "set+learned" if rule is None else f"set+{rule}"
+        self._rows = MaintainedRows(features)
+        self._rule: ComposedPolicy | None = None
+        if rule is not None:
+            composed = make_fleet_policy(f"wear_aware+{rule}")
+            assert isinstance(composed, ComposedPolicy), "a rule name gives a composed policy"
+            self._rule = composed
+
+    def reset(self, batch: int, n_uavs: int) -> None:
+        self._rows.reset(n_uavs)
+        if self._rule is not None:
+            self._rule.reset(batch, n_uavs)
+
+    def act(self, obs: AvailabilityObservation) -> tuple[np.ndarray, np.ndarray]:
+        rows = self._rows.rows(obs)
+        b, n = obs.up.shape
+        shares, asks = np.zeros((b, n)), np.zeros((b, n), bool)
+        some = obs.up.any(axis=1)
+        if some.any():
+            action = self.agent.act(self.agent.scaling.obs(rows[some]), self.deterministic)
+            shares[some], asks[some] = split_action(action, n)
+        if self._rule is not None:
+            asks = self._rule.maintenance(obs, self._rows.remaining)
+        asks &= obs.up
+        self._rows.record(shares, asks, obs)
+        return shares, asks
+
+
+def paired_v1_evaluation(
+    agent: SetSACAgent, features: FeatureConfig, params: MaintenanceParams,
+    fleet_sizes: Sequence[int], episodes: int, seed: int,
+) -> dict[str, float]:  # fmt: skip
+    """The agent against :data:`REFERENCE_POLICY` on the same episodes at each fleet size:
+    ``allocator_return_mean`` (over sizes), and per size its mean return and the paired
+    difference with its 95 % CI."""
+    out: dict[str, float] = {}
+    means = []
+    for n in fleet_sizes:
+        policy = MaintenanceHeadPolicy(agent, features.for_fleet(n))
+        runs = evaluate_availability(
+            {"allocator": policy, REFERENCE_POLICY: make_fleet_policy(REFERENCE_POLICY)},
+            n, params, episodes, seed, batch=episodes,
+        )  # fmt: skip
+        mine, ref = runs["allocator"], runs[REFERENCE_POLICY]
+        diff = paired_ci(mine.ret, ref.ret)
+        means.append(float(mine.ret.mean()))
+        out[f"n{n}_return_mean"] = means[-1]
+        out[f"n{n}_reference_mean"] = float(ref.ret.mean())
+        out[f"n{n}_diff_mean"] = diff.mean
+        out[f"n{n}_diff_ci95_lo"], out[f"n{n}_diff_ci95_hi"] = diff.ci95
+        out[f"n{n}_maintenance_mean"] = float(mine.maintenance.mean())
+        out[f"n{n}_failures_mean"] = float(mine.failures.mean())
+    out["allocator_return_mean"] = float(np.mean(means))
+    return dict(sorted(out.items()))

@@ -133,6 +133,11 @@ def main(argv: list[str] | None = None) -> int:
             allocators[name] = AllocatorPolicy.from_checkpoint(path, args.fleet_size)
         except (FileNotFoundError, ValueError) as err:
             parser.error(str(err))
+        if allocators[name].maintenance:
+            parser.error(
+                f"{path} was trained on uav_fleet_v1 (a maintenance head): this command flies "
+                "uav_fleet_v0; score it with python scripts/v1_allocator_table.py"
+            )
     setups = {p.feature_config.fleet for p in allocators.values()}
     if len(setups) != 1:
         parser.error(

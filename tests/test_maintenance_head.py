@@ -383,6 +383,16 @@ def test_a_v1_checkpoint_is_refused_on_v0_by_name(v1_trained):
     assert math.isclose(agent.maintenance["target_entropy"], 0.05)  # type: ignore[index]
 
 
+def test_evaluate_cli_refuses_a_v1_checkpoint_before_flying(v1_trained, tmp_path, capsys):
+    from allocator import evaluate as evaluate_mod
+
+    out = tmp_path / "e.json"
+    with pytest.raises(SystemExit):
+        evaluate_mod.main([str(v1_trained / "best.pt"), "--fleet-size", "3", "--episodes", "2",
+                           "--out", str(out)])  # fmt: skip
+    assert "trained on uav_fleet_v1" in capsys.readouterr().err and not out.exists()
+
+
 def policy_observation(env):
     from uav_fleet_env.observation import FleetObservation
 

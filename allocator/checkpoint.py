@@ -181,8 +181,12 @@ def load_policy(
     _require(saved, ("format",), path, "agent")
     kind = saved["format"]
     if kind not in SIZE_KEYS:
+        earlier = kind in ("uav-fleet-rl/sac/1", "uav-fleet-rl/set-sac/1")
         raise ValueError(
-            f"checkpoint {path} is malformed: its agent is of format {kind!r}, not one of "
+            f"checkpoint {path} was written by an earlier version of uav-fleet-rl (agent format "
+            f"{kind!r}; this version reads {sorted(SIZE_KEYS)}): train it again"
+            if earlier
+            else f"checkpoint {path} is malformed: its agent is of format {kind!r}, not one of "
             f"{sorted(SIZE_KEYS)}"
         )
     slim = bool(state.get("slim"))

@@ -44,7 +44,10 @@ REFERENCE_POLICY = "wear_aware+life10"
 
 def accepted_requests(requests: np.ndarray, obs: AvailabilityObservation) -> np.ndarray:
     """(B, N) bool: the requests the simulator accepts, the up UAVs' in index order up to the
-    hangar's free slots (``uav_fleet_env.uav_fleet_v1``, step 2)."""
+    hangar's free slots (``uav_fleet_env.uav_fleet_v1``, step 2); none where the scenario has
+    no preventive maintenance (``repair``: requests are ignored, the UAV flies)."""
+    if not obs.sim.params.preventive:
+        return np.zeros(obs.up.shape, bool)
     asked = np.asarray(requests, bool) & obs.up
     return asked & (np.cumsum(asked, axis=1) <= obs.free_slots[:, None])
 
@@ -77,7 +80,8 @@ class MaintainedRows:
         rows = uav_features(flat, self.config, None, obs.up)
         params = obs.sim.params
         time_left = 1.0 - obs.missions_elapsed / params.horizon
-        free = obs.free_slots / max(obs.sim.hangar_capacity, 1)
+        # no slot a request could take where the scenario has no preventive maintenance
+        free = obs.free_slots / max(obs.sim.hangar_capacity, 1) * params.preventive
         return maintenance_rows(rows, missions_left(remaining, obs), time_left, free)
 
     def record(self, shares: np.ndarray, requests: np.ndarray, obs: AvailabilityObservation):
@@ -127,8 +131,10 @@ class MaintainedSetAllocatorEnv:
 
     A fleet whose UAVs are all down has no decision to make (nothing flies, nothing is paid):
     its transition runs from its last decision to its next (``ready``: the transitions
-    complete after a step, to store), so the networks never see a fleet without a UAV up. (The
-    wait is discounted as one step: it is rare and short, and its rewards are all 0.)"""
+    complete after a step, to store), so the networks never see a fleet without a UAV up. The
+    wait's rewards are all 0, but it is discounted as one step, not one per mission: while a
+    policy still fails often (early in training, with one hangar slot) such waits are common
+    and a failure then looks cheaper than it is (a per-transition discount is not built)."""
 
     def __init__(
         self, features: FeatureConfig, fleet_sizes: Sequence[int], num_envs: int,

@@ -21,7 +21,7 @@ import numpy as np
 
 import uav_fleet_env
 
-RUN_FORMAT = "uav-fleet-rl/run/3"
+RUN_FORMAT = "uav-fleet-rl/run/4"
 """``config.json``'s format: the resolved ``TrainConfig`` as a nested dict, every field."""
 
 

@@ -308,6 +308,12 @@ class TrainConfig:
                 "env 'uav_fleet_v1' trains direct actions (features.action 'direct'): the "
                 "residual prior is a v0 policy"
             )
+        if self.max_distance != MissionParams().max_distance:
+            raise ValueError(
+                f"env 'uav_fleet_v1' flies its scenario's missions (max_distance "
+                f"{MissionParams().max_distance:g}); max_distance={self.max_distance:g} is "
+                "not supported there"
+            )
         if not 0.0 < self.request_entropy < math.log(2):
             raise ValueError(
                 f"request_entropy must be in (0, log 2) nats per UAV, got {self.request_entropy}"

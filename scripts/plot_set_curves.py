@@ -27,6 +27,8 @@ from allocator.run_directory import actor_learned, read_run_config
 
 def curves(runs: Path) -> tuple[str, list[int], dict[int, list[tuple[str, list, list]]]]:
     """(the row's label, its fleet sizes, per size each seed's (label, steps, differences))."""
+    if not runs.is_dir():
+        raise ValueError(f"{runs} is not a directory of runs")
     found = sorted(p for p in runs.iterdir() if (p / "eval.csv").is_file())
     if not found:
         raise ValueError(f"no run with an eval.csv in {runs}")

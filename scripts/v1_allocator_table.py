@@ -179,7 +179,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--table", type=Path, help="print the table of this JSON and stop")
     args = parser.parse_args(argv)
     if args.table is not None:
-        print(table(json.loads(args.table.read_text())))
+        try:
+            print(table(json.loads(args.table.read_text())))
+        except (OSError, ValueError, KeyError) as err:
+            parser.error(f"--table {args.table}: not a JSON of this script ({err!r})")
         return 0
     if args.runs is None or args.out is None:
         parser.error("give RUNS and --out (or --table FILE)")

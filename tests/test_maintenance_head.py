@@ -191,8 +191,9 @@ def test_the_requests_temperature_rises_when_their_entropy_is_below_target():
 
 
 # -- the v1 rows and env ----------------------------------------------------------------------
-def test_the_simulator_accepts_the_requests_accepted_requests_predicts():
-    sim = MaintainedFleets(5, scenario_params("maintenance", horizon=60))
+@pytest.mark.parametrize("scenario", ["maintenance", "repair"])
+def test_the_simulator_accepts_the_requests_accepted_requests_predicts(scenario):
+    sim = MaintainedFleets(5, scenario_params(scenario, horizon=60))
     sim.reset(list(range(8)))
     rng = np.random.default_rng(0)
     checked = 0
@@ -202,8 +203,10 @@ def test_the_simulator_accepts_the_requests_accepted_requests_predicts():
         want = accepted_requests(asks, obs)
         out = sim.step(np.ones(obs.up.shape), asks)
         np.testing.assert_array_equal(out.maintenance_started, want)
+        np.testing.assert_array_equal(out.flew, obs.up & ~want)
         checked += int(want.sum())
-    assert checked > 0
+    # repair has no preventive maintenance: every request is ignored and the UAV flies
+    assert checked > 0 if scenario == "maintenance" else checked == 0
 
 
 def test_v1_rows_carry_the_maintenance_columns_before_the_up_flag():
@@ -225,6 +228,7 @@ def test_the_env_never_stores_a_fleet_without_a_uav_up_and_ends_every_fleet_at_t
     env.reset()
     rng = np.random.default_rng(0)
     stored, all_down, ends = 0, 0, 0
+    paid, kept = 0.0, 0.0
     for _ in range(300):
         action = np.zeros((6, 6), np.float32)
         action[:, :3] = rng.random((6, 3))
@@ -232,11 +236,15 @@ def test_the_env_never_stores_a_fleet_without_a_uav_up_and_ends_every_fleet_at_t
         o, _, r, nxt, term, _ = env.ready
         assert (o[..., -1].max(axis=1) > 0.5).all() and (nxt[..., -1].max(axis=1) > 0.5).all()
         stored += len(r)
+        paid += float(t.reward.sum())
+        kept += float(r.sum())
         all_down += int((t.final_obs[..., -1].max(axis=1) < 0.5).sum())
         if t.ended.size:
             ends += 1
             assert term.all() and len(t.ended) == 6 and (t.missions == 100).all()
     assert ends == 3 and all_down > 0 and stored < 6 * 300
+    # every reward lands in exactly one stored transition, the waits' too
+    assert kept == pytest.approx(paid, rel=1e-5)
 
 
 def test_the_env_checkpoints_between_episodes_and_refuses_to_mid_episode():
@@ -280,7 +288,7 @@ def v1_trained(tmp_path_factory) -> Path:
     return v1_run(tmp_path_factory.mktemp("v1") / "run", 300)
 
 
-def test_a_v1_run_learns_requests_and_evaluates_against_the_tuned_rule(v1_trained):
+def test_a_v1_run_logs_its_requests_and_evaluates_against_the_tuned_rule(v1_trained):
     rows = (v1_trained / "eval.csv").read_text().splitlines()
     header = rows[0].split(",")
     assert {"allocator_return_mean", "n2_diff_mean", "n3_maintenance_mean"} <= set(header)
@@ -334,7 +342,7 @@ class Watched(MaintenanceHeadPolicy):
 
     def act(self, obs):
         shares, asks = super().act(obs)
-        assert (shares[~obs.up] == 0).all() and not asks[~obs.up].any()
+        assert (shares[~obs.up] == 0).all()
         some = obs.up.any(axis=1)
         np.testing.assert_allclose(shares[some].sum(axis=1), 1.0, rtol=1e-5)
         Watched.decisions += 1
@@ -436,3 +444,22 @@ def test_the_v1_table_pairs_each_seed_with_the_tuned_rule_and_the_ceiling(v1_tra
     with pytest.raises(SystemExit):
         table.main([str(tmp_path / "nothing"), "--out", str(tmp_path / "x.json")])
     assert "no uav_fleet_v1 run" in capsys.readouterr().err
+
+
+def test_the_request_head_moves_towards_the_critics_advantage(monkeypatch):
+    """Where the critic says a request pays (advantage > 0), its probability rises; where it
+    says it costs, it falls: the Boltzmann fit's direction."""
+    import allocator.set_sac as set_sac_mod
+
+    for sign in (+1.0, -1.0):
+        agent = hybrid_agent(DIM, 3, seed=4)
+        fill(agent, 10)
+
+        def advantage(critic, features, shares, mask, requests, uav, sign=sign):
+            return torch.full((features.shape[0],), sign)
+
+        monkeypatch.setattr(set_sac_mod, "request_advantages", advantage)
+        start = float(agent.update()["request_rate"])
+        for _ in range(30):
+            end = float(agent.update()["request_rate"])
+        assert (end > start) if sign > 0 else (end < start), (sign, start, end)

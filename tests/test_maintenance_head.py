@@ -325,6 +325,8 @@ def test_two_seeded_v1_runs_are_identical_and_a_resume_continues_exactly(tmp_pat
           "--request-entropy", "0.9"], "request_entropy must be in"),
         (["--env", "uav_fleet_v1", "--arch", "set", "--features.action", "residual"],
          "trains direct actions"),
+        (["--env", "uav_fleet_v1", "--arch", "set", "--features.action", "direct",
+          "--max-distance", "300"], "max_distance=300 is not supported there"),
     ],
 )  # fmt: skip
 def test_bad_v1_settings_are_named(tmp_path, capsys, args, match):

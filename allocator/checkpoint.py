@@ -181,7 +181,8 @@ def load_policy(
     _require(saved, ("format",), path, "agent")
     kind = saved["format"]
     if kind not in SIZE_KEYS:
-        earlier = kind in ("uav-fleet-rl/sac/1", "uav-fleet-rl/set-sac/1")
+        # the same kind of agent, another version: what a format change leaves behind
+        earlier = str(kind).rsplit("/", 1)[0] in {f.rsplit("/", 1)[0] for f in SIZE_KEYS}
         raise ValueError(
             f"checkpoint {path} was written by an earlier version of uav-fleet-rl (agent format "
             f"{kind!r}; this version reads {sorted(SIZE_KEYS)}): train it again"

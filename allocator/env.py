@@ -106,6 +106,19 @@ class AllocatorEnv:
         self.features.load_state_dict(state["features"])
 
 
+def slot_counts(fleet_sizes: tuple[int, ...] | list[int], num_envs: int) -> list[int]:
+    """Fleet slots per size: ``num_envs`` split as evenly as possible over ``fleet_sizes``, the
+    first sizes taking the remainder; a ``ValueError`` names a split that cannot be made."""
+    if not fleet_sizes or min(fleet_sizes) < 1:
+        raise ValueError(f"fleet_sizes must be non-empty, each >= 1, got {fleet_sizes}")
+    if num_envs < len(fleet_sizes):
+        raise ValueError(
+            f"num_envs={num_envs} cannot give each of the {len(fleet_sizes)} fleet sizes a slot"
+        )
+    base, extra = divmod(num_envs, len(fleet_sizes))
+    return [base + (i < extra) for i in range(len(fleet_sizes))]
+
+
 class SetAllocatorEnv:
     """Fleets of several sizes at once, seen one row per UAV (the set allocator's view).
 
@@ -120,14 +133,7 @@ class SetAllocatorEnv:
         self, features: FeatureConfig, fleet_sizes: tuple[int, ...], num_envs: int,
         max_cycles: int, next_seeds: SeedSource,
     ) -> None:  # fmt: skip
-        if not fleet_sizes or min(fleet_sizes) < 1:
-            raise ValueError(f"fleet_sizes must be non-empty, each >= 1, got {fleet_sizes}")
-        if num_envs < len(fleet_sizes):
-            raise ValueError(
-                f"num_envs={num_envs} cannot give each of the {len(fleet_sizes)} fleet sizes a slot"
-            )
-        base, extra = divmod(num_envs, len(fleet_sizes))
-        counts = [base + (i < extra) for i in range(len(fleet_sizes))]
+        counts = slot_counts(fleet_sizes, num_envs)
         self.fleet_sizes = tuple(fleet_sizes)
         self.n_max = max(fleet_sizes)
         self.groups = [

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from allocator.env import AllocatorStep
+from allocator.env import AllocatorStep, slot_counts
 from allocator.features import FeatureConfig, maintenance_rows, prognostic_features, uav_features
 from allocator.set_sac import SetSACAgent
 from baselines.availability import (
@@ -140,19 +140,12 @@ class MaintainedSetAllocatorEnv:
         self, features: FeatureConfig, fleet_sizes: Sequence[int], num_envs: int,
         params: MaintenanceParams, next_seeds: SeedSource,
     ) -> None:  # fmt: skip
-        if not fleet_sizes or min(fleet_sizes) < 1:
-            raise ValueError(f"fleet_sizes must be non-empty, each >= 1, got {fleet_sizes}")
-        if num_envs < len(fleet_sizes):
-            raise ValueError(
-                f"num_envs={num_envs} cannot give each of the {len(fleet_sizes)} fleet sizes a slot"
-            )
+        self.counts = slot_counts(list(fleet_sizes), num_envs)
         if params.repair_time is None:
             raise ValueError(
                 "training needs a scenario whose fleets are repaired (one of "
                 f"{TRAINABLE_SCENARIOS}): in attrition each episode ends at its own mission"
             )
-        base, extra = divmod(num_envs, len(fleet_sizes))
-        self.counts = [base + (i < extra) for i in range(len(fleet_sizes))]
         self.fleet_sizes = tuple(int(n) for n in fleet_sizes)
         self.n_max = max(self.fleet_sizes)
         self.params = params
@@ -193,9 +186,13 @@ class MaintainedSetAllocatorEnv:
         self._reward = np.zeros(self.num_envs, np.float32)
 
     def observe(self) -> np.ndarray:
+        if not self._obs:
+            raise RuntimeError("the fleets have no episode yet: reset() first")
         return self._current
 
     def step(self, action: np.ndarray) -> AllocatorStep:
+        if not self._obs:
+            raise RuntimeError("the fleets have no episode yet: reset() first")
         action = np.asarray(action)
         if action.shape != (self.num_envs, 2 * self.n_max):
             raise ValueError(

@@ -641,15 +641,7 @@ class Trainer:
             self.agent, cfg.feature_config(), episodes=cfg.eval_episodes, seed=cfg.eval_seed,
             fleet_sizes=cfg.fleet_sizes,
         )  # fmt: skip
-        row = {"step": prog.step, **result}
-        self.run.append_csv("eval.csv", list(row), [list(row.values())])
-        # best.pt is the best policy the actor has learned: during the critic burn-in the actor
-        # is still its initial self (with residual actions: exactly the prior baseline).
-        learned = actor_learned(prog.step, cfg.warmup_steps, cfg.updates_per_step, cfg.actor_delay)
-        if learned and result["allocator_missions_mean"] > prog.best_eval:
-            prog.best_eval = result["allocator_missions_mean"]
-            save_policy(self.run.path / "best.pt", self.agent, cfg.feature_config(), cfg.to_dict(),
-                        prog.step)  # fmt: skip
+        learned = self._keep(result)
         if "diff_ci95_lo" in result:
             versus = (f"(diff {result['diff_mean']:+.2f}, 95% CI [{result['diff_ci95_lo']:+.2f}, "
                       f"{result['diff_ci95_hi']:+.2f}])")  # fmt: skip
@@ -665,6 +657,22 @@ class Trainer:
             + ("" if learned else " [critic burn-in]")
         )
 
+    def _keep(self, result: dict[str, float]) -> bool:
+        """Log an evaluation to eval.csv and keep its policy as best.pt if it is the best the
+        actor has learned (by the run's score, RunDirectory.score); whether the actor had
+        learned. During the critic burn-in the actor is still its initial self (with residual
+        actions: exactly the prior baseline)."""
+        cfg, prog = self.cfg, self.progress
+        row = {"step": prog.step, **result}
+        self.run.append_csv("eval.csv", list(row), [list(row.values())])
+        learned = actor_learned(prog.step, cfg.warmup_steps, cfg.updates_per_step, cfg.actor_delay)
+        score = result[self.run.score[0]]
+        if learned and score > prog.best_eval:
+            prog.best_eval = score
+            save_policy(self.run.path / "best.pt", self.agent, cfg.feature_config(), cfg.to_dict(),
+                        prog.step)  # fmt: skip
+        return learned
+
     def _evaluate_v1(self) -> None:
         cfg, prog = self.cfg, self.progress
         assert isinstance(self.agent, SetSACAgent) and cfg.fleet_sizes is not None
@@ -672,13 +680,7 @@ class Trainer:
             self.agent, cfg.feature_config(), cfg.v1_params(), cfg.fleet_sizes,
             cfg.eval_episodes, cfg.eval_seed,
         )  # fmt: skip
-        row = {"step": prog.step, **result}
-        self.run.append_csv("eval.csv", list(row), [list(row.values())])
-        learned = actor_learned(prog.step, cfg.warmup_steps, cfg.updates_per_step, cfg.actor_delay)
-        if learned and result["allocator_return_mean"] > prog.best_eval:
-            prog.best_eval = result["allocator_return_mean"]
-            save_policy(self.run.path / "best.pt", self.agent, cfg.feature_config(), cfg.to_dict(),
-                        prog.step)  # fmt: skip
+        learned = self._keep(result)
         versus = ", ".join(
             f"n{n} {result[f'n{n}_diff_mean']:+.0f} ({result[f'n{n}_maintenance_mean']:.1f} "
             f"visits, {result[f'n{n}_failures_mean']:.1f} failures)"

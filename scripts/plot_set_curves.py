@@ -47,6 +47,8 @@ def curves(runs: Path) -> tuple[str, list[int], dict[int, list[tuple[str, list, 
             ]  # fmt: skip
         for n in cfg["fleet_sizes"]:
             steps = [int(r["step"]) for r in rows]
+            if rows and f"n{n}_diff_mean" not in rows[0]:
+                raise ValueError(f"{run}/eval.csv has no column n{n}_diff_mean (not a set run's)")
             diff = [float(r[f"n{n}_diff_mean"]) for r in rows]
             per_size.setdefault(n, []).append((f"seed {cfg['seed']}", steps, diff))
     if len(envs) != 1:

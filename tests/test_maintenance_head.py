@@ -262,6 +262,8 @@ def test_the_env_checkpoints_between_episodes_and_refuses_to_mid_episode():
 
 def test_bad_v1_actions_are_named():
     env = v1_env()
+    with pytest.raises(RuntimeError, match=r"reset\(\) first"):
+        env.step(np.zeros((4, 6), np.float32))
     env.reset()
     with pytest.raises(ValueError, match=r"shape \(4, 6\)"):
         env.step(np.zeros((4, 3)))
@@ -465,3 +467,19 @@ def test_the_request_head_moves_towards_the_critics_advantage(monkeypatch):
         for _ in range(30):
             end = float(agent.update()["request_rate"])
         assert (end > start) if sign > 0 else (end < start), (sign, start, end)
+
+
+def test_a_checkpoint_of_an_earlier_agent_format_is_named_as_such(tmp_path):
+    from allocator.pretrained import checkpoint
+
+    with checkpoint("uav_fleet_v0-set") as path:
+        state = torch.load(path, weights_only=True)
+    state["agent"]["format"] = "uav-fleet-rl/set-sac/1"
+    old = tmp_path / "old.pt"
+    torch.save(state, old)
+    with pytest.raises(ValueError, match="written by an earlier version"):
+        load_policy(old)
+    state["agent"]["format"] = "something/else"
+    torch.save(state, old)
+    with pytest.raises(ValueError, match="malformed"):
+        load_policy(old)

@@ -25,7 +25,6 @@ the spread of training, not of the evaluation episodes. Needs no Ray.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import os
@@ -44,11 +43,14 @@ import numpy as np
 
 import uav_fleet_env
 from allocator.cli import flatten
-from allocator.plots import WINDOW, rolling
-from allocator.run_directory import read_run_config
+from allocator.plots import WINDOW, read_episodes, rolling
+from allocator.run_directory import read_log, read_run_config
+from baselines.results_io import output_problem, write_file
 from baselines.stats import mean_ci
 
 RESULTS_FORMAT = "uav-fleet-rl/sweep-results/1"
+RESULT_FILES = ("results.json", "results.md")
+"""What :func:`write_results` writes into ``--out``, besides the plots."""
 EVAL_KEYS = (
     "allocator_missions_mean",
     "proportional_missions_mean",
@@ -126,52 +128,15 @@ def _origin(run: Path, arg: Path) -> str:
     return str(run) if run == arg else f"{run} (in {arg})"
 
 
-def _read_csv(path: Path, columns: Sequence[str]) -> list[tuple[int, dict[str, float]]]:
-    """(line number, {column: number}) of every row of a CSV log; a missing column, a short
-    row or a cell that is not a number raises ``ValueError`` naming the file and line."""
-    with path.open(newline="") as f:
-        reader = csv.reader(f)
-        header = next(reader, None)
-        if header is None:
-            raise ValueError(f"{path} is empty (no header)")
-        missing = [c for c in columns if c not in header]
-        if missing:
-            raise ValueError(f"{path}: header has no column {', '.join(missing)}")
-        index = [header.index(c) for c in columns]
-        rows = []
-        for row in reader:
-            line = reader.line_num
-            if not row:  # a blank line, as csv.DictReader skips it
-                continue
-            if len(row) != len(header):
-                raise ValueError(
-                    f"{path}, line {line}: {len(row)} cells, the header has {len(header)}"
-                )
-            values = {}
-            for c, i in zip(columns, index, strict=True):
-                try:
-                    values[c] = float(row[i])
-                except ValueError:
-                    raise ValueError(
-                        f"{path}, line {line}: {c} is {row[i]!r}, not a number"
-                    ) from None
-            rows.append((line, values))
-    return rows
-
-
 def _read_steps(path: Path, columns: Sequence[str]) -> list[dict[str, float]]:
-    rows = []
-    for line, values in _read_csv(path, ("step", *columns)):
-        if not values["step"].is_integer():
-            raise ValueError(f"{path}, line {line}: step is {values['step']!r}, not an integer")
-        rows.append({**values, "step": int(values["step"])})
-    return rows
-
-
-def read_episodes(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
-    """(step, missions) of a run's ``episodes.csv``, garbage named (``_read_csv``)."""
-    rows = _read_steps(Path(path), ("missions",))
-    return np.array([r["step"] for r in rows], dtype=int), np.array([r["missions"] for r in rows])
+    """{step, column: number} of every row of a run's CSV log, garbage named by file and line
+    (``run_directory.read_log``)."""
+    log = read_log(path)
+    values = {c: log.column(c) for c in ("step", *columns)}
+    return [
+        {c: int(v[i]) if c == "step" else float(v[i]) for c, v in values.items()}
+        for i in range(len(log.rows))
+    ]
 
 
 def load_run(path: str | os.PathLike) -> Run:
@@ -364,7 +329,7 @@ def _finish(fig: Any, ax: Any, out: Path, title: str, ylabel: str) -> Path:
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(out, dpi=120)
+    write_file(out, lambda f: fig.savefig(f, format="png", dpi=120))
     return out
 
 
@@ -445,6 +410,9 @@ def write_results(
     out = Path(out)
     if (out / "results.json").exists() and not overwrite:
         raise FileExistsError(f"{out}/results.json exists; pass --overwrite to replace it")
+    for name in RESULT_FILES:  # before any work: a link to a fifo, a directory, ...
+        if problem := output_problem(out / name, overwrite=True):
+            raise ValueError(problem)
     runs = [load_run(p) for p in find_runs(paths)]
     check_distinct(runs)
     doc = {
@@ -472,13 +440,8 @@ def write_results(
         md += ["", f"`{command}`"]
     plots = plot_curves(doc, runs, out)
     doc["plots"] = [p.name for p in plots]
-    for name, text in (
-        ("results.json", json.dumps(doc, indent=1) + "\n"),
-        ("results.md", "\n".join(md) + "\n"),
-    ):
-        tmp = out / (name + ".tmp")
-        tmp.write_text(text)
-        os.replace(tmp, out / name)
+    write_file(out / "results.json", json.dumps(doc, indent=1) + "\n")
+    write_file(out / "results.md", "\n".join(md) + "\n")
     return doc
 
 
@@ -494,7 +457,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = shlex.join(["python", "-m", "allocator.aggregate", *argv])
     try:
         doc = write_results(args.paths, args.out, overwrite=args.overwrite, command=command)
-    except (FileNotFoundError, FileExistsError, ValueError, KeyError) as err:
+    except (OSError, ValueError, KeyError) as err:  # OSError: a file not found, not written
         parser.error(str(err))
     print(markdown_table(doc))
     if doc["incomplete"]:

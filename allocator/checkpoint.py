@@ -7,11 +7,18 @@ Two kinds of checkpoint, both plain ``torch.save`` files that load with
   mid-episode with their random streams, the feature memory, counters) for an exact resume;
 - ``best.pt`` and ``allocator/pretrained/*.pt``: a deployable policy (actor, critics, scaling,
   feature and training config), no replay buffer.
+
+Every read goes through :func:`verify_checkpoint` (the CRC of every member of the zip archive,
+which ``torch.load`` does not check), every write through ``baselines.results_io.write_file``.
 """
 
 from __future__ import annotations
 
 import os
+import pickle
+import re
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +32,7 @@ from allocator.sac import SACAgent, SACConfig
 from allocator.scaling import Scaling
 from allocator.set_sac import CHECKPOINT_FORMAT as SET_FORMAT
 from allocator.set_sac import SetSACAgent
+from baselines.results_io import write_file
 
 TRAIN_FORMAT = "uav-fleet-rl/train-state/4"
 POLICY_FORMAT = "uav-fleet-rl/policy/3"
@@ -77,22 +85,87 @@ def to_numpy(tree: Any) -> Any:
 
 
 def atomic_save(obj: Any, path: Path) -> None:
-    """Write to a temporary file, then rename: a crash never leaves a half-written checkpoint."""
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    """``torch.save`` through the one writer of result files (``baselines.results_io``): a
+    crash or a full disk never leaves half a checkpoint, and the error names the file."""
+    write_file(path, lambda f: torch.save(obj, f))
+
+
+def verify_checkpoint(path: str | os.PathLike) -> None:
+    """Check that ``path`` is a whole, undamaged checkpoint file before torch reads it.
+
+    ``torch.save`` writes a zip archive whose members each carry a CRC, and ``torch.load``
+    checks none of them: a checkpoint with zeroed or flipped bytes would load, and be scored.
+    Reads the whole file once (about 0.1 s for a 150 MB ``last.pt``). Raises
+    ``FileNotFoundError``, or ``ValueError`` naming the file: a directory or another
+    non-regular file, not a zip archive (truncated, or not a checkpoint), no ``data.pkl``
+    (a zip archive of something else), or a damaged member (named).
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"checkpoint not found: {path}")
+    if path.is_dir():
+        raise ValueError(
+            f"checkpoint {path} is a directory, not a checkpoint file (a run directory holds "
+            "best.pt and last.pt)"
+        )
+    if not path.is_file():
+        raise ValueError(f"checkpoint {path} is not a regular file")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            if not any(m.filename.endswith("/data.pkl") for m in archive.infolist()):
+                raise ValueError(
+                    f"checkpoint {path} is a zip archive without data.pkl: not a file torch.save "
+                    "wrote"
+                )
+            damaged = archive.testzip()  # the first member whose CRC does not match
+    except zipfile.BadZipFile:
+        raise ValueError(
+            f"cannot read checkpoint {path}: not a zip archive as torch.save writes (the file "
+            "is truncated or damaged, or not a checkpoint)"
+        ) from None
+    except (OSError, EOFError, zlib.error, NotImplementedError) as err:
+        reason = err.strerror if isinstance(err, OSError) and err.strerror else _describe(err)
+        raise ValueError(f"cannot read checkpoint {path}: {reason}") from None
+    if damaged is not None:
+        raise ValueError(
+            f"checkpoint {path} is damaged: its member {damaged!r} fails its CRC check (the "
+            "file was changed or corrupted after it was written); nothing of it was used"
+        )
+
+
+def _describe(err: BaseException) -> str:
+    """An exception as ``Type: reason``; the type alone says something where the reason is
+    empty (``EOFError()``) or a bare key (``KeyError(101)``)."""
+    return f"{type(err).__name__}: {err}" if str(err) else type(err).__name__
+
+
+def _load(path: Path, mmap: bool = False) -> Any:
+    """``torch.load`` of a verified checkpoint, tensors and plain data only (``weights_only``)."""
+    verify_checkpoint(path)
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True, mmap=mmap)
+    except pickle.UnpicklingError as err:
+        found = re.search(r"GLOBAL (\S+)", str(err))
+        what = f" ({found.group(1)})" if found else ""
+        # torch's message advises retrying with weights_only=False, which runs the code
+        raise ValueError(
+            f"checkpoint {path} holds objects other than tensors and plain data{what}: refused "
+            "for safety, nothing of it was run (a uav-fleet-rl checkpoint holds only tensors, "
+            "numbers, strings, lists and dicts)"
+        ) from None
+    except Exception as err:  # a crafted archive with intact CRCs
+        raise ValueError(
+            f"cannot read checkpoint {path}: {_describe(err)} (an intact zip archive, but not "
+            "one torch.save wrote)"
+        ) from err
 
 
 def read_checkpoint(path: str | os.PathLike, expected_format: str | tuple[str, ...]) -> dict:
-    """The checkpoint dict in ``path``, of ``expected_format`` (or one of several)."""
+    """The checkpoint dict in ``path``, of ``expected_format`` (or one of several), from a
+    verified file (:func:`verify_checkpoint`)."""
     path = Path(path)
     formats = (expected_format,) if isinstance(expected_format, str) else expected_format
-    if not path.is_file():
-        raise FileNotFoundError(f"checkpoint not found: {path}")
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # truncated, corrupt or foreign: say which file
-        raise ValueError(f"cannot read checkpoint {path}: {err}") from err
+    state = _load(path)
     found = state.get("format") if isinstance(state, dict) else None
     if found in OLD_FORMATS and OLD_FORMATS[found] in formats:
         raise ValueError(
@@ -108,16 +181,14 @@ def read_checkpoint(path: str | os.PathLike, expected_format: str | tuple[str, .
 
 
 def checkpoint_step(path: str | os.PathLike) -> int:
-    """The vector step a ``last.pt`` was saved at, without reading its replay buffer."""
+    """The vector step a ``last.pt`` was saved at, from a verified file; memory-mapped, so the
+    replay buffer is not copied into memory."""
     path = Path(path)
+    state = _load(path, mmap=True)
     try:
-        try:  # mmap: only the few bytes of the counters are read
-            state = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
-        except RuntimeError:  # a file torch cannot map (torch's pre-1.6 format): read it all
-            state = torch.load(path, map_location="cpu", weights_only=True)
         return int(state["progress"]["step"])
     except Exception as err:
-        raise ValueError(f"cannot read the step of checkpoint {path}: {err!r}") from err
+        raise ValueError(f"cannot read the step of checkpoint {path}: {_describe(err)}") from err
 
 
 def save_policy(
@@ -164,8 +235,9 @@ def load_policy(
     The agent is a :class:`SACAgent` (arch mlp) or a :class:`SetSACAgent` (arch set; the
     feature config is then for its largest trained fleet, ``for_fleet`` gives any other).
     Raises ``FileNotFoundError``, or ``ValueError`` naming the file for anything else: not a
-    checkpoint, a checkpoint of another kind, missing or inconsistent entries, or networks
-    beyond ``allocator.sac.MAX_PARAMETERS`` (refused before anything is allocated).
+    checkpoint, a damaged one (:func:`verify_checkpoint`), a checkpoint of another kind, missing
+    or inconsistent entries, networks beyond ``allocator.sac.MAX_PARAMETERS`` (refused before
+    anything is allocated) or a replay buffer no memory holds.
     """
     path = Path(path)
     state = read_checkpoint(path, (POLICY_FORMAT, TRAIN_FORMAT))
@@ -228,6 +300,12 @@ def load_policy(
         raise ValueError(f"checkpoint {path} is malformed: missing {err.args[0]!r}") from err
     except (TypeError, ValueError, RuntimeError, AttributeError, OverflowError) as err:
         raise ValueError(f"checkpoint {path} is malformed: {err}") from err
+    except MemoryError as err:  # sizes no machine holds (the replay buffer's, e.g.)
+        sizes = ", ".join(f"{k}={saved[k]!r}" for k in SIZE_KEYS[kind])
+        raise ValueError(
+            f"checkpoint {path} is malformed: its agent ({sizes}, buffer_size="
+            f"{saved['config'].get('buffer_size')!r}) does not fit in memory ({err})"
+        ) from None
     return agent, feature_config, train_cfg
 
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shlex
 import sys
 import time
@@ -28,9 +27,12 @@ import uav_fleet_env
 from allocator.cli import console_prog
 from allocator.policy import AllocatorPolicy
 from allocator.sac import set_torch_threads
-from baselines.evaluate import markdown_table, output_problem
-from baselines.harness import EvaluationResult, evaluate
+from baselines.evaluate import markdown_table
+from baselines.harness import DEFAULT_BATCH_SIZE, EvaluationResult, evaluate
 from baselines.registry import DEFAULT_POLICIES, POLICIES, make_policies
+from baselines.results_io import output_problem, write_file
+from uav_fleet_env.core.params import ComponentLayout
+from uav_fleet_env.core.simulator import MAX_BATCH_BYTES, MAX_FLEET_BYTES, fleet_bytes
 
 NON_PRIVILEGED = tuple(p for p in DEFAULT_POLICIES if p != "oracle")
 
@@ -59,6 +61,14 @@ def describe_gap(row: dict[str, Any]) -> str:
     if lo <= 0:  # the share of a gap that may be zero is not a result
         return "none: a tie (the CI includes 0)"
     return "n/a" if row["gap_closed"] is None else f"{row['gap_closed']:.0%}"
+
+
+def largest_fleet(episodes: int) -> int:
+    """The largest fleet an evaluation of ``episodes`` episodes can fly: the harness steps up
+    to ``DEFAULT_BATCH_SIZE`` of them at once, and the simulator refuses a fleet above
+    ``MAX_FLEET_BYTES`` and a batch above ``MAX_BATCH_BYTES``."""
+    per_uav = fleet_bytes(1, ComponentLayout().n_components)
+    return min(MAX_FLEET_BYTES, MAX_BATCH_BYTES // min(episodes, DEFAULT_BATCH_SIZE)) // per_uav
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -105,6 +115,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.fleet_size is not None and args.fleet_size < 2:
         parser.error(
             f"--fleet-size must be >= 2 (one UAV has nothing to allocate), got {args.fleet_size}"
+        )
+    largest = largest_fleet(args.episodes)
+    if args.fleet_size is not None and args.fleet_size > largest:
+        parser.error(
+            f"--fleet-size must be at most {largest} (the harness steps "
+            f"{min(args.episodes, DEFAULT_BATCH_SIZE)} fleets at once, within the simulator's "
+            f"{MAX_BATCH_BYTES / 2**30:g} GiB per batch and {MAX_FLEET_BYTES / 2**30:g} GiB per "
+            f"fleet), got {args.fleet_size}"
         )
     if args.seed < 0:  # np.random.SeedSequence takes non-negative integers only
         parser.error(f"--seed must be >= 0, got {args.seed}")
@@ -167,10 +185,10 @@ def main(argv: list[str] | None = None) -> int:
         "paired": result.paired_records(),
         "versus_best_baseline": [gap_closed(result, n) for n in allocators],
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)  # output_problem checked it can be
-    tmp = args.out.with_name(args.out.name + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=1) + "\n")
-    os.replace(tmp, args.out)
+    try:
+        write_file(args.out, json.dumps(doc, indent=1) + "\n")
+    except OSError as err:
+        parser.error(str(err))
     print(markdown_table(doc))
     for row in doc["versus_best_baseline"]:
         lo, hi = row["diff_ci95"]

@@ -12,6 +12,8 @@ hangar slots, lowest index first); the filter is told what each UAV really flew.
 
 from __future__ import annotations
 
+import dataclasses
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -26,11 +28,17 @@ from baselines.availability import (
     FleetPolicy,
     RenewingWearFilter,
     evaluate_availability,
+    flown_distance,
     make_fleet_policy,
     missions_left,
 )
 from baselines.stats import paired_ci
-from uav_fleet_env.core.maintenance import MaintainedFleets, MaintenanceOutcome, MaintenanceParams
+from uav_fleet_env.core.maintenance import (
+    MaintainedFleets,
+    MaintenanceOutcome,
+    MaintenanceParams,
+    scenario_params,
+)
 from uav_fleet_env.observation import fleet_state
 
 SeedSource = Callable[[int], list[np.random.SeedSequence]]
@@ -50,6 +58,51 @@ def accepted_requests(requests: np.ndarray, obs: AvailabilityObservation) -> np.
         return np.zeros(obs.up.shape, bool)
     asked = np.asarray(requests, bool) & obs.up
     return asked & (np.cumsum(asked, axis=1) <= obs.free_slots[:, None])
+
+
+def check_scenario(trained: str, flown: MaintenanceParams) -> None:
+    """Refuse to fly a maintenance head trained on the v1 scenario ``trained`` on ``flown``
+    settings that its rows (:class:`MaintainedRows`) read otherwise, and warn of the others.
+
+    The rows read the horizon (the fraction of the episode left), the hangar's slots (its free
+    fraction) and whether there is preventive maintenance (without it that fraction is 0 and
+    requests are ignored): other values change what the policy sees, a ``ValueError`` naming
+    each, the checkpoint's value and the env's. The costs, the repair and maintenance times
+    and the range reach it only through what happens (the filter reads the env's range to know
+    what each UAV flew): the policy flies, with a ``UserWarning`` naming each difference, as it
+    was learned for other ones."""
+    try:
+        params = scenario_params(trained)
+    except ValueError as err:
+        raise ValueError(
+            f"the allocator was trained on uav_fleet_v1 scenario {trained!r}, which this "
+            f"version does not have: {err}"
+        ) from None
+    read: list[str] = []
+    other: list[str] = []
+    for field in dataclasses.fields(MaintenanceParams):
+        mine, theirs = getattr(params, field.name), getattr(flown, field.name)
+        if mine == theirs:
+            continue
+        seen = field.name in ("horizon", "hangar_slots") or (
+            field.name == "maintenance_time" and (mine is None) != (theirs is None)
+        )
+        (read if seen else other).append(f"{field.name}: checkpoint {mine!r}, env {theirs!r}")
+    if read:
+        raise ValueError(
+            f"the allocator was trained on uav_fleet_v1 scenario {trained!r}, and this env "
+            f"changes what its rows read (the fraction of the horizon left, the hangar's free "
+            f"fraction, whether there is preventive maintenance): {'; '.join(read)}; fly it on "
+            "the checkpoint's values"
+        )
+    if other:
+        warnings.warn(
+            f"the allocator was trained on uav_fleet_v1 scenario {trained!r}; this env differs "
+            f"in settings its rows do not read (it flies, but was learned for the checkpoint's): "
+            f"{'; '.join(other)}",
+            UserWarning,
+            stacklevel=3,
+        )
 
 
 class MaintainedRows:
@@ -89,12 +142,7 @@ class MaintainedRows:
         accepted ``requests`` (B, N) are in the hangar (the simulator's normalisation and
         range cap)."""
         flying = obs.up & ~accepted_requests(requests, obs)
-        w = np.where(flying, shares, 0.0)
-        total = w.sum(axis=1, keepdims=True)
-        equal = flying / np.maximum(flying.sum(axis=1, keepdims=True), 1)
-        share = np.where(total > 0, w / np.where(total > 0, total, 1.0), equal)
-        distance = (obs.hover + obs.cruise)[:, None]
-        self._filter.record(np.minimum(share * distance, obs.sim.params.uav_range), obs)
+        self._filter.record(flown_distance(shares, flying, obs), obs)
 
 
 def split_action(action: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import csv
 import os
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+
+from allocator.run_directory import read_log
 
 WINDOW = 10
 
@@ -26,10 +27,9 @@ def read_episodes(
     path: str | os.PathLike, column: str = "missions"
 ) -> tuple[np.ndarray, np.ndarray]:
     """(training step at episode end, ``column``: missions completed or the return) from a
-    run's episodes.csv."""
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    return np.array([int(r["step"]) for r in rows]), np.array([float(r[column]) for r in rows])
+    run's episodes.csv; ``ValueError`` naming the file and line of a malformed row."""
+    log = read_log(path)
+    return log.column("step").astype(int), log.column(column)
 
 
 def training_curve(

@@ -26,7 +26,7 @@ from allocator.features import (
     prognostic_features,
     uav_features,
 )
-from allocator.maintained import MaintenanceHeadPolicy
+from allocator.maintained import MaintenanceHeadPolicy, check_scenario
 from allocator.sac import SACAgent
 from allocator.set_sac import SetSACAgent
 from baselines.availability import (
@@ -46,14 +46,19 @@ class AllocatorPolicy(Policy):
     """Allocations from a trained agent for a batch of fleets (deterministic by default).
 
     A ``baselines.Policy``: the paired harness evaluates it exactly like every baseline.
+    ``scenario``: the ``uav_fleet_v1`` scenario a maintenance head was trained on (its
+    checkpoint's, set by :meth:`from_checkpoint`; :class:`FleetController` checks an env
+    against it; None: not known, not checked).
     """
 
     name = "allocator"
     privileged = False
 
     def __init__(
-        self, agent: SACAgent | SetSACAgent, features: FeatureConfig, deterministic: bool = True
-    ):
+        self, agent: SACAgent | SetSACAgent, features: FeatureConfig, deterministic: bool = True,
+        scenario: str | None = None,
+    ):  # fmt: skip
+        self.scenario = scenario
         self.any_size = isinstance(agent, SetSACAgent)
         self.maintenance = isinstance(agent, SetSACAgent) and agent.maintenance is not None
         if isinstance(agent, SetSACAgent):
@@ -91,7 +96,9 @@ class AllocatorPolicy(Policy):
                 f"checkpoint not found: {path}; {stem!r} is a pretrained allocator: load it by "
                 f"name with from_pretrained({stem!r}), from any directory"
             )
-        agent, features, _ = load_policy(path)
+        agent, features, train_cfg = load_policy(path)
+        v1 = isinstance(train_cfg, dict) and train_cfg.get("env") == "uav_fleet_v1"
+        scenario = train_cfg.get("scenario") if v1 else None
         if fleet_size is not None and fleet_size != features.n_uavs:
             if not isinstance(agent, SetSACAgent):
                 raise ValueError(
@@ -100,7 +107,7 @@ class AllocatorPolicy(Policy):
                     "flies any fleet size"
                 )
             features = features.for_fleet(check_fleet_size(fleet_size))
-        return cls(agent, features)
+        return cls(agent, features, scenario=scenario)
 
     @classmethod
     def from_pretrained(cls, name: str, fleet_size: int | None = None) -> AllocatorPolicy:
@@ -231,7 +238,13 @@ class FleetController:
     An arch ``set`` allocator flies a fleet of any size, and a ``uav_fleet_v1`` env too: each
     agent in ``env.agents`` gets ``[share, maintenance request]``, the shares over the UAVs
     that fly the mission (:class:`SetFleetPolicy`, maintenance by ``rule``); one trained on
-    ``uav_fleet_v1`` makes its own requests (``allocator.maintained.MaintenanceHeadPolicy``).
+    ``uav_fleet_v1`` makes its own requests (``allocator.maintained.MaintenanceHeadPolicy``),
+    on the settings it was trained for (``allocator.maintained.check_scenario``): an env whose
+    horizon, hangar slots or presence of preventive maintenance differ from its scenario's is
+    refused (its rows read them: a ``ValueError`` naming each, the checkpoint's value and the
+    env's), one whose costs, repair or maintenance times or range differ flies with a
+    ``UserWarning`` naming each (the rows do not read them; the policy was learned for the
+    checkpoint's).
     """
 
     def __init__(
@@ -273,6 +286,8 @@ class FleetController:
                 "this allocator was trained on uav_fleet_v1 with a maintenance head: its rows "
                 "read the hangar and the horizon, which a uav_fleet_v0 env does not have"
             )
+        if policy.maintenance and self.v1 and policy.scenario is not None:
+            check_scenario(policy.scenario, sim.params)
         self.policy = policy
         self.fleet_policy: FleetPolicy | None = None
         if self.v1:

@@ -11,6 +11,8 @@ Sampling returns ``torch`` tensors that share memory with freshly gathered numpy
 
 from __future__ import annotations
 
+import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +32,23 @@ class Batch:
     next_obs: Tensor
     terminated: Tensor
     truncated: Tensor
+
+
+def check_buffer_memory(capacity: int, obs_dim: int, act_dim: int) -> None:
+    """Refuse a replay buffer larger than the machine's memory before anything is allocated:
+    its arrays are zero pages until written, so it would otherwise fail (or swap) mid-run, or
+    succeed or fail by the machine's overcommit setting."""
+    need = capacity * (2 * obs_dim + act_dim + 3) * 4  # float32 obs, next_obs, action, 3 scalars
+    try:
+        have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # not on this platform: nothing to compare
+        return
+    if need > have:
+        raise ValueError(
+            f"buffer_size={capacity} needs {need / 2**30:.1f} GiB of replay memory for "
+            f"{obs_dim} features and {act_dim} actions, more than this machine's "
+            f"{have / 2**30:.1f} GiB; lower buffer_size"
+        )
 
 
 class ReplayBuffer:
@@ -54,6 +73,7 @@ class ReplayBuffer:
         self.rng = rng
         f32 = np.float32
         shape = (obs_dim,) if isinstance(obs_dim, int | np.integer) else tuple(obs_dim)
+        check_buffer_memory(capacity, math.prod(shape), act_dim)
         self.obs = np.zeros((capacity, *shape), f32)
         self.action = np.zeros((capacity, act_dim), f32)
         self.reward = np.zeros(capacity, f32)

@@ -2,7 +2,9 @@
 
 Nothing produced is ever overwritten silently: a non-empty directory is never reused, a run is
 resumed only from its own ``last.pt`` (``allocator.train``), and one process at a time trains
-into it (an ``flock``).
+into it (an ``flock``). A resume checks every CSV log row by row before it trains
+(:func:`read_log`): a last row cut short (a kill or a full disk mid-append) is dropped and said,
+a damaged row before it refuses the resume, naming the file and line.
 """
 
 from __future__ import annotations
@@ -14,12 +16,14 @@ import json
 import os
 import shutil
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 import uav_fleet_env
+from baselines.results_io import write_file
 
 RUN_FORMAT = "uav-fleet-rl/run/4"
 """``config.json``'s format: the resolved ``TrainConfig`` as a nested dict, every field."""
@@ -44,6 +48,90 @@ def read_run_config(meta_path: Path) -> dict:
     if not isinstance(config, dict):
         raise ValueError(f"{meta_path} is malformed: its 'config' is not a dict")
     return config
+
+
+LOGS = ("metrics.csv", "episodes.csv", "eval.csv")
+"""Every CSV log a run writes (``RunDirectory.append_csv`` writes no other)."""
+
+
+class LogRow(NamedTuple):
+    line: int
+    """Its line number in the file (the header is line 1)."""
+    text: str
+    """The line as written, its line ending included."""
+    values: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class Log:
+    """A run's CSV log, every row checked (:func:`read_log`)."""
+
+    path: Path
+    header: tuple[str, ...]
+    """Its column names; empty if the header itself was cut short (``torn``)."""
+    header_text: str
+    rows: tuple[LogRow, ...]
+    torn: str | None = None
+    """Where and why the last line was left out (cut short), or None."""
+
+    def column(self, name: str) -> np.ndarray:
+        """The values of column ``name``; ``ValueError`` naming the file if it has none."""
+        if name not in self.header:
+            raise ValueError(f"{self.path}: header has no column {name}")
+        i = self.header.index(name)
+        return np.array([row.values[i] for row in self.rows])
+
+
+def read_log(path: str | os.PathLike, torn_last: bool = False) -> Log:
+    """A run's CSV log (``LOGS``), every line checked: a whole line (its line ending written), as
+    many cells as the header, each a number, the first (``step``) an integer. A malformed line
+    raises ``ValueError`` naming the file and line. With ``torn_last`` a malformed last line is
+    left out instead, ``Log.torn`` saying why: what a kill or a full disk mid-append leaves (an
+    append cannot damage an earlier line, which still raises)."""
+    path = Path(path)
+    # undecodable bytes become U+FFFD, which no number parses: named by their line
+    lines = path.read_bytes().decode(errors="replace").splitlines(keepends=True)
+    header: list[str] | None = None
+    header_text, rows, torn = "", [], None
+    for k, line in enumerate(lines, start=1):
+        cells, problem = _check_line(line, header)
+        if problem is not None:
+            if torn_last and k == len(lines):
+                torn = f"line {k}: {problem}"
+                break
+            raise ValueError(f"{path}, line {k}: {problem}")
+        if header is None:
+            header, header_text = cells, line
+        else:
+            rows.append(LogRow(k, line, tuple(float(c) for c in cells)))
+    if header is None and not torn_last:
+        raise ValueError(f"{path} is empty (no header)")
+    if header is None and torn is None:
+        torn = "line 1: empty (no header)"  # killed between creating the file and its header
+    return Log(path, tuple(header or ()), header_text, tuple(rows), torn)
+
+
+def _check_line(line: str, header: list[str] | None) -> tuple[list[str], str | None]:
+    """(cells, what is wrong with them or None) of one line of a log; ``header`` None: the line
+    is the header."""
+    if not line.endswith("\n"):
+        return [], "cut short (no line ending)"
+    cells = next(csv.reader([line]), [])
+    if header is None:
+        first = cells[:1] == ["step"]
+        return cells, None if first else "not a header (its first column is not step)"
+    if len(cells) != len(header):
+        return cells, f"{len(cells)} cells, the header has {len(header)}"
+    for name, cell in zip(header, cells, strict=True):
+        try:
+            float(cell)
+        except ValueError:
+            return cells, f"{name} is {cell!r}, not a number"
+    try:
+        int(cells[0])
+    except ValueError:
+        return cells, f"step is {cells[0]!r}, not an integer"
+    return cells, None
 
 
 def actor_learned(step: int, warmup_steps: int, updates_per_step: int, actor_delay: int) -> bool:
@@ -83,7 +171,7 @@ class RunDirectory:
             }
             try:
                 path.mkdir(parents=True, exist_ok=True)
-                (path / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
+                write_file(path / "config.json", json.dumps(meta, indent=2) + "\n")
             except OSError:
                 # A directory without its config.json can be neither resumed nor reused.
                 if made is not None:
@@ -129,13 +217,24 @@ class RunDirectory:
 
     def _take_lock(self) -> int:
         lock = self.path / ".lock"
+        # A run that cannot create files here would train and then fail to save last.pt. The
+        # .lock a killed run leaves behind opens even where nothing can be created.
+        if self.path.is_dir() and not os.access(self.path, os.W_OK | os.X_OK):
+            raise RuntimeError(
+                f"cannot lock run directory {self.path}: permission denied (this user cannot "
+                "create files in it)"
+            )
         for _ in range(100):
             try:
                 fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
                 writable = True
-            except PermissionError:  # another user's lock file: flock works on a read-only fd
+            except PermissionError as denied:  # another user's lock file: flock works read-only
                 try:
                     fd, writable = os.open(lock, os.O_RDONLY), False
+                except FileNotFoundError:  # none to share: the directory refused to create it
+                    raise RuntimeError(
+                        f"cannot lock run directory {self.path}: permission denied creating {lock}"
+                    ) from denied
                 except OSError as err:
                     raise RuntimeError(f"cannot lock run directory {self.path}: {err}") from err
             except OSError as err:
@@ -163,6 +262,7 @@ class RunDirectory:
         raise RuntimeError(f"cannot lock run directory {self.path}: its .lock keeps changing")
 
     def append_csv(self, name: str, header: list[str], rows: list[list]) -> None:
+        assert name in LOGS, f"{name} is not one of the logs a resume checks ({LOGS})"
         path = self.path / name
         new = not path.exists()
         with path.open("a", newline="") as f:
@@ -171,17 +271,38 @@ class RunDirectory:
                 writer.writerow(header)
             writer.writerows(rows)
 
-    def truncate_csvs(self, step: int) -> None:
-        """Drop log rows written after the checkpoint a resumed run restarts from."""
-        for name in ("metrics.csv", "episodes.csv", "eval.csv"):
+    def truncate_csvs(self, step: int) -> list[str]:
+        """Drop the log rows written after the checkpoint (at ``step``) a resumed run restarts
+        from, and a last row cut short (one line each returned, to report). Every log is
+        checked row by row first (:func:`read_log`): a damaged row before the last raises
+        ``ValueError`` naming file and line, and no file is changed."""
+        logs = []
+        for name in LOGS:
             path = self.path / name
-            if not path.exists():
+            if path.exists():
+                try:
+                    logs.append(read_log(path, torn_last=True))
+                except ValueError as err:
+                    raise ValueError(
+                        f"cannot resume {self.path}: {err}; a crash mid-append cuts only the "
+                        "last row, so this log was damaged otherwise: repair or remove that line"
+                    ) from None
+        notes = []
+        for log in logs:
+            if log.torn is not None:
+                notes.append(
+                    f"{log.path}, {log.torn}: dropped this last row, cut short as a crash "
+                    "mid-append leaves it"
+                )
+            if not log.header:  # the next append writes the header again
+                log.path.unlink()
                 continue
-            with path.open(newline="") as f:
-                rows = list(csv.reader(f))
-            kept = [rows[0]] + [r for r in rows[1:] if int(r[0]) <= step]
-            with path.open("w", newline="") as f:
-                csv.writer(f).writerows(kept)
+            kept = [r.text for r in log.rows if r.values[0] <= step]
+            if len(kept) == len(log.rows) and log.torn is None:
+                continue
+            # whole or not at all: a kill mid-rewrite must not cost the rows kept
+            write_file(log.path, "".join([log.header_text, *kept]))
+        return notes
 
     def tensorboard(self, scalars: dict[str, float], step: int) -> None:
         """Mirror scalars to TensorBoard when it is installed (optional dependency)."""
@@ -208,18 +329,18 @@ class RunDirectory:
         cfg = self.config
         key = self.score[0]
         start, best = None, None
-        with path.open(newline="") as f:
-            for row in csv.DictReader(f):
-                try:
-                    step, score = int(row["step"]), float(row[key])
-                except (KeyError, TypeError, ValueError) as err:
-                    raise ValueError(f"{path} is not an eval.csv of train.py: {err!r}") from err
-                if actor_learned(step, cfg["warmup_steps"], cfg["updates_per_step"],
-                                 cfg["actor_delay"]):  # fmt: skip
-                    if best is None or score > best[1]:
-                        best = (step, score)
-                elif start is None:
-                    start = score
+        try:
+            log = read_log(path)
+            steps, scores = log.column("step").astype(int).tolist(), log.column(key).tolist()
+        except ValueError as err:
+            raise ValueError(f"{path} is not an eval.csv of train.py: {err}") from err
+        for step, score in zip(steps, scores, strict=True):
+            if actor_learned(step, cfg["warmup_steps"], cfg["updates_per_step"],
+                             cfg["actor_delay"]):  # fmt: skip
+                if best is None or score > best[1]:
+                    best = (step, score)
+            elif start is None:
+                start = score
         return start, best
 
     @property

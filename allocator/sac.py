@@ -55,6 +55,7 @@ from allocator.entropy import EntropyScheduleConfig, TargetEntropySchedule
 from allocator.networks import Actor, TwinQ, mlp_parameters
 from allocator.replay import ReplayBuffer
 from allocator.scaling import Scaling
+from baselines.results_io import write_file
 
 CHECKPOINT_FORMAT = "uav-fleet-rl/sac/2"
 MAX_PARAMETERS = 100_000_000
@@ -388,7 +389,8 @@ class SACAgent:
 
     def save(self, path: str | os.PathLike, include_buffer: bool = True) -> None:
         """``torch.save`` the ``state_dict`` (loadable with ``torch.load(weights_only=True)``)."""
-        torch.save(self.state_dict(include_buffer), path)
+        state = self.state_dict(include_buffer)
+        write_file(path, lambda f: torch.save(state, f))
 
     @classmethod
     def load(cls, path: str | os.PathLike, seed: int | None = None) -> SACAgent:
@@ -396,16 +398,12 @@ class SACAgent:
 
         Raises:
             FileNotFoundError: if ``path`` does not exist.
-            ValueError: if the file is not a readable SAC checkpoint.
+            ValueError: if the file is damaged or not a readable SAC checkpoint (it is verified
+                as every checkpoint is, ``allocator.checkpoint.verify_checkpoint``).
         """
-        if not os.path.exists(path):
-            raise FileNotFoundError(f"checkpoint not found: {path}")
-        try:
-            state = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as err:  # corrupt or foreign file: say which one
-            raise ValueError(f"cannot read SAC checkpoint {path}: {err}") from err
-        if not isinstance(state, Mapping) or state.get("format") != CHECKPOINT_FORMAT:
-            raise ValueError(f"{path} is not a SAC checkpoint of format {CHECKPOINT_FORMAT!r}")
+        from allocator.checkpoint import read_checkpoint  # it imports this module
+
+        state = read_checkpoint(path, CHECKPOINT_FORMAT)
         agent = cls(state["obs_dim"], state["act_dim"], SACConfig.from_dict(state["config"]), seed)
         agent.load_state_dict(state)
         return agent

@@ -37,7 +37,7 @@ and checkpoints that resume exactly.
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -47,6 +47,7 @@ from torch.nn import functional as F
 
 from allocator.distributions import make_policy_family
 from allocator.entropy import TargetEntropySchedule
+from allocator.networks import mlp_parameters
 from allocator.replay import ReplayBuffer
 from allocator.sac import (
     MAX_PARAMETERS,
@@ -68,6 +69,7 @@ from allocator.set_policy import (
     request_advantages,
     set_target_entropy,
 )
+from baselines.results_io import write_file
 
 CHECKPOINT_FORMAT = "uav-fleet-rl/set-sac/2"
 SET_POLICIES = SET_FAMILIES
@@ -102,6 +104,23 @@ def check_maintenance(maintenance: Mapping[str, Any] | None) -> dict[str, float]
 def split(obs: Tensor) -> tuple[Tensor, Tensor]:
     """(features (B, N, F - 1), up mask (B, N)) of set observations (B, N, F)."""
     return obs[..., :-1], obs[..., -1] > 0.5
+
+
+def set_parameter_count(
+    feature_dim: int, hidden_sizes: Sequence[int], policy: str, requests: bool
+) -> int:
+    """Parameters of a set agent's actor, twin critics and target critics, without building
+    them (:class:`~allocator.set_policy.SetActor` and :class:`~allocator.set_policy.SetCritic`:
+    an encoder per UAV to the last hidden width, a head on its features and the pooled ones;
+    their size does not depend on the fleet's)."""
+    inner = hidden_sizes[:-1]
+    width = hidden_sizes[-1] if hidden_sizes else feature_dim
+    outputs = (1 if policy == "dirichlet" else 2) + requests
+    actor = mlp_parameters(feature_dim, width, inner) + mlp_parameters(2 * width, outputs, inner)
+    inputs = feature_dim + 1 + requests
+    width = hidden_sizes[-1] if hidden_sizes else inputs
+    critic = 2 * (mlp_parameters(inputs, width, inner) + mlp_parameters(2 * width + 1, 1, inner))
+    return actor + 2 * critic
 
 
 class SetSACAgent:
@@ -139,26 +158,37 @@ class SetSACAgent:
         self.device = torch.device(config.device)
         hidden = config.hidden_sizes if config.hidden_sizes is not None else DEFAULT_SET_HIDDEN
         self.hidden_sizes = hidden
+        f = uav_dim - 1
+        # sizes from a config or a checkpoint are checked before anything is allocated
+        n_params = set_parameter_count(f, hidden, config.policy, hybrid)
+        if n_params > MAX_PARAMETERS:
+            raise ValueError(
+                f"set networks of hidden_sizes={list(hidden)} would have {n_params:.3g} "
+                f"parameters, more than the {MAX_PARAMETERS:.0e} allowed "
+                "(allocator.sac.MAX_PARAMETERS)"
+            )
 
         init_seq, sample_seq, buffer_seq, warmup_seq = np.random.SeedSequence(seed).spawn(4)
+        # the buffer before the networks: its size grows with n_max, theirs does not
+        try:
+            self.buffer = ReplayBuffer(
+                config.buffer_size, (self.n_max, uav_dim), self.act_entries(self.n_max),
+                np.random.default_rng(buffer_seq),
+            )  # fmt: skip
+        except (MemoryError, ValueError) as err:  # ValueError: the buffer's own memory check
+            raise ValueError(
+                f"a replay buffer of buffer_size={config.buffer_size} transitions of "
+                f"n_max={self.n_max} UAVs with uav_dim={uav_dim} does not fit in memory ({err})"
+            ) from None
         init_gen = torch.Generator().manual_seed(_torch_seed(init_seq))
         self.generator = torch.Generator(self.device).manual_seed(_torch_seed(sample_seq))
         self.warmup_rng = np.random.default_rng(warmup_seq)
 
-        f = uav_dim - 1
         self.actor = SetActor(f, hidden, init_gen, config.policy, hybrid).to(self.device)
         self.critic = SetCritic(f, hidden, init_gen, hybrid).to(self.device)
         self.critic_target = SetCritic(f, hidden, requests=hybrid).to(self.device)
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.requires_grad_(False)
-        n_params = sum(p.numel() for p in self.actor.parameters()) + 2 * sum(
-            p.numel() for p in self.critic.parameters()
-        )
-        if n_params > MAX_PARAMETERS:
-            raise ValueError(
-                f"set networks of hidden_sizes={list(hidden)} have {n_params:.3g} parameters, "
-                f"more than the {MAX_PARAMETERS:.0e} allowed"
-            )
         self.log_alpha, self.actor_opt, self.critic_opt, self.alpha_opt = optimisers(
             self.actor, self.critic, config, self.device
         )
@@ -173,10 +203,6 @@ class SetSACAgent:
         self.alpha_requests_opt = torch.optim.Adam([self.log_alpha_requests], lr=alpha_lr)
         if config.symmetric_start:
             self._symmetric_start()
-        self.buffer = ReplayBuffer(
-            config.buffer_size, (self.n_max, uav_dim), self.act_entries(self.n_max),
-            np.random.default_rng(buffer_seq),
-        )  # fmt: skip
         self.scaling = Scaling()
         self.n_updates = 0
         self._actor_params = list(self.actor.parameters())
@@ -398,4 +424,5 @@ class SetSACAgent:
         self.alpha_requests_opt.load_state_dict(state["alpha_requests_opt"])
 
     def save(self, path: str | os.PathLike, include_buffer: bool = True) -> None:
-        torch.save(self.state_dict(include_buffer), path)
+        state = self.state_dict(include_buffer)
+        write_file(path, lambda f: torch.save(state, f))

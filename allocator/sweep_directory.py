@@ -9,12 +9,12 @@ or another search space is refused with a message that says what to do.
 from __future__ import annotations
 
 import json
-import os
 import time
 from pathlib import Path
 
 import uav_fleet_env
 from allocator.sweep_spec import SweepError, SweepSpec
+from baselines.results_io import write_file
 
 SWEEP_FORMAT = "uav-fleet-rl/sweep/1"
 """Layout of a sweep directory; a directory with another format is refused, not guessed at."""
@@ -82,7 +82,5 @@ def prepare_directory(
         "command": command,
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
-    tmp = marker.with_name(marker.name + ".tmp")
-    tmp.write_text(json.dumps(meta, indent=2) + "\n")
-    os.replace(tmp, marker)
+    write_file(marker, json.dumps(meta, indent=2) + "\n")
     return spec

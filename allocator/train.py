@@ -89,6 +89,7 @@ from allocator.maintained import (
     paired_v1_evaluation,
 )
 from allocator.policy import paired_evaluation
+from allocator.replay import check_buffer_memory
 from allocator.run_directory import RunDirectory, actor_learned
 from allocator.sac import (
     SACAgent,
@@ -383,22 +384,6 @@ def _get(config: Any, dotted: str) -> Any:
     return config
 
 
-def check_buffer_memory(capacity: int, obs_dim: int, act_dim: int) -> None:
-    """Refuse a replay buffer larger than the machine's memory before the run directory exists:
-    its arrays are zero pages until written, so it would otherwise fail (or swap) mid-run."""
-    need = capacity * (2 * obs_dim + act_dim + 3) * 4  # float32 obs, next_obs, action, 3 scalars
-    try:
-        have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    except (ValueError, OSError, AttributeError):  # not on this platform: nothing to compare
-        return
-    if need > have:
-        raise ValueError(
-            f"buffer_size={capacity} needs {need / 2**30:.1f} GiB of replay memory for "
-            f"{obs_dim} features and {act_dim} actions, more than this machine's "
-            f"{have / 2**30:.1f} GiB; lower buffer_size"
-        )
-
-
 def _finite_number(value: Any) -> bool:
     if isinstance(value, bool) or not isinstance(value, int | float | np.number):
         return False
@@ -509,9 +494,11 @@ class Trainer:
         atomic_save(self.state_dict(), self.run.path / "last.pt")
 
     def load_checkpoint(self) -> None:
-        """Resume from the run directory's ``last.pt``; drop log rows written after it."""
+        """Resume from the run directory's ``last.pt``; drop log rows written after it and a
+        last row cut short (said), refuse a log damaged before its last row."""
         self.load_state_dict(read_checkpoint(self.run.path / "last.pt", TRAIN_FORMAT))
-        self.run.truncate_csvs(self.progress.step)
+        for note in self.run.truncate_csvs(self.progress.step):
+            print(note, flush=True)
 
     # -- the loop ----------------------------------------------------------------------------
     def run_loop(self) -> None:
@@ -825,7 +812,7 @@ def main(argv: list[str] | None = None) -> None:
             config = from_flat(TrainConfig, given)
             argv = sys.argv[1:] if argv is None else argv
             path = train(config, args.out or default_run_name(config), argv)
-    except (ValueError, FileExistsError, FileNotFoundError, RuntimeError) as err:
+    except (ValueError, OSError, RuntimeError) as err:  # OSError: e.g. a full disk, named
         parser.error(str(err))
     print(f"run directory: {path}")
 

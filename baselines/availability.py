@@ -17,6 +17,11 @@ Allocation rules (over the UAVs that are up):
   the true remaining distance (the hidden parameters); their maintenance rule reads the truth
   too.
 
+Every allocation is water-filled under the range cap (:func:`range_filled`): a UAV flies at
+most ``uav_range`` per mission, so where its share of the mission ``D`` would exceed
+``uav_range / D`` the excess goes to the UAVs with slack instead of being lost; and the wear
+filter is told what each UAV flew (:func:`flown_distance`).
+
 Maintenance rules (requests are made for the most urgent UAVs only, as many as the hangar has
 free slots; a request is never made for a UAV that is down):
 
@@ -36,6 +41,7 @@ from :mod:`baselines.stats` as for v0.
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 import time
 from abc import ABC, abstractmethod
@@ -45,6 +51,7 @@ from typing import Any
 
 import numpy as np
 
+from uav_fleet_env.allocation import masked_allocation, water_fill
 from uav_fleet_env.core import episode_seeds
 from uav_fleet_env.core.maintenance import MaintainedFleets, MaintenanceParams
 from uav_fleet_env.core.params import DegradationParams, MissionParams
@@ -125,6 +132,11 @@ class FleetPolicy(ABC):
     def act(self, obs: AvailabilityObservation) -> tuple[np.ndarray, np.ndarray]:
         """((B, N) share weights, (B, N) bool maintenance requests)."""
 
+    @property
+    def wear_filter(self) -> RenewingWearFilter | None:
+        """The wear filter behind this policy's estimates (None: it reads none)."""
+        return None
+
 
 # -- remaining distance: the filter's estimate, or the truth --------------------------------------
 class RenewingWearFilter:
@@ -159,13 +171,58 @@ class RenewingWearFilter:
         return self._filter.estimated_remaining(view)
 
     def record(self, flown: np.ndarray, obs: AvailabilityObservation) -> None:
-        """(B, N) distance each UAV flew on the mission just decided (hover/cruise per part)."""
+        """(B, N) distance each UAV flew on the mission just decided (:func:`flown_distance`),
+        split into hover and cruise at the mission's mix as the simulator flies it."""
         total = obs.hover + obs.cruise
         frac = np.divide(flown, total[:, None], out=np.zeros_like(flown), where=total[:, None] > 0)
         hover = frac * obs.hover[:, None]
         cruise = frac * obs.cruise[:, None]
         is_hover = obs.sim.layout.is_hover
         self._filter.record_flown(np.where(is_hover, hover[..., None], cruise[..., None]))
+
+    def filter_state(self) -> dict[str, np.ndarray] | None:
+        """The filter's arrays (``flown``: (B, N, C) the distance each component flew on the
+        mission last recorded), or None before the first estimate."""
+        return self._filter.filter_state()
+
+
+def flying_uavs(requests: np.ndarray, obs: AvailabilityObservation) -> np.ndarray:
+    """(B, N) bool: the UAVs that fly the upcoming mission given maintenance ``requests``
+    (B, N): the up UAVs less the requests the simulator accepts (the up UAVs' in index order,
+    up to the hangar's free slots; none where the scenario has no preventive maintenance)."""
+    if not obs.sim.params.preventive:
+        return obs.up
+    asked = np.asarray(requests, bool) & obs.up
+    return obs.up & ~(asked & (np.cumsum(asked, axis=1) <= obs.free_slots[:, None]))
+
+
+def flown_distance(
+    weights: np.ndarray, flying: np.ndarray, obs: AvailabilityObservation
+) -> np.ndarray:
+    """(B, N) distance each UAV flies of the upcoming mission with share ``weights`` when the
+    UAVs ``flying`` fly: the simulator's normalisation over them, then its range cap
+    ``min(a_i D, uav_range)``. What every wear filter must be told each UAV flew."""
+    distance = (obs.hover + obs.cruise)[:, None]
+    return np.minimum(masked_allocation(weights, flying) * distance, obs.sim.params.uav_range)
+
+
+def range_filled(
+    weights: np.ndarray, flying: np.ndarray, obs: AvailabilityObservation
+) -> np.ndarray:
+    """``weights`` (B, N) water-filled under the range cap where it binds: in those fleets the
+    shares over the UAVs ``flying``, none above ``uav_range / D`` while another has slack
+    (:func:`~uav_fleet_env.allocation.water_fill`); every other fleet keeps ``weights`` bit for
+    bit, so results where the cap never binds are unchanged."""
+    uav_range = obs.sim.params.uav_range
+    if math.isinf(uav_range):
+        return weights
+    distance = obs.hover + obs.cruise
+    cap = np.divide(uav_range, distance, out=np.full(distance.shape, np.inf), where=distance > 0)
+    share = masked_allocation(weights, flying)
+    binds = (share > cap[:, None]).any(axis=1)
+    if not binds.any():
+        return weights
+    return np.where(binds[:, None], water_fill(share, cap[:, None]), weights)
 
 
 def true_remaining(obs: AvailabilityObservation) -> np.ndarray:
@@ -221,23 +278,41 @@ class ComposedPolicy(FleetPolicy):
         self._since = np.zeros((batch, n_uavs), dtype=np.int64)
         self._renewals = None
 
+    @property
+    def wear_filter(self) -> RenewingWearFilter | None:
+        return self._filter if self._needs_filter else None
+
+    @property
+    def _needs_filter(self) -> bool:
+        return not self.privileged and (
+            self.allocation in ("wear_aware", "stagger") or self.rule == "life"
+        )
+
     def act(self, obs: AvailabilityObservation) -> tuple[np.ndarray, np.ndarray]:
+        weights, maintain = self.decide(obs)
+        return self.commit(weights, maintain, obs), maintain
+
+    def decide(self, obs: AvailabilityObservation) -> tuple[np.ndarray, np.ndarray]:
+        """The rule's (B, N) share weights, not yet range-filled, and its (B, N) requests
+        (updates the filter with the last mission). :meth:`commit` the decision flown."""
         remaining: np.ndarray | None
         if self.privileged:
-            needs_filter, remaining = False, true_remaining(obs)
+            remaining = true_remaining(obs)
         else:
-            needs_filter = self.allocation in ("wear_aware", "stagger") or self.rule == "life"
-            remaining = self._filter.remaining(obs) if needs_filter else None
+            remaining = self._filter.remaining(obs) if self._needs_filter else None
         self._remaining = remaining
-        weights = self._weights(obs, remaining)
-        maintain = self.maintenance(obs, remaining)
-        if needs_filter:
-            flying = obs.up & ~maintain
-            w = np.where(flying, weights, 0.0)
-            tot = w.sum(axis=1, keepdims=True)
-            share = np.divide(w, tot, out=np.zeros_like(w), where=tot > 0)
-            self._filter.record(share * (obs.hover + obs.cruise)[:, None], obs)
-        return weights, maintain
+        return self._weights(obs, remaining), self.maintenance(obs, remaining)
+
+    def commit(
+        self, weights: np.ndarray, maintain: np.ndarray, obs: AvailabilityObservation
+    ) -> np.ndarray:
+        """The share weights to fly with requests ``maintain`` (:func:`range_filled`); the
+        filter is told what each UAV flies of them. Once per decision, after :meth:`decide`."""
+        flying = flying_uavs(maintain, obs)
+        weights = range_filled(weights, flying, obs)
+        if self._needs_filter:
+            self._filter.record(flown_distance(weights, flying, obs), obs)
+        return weights
 
     def maintenance(self, obs: AvailabilityObservation, remaining: Any) -> np.ndarray:
         """(B, N) bool requests of this policy's rule, at most the hangar's free slots, most
@@ -456,8 +531,11 @@ __all__ = [
     "FleetPolicy",
     "RenewingWearFilter",
     "evaluate_availability",
+    "flown_distance",
+    "flying_uavs",
     "make_fleet_policy",
     "paired",
+    "range_filled",
     "run_fleet_policy",
     "summary_records",
 ]

@@ -27,10 +27,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shlex
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -40,11 +38,9 @@ import uav_fleet_env
 
 from .harness import DEFAULT_MAX_MISSIONS, EvaluationResult, evaluate
 from .registry import DEFAULT_POLICIES, POLICIES, make_policies
+from .results_io import output_problem, write_file
 
 ENVS = ("uav_fleet_v0", "uav_fleet_v1")
-REPO = Path(__file__).resolve().parents[1]
-COMMITTED_RESULTS = REPO / "results"
-"""The repository's committed results (a clone's; an installed package has none)."""
 TABLE_PAIRS = (
     ("wear_aware", "proportional"),
     ("wear_aware_tuned", "wear_aware"),
@@ -174,45 +170,6 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
             parser.error(f"--plots {problem}")
 
 
-def output_problem(path: Path, overwrite: bool = False, directory: bool = False) -> str | None:
-    """Why the output file (or with ``directory``, the output directory) ``path`` could not be
-    written, or ``None``. Checked before the work, so an evaluation never ends in an error at
-    its last line; nothing is created."""
-    try:
-        if directory:
-            if path.exists() and not path.is_dir():
-                return f"{path} is a file, not a directory"
-        elif path.is_dir():
-            return f"{path} is a directory; give a file name"
-        elif path.exists() and not overwrite:
-            if _committed_result(path):
-                return (
-                    f"{path} exists and is a result committed with the repository: write yours "
-                    f"elsewhere, e.g. --out {Path('runs') / path.name} (runs/ is not committed), "
-                    "or pass --overwrite to regenerate the committed file"
-                )
-            return f"{path} exists; pass --overwrite to replace it"
-        # the nearest existing ancestor must be a directory we can create files in
-        base = path if directory and path.is_dir() else path.parent
-        while not base.exists() and base != base.parent:
-            base = base.parent
-        if not base.is_dir():
-            return f"{path} cannot be created: {base} is a file, not a directory"
-        with tempfile.TemporaryFile(dir=base):
-            pass
-    except OSError as err:
-        return f"{path} cannot be written: {err.strerror or err}"
-    return None
-
-
-def _committed_result(path: Path) -> bool:
-    """Whether ``path`` is one of the clone's committed ``results/`` files."""
-    try:
-        return path.resolve().is_relative_to(COMMITTED_RESULTS.resolve())
-    except OSError:
-        return False
-
-
 def _console_prog(default: str) -> str:
     """``uav-fleet-baselines`` in ``--help`` when started as that console script."""
     name = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else ""
@@ -316,10 +273,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     _check_args(parser, args)
     command = shlex.join(["python", "-m", "baselines.evaluate", *argv])
     doc, results = run(args, command)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(args.out.name + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=1) + "\n")
-    os.replace(tmp, args.out)  # atomic: a crash never leaves half a file behind
+    try:
+        write_file(args.out, json.dumps(doc, indent=1) + "\n")
+    except OSError as err:
+        parser.error(str(err))
     if args.env == "uav_fleet_v1":
         from .availability import availability_table
 

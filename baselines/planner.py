@@ -101,11 +101,20 @@ class RolloutPolicy(FleetPolicy):
         copies.reset([int(s) for s in seeds])
         return copies
 
+    @property
+    def wear_filter(self) -> RenewingWearFilter | None:
+        return self._real.wear_filter
+
     def act(self, obs: AvailabilityObservation) -> tuple[np.ndarray, np.ndarray]:
-        weights, base = self._real.act(obs)
+        weights, base = self._real.decide(obs)
+        maintain = self._plan(obs, base)
+        return self._real.commit(weights, maintain, obs), maintain
+
+    def _plan(self, obs: AvailabilityObservation, base: np.ndarray) -> np.ndarray:
+        """(B, N) requests: the base rule's, or a candidate the rollouts score higher."""
         sim = obs.sim
         if not sim.params.preventive:
-            return weights, base
+            return base
         remaining = true_remaining(obs) if self.privileged else self._real._filter_estimate()
         left = np.where(obs.up, missions_left(remaining, obs), np.inf)
         # Only fleets with a decision to make: a free slot, and a UAV within twice the base
@@ -113,14 +122,14 @@ class RolloutPolicy(FleetPolicy):
         plan = (~sim.done) & (obs.free_slots > 0) & (left.min(axis=1) < 2 * self.knob)
         rows = np.flatnonzero(plan)
         if not rows.size:
-            return weights, base
+            return base
         urgent = np.zeros((rows.size, base.shape[1]), dtype=bool)
         urgent[np.arange(rows.size), left[rows].argmin(axis=1)] = True
         options = np.stack([base[rows], np.zeros_like(urgent), urgent], axis=1)  # (R, K, N)
         pick = self._score(obs, rows, options).argmax(axis=1)
         maintain = base.copy()
         maintain[rows] = options[np.arange(rows.size), pick]
-        return weights, maintain
+        return maintain
 
     def _score(
         self, obs: AvailabilityObservation, rows: np.ndarray, options: np.ndarray
@@ -147,10 +156,10 @@ class RolloutPolicy(FleetPolicy):
         total = np.zeros(r * k * reps)
         for t in range(self.horizon):
             view = AvailabilityObservation.of(copies)
-            w, m = base.act(view)
+            w, m = base.decide(view)
             if t == 0:
                 m = first & view.up
-            out = copies.step(w, m)
+            out = copies.step(base.commit(w, m, view), m)
             total += np.where(out.active, out.reward, 0.0)
             if copies.done.all():
                 break

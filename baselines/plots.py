@@ -22,6 +22,7 @@ from matplotlib.figure import Figure
 
 from .harness import EvaluationResult, HealthTrace, trace_episode
 from .registry import make_policy
+from .results_io import write_file
 
 PANEL_SIZE = (4.2, 3.2)
 """Inches per panel."""
@@ -127,6 +128,6 @@ def save_all(
     }
     paths = []
     for name, fig in figures.items():
-        fig.savefig(out / name, dpi=110)
+        write_file(out / name, lambda f, fig=fig: fig.savefig(f, format="png", dpi=110))
         paths.append(out / name)
     return paths

@@ -43,6 +43,7 @@ from baselines.availability import (
     make_fleet_policy,
     paired,
 )
+from baselines.results_io import output_problem, write_file
 from uav_fleet_env.core.maintenance import SCENARIOS, MaintenanceParams
 
 FLEET_SIZES = (4, 8, 12)
@@ -193,12 +194,23 @@ def main(argv: list[str] | None = None) -> None:
     if args.table:
         if not args.out.is_file():
             parser.error(f"--table reads --out, and {args.out} is not a file")
-        print(headroom_table(json.loads(args.out.read_text())))
+        try:
+            doc = json.loads(args.out.read_text())
+        except ValueError as err:  # a cut write, or not UTF-8
+            parser.error(f"--table: {args.out} is not JSON ({err})")
+        try:
+            table = headroom_table(doc)
+        except (KeyError, TypeError, AttributeError, ValueError) as err:
+            parser.error(
+                f"--table: {args.out} is not a calibration of scripts/calibrate_v1.py (reading "
+                f"its scenarios: {type(err).__name__} {err})"
+            )
+        print(table)
         return
     if args.tune_seed == 0:
         parser.error("--tune-seed 0 is the reporting seed: tune on other episodes")
-    if args.out.exists() and not args.overwrite:
-        parser.error(f"{args.out} exists; pass --overwrite to replace it")
+    if problem := output_problem(args.out, args.overwrite):
+        parser.error(problem)
     t0 = time.perf_counter()
     doc: dict[str, Any] = {
         "command": shlex.join(["python", "scripts/calibrate_v1.py", *(argv or sys.argv[1:])]),
@@ -228,8 +240,7 @@ def main(argv: list[str] | None = None) -> None:
         ),
     }
     doc["wall_seconds"] = round(time.perf_counter() - t0, 1)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(doc, indent=1) + "\n")
+    write_file(args.out, json.dumps(doc, indent=1) + "\n")
     print(headroom_table(json.loads(args.out.read_text())))
     print(f"chosen: {doc['chosen']}\nwrote {args.out}")
 

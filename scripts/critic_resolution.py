@@ -32,9 +32,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from allocator.checkpoint import load_policy
+from allocator.checkpoint import POLICY_FORMAT, TRAIN_FORMAT, load_policy, read_checkpoint
 from allocator.features import FleetFeatures
 from allocator.sac import set_torch_threads
+from baselines.results_io import output_problem, write_file
 from uav_fleet_env.core import FleetSimulator, MissionParams, episode_seeds
 from uav_fleet_env.observation import fleet_observation
 
@@ -50,7 +51,7 @@ def measure(
     """The comparison at each ``fractions`` point of the prior's episodes. ``sample=False``
     makes every candidate the uniform action (a check: every effect is then exactly zero)."""
     agent, features, train_cfg = load_policy(path)  # clear errors: missing, corrupt, foreign
-    if torch.load(path, weights_only=True).get("slim"):
+    if read_checkpoint(path, (POLICY_FORMAT, TRAIN_FORMAT)).get("slim"):
         raise ValueError(f"{path} is a slim checkpoint without critics: pass a run's last.pt")
     if features.action != "residual":
         raise ValueError(f"{path} was trained with {features.action!r} actions, not residual")
@@ -150,8 +151,8 @@ def main(argv: list[str] | None = None) -> None:
         parser.error("--actions must be >= 2 and --episodes >= 1")
     if any(not 0.0 <= f < 1.0 for f in args.fractions):
         parser.error(f"--fractions must lie in [0, 1), got {args.fractions}")
-    if args.out and args.out.exists() and not args.overwrite:
-        parser.error(f"{args.out} exists; pass --overwrite to replace it")
+    if args.out and (problem := output_problem(args.out, args.overwrite)):
+        parser.error(problem)
     set_torch_threads(1)
     try:
         doc = measure(args.checkpoint, args.episodes, args.actions, args.seed, args.fractions)
@@ -165,8 +166,7 @@ def main(argv: list[str] | None = None) -> None:
               f"{r['rms_critic_error']:9.4f}  {r['correlation']:+.2f}  "
               f"{r['sign_agreement']:.2f}")  # fmt: skip
     if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(doc, indent=2) + "\n")
+        write_file(args.out, json.dumps(doc, indent=2) + "\n")
 
 
 if __name__ == "__main__":

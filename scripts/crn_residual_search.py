@@ -29,6 +29,7 @@ from allocator.features import FeatureConfig, FleetFeatures
 from baselines.harness import evaluate
 from baselines.policy import Policy
 from baselines.registry import make_policy
+from baselines.results_io import output_problem, write_file
 from uav_fleet_env.observation import FleetObservation
 
 N_INPUTS = 6
@@ -140,15 +141,14 @@ def main(argv: list[str] | None = None) -> int:
     if any(not 0 <= s < TRAIN_SEED_BASE for s in args.eval_seeds):
         parser.error(f"--eval-seeds must lie in [0, {TRAIN_SEED_BASE}): the training episodes "
                      "use the seeds above")  # fmt: skip
-    if args.out.exists() and not args.overwrite:
-        parser.error(f"{args.out} exists; pass --overwrite to replace it")
+    if problem := output_problem(args.out, args.overwrite):
+        parser.error(problem)
     doc = {
         "command": shlex.join(["python", "scripts/crn_residual_search.py", *sys.argv[1:]]),
         "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
         "fleets": [search(n, args) for n in args.fleet_sizes],
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(doc, indent=1) + "\n")
+    write_file(args.out, json.dumps(doc, indent=1) + "\n")
     return 0
 
 

@@ -23,6 +23,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from allocator.run_directory import actor_learned, read_run_config
+from baselines.results_io import write_file
 
 
 def curves(runs: Path) -> tuple[str, list[int], dict[int, list[tuple[str, list, list]]]]:
@@ -82,8 +83,7 @@ def main(argv: list[str] | None = None) -> int:
             ax.grid(alpha=0.3)
             ax.legend(fontsize=6)
     fig.tight_layout()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out, dpi=110)
+    write_file(args.out, lambda f: fig.savefig(f, format="png", dpi=110))
     print(f"wrote {args.out}")
     return 0
 

@@ -17,6 +17,7 @@ from matplotlib.figure import Figure
 
 from allocator.plots import read_episodes, rolling
 from allocator.run_directory import read_run_config
+from baselines.results_io import write_file
 
 
 def main() -> None:
@@ -53,8 +54,7 @@ def main() -> None:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6)
     fig.tight_layout()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out, dpi=110)
+    write_file(args.out, lambda f: fig.savefig(f, format="png", dpi=110))
     print(f"wrote {args.out}")
 
 

@@ -26,6 +26,7 @@ import numpy as np
 
 from baselines.harness import evaluate
 from baselines.oracle import OraclePolicy
+from baselines.results_io import output_problem, write_file
 from baselines.stats import mean_ci
 from uav_fleet_env.core import FleetSimulator, MissionParams, episode_seeds
 from uav_fleet_env.observation import fleet_observation
@@ -78,8 +79,8 @@ def main(argv: list[str] | None = None) -> None:
         parser.error("--candidates and --episodes must be >= 2, fleet sizes >= 2")
     if not args.concentration > 0:
         parser.error(f"--concentration must be > 0, got {args.concentration}")
-    if args.out and args.out.exists() and not args.overwrite:
-        parser.error(f"{args.out} exists; pass --overwrite to replace it")
+    if args.out and (problem := output_problem(args.out, args.overwrite)):
+        parser.error(problem)
     rows = []
     for n in args.fleet_sizes:
         start = time.perf_counter()
@@ -105,8 +106,7 @@ def main(argv: list[str] | None = None) -> None:
                "episodes": args.episodes, "candidates": args.candidates, "seed": args.seed,
                "concentration": args.concentration, "max_distance": args.max_distance,
                "fleets": rows}  # fmt: skip
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(doc, indent=2) + "\n")
+        write_file(args.out, json.dumps(doc, indent=2) + "\n")
 
 
 if __name__ == "__main__":

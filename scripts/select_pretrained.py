@@ -20,6 +20,7 @@ from pathlib import Path
 
 from allocator.export import export, portable_source
 from allocator.run_directory import RunDirectory, read_run_config
+from baselines.results_io import write_file
 
 LOADING = """Load one by name, from any working directory (the files are package data):
 
@@ -108,7 +109,7 @@ def main(argv: list[str] | None = None) -> None:
             command += f" && python allocator/train.py --resume {out} --total-steps {trained}"
         lines.append(f"| `{name}` | `{command}` | {len(runs)} | {best_score(best):.2f} |")
         print(f"{name}: {best} ({best_score(best):.2f})")
-    (args.out / "README.md").write_text("\n".join(lines) + "\n")
+    write_file(args.out / "README.md", "\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":

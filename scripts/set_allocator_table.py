@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shlex
 import sys
 import time
@@ -29,14 +28,14 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np
-import torch
 
 import uav_fleet_env
+from allocator.checkpoint import POLICY_FORMAT, read_checkpoint
 from allocator.policy import AllocatorPolicy
 from allocator.sac import set_torch_threads
-from baselines.evaluate import output_problem
 from baselines.harness import evaluate
 from baselines.registry import make_policies
+from baselines.results_io import output_problem, write_file
 from baselines.stats import mean_ci
 
 TRAINED = (4, 8, 12)
@@ -79,7 +78,7 @@ def evaluate_size(runs: Path, n: int, episodes: int, seed: int) -> dict[str, Any
     def score(m: float) -> float:
         return (m - equal) / (oracle - equal)
 
-    sizes = torch.load(paths["set"][0], weights_only=True)["train_config"]["fleet_sizes"]
+    sizes = read_checkpoint(paths["set"][0], POLICY_FORMAT)["train_config"]["fleet_sizes"]
     row: dict[str, Any] = {"fleet_size": n, "trained": n in sizes, "missions": missions}
     for kind, ps in paths.items():
         names = [f"{kind}{i}" for i in range(len(ps))]
@@ -247,10 +246,10 @@ def main(argv: list[str] | None = None) -> int:
         "rows": rows,
         "v1_rows": v1_rows,
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(args.out.name + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=1) + "\n")
-    os.replace(tmp, args.out)
+    try:
+        write_file(args.out, json.dumps(doc, indent=1) + "\n")
+    except OSError as err:
+        parser.error(str(err))
     print(table(doc))
     if v1_rows:
         print("\n" + v1_table(doc))

@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 from baselines.harness import evaluate
+from baselines.results_io import output_problem, write_file
 from baselines.wear_filter import TUNED_LOOKAHEAD_WEIGHT, TUNED_SHARPNESS, WearAwarePolicy
 
 REPORTING_SEED = 0
@@ -65,8 +66,8 @@ def main(argv: list[str] | None = None) -> int:
                      "another seed so the tables stay out-of-sample")  # fmt: skip
     if args.episodes < 2:
         parser.error(f"--episodes must be >= 2 (a paired CI needs two), got {args.episodes}")
-    if args.out.exists() and not args.overwrite:
-        parser.error(f"{args.out} exists; pass --overwrite to replace it")
+    if problem := output_problem(args.out, args.overwrite):
+        parser.error(problem)
     if min(args.fleet_sizes) < 1:
         parser.error(f"--fleet-sizes must be >= 1, got {args.fleet_sizes}")
     for name in ("fleet_sizes", "lookahead_weights", "sharpness"):
@@ -100,8 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     doc = {"episodes": args.episodes, "seed": args.seed, "max_distance": args.max_distance,
            "command": shlex.join(["python", "scripts/tune_wear_aware.py", *sys.argv[1:]]),
            **out}  # fmt: skip
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(doc, indent=1, default=float) + "\n")
+    write_file(args.out, json.dumps(doc, indent=1, default=float) + "\n")
     return 0
 
 

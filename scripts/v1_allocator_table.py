@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shlex
 import sys
 import time
@@ -42,7 +41,7 @@ from allocator.policy import AllocatorPolicy, SetFleetPolicy
 from allocator.sac import set_torch_threads
 from allocator.set_sac import SetSACAgent
 from baselines.availability import evaluate_availability, make_fleet_policy, paired
-from baselines.evaluate import output_problem
+from baselines.results_io import output_problem, write_file
 from baselines.stats import mean_ci
 from uav_fleet_env.core.maintenance import scenario_params
 
@@ -221,10 +220,10 @@ def main(argv: list[str] | None = None) -> int:
         "wall_seconds": round(time.perf_counter() - t0, 1),
         "rows": rows,
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(args.out.name + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=1) + "\n")
-    os.replace(tmp, args.out)
+    try:
+        write_file(args.out, json.dumps(doc, indent=1) + "\n")
+    except OSError as err:
+        parser.error(str(err))
     print(table(doc))
     print(f"wrote {args.out}")
     return 0

@@ -37,3 +37,20 @@ def test_calibration_writes_screening_picks_and_report(tmp_path, monkeypatch, ca
     with pytest.raises(SystemExit):
         cal.main(["--out", str(tmp_path / "b.json"), "--tune-seed", "0"])
     assert "reporting seed" in capsys.readouterr().err
+
+
+def test_the_calibration_table_names_a_file_it_cannot_read(tmp_path, capsys):
+    cal = load_script("calibrate_v1")
+    cases = {"not JSON": ("{\"scenarios\": ", "is not JSON"),
+             "a list": ("[1, 2]", "is not a calibration of scripts/calibrate_v1.py"),
+             "no scenarios": ("{}", "is not a calibration of scripts/calibrate_v1.py"),
+             "wrong entries": ('{"scenarios": {"repair": {"x": {"report": {"8": 1}}}}}',
+                               "is not a calibration of scripts/calibrate_v1.py")}  # fmt: skip
+    for name, (text, words) in cases.items():
+        path = tmp_path / f"{name}.json"
+        path.write_text(text)
+        with pytest.raises(SystemExit) as exit_:
+            cal.main(["--out", str(path), "--table"])
+        assert exit_.value.code == 2, name
+        err = capsys.readouterr().err
+        assert str(path) in err and words in err, (name, err)

@@ -311,7 +311,7 @@ def test_aggregate_refuses_the_same_seed_trained_twice(tmp_path, capsys):
         ("eval.csv", 3, "40,abc,25,5,4,6", "line 3: allocator_missions_mean is 'abc', not a"),
         ("eval.csv", 3, "40,30.0,25", "line 3: 3 cells, the header has 6"),
         ("eval.csv", 2, "twenty,20,25,-5,-6,-4", "line 2: step is 'twenty', not a number"),
-        ("eval.csv", 2, "20.5,20,25,-5,-6,-4", "line 2: step is 20.5, not an integer"),
+        ("eval.csv", 2, "20.5,20,25,-5,-6,-4", "line 2: step is '20.5', not an integer"),
         ("episodes.csv", 4, "9,3,0.0,many", "line 4: missions is 'many', not a number"),
         ("episodes.csv", 2, "3,1", "line 2: 2 cells, the header has 4"),
     ],

@@ -294,3 +294,118 @@ def test_render_is_the_parallel_envs():
     env.step([1, 1, 0, 1])
     multi.step(_as_dict([1, 1, 0, 1], 2))
     assert env.render() == multi.render() and "maint" in env.render()
+
+
+# -- gym.make_vec ------------------------------------------------------------------------------
+
+
+def _rollout_vec(envs, steps=60, seed=0):
+    rng = np.random.default_rng(seed)
+    trace = [envs.reset(seed=seed)]
+    b, width = envs.action_space.shape
+    for _ in range(steps):
+        trace.append(envs.step(np.stack([_random_action(rng, width // 2) for _ in range(b)])))
+    return trace
+
+
+@pytest.mark.parametrize("mode", [None, "SameStep"])
+def test_make_vec_is_the_sync_vector_env_of_the_single_envs(mode):
+    """The vector entry point only adds checks: its episodes, auto-resets included, are those
+    of Gymnasium's SyncVectorEnv of gym.make'd single envs, bit for bit."""
+    kw = {} if mode is None else {"autoreset_mode": mode}
+    if mode is not None and not hasattr(gym.vector, "AutoresetMode"):
+        pytest.skip("SyncVectorEnv has autoreset modes from gymnasium 1.1")
+    vector_kwargs = {} if mode is None else {"vector_kwargs": kw}
+    envs = gym.make_vec(ID, num_envs=3, **kw, **{**BUSY, "horizon": 15})
+    sync = gym.make_vec(
+        ID, num_envs=3, vectorization_mode="sync", **vector_kwargs, **{**BUSY, "horizon": 15}
+    )
+    assert type(envs).__name__ == "MaintainedFleetAllocationVectorEnv"
+    assert envs.metadata["autoreset_mode"] == sync.metadata["autoreset_mode"]
+    assert envs.action_space == sync.action_space
+    assert envs.observation_space == sync.observation_space
+    ours, theirs = _rollout_vec(envs), _rollout_vec(sync)
+    ends = sum(int(t[2].sum() + t[3].sum()) for t in ours[1:])
+    assert ends >= 3, "the rollout must go through auto-resets"
+    _assert_same(ours, theirs)
+
+
+def _assert_same(x, y):
+    if isinstance(x, dict):
+        assert x.keys() == y.keys()
+        for key in x:
+            _assert_same(x[key], y[key])
+    elif isinstance(x, tuple | list) or (isinstance(x, np.ndarray) and x.dtype == object):
+        assert len(x) == len(y)
+        for a, b in zip(x, y, strict=True):
+            _assert_same(a, b)
+    else:
+        np.testing.assert_array_equal(x, y)
+        assert np.asarray(x).dtype == np.asarray(y).dtype
+
+
+@pytest.mark.parametrize(
+    "num_envs, exc, match",
+    [
+        (0, ValueError, "num_envs=0 must be an integer >= 1"),
+        (-2, ValueError, "num_envs=-2 must be an integer >= 1"),
+        (2.5, ValueError, "num_envs=2.5 must be an integer"),
+        (float("nan"), ValueError, "num_envs=nan"),
+        (10**7, ValueError, "num_envs=10000000 is more than the .* envs of 4 UAVs that fit"),
+        (10**400, ValueError, r"num_envs=2\*\*1328 is more than"),
+        ("2", TypeError, "num_envs must be an integer"),
+        (None, TypeError, "num_envs must be an integer"),
+        (True, TypeError, "num_envs must be an integer"),
+    ],
+)
+def test_make_vec_refuses_a_bad_num_envs_naming_it(num_envs, exc, match):
+    with pytest.raises(exc, match=match):
+        gym.make_vec(ID, num_envs=num_envs)
+
+
+def test_make_vec_refuses_bad_arguments_naming_them():
+    with pytest.raises(TypeError, match="did you mean 'n_uavs'"):
+        gym.make_vec(ID, num_envs=2, n_uav=3)
+    with pytest.raises(ValueError, match="horizon"):
+        gym.make_vec(ID, num_envs=2, horizon=0)
+    with pytest.raises(ValueError, match="autoreset_mode='Sometimes'"):
+        gym.make_vec(ID, num_envs=2, autoreset_mode="Sometimes")
+    assert gym.make_vec(ID, num_envs=2.0, n_uavs=2).num_envs == 2  # as n_uavs: 2.0 counts
+
+
+@pytest.mark.parametrize(
+    "slot, index, value, exc, match",
+    [
+        (1, 1, np.nan, ValueError, r"slot 1: step\(\): invalid share weight for uav_1: nan is NaN"),
+        (0, 2, -1.0, ValueError, r"slot 0: .*share weight for uav_2: -1.0 is negative"),
+        (2, 0, np.inf, ValueError, r"slot 2: .*share weight for uav_0: inf is inf"),
+        (2, 4, np.nan, ValueError, r"slot 2: step\(\): maintenance request of uav_1 is NaN"),
+    ],
+)
+def test_make_vec_bad_action_names_the_slot_and_the_uav_and_moves_no_slot(
+    slot, index, value, exc, match
+):
+    envs, twin = (gym.make_vec(ID, num_envs=3, n_uavs=3) for _ in range(2))
+    for e in (envs, twin):
+        e.reset(seed=0)
+    good = np.ones((3, 6)) * [1, 1, 1, 0, 0, 0]
+    bad = good.copy()
+    bad[slot, index] = value
+    with pytest.raises(exc, match=match):
+        envs.step(bad)
+    assert [e.unwrapped.num_moves for e in envs.envs] == [0, 0, 0]
+    np.testing.assert_array_equal(envs.step(good)[0], twin.step(good)[0])
+
+
+def test_make_vec_bad_action_shapes_and_types_name_the_actions():
+    envs = gym.make_vec(ID, num_envs=2, n_uavs=2)
+    envs.reset(seed=0)
+    with pytest.raises(ValueError, match=r"actions have shape \(2, 3\); expected \(2, 4\)"):
+        envs.step(np.ones((2, 3)))
+    with pytest.raises(ValueError, match=r"actions have shape \(4,\); expected \(2, 4\)"):
+        envs.step(np.ones(4))
+    with pytest.raises(TypeError, match="actions have dtype bool"):
+        envs.step(np.ones((2, 4), bool))
+    with pytest.raises(ValueError, match=r"actions are .*; expected \(2, 4\)"):
+        envs.step([[1, 1, 0, 0], [1, 1, 0]])  # ragged
+    assert [e.unwrapped.num_moves for e in envs.envs] == [0, 0]

@@ -367,16 +367,16 @@ def test_a_v1_checkpoint_never_allocates_to_a_uav_that_is_down(v1_trained, n):
 
 
 def test_the_controller_flies_a_v1_checkpoint_with_its_own_requests(v1_trained):
-    env = uav_fleet_v1.parallel_env(n_uavs=4, scenario="maintenance", horizon=60,
-                                    agent_death="remove")  # fmt: skip
+    # its own scenario's horizon: the policy reads the time left (another horizon is refused)
+    env = uav_fleet_v1.parallel_env(n_uavs=4, scenario="maintenance", agent_death="remove")
     controller = FleetController(v1_trained / "best.pt", env)
     assert isinstance(controller.fleet_policy, MaintenanceHeadPolicy)
     env.reset(seed=1)
-    while env.agents:
+    while env.agents and env.unwrapped.num_moves < 60:  # 60 of its 300 missions
         actions = controller(env)
         assert set(actions) == set(env.agents)
         env.step(actions)
-    assert env.unwrapped.num_moves == 60
+    assert env.agents and env.unwrapped.num_moves >= 60  # (a step skips missions all spend down)
 
 
 def test_a_v1_checkpoint_is_refused_on_v0_by_name(v1_trained):

@@ -274,9 +274,13 @@ def _table_args(**kw) -> argparse.Namespace:
 
 
 def _record(learner: str, scenario: str, seed: int, args: list[str]) -> dict:
+    """A cell record with everything the table reads of it (``run_table.read_cell``)."""
     module = run_table.LEARNERS[learner].module
     return {"learner": learner, "scenario": scenario, "seed": seed,
-            "command": shlex.join(["python", "-m", module, *args])}  # fmt: skip
+            "command": shlex.join(["python", "-m", module, *args]), "metric": "missions",
+            "score": 0.5, "missions_mean": 80.0, "env_steps": 300, "agent_steps": 300,
+            "train_seconds": 1.0, "eval_seconds": 1.0,
+            "evaluation": {"policies": {learner: {"score": 0.5}}}}  # fmt: skip
 
 
 def test_cell_mismatch_accepts_only_the_tables_own_command():
@@ -333,6 +337,64 @@ def test_run_table_checks_every_existing_cell_before_training(tmp_path, capsys):
     with pytest.raises(SystemExit) as stop:
         run_table.main([*argv, "--python", f"sac_sb3={missing}"])
     assert stop.value.code == 2 and "no executable interpreter there" in capsys.readouterr().err
+
+
+def _one_cell_table(tmp_path: Path, *extra: str) -> list[str]:
+    """The arguments of a reduced one-cell MARL table in ``tmp_path``."""
+    return ["--reduced", "--learners", "sac_sb3", "--scenarios", "v0-n4", "--runs-dir",
+            str(tmp_path / "runs"), "--out", str(tmp_path / "table.json"), *extra]  # fmt: skip
+
+
+@pytest.fixture
+def no_cell_trains(monkeypatch):
+    """A table that got past its checks would train its cells: fail at once instead."""
+
+    def train(*args):
+        raise AssertionError("the table went on to train a cell")
+
+    monkeypatch.setattr(run_table, "run_cell", train)
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [(["--episodes", "0"], "--episodes must be >= 1, got 0"),
+     (["--episodes", "-3"], "--episodes must be >= 1, got -3"),
+     (["--steps-scale", "nan"], "--steps-scale must be a finite number > 0, got nan"),
+     (["--steps-scale", "inf"], "--steps-scale must be a finite number > 0, got inf"),
+     (["--steps-scale", "0"], "--steps-scale must be a finite number > 0, got 0.0"),
+     (["--steps-scale", "-1"], "--steps-scale must be a finite number > 0, got -1.0")],
+)  # fmt: skip
+@pytest.mark.usefixtures("no_cell_trains")
+def test_the_marl_table_refuses_a_setting_it_would_replace(tmp_path, capsys, args, words):
+    """--episodes 0 used to run the default 20 (reduced) or 1000 episodes."""
+    with pytest.raises(SystemExit) as exit_:
+        run_table.main(_one_cell_table(tmp_path, *args))
+    assert exit_.value.code == 2 and words in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists() and not (tmp_path / "table.json").exists()
+
+
+@pytest.mark.parametrize(
+    ("corrupt", "words"),
+    [(lambda rec: json.dumps(rec)[:40], "is not JSON"),
+     (lambda rec: json.dumps([rec]), "is not a cell record (a JSON object)"),
+     (lambda rec: json.dumps({k: v for k, v in rec.items() if k != "score"}), "'score'"),
+     (lambda rec: json.dumps({k: v for k, v in rec.items() if k != "command"}), "'command'"),
+     (lambda rec: json.dumps({**rec, "evaluation": {"policies": {}}}), "'sac_sb3'")],
+    ids=["truncated", "not-a-dict", "no-score", "no-command", "no-evaluation-row"],
+)  # fmt: skip
+def test_a_corrupt_cell_record_is_refused_by_name(tmp_path, capsys, corrupt, words):
+    cell = run_table.cell_path(tmp_path / "runs", "sac_sb3", "v0-n4", 0)
+    cell.parent.mkdir(parents=True)
+    lr = run_table.LEARNERS["sac_sb3"]
+    own = run_table.cell_args("v0-n4", 0, lr.reduced_steps, cell,
+                              _table_args(episodes=run_table.REDUCED_EPISODES))  # fmt: skip
+    cell.write_text(corrupt(_record("sac_sb3", "v0-n4", 0, own)))
+    with pytest.raises(SystemExit) as exit_:
+        run_table.main(_one_cell_table(tmp_path))
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert str(cell) in err and words in err, err
+    assert not (tmp_path / "table.json").exists()
 
 
 def test_baseline_rows_say_which_allocator_did_not_fly(monkeypatch):
@@ -456,7 +518,8 @@ def test_reduced_table_records(reduced):
             assert rec["learner"] == name and rec["scenario"] == sc_name and rec["seed"] == 0
             assert rec["env_steps"] >= learner.reduced_steps
             assert rec["agent_steps"] == rec["env_steps"] * (1 if name == "sac_sb3" else sc.n_uavs)
-            assert rec["train_seconds"] > 0 and rec["eval_seconds"] > 0
+            # durations, not speeds: a fast machine's rounded times can be 0
+            assert rec["train_seconds"] >= 0 and rec["eval_seconds"] >= 0
             assert rec["command"].startswith(f"python -m {learner.module} --scenario {sc_name}")
             assert rec["versions"]["torch"] and rec["metric"] == sc.metric
             ev = rec["evaluation"]

@@ -193,16 +193,22 @@ class Interrupted(Exception):
     """A crash in the middle of a run."""
 
 
-def test_resume_equals_an_uninterrupted_run(tmp_path):
+def test_resume_equals_an_uninterrupted_run(tmp_path, monkeypatch):
+    # A clock that advances half a second a reading: the elapsed times grow with the work done,
+    # whatever the machine's speed (rounded to 0.01 s, a fast machine's real ones can all be 0).
+    ticks = itertools.count(start=1000.0, step=0.5)
+    monkeypatch.setattr(train_mod.time, "perf_counter", lambda: next(ticks))
     whole = run(tmp_path / "whole", 60)
     part = run(tmp_path / "part", 40)
+    saved = torch.load(part / "last.pt", weights_only=True)["progress"]["elapsed_s"]
     train_mod.main(["--resume", str(part), "--total-steps", "60"])
     assert_same_weights(actor_weights(whole), actor_weights(part))
     assert_same_logs(whole, part)
     # the resumed run's clock goes on from its checkpoint instead of starting again at 0
     with (part / "metrics.csv").open() as f:
         elapsed = [float(r["elapsed_s"]) for r in csv.DictReader(f)]
-    assert len(elapsed) == 6 and elapsed == sorted(elapsed) and elapsed[0] > 0
+    assert len(elapsed) == 6 and elapsed == sorted(set(elapsed)) and elapsed[0] > 0
+    assert elapsed[3] <= round(saved, 2) < elapsed[4]  # steps 40 (the checkpoint) and 50
 
 
 @pytest.mark.parametrize("extra", [[], ["--max-cycles", "1"]], ids=["episodes", "every-step"])

@@ -8,6 +8,7 @@ import doctest
 import itertools
 import math
 import pickle
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -18,6 +19,9 @@ from uav_fleet_env.core import episode_seeds, integrate_mission, maintenance
 from uav_fleet_env.core.maintenance import (
     LOST,
     MAINTENANCE,
+    MAX_COST,
+    MAX_MISSIONS,
+    MAX_UAVS,
     QUEUED,
     REPAIR,
     SCENARIOS,
@@ -27,6 +31,7 @@ from uav_fleet_env.core.maintenance import (
     _uav_stream,
     scenario_params,
 )
+from uav_fleet_env.core.params import MAX_DISTANCE
 from uav_fleet_env.core.streams import draw_fleets
 
 SCENARIO_NAMES = sorted(SCENARIOS)
@@ -700,7 +705,11 @@ def test_bad_actions_raise_naming_the_agent(live_env, bad, match):
 
 
 @pytest.mark.parametrize(
-    "value", ["ab", True, [True, False], None, [1 + 0j, 0], object(), [None, 1]]
+    "value",
+    [
+        *("ab", True, [True, False], None, [1 + 0j, 0], object(), [None, 1]),
+        *([0.5, True], (True, 2.0), [[np.True_], [0.3]]),  # numpy reads these as floats
+    ],
 )
 def test_actions_that_are_not_real_numbers_raise_type_error(live_env, value):
     with pytest.raises(TypeError, match="action of uav_1"):
@@ -779,11 +788,67 @@ def test_unknown_scenario_suggests_the_name():
         ({"max_distance": -1}, ValueError, "max_distance"),
         ({"render_mode": "video"}, ValueError, "render_mode"),
         ({"n_uav": 3}, TypeError, "did you mean 'n_uavs'"),
+        ({"repair_cost": 1e308}, ValueError, r"repair_cost=1e\+308 exceeds MAX_COST=1e\+12"),
+        ({"maintenance_cost": 1e13}, ValueError, r"maintenance_cost=.* exceeds MAX_COST=1e\+12"),
+        ({"repair_time": 2**63}, ValueError, r"repair_time=9223372036854775808 exceeds MAX_MISSI"),
+        ({"maintenance_time": 2**63}, ValueError, "maintenance_time=.* exceeds MAX_MISSIONS"),
+        ({"horizon": 10**12 + 1}, ValueError, r"horizon=1000000000001 exceeds MAX_MISSIONS=1e\+12"),
+        ({"horizon": 1e300}, ValueError, "horizon=1e.300 exceeds MAX_MISSIONS"),
+        ({"horizon": -(10**5000)}, ValueError, r"horizon=-2\*\*16609 must be an integer >= 1"),
+        ({"repair_cost": 10**5000}, ValueError, r"repair_cost=2\*\*16609 is beyond the float64"),
+        ({"uav_range": Fraction(10**400)}, ValueError, "uav_range=.* beyond the float64 range"),
+        ({"n_uavs": Fraction(10**400)}, ValueError, "n_uavs=.* beyond the float64 range"),
     ],
 )
 def test_invalid_configuration_raises_naming_it(kwargs, exc, match):
     with pytest.raises(exc, match=match):
         uav_fleet_v1.parallel_env(**kwargs)
+
+
+def test_cost_and_time_bounds_cover_every_fleet_the_memory_guard_allows():
+    """MAX_COST and MAX_MISSIONS are set for MAX_UAVS, the largest fleet the core accepts: a
+    mission's costs (at most one per UAV), an episode's return (in float32 too) and every count
+    of missions (clocks, missions until back, queue tickets) stay within their dtypes."""
+    MaintainedFleets(MAX_UAVS, layout={"n_hover_motors": 1})  # (builds no fleet arrays yet)
+    with pytest.raises(ValueError, match=r"n_uavs=1082402 .*MAX_FLEET_BYTES"):
+        MaintainedFleets(MAX_UAVS + 1, layout={"n_hover_motors": 1})
+    worst_return = MAX_COST * MAX_UAVS * MAX_MISSIONS
+    assert worst_return < np.finfo(np.float32).max
+    longest_wait = (MAX_UAVS + 1) * MAX_MISSIONS
+    assert longest_wait < np.iinfo(np.int64).max
+
+
+@pytest.mark.parametrize("agent_death", ["remove", "mask"])
+def test_rewards_at_the_cost_and_time_bounds_are_finite(agent_death):
+    """At the largest costs and times, with every UAV failing in its first mission (the longest
+    missions), every reward term is finite and the clocks hold the largest visits exactly."""
+    env = uav_fleet_v1.parallel_env(
+        n_uavs=8,
+        max_distance=MAX_DISTANCE,
+        horizon=6,
+        repair_cost=MAX_COST,
+        maintenance_cost=MAX_COST,
+        repair_time=MAX_MISSIONS,
+        maintenance_time=MAX_MISSIONS - 1,
+        hangar_slots=3,
+        uav_range=math.inf,
+        agent_death=agent_death,
+    )
+    env.reset(seed=0)
+    first = True
+    with np.errstate(all="raise"):
+        while env.agents:
+            actions = {a: [1.0, float(first and a == "uav_0")] for a in env.agents}
+            obs, rewards, _, _, infos = env.step(actions)
+            first = False
+            for a, info in infos.items():
+                terms = info["mission_reward"], info["repair_costs"], info["maintenance_costs"]
+                assert all(math.isfinite(x) for x in (*terms, rewards[a]))
+                assert rewards[a] == terms[0] - terms[1] - terms[2] >= -8 * MAX_COST
+                assert env.observation_space(a).contains(obs[a])
+    down = [info["down_for"] for info in infos.values()]
+    assert max(down) >= 2 * MAX_MISSIONS and all(type(d) is int for d in down)  # queued: exact
+    assert env.sim.total_failures[0] == 7 and env.sim.total_maintenance[0] == 1
 
 
 def test_parameters_are_normalised_and_scenarios_valid():

@@ -677,3 +677,26 @@ def test_native_sb3_vec_env_bad_input():
         venv.step(np.array([[1], [1], [np.nan], [1]], np.float32))
     with pytest.raises(ValueError, match="shape"):
         venv.step(np.ones((2, 2), np.float32))
+
+
+def test_reset_mask_of_all_false_is_refused_as_gymnasium_refuses_it():
+    """Gymnasium's SyncVectorEnv and AsyncVectorEnv refuse a reset_mask without a True value (a
+    reset that resets nothing); so does the native env, and the slots go on as they were."""
+    envs, twin = (gym.make_vec(ID, num_envs=3, autoreset_mode="NextStep", **KW) for _ in range(2))
+    w = np.full((3, KW["n_uavs"]), 0.5)
+    for e in (envs, twin):
+        e.reset(seed=0)
+        e.step(w)
+    with pytest.raises(ValueError, match=r"options\['reset_mask'\] has no True value"):
+        envs.reset(options={"reset_mask": np.zeros(3, bool)})
+    for a, b in zip(envs.step(w), twin.step(w), strict=True):
+        if isinstance(a, dict):
+            for key in INFO_KEYS:
+                np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+        else:
+            np.testing.assert_array_equal(a, b)
+    if GYM_VERSION >= (1, 1):  # the convention followed (SyncVectorEnv has reset_mask from 1.1)
+        sync = gym.make_vec(ID, num_envs=3, vectorization_mode="sync", **KW)
+        sync.reset(seed=0)
+        with pytest.raises(ValueError, match=r"reset_mask.*at least one True"):
+            sync.reset(options={"reset_mask": np.zeros(3, bool)})

@@ -171,6 +171,20 @@ def weights_to_allocation(weights: np.ndarray, names: Sequence[str] | None = Non
     return np.divide(w, total, out=np.full_like(w, 1.0 / n), where=total > 0)
 
 
+def masked_allocation(weights: Any, fly: Any) -> np.ndarray:
+    """Rows of share weights ``(B, N)`` on the simplex over the UAVs ``fly`` (B, N) bool, as
+    ``uav_fleet_v1`` flies them: the others' weights dropped, all zero an equal split over
+    ``fly``, a row where no UAV flies all zero (:func:`weights_to_allocation`'s checks)."""
+    fly = np.asarray(fly, dtype=bool)
+    w = np.where(fly, weights, 0.0)
+    share = weights_to_allocation(w)
+    idle = ~(w > 0).any(axis=-1)  # all zero: weights_to_allocation split over every UAV
+    if idle.any():
+        n_fly = np.maximum(fly[idle].sum(axis=-1, keepdims=True), 1)
+        share[idle] = fly[idle] / n_fly
+    return share
+
+
 def batch_to_allocation(
     weights: np.ndarray,
     names: Sequence[str],
@@ -229,3 +243,51 @@ def check_allocation(allocation: np.ndarray, n_uavs: int, who: str = "policy") -
             f"{who} returned an allocation that does not sum to 1 (off by up to {err.max():.3g})"
         )
     return a
+
+
+def water_fill(shares: Any, cap: Any) -> np.ndarray:
+    """Shares ``(..., N)`` with none above its ``cap`` while another is below its own: the
+    range cap's water-filling (a UAV flies ``min(a_i D, uav_range)``, so share beyond
+    ``uav_range / D`` is distance lost unless another UAV with slack flies it).
+
+    ``cap`` broadcasts against ``shares`` (``(..., 1)``: one cap share per row; ``inf``: no
+    cap). A row's excess over the caps goes to the UAVs below their cap in proportion to their
+    shares, again until none exceeds its cap: the result is ``min(cap_i, lam * s_i)`` with the
+    ``lam >= 1`` that keeps the row's total. Where the caps of the UAVs with a share sum to less
+    than that total, every one of them is at its cap (the row sums to those caps). A UAV with
+    share 0 (down, or given nothing) keeps 0. A row where no share exceeds its cap comes back
+    bit for bit (``shares`` itself when no row does), so results where the cap never binds are
+    unchanged.
+
+    Shares must be finite and >= 0 and caps > 0 (``inf`` allowed): a ``ValueError`` names the
+    first that is not.
+    """
+    s = np.asarray(shares, dtype=float)
+    c = np.broadcast_to(np.asarray(cap, dtype=float), s.shape)
+    for what, ok, rule in (
+        ("share", np.isfinite(s) & (s >= 0), "finite and >= 0"),
+        ("cap", c > 0, "> 0 (inf: no cap)"),  # NaN too
+    ):
+        if not ok.all():
+            at = tuple(int(i) for i in np.argwhere(~ok)[0])
+            v = float((s if what == "share" else c)[at])
+            raise ValueError(f"water_fill: {what} {v!r} at index {at} must be {rule}")
+    binds = (s > c).any(axis=-1)
+    if not binds.any():
+        return s
+    sr, cr = s[binds], c[binds]  # (R, N): only the rows the cap binds in
+    total = sr.sum(axis=-1, keepdims=True)
+    capped = sr > cr
+    # (tiny shares overflow lam to inf: they are all capped, and the next pass has lam 0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        for _ in range(s.shape[-1]):  # each pass caps one UAV more, or is the last
+            room = total - np.where(capped, cr, 0.0).sum(axis=-1, keepdims=True)
+            free = np.where(capped, 0.0, sr).sum(axis=-1, keepdims=True)
+            lam = np.divide(np.maximum(room, 0.0), free, out=np.zeros_like(free), where=free > 0)
+            more = ~capped & (lam * sr > cr)
+            if not more.any():
+                break
+            capped |= more
+        out = s.copy()
+        out[binds] = np.where(capped, cr, lam * sr)
+    return out

@@ -82,6 +82,16 @@ def state_dim(n_uavs: int, n_components: int) -> int:
     return n_uavs * (n_components + 2) + 5
 
 
+def _holds_bool(value: Any) -> bool:
+    """Whether a nest of lists and tuples holds a bool: numpy reads ``[0.5, True]`` as the float
+    array ``[0.5, 1.0]``, so its dtype does not show it."""
+    if isinstance(value, list | tuple):
+        return any(_holds_bool(x) for x in value)
+    return isinstance(value, bool | np.bool_) or (
+        isinstance(value, np.ndarray) and value.dtype == np.bool_
+    )
+
+
 def action_pair(agent: str, value: Any, encoding: str = "weight") -> tuple[float, bool]:
     """One agent's action as (share action, maintenance request); see the spec for what counts.
     The share action is a weight (``encoding="weight"``: finite, >= 0) or a logit (``"logit"``:
@@ -106,10 +116,12 @@ def action_pair(agent: str, value: Any, encoding: str = "weight") -> tuple[float
                     raise ValueError(
                         f"step(): action of {agent} is {value!r:.80}, beyond the float64 range"
                     ) from None
-        if v.dtype.kind not in "iuf":
+        mixed = v.dtype.kind in "iuf" and isinstance(value, list | tuple) and _holds_bool(value)
+        if v.dtype.kind not in "iuf" or mixed:
+            what = "a bool among numbers" if mixed else f"dtype {v.dtype}"
             raise TypeError(
-                f"step(): action of {agent} is {value!r:.80} (dtype {v.dtype}); expected two real "
-                "numbers (ints or floats; not bools, strings, complex numbers or objects)"
+                f"step(): action of {agent} is {value!r:.80} ({what}); expected two real numbers "
+                "(ints or floats; not bools, strings, complex numbers or objects)"
             )
         if v.size != 2:
             raise ValueError(

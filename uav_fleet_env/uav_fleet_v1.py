@@ -180,12 +180,19 @@ fields describe the moment of the observation; the others the mission flown in t
 
 - ``scenario`` (str, ``"maintenance"``): ``"attrition"``, ``"repair"`` or ``"maintenance"``; an
   unknown name is a ``ValueError`` with a did-you-mean hint.
-- ``horizon`` (int >= 1), ``repair_time`` (int >= 1, or None: failed UAVs are lost),
-  ``repair_cost`` (>= 0), ``maintenance_time`` (int >= 1 and < ``repair_time``, or None: no
-  preventive maintenance), ``maintenance_cost`` (>= 0), ``hangar_slots`` (int >= 1, or None:
-  unlimited), ``uav_range`` (> 0, ``inf`` allowed): each defaults to the scenario's value
-  (``FROM_SCENARIO``) and is validated, a ``ValueError`` naming the field (see
-  :class:`uav_fleet_env.core.maintenance.MaintenanceParams`).
+- ``horizon`` (int in ``[1, MAX_MISSIONS]``), ``repair_time`` (int in ``[1, MAX_MISSIONS]``,
+  or None: failed UAVs are lost), ``repair_cost`` (in ``[0, MAX_COST]``), ``maintenance_time``
+  (int in ``[1, MAX_MISSIONS]`` and < ``repair_time``, or None: no preventive maintenance),
+  ``maintenance_cost`` (in ``[0, MAX_COST]``), ``hangar_slots`` (int >= 1, or None: unlimited),
+  ``uav_range`` (> 0, ``inf`` allowed): each defaults to the scenario's value
+  (``FROM_SCENARIO``) and is validated, a ``ValueError`` or ``TypeError`` naming the field and
+  the bound it breaks (see :class:`uav_fleet_env.core.maintenance.MaintenanceParams`). The
+  bounds, in :mod:`uav_fleet_env.core.maintenance`: ``MAX_COST = 1e12`` distance units (a
+  million of the longest missions) keeps every reward term finite, in float32 too, for any
+  fleet the memory guard allows (at most ``MAX_UAVS``, about 1.08 million UAVs: every UAV
+  failing in one mission costs at most about 1.1e18, an episode at most about 1.1e30);
+  ``MAX_MISSIONS = 10**12`` keeps every count of missions (the hangar clocks, a queued UAV's
+  missions until back, the queue's order) within the core's int64.
 - ``n_uavs`` (int, 4), ``max_distance`` (float, 200), ``n_hover_motors`` (int, 4),
   ``degradation``, ``mission``, ``observe_fleet`` (bool, False), ``render_mode`` (None,
   ``"human"``, ``"ansi"``: the health table with each UAV's status, ``"rgb_array"``): as in v0.

@@ -43,6 +43,8 @@ from pathlib import Path
 
 import numpy as np
 
+from baselines.results_io import write_file
+
 POLICY_NAMES = ("dirichlet", "gaussian-softmax", "logistic-normal")
 DEFAULT_LRS = (1e-3, 1e-2, 3e-2)  # the paper's 0.01 and 0.03, plus a conventional 1e-3
 EVAL_SEED = 12345  # the evaluation questions, identical for every run (paired comparison)
@@ -314,7 +316,7 @@ def plot_results(out: str | os.PathLike, save: bool = False):
     axes[0][-1].legend(fontsize=8)
     fig.tight_layout()
     if save:
-        fig.savefig(Path(out) / FIGURE_FILE, dpi=120)
+        write_file(Path(out) / FIGURE_FILE, lambda f: fig.savefig(f, format="png", dpi=120))
     return fig
 
 
@@ -390,7 +392,7 @@ def run_experiment(
         "runs": results,
         **summarise(results),
     }
-    (out / SUMMARY_FILE).write_text(json.dumps(summary, indent=2))
+    write_file(out / SUMMARY_FILE, json.dumps(summary, indent=2))
     plot_results(out, save=True)
     return summary
 

@@ -57,6 +57,7 @@ from baselines.availability import (
 from baselines.harness import evaluate
 from baselines.policy import Policy
 from baselines.registry import DEFAULT_POLICIES, make_policies
+from baselines.results_io import write_file
 from baselines.stats import mean_ci, paired_ci
 from uav_fleet_env.allocation import (
     ACTION_ENCODINGS,
@@ -479,15 +480,10 @@ def cell_record(
 def write_new(path: Path, doc: dict[str, Any]) -> None:
     """Write ``doc`` to ``path`` (parents made), refusing to replace a file: a cell's record is
     its measurement, and the table driver skips cells that have one."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
     try:
-        os.link(tmp, path)  # atomic, and fails if the file appeared meanwhile
+        write_file(path, json.dumps(doc, indent=2, allow_nan=False) + "\n", replace=False)
     except FileExistsError:
         raise FileExistsError(f"{path} exists; delete it to run the cell again") from None
-    finally:
-        tmp.unlink()
 
 
 # -- the command line -----------------------------------------------------------------------------

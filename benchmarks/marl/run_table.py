@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import shlex
 import shutil
@@ -36,8 +37,8 @@ from pathlib import Path
 from typing import Any
 
 from baselines.availability import make_fleet_policy
-from baselines.evaluate import output_problem
 from baselines.registry import make_policies
+from baselines.results_io import output_problem, write_file
 from baselines.stats import mean_ci
 from benchmarks.marl import common
 
@@ -114,6 +115,43 @@ def run_cell(
 def without_out(argv: list[str]) -> list[str]:
     i = argv.index("--out") if "--out" in argv else len(argv)
     return argv[:i] + argv[i + 2 :]
+
+
+CELL_KEYS = ("learner", "scenario", "seed", "command", "metric", "score", "env_steps",
+             "agent_steps", "train_seconds", "eval_seconds", "evaluation")  # fmt: skip
+"""What the table reads of a cell record (:func:`benchmarks.marl.common.cell_record`)."""
+
+
+def read_cell(path: Path) -> dict[str, Any]:
+    """The cell record in ``path``; ``ValueError`` naming the file if it is not JSON (a cut
+    write), not an object, or lacks what the table reads of it."""
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise ValueError(f"cannot read cell {path}: {err.strerror or err}") from None
+    try:
+        record = json.loads(text)
+    except ValueError as err:  # a cut write, or not UTF-8
+        raise ValueError(f"cell {path} is not JSON ({err})") from None
+    if not isinstance(record, dict):
+        raise ValueError(f"cell {path} is not a cell record (a JSON object)")
+    missing = [k for k in CELL_KEYS if k not in record]
+    if not missing and f"{record['metric']}_mean" not in record:
+        missing = [f"{record['metric']}_mean"]
+    if missing:
+        raise ValueError(
+            f"cell {path} is not a complete cell record: it has no {', '.join(map(repr, missing))}"
+        )
+    try:
+        row = record["evaluation"]["policies"][record["learner"]]
+    except (TypeError, KeyError):
+        row = None
+    if not isinstance(row, dict):
+        raise ValueError(
+            f"cell {path} has no evaluation of its learner {record['learner']!r} "
+            "(evaluation.policies)"
+        )
+    return record
 
 
 def cell_mismatch(
@@ -345,13 +383,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = p.parse_args(argv)
     reduced = args.reduced
     args.seeds = args.seeds or ([0] if reduced else list(FULL_SEEDS))
-    args.episodes = args.episodes or (REDUCED_EPISODES if reduced else common.DEFAULT_EVAL_EPISODES)
+    if args.episodes is None:  # not `or`: --episodes 0 is refused, not replaced by the default
+        args.episodes = REDUCED_EPISODES if reduced else common.DEFAULT_EVAL_EPISODES
     args.runs_dir = args.runs_dir or Path("runs/marl-reduced" if reduced else "runs/marl")
     args.out = args.out or (
         args.runs_dir / "marl_learners.json" if reduced else Path("results/marl_learners.json")
     )
-    if min(args.seeds) < 0 or args.episodes < 1 or args.steps_scale <= 0 or args.eval_seed < 0:
-        p.error("seeds and --eval-seed must be >= 0, --episodes >= 1, --steps-scale > 0")
+    if min(args.seeds) < 0 or args.eval_seed < 0:
+        p.error("seeds and --eval-seed must be >= 0")
+    if args.episodes < 1:
+        p.error(f"--episodes must be >= 1, got {args.episodes}")
+    if not (math.isfinite(args.steps_scale) and args.steps_scale > 0):
+        p.error(f"--steps-scale must be a finite number > 0, got {args.steps_scale}")
     if args.jobs < 1:
         p.error(f"--jobs must be >= 1, got {args.jobs}")
     for name in ("learners", "scenarios", "seeds"):
@@ -362,9 +405,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if problem:  # before hours of cells, not after
         p.error(f"--out {problem}")
     pythons = parse_python(args.python)
-    for name, path in pythons.items():
-        if shutil.which(path) is None:
-            p.error(f"--python {name}={path}: no executable interpreter there")
+    for name, interpreter in pythons.items():
+        if shutil.which(interpreter) is None:
+            p.error(f"--python {name}={interpreter}: no executable interpreter there")
     args.learners = args.learners or default_learners(pythons)
     plan = []  # (learner, scenario, steps), the cells of the runnable ones
     not_run: dict[str, dict[str, str]] = {}
@@ -380,8 +423,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         for seed in args.seeds:
             path = cell_path(args.runs_dir, learner.name, sc, seed)
             if path.exists():
-                mismatch = cell_mismatch(json.loads(path.read_text()), learner, sc, seed, steps,
-                                         args)  # fmt: skip
+                try:
+                    record = read_cell(path)
+                except ValueError as err:
+                    p.error(f"{err}; move it away to run the cell again")
+                mismatch = cell_mismatch(record, learner, sc, seed, steps, args)
                 if mismatch:
                     p.error(f"{path}: {mismatch}; move it away or pass its settings")
     t0 = time.perf_counter()
@@ -398,7 +444,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             if failed:
                 failures.append(f"seed {seed}: {failed}")
                 continue
-            records.append(json.loads(path.read_text()))
+            try:
+                records.append(read_cell(path))
+            except ValueError as err:  # a learner script that wrote something else
+                failures.append(f"seed {seed}: {err}")
         if failures:
             not_run.setdefault(learner.name, {})[sc] = "failed: " + " | ".join(failures)
         elif records:
@@ -426,9 +475,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "baselines": baselines,
         "wall_seconds": round(time.perf_counter() - t0, 1),
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    with open(args.out, "w" if args.overwrite else "x") as f:  # "x": not one that appeared since
-        f.write(json.dumps(doc, indent=2, allow_nan=False) + "\n")
+    # replace=False: never one that appeared since the check
+    write_file(args.out, json.dumps(doc, indent=2, allow_nan=False) + "\n", replace=args.overwrite)
     print(markdown(doc))
     print()
     print(costs_markdown(doc))

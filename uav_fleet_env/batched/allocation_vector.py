@@ -71,7 +71,10 @@ observation where the mask is False, so keys, shapes and dtypes never change bet
 
 **Options.** ``reset(options={"reset_mask": mask})`` (a (B,) bool array, as Gymnasium >= 1.1)
 starts new episodes in the masked slots only (seeds as above, for those slots); the other slots
-go on and report their last info. Other option keys are ignored, as by the single env.
+go on and report their last info. A mask with no True value is a ``ValueError``, as in
+Gymnasium's ``SyncVectorEnv`` and ``AsyncVectorEnv`` (a reset that resets nothing is a mistake:
+to see the current observations, keep those of the last step). Other option keys are ignored, as
+by the single env.
 
 >>> import gymnasium as gym, numpy as np, uav_fleet_env
 >>> envs = gym.make_vec("uav_fleet/UAVFleetAllocation-v0", num_envs=3, n_uavs=2, max_cycles=4)
@@ -126,7 +129,7 @@ INFO_KEYS = (
 )
 
 
-def _autoreset_mode(value: Any) -> AutoresetMode:
+def check_autoreset_mode(value: Any) -> AutoresetMode:
     if isinstance(value, Enum) and not isinstance(value, AutoresetMode):
         value = value.value  # our stand-in and gymnasium's enum are interchangeable by value
     try:
@@ -171,7 +174,7 @@ class UAVFleetAllocationVectorEnv(gymnasium.vector.VectorEnv):
                 "tuple of frames, one per slot) or None; 'human' is the single env's"
             )
         self.render_mode = render_mode
-        self.autoreset_mode = _autoreset_mode(autoreset_mode)
+        self.autoreset_mode = check_autoreset_mode(autoreset_mode)
         self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
         self.sim = self._fleets.sim
         self.num_envs = self._fleets.num_envs
@@ -230,6 +233,11 @@ class UAVFleetAllocationVectorEnv(gymnasium.vector.VectorEnv):
         if mask.shape != (self.num_envs,):
             raise ValueError(
                 f"options['reset_mask'] has shape {mask.shape}; expected ({self.num_envs},)"
+            )
+        if not mask.any():
+            raise ValueError(
+                "options['reset_mask'] has no True value: it must select at least one slot to "
+                "reset, as in Gymnasium's SyncVectorEnv (pass options=None to reset every slot)"
             )
         if not self._fleets.started:
             raise RuntimeError("reset(options={'reset_mask': ...}) before the first full reset()")

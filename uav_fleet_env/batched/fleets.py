@@ -10,14 +10,13 @@ next spawned child. Slot ``j`` therefore plays exactly what a single env plays a
 
 from __future__ import annotations
 
-import math
-import numbers
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from ..core import DegradationParams, MissionOutcome, MissionParams
+from ..core.params import check_int
 from ..observation import FleetObservation, fleet_observation
 from ..uav_fleet import build_simulator, check_max_cycles
 
@@ -27,12 +26,7 @@ SlotSeeds = int | Sequence[int | np.random.SeedSequence | None] | None
 def check_num_envs(num_envs: Any, name: str = "num_envs") -> int:
     """An integer >= 1 (an integral float such as 4.0 counts), as the envs check ``n_uavs``:
     ``TypeError`` for a bool, a string, None or another non-number, else ``ValueError``."""
-    if not isinstance(num_envs, numbers.Real) or isinstance(num_envs, bool | np.bool_):
-        raise TypeError(f"{name} must be an integer, got {num_envs!r} ({type(num_envs).__name__})")
-    value = float(num_envs)
-    if not (math.isfinite(value) and value.is_integer() and value >= 1):
-        raise ValueError(f"{name}={num_envs!r} must be an integer >= 1")
-    return int(value)
+    return check_int(name, num_envs)
 
 
 def slot_seeds(seed: SlotSeeds, n: int) -> list[int | np.random.SeedSequence | None]:

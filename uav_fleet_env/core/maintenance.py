@@ -41,12 +41,12 @@ from .params import (
     ComponentLayout,
     DegradationParams,
     MissionParams,
-    _is_real,
     check_int,
     check_real,
     coerce,
+    shown,
 )
-from .simulator import BYTES_PER_COMPONENT, MAX_BATCH_BYTES, check_fleet_memory
+from .simulator import BYTES_PER_COMPONENT, MAX_BATCH_BYTES, MAX_FLEET_BYTES, check_fleet_memory
 from .streams import MissionNoiseStreams, SeedLike, _legs, _readonly, draw_fleets
 
 UP, REPAIR, MAINTENANCE, QUEUED, LOST = 0, 1, 2, 3, 4
@@ -64,22 +64,57 @@ temporaries of the masked allocation and the range cap."""
 MAINTENANCE_BYTES_PER_UAV = 128
 """Estimated memory per UAV of the availability arrays (status, clock, ticket, renewals, ...)."""
 
+MAX_UAVS = MAX_FLEET_BYTES // (
+    ComponentLayout(1).n_components * (BYTES_PER_COMPONENT + MAINTENANCE_BYTES_PER_COMPONENT)
+    + MAINTENANCE_BYTES_PER_UAV
+)
+"""The most UAVs the memory guard lets a fleet have (``MAX_FLEET_BYTES`` at the smallest layout,
+one hover motor: 4 components), 1 082 401; ``MAX_COST`` and ``MAX_MISSIONS`` are set for it."""
 
-def _check_optional_int(name: str, value: Any) -> int | None:
-    return None if value is None else check_int(name, value)
+MAX_COST = 1e12
+"""Upper bound of ``repair_cost`` and ``maintenance_cost``, distance units: a million of the
+longest missions (``MAX_DISTANCE``), where the default repair costs 2000. A mission pays at most one
+cost per UAV, so its reward stays above ``-MAX_COST * MAX_UAVS`` (about -1.1e18) and an episode's
+return above ``-MAX_COST * MAX_UAVS * MAX_MISSIONS`` (about -1.1e30): finite, in float32 too
+(where replay buffers store rewards)."""
+
+MAX_MISSIONS = 10**12
+"""Upper bound of ``horizon``, ``repair_time`` and ``maintenance_time``, missions: no episode or
+hangar visit is that long, and below it every count of missions of the core fits its int64
+arrays for any fleet up to ``MAX_UAVS``: the clocks, a queued UAV's missions until back (at most
+``n_uavs * repair_time``) and the hangar queue's tickets (``missions_elapsed * n_uavs + i``)."""
+
+
+def _check_missions(name: str, value: Any, optional: bool = False) -> int | None:
+    """A number of missions: an integer in ``[1, MAX_MISSIONS]`` (or None where ``optional``)."""
+    if value is None and optional:
+        return None
+    n = check_int(name, value)
+    if n > MAX_MISSIONS:
+        raise ValueError(
+            f"{name}={shown(value)} exceeds MAX_MISSIONS={MAX_MISSIONS:.0e} missions: no episode "
+            "or hangar visit is that long (and the fleet's mission counts must fit int64)"
+        )
+    return n
 
 
 def _check_cost(name: str, value: Any) -> float:
+    """A cost: a real number in ``[0, MAX_COST]``."""
     v = check_real(name, value)
     if v < 0:
         raise ValueError(f"{name}={v} must be >= 0 (a cost, in distance units)")
+    if v > MAX_COST:
+        raise ValueError(
+            f"{name}={v} exceeds MAX_COST={MAX_COST:.0e} distance units (a million of the longest "
+            "missions): the costs of a mission, one per UAV, must stay finite"
+        )
     return v
 
 
 def _check_range(value: Any) -> float:
     """``uav_range``: a real number > 0; ``inf`` (no cap) is allowed, NaN is not."""
-    if _is_real(value) and not isinstance(value, int) and math.isinf(float(value)):
-        if float(value) > 0:
+    if isinstance(value, float | np.floating) and math.isinf(value):  # (only floats are inf)
+        if value > 0:
             return math.inf
         raise ValueError(f"uav_range={value!r} must be > 0 (inf: no range cap)")
     v = check_real("uav_range", value)
@@ -94,18 +129,19 @@ class MaintenanceParams:
     live in :data:`SCENARIOS` only; build one with :func:`scenario_params`."""
 
     horizon: int
-    """Missions per episode (truncation), >= 1."""
+    """Missions per episode (truncation), an integer in ``[1, MAX_MISSIONS]``."""
     repair_time: int | None
-    """Missions a failed UAV spends in the hangar once it has a slot, >= 1; None: a failed UAV is
-    lost for good (``attrition``)."""
+    """Missions a failed UAV spends in the hangar once it has a slot, in ``[1, MAX_MISSIONS]``;
+    None: a failed UAV is lost for good (``attrition``)."""
     repair_cost: float
-    """Cost of each failure (distance units), >= 0; paid in the failing mission (also when the
-    UAV is lost)."""
+    """Cost of each failure (distance units), in ``[0, MAX_COST]``; paid in the failing mission
+    (also when the UAV is lost)."""
     maintenance_time: int | None
-    """Missions of preventive maintenance, >= 1 and < ``repair_time``; None: no preventive
-    maintenance (requests are ignored)."""
+    """Missions of preventive maintenance, in ``[1, MAX_MISSIONS]`` and < ``repair_time``; None:
+    no preventive maintenance (requests are ignored)."""
     maintenance_cost: float
-    """Cost of each preventive maintenance (distance units), >= 0; paid when it starts."""
+    """Cost of each preventive maintenance (distance units), in ``[0, MAX_COST]``; paid when it
+    starts."""
     hangar_slots: int | None
     """UAVs in the hangar (repair or maintenance) at once, >= 1; None: unlimited."""
     uav_range: float
@@ -113,12 +149,12 @@ class MaintenanceParams:
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__  # frozen: store the validated, normalised values
-        set_(self, "horizon", check_int("horizon", self.horizon))
-        set_(self, "repair_time", _check_optional_int("repair_time", self.repair_time))
-        set_(
-            self, "maintenance_time", _check_optional_int("maintenance_time", self.maintenance_time)
-        )
-        set_(self, "hangar_slots", _check_optional_int("hangar_slots", self.hangar_slots))
+        set_(self, "horizon", _check_missions("horizon", self.horizon))
+        set_(self, "repair_time", _check_missions("repair_time", self.repair_time, True))
+        m = _check_missions("maintenance_time", self.maintenance_time, True)
+        set_(self, "maintenance_time", m)
+        slots = self.hangar_slots
+        set_(self, "hangar_slots", None if slots is None else check_int("hangar_slots", slots))
         set_(self, "repair_cost", _check_cost("repair_cost", self.repair_cost))
         set_(self, "maintenance_cost", _check_cost("maintenance_cost", self.maintenance_cost))
         set_(self, "uav_range", _check_range(self.uav_range))

@@ -47,15 +47,31 @@ def _is_real(value: Any) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
 
 
+def shown(value: Any) -> str:
+    """``repr(value)`` for an error message, at most 80 characters; an int too long to print
+    (Python refuses more than 4300 digits) is shown by its magnitude, ``2**k`` (``-2**k``)."""
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_):
+        n = int(value)
+        if n.bit_length() >= 1000:
+            return f"{'-' if n < 0 else ''}2**{n.bit_length() - 1}"
+    try:
+        text = repr(value)
+    except ValueError:  # a Fraction of such ints
+        return f"a {type(value).__name__} too long to print"
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
 def check_real(name: str, value: Any) -> float:
     """``value`` as a float if it is a finite real number, else a ``TypeError``/``ValueError``
     naming ``name`` (a bool, a string or None is not a number here)."""
     if not _is_real(value):
-        raise TypeError(f"{name} must be a real number, got {value!r} ({type(value).__name__})")
+        raise TypeError(
+            f"{name} must be a real number, got {shown(value)} ({type(value).__name__})"
+        )
     try:
         v = float(value)
     except OverflowError:  # a Python int beyond float64
-        raise ValueError(f"{name}={value!r} is beyond the float64 range") from None
+        raise ValueError(f"{name}={shown(value)} is beyond the float64 range") from None
     if not math.isfinite(v):
         raise ValueError(f"{name}={value!r} must be finite")
     return v
@@ -66,20 +82,25 @@ def check_int(name: str, value: Any, minimum: int = 1) -> int:
     counts; a bool, a string or None does not), else a ``TypeError``/``ValueError`` naming
     ``name``."""
     if not _is_real(value):
-        raise TypeError(f"{name} must be an integer, got {value!r} ({type(value).__name__})")
+        raise TypeError(f"{name} must be an integer, got {shown(value)} ({type(value).__name__})")
     if not isinstance(value, numbers.Integral):
-        v = float(value)
+        try:
+            v = float(value)
+        except OverflowError:  # a Fraction beyond float64
+            raise ValueError(f"{name}={shown(value)} is beyond the float64 range") from None
         if not (math.isfinite(v) and v.is_integer()):
-            raise ValueError(f"{name}={value!r} must be an integer >= {minimum}")
+            raise ValueError(f"{name}={shown(value)} must be an integer >= {minimum}")
     n = int(value)
     if n < minimum:
-        raise ValueError(f"{name}={value!r} must be an integer >= {minimum}")
+        raise ValueError(f"{name}={shown(value)} must be an integer >= {minimum}")
     return n
 
 
 def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
     if not isinstance(value, str):
-        raise TypeError(f"{name} must be one of {choices}, got {value!r} ({type(value).__name__})")
+        raise TypeError(
+            f"{name} must be one of {choices}, got {shown(value)} ({type(value).__name__})"
+        )
     if value not in choices:
         raise ValueError(f"{name}={value!r} is unknown; choose one of {choices}")
     return value

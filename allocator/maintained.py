@@ -29,6 +29,7 @@ from baselines.availability import (
     RenewingWearFilter,
     evaluate_availability,
     flown_distance,
+    flying_uavs,
     make_fleet_policy,
     missions_left,
 )
@@ -54,10 +55,7 @@ def accepted_requests(requests: np.ndarray, obs: AvailabilityObservation) -> np.
     """(B, N) bool: the requests the simulator accepts, the up UAVs' in index order up to the
     hangar's free slots (``uav_fleet_env.uav_fleet_v1``, step 2); none where the scenario has
     no preventive maintenance (``repair``: requests are ignored, the UAV flies)."""
-    if not obs.sim.params.preventive:
-        return np.zeros(obs.up.shape, bool)
-    asked = np.asarray(requests, bool) & obs.up
-    return asked & (np.cumsum(asked, axis=1) <= obs.free_slots[:, None])
+    return obs.up & ~flying_uavs(requests, obs)
 
 
 def check_scenario(trained: str, flown: MaintenanceParams) -> None:

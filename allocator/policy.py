@@ -34,6 +34,8 @@ from baselines.availability import (
     ComposedPolicy,
     FleetPolicy,
     RenewingWearFilter,
+    flown_distance,
+    flying_uavs,
     make_fleet_policy,
 )
 from baselines.policy import Policy
@@ -382,15 +384,15 @@ class SetFleetPolicy(FleetPolicy):
     def act(self, obs: AvailabilityObservation) -> tuple[np.ndarray, np.ndarray]:
         remaining = self._filter.remaining(obs)
         maintain = self.rule.maintenance(obs, remaining)
-        flying = obs.up & ~maintain
+        flying = flying_uavs(maintain, obs)
         shares = np.zeros(flying.shape)
-        some = flying.any(axis=1)
+        some = np.asarray(flying.any(axis=1))
         if some.any():
             view = obs.v0_view()
             rows = self.policy.set_rows(remaining[some], _rows_of(view, some), flying[some])
             action = self.policy.agent.act(rows, deterministic=self.policy.deterministic)
             shares[some] = np.where(flying[some], action, 0.0)
-        self._filter.record(shares * (obs.hover + obs.cruise)[:, None], obs)
+        self._filter.record(flown_distance(shares, flying, obs), obs)
         return shares, maintain
 
 

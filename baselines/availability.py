@@ -19,8 +19,9 @@ Allocation rules (over the UAVs that are up):
 
 Every allocation is water-filled under the range cap (:func:`range_filled`): a UAV flies at
 most ``uav_range`` per mission, so where its share of the mission ``D`` would exceed
-``uav_range / D`` the excess goes to the UAVs with slack instead of being lost; and the wear
-filter is told what each UAV flew (:func:`flown_distance`).
+``uav_range / D`` the excess goes to the UAVs with slack instead of being lost (the wear-aware
+ones give a UAV at most half of what its estimate says it has left); and the wear filter is
+told what each UAV flew (:func:`flown_distance`).
 
 Maintenance rules (requests are made for the most urgent UAVs only, as many as the hangar has
 free slots; a request is never made for a UAV that is down):
@@ -206,13 +207,27 @@ def flown_distance(
     return np.minimum(masked_allocation(weights, flying) * distance, obs.sim.params.uav_range)
 
 
+LIFE_MARGIN = 0.5
+"""Where the range cap binds, a UAV takes at most this fraction of the distance its remaining
+life estimate says it can still fly (:func:`range_filled`). Plain water-filling hands the
+excess to every UAV with range slack, the one about to fail while it waits for the hangar
+included, which cost ``wear_aware+life10`` failures at 4 UAVs on ``maintenance``; 0.5 and 0.25
+removed them and 1.0 did not (a round value, compared on seed-0 episodes, not tuned further)."""
+
+
 def range_filled(
-    weights: np.ndarray, flying: np.ndarray, obs: AvailabilityObservation
+    weights: np.ndarray,
+    flying: np.ndarray,
+    obs: AvailabilityObservation,
+    remaining: np.ndarray | None = None,
 ) -> np.ndarray:
     """``weights`` (B, N) water-filled under the range cap where it binds: in those fleets the
-    shares over the UAVs ``flying``, none above ``uav_range / D`` while another has slack
+    shares over the UAVs ``flying``, none above its cap while another has slack
     (:func:`~uav_fleet_env.allocation.water_fill`); every other fleet keeps ``weights`` bit for
-    bit, so results where the cap never binds are unchanged."""
+    bit, so results where the cap never binds are unchanged. The cap is ``uav_range / D``,
+    and with a (B, N, C) remaining-distance estimate ``remaining`` also :data:`LIFE_MARGIN` of
+    the share of this mission each UAV can fly before it fails by that estimate; where the
+    caps cannot carry the mission, every UAV flies its cap and the rest is lost."""
     uav_range = obs.sim.params.uav_range
     if math.isinf(uav_range):
         return weights
@@ -222,7 +237,28 @@ def range_filled(
     binds = (share > cap[:, None]).any(axis=1)
     if not binds.any():
         return weights
-    return np.where(binds[:, None], water_fill(share, cap[:, None]), weights)
+    caps = np.broadcast_to(cap[:, None], share.shape)
+    if remaining is not None:
+        hover_cap, cruise_cap = uav_capacity(remaining, obs.sim.layout)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            life = np.minimum(
+                np.where(obs.hover[:, None] > 0, hover_cap / obs.hover[:, None], np.inf),
+                np.where(obs.cruise[:, None] > 0, cruise_cap / obs.cruise[:, None], np.inf),
+            )
+        caps = np.minimum(caps, np.maximum(LIFE_MARGIN * life, 1e-12))  # water_fill: caps > 0
+    filled = water_fill(share, caps)
+    # Caps that cannot carry the mission: the simulator would scale every share back up to the
+    # mission, a life-capped UAV's too. The rest goes to the UAVs at their range instead (they
+    # fly the range; the rest is lost), or, where none is, is flown under the range alone.
+    short = 1.0 - filled.sum(axis=1, keepdims=True)
+    if remaining is not None and (short > 1e-12).any():
+        at_range = (filled > 0) & (caps >= cap[:, None])
+        n_range = at_range.sum(axis=1, keepdims=True)
+        lost = np.where(at_range, short / np.maximum(n_range, 1), 0.0)
+        total = filled.sum(axis=1, keepdims=True)
+        flown = water_fill(filled / np.where(total > 0, total, 1.0), cap[:, None])
+        filled = np.where(short > 1e-12, np.where(n_range > 0, filled + lost, flown), filled)
+    return np.where(binds[:, None], filled, weights)
 
 
 def true_remaining(obs: AvailabilityObservation) -> np.ndarray:
@@ -309,7 +345,9 @@ class ComposedPolicy(FleetPolicy):
         """The share weights to fly with requests ``maintain`` (:func:`range_filled`); the
         filter is told what each UAV flies of them. Once per decision, after :meth:`decide`."""
         flying = flying_uavs(maintain, obs)
-        weights = range_filled(weights, flying, obs)
+        # the wear-aware allocations cap a UAV by its remaining life too (LIFE_MARGIN)
+        life = None if self.allocation in ("equal", "proportional") else self._remaining
+        weights = range_filled(weights, flying, obs, life)
         if self._needs_filter:
             self._filter.record(flown_distance(weights, flying, obs), obs)
         return weights

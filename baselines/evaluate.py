@@ -272,7 +272,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     _check_args(parser, args)
     command = shlex.join(["python", "-m", "baselines.evaluate", *argv])
-    doc, results = run(args, command)
+    try:
+        doc, results = run(args, command)
+    except ValueError as err:  # the simulator's and harness's limits (memory), named
+        parser.error(str(err))
     try:
         write_file(args.out, json.dumps(doc, indent=1) + "\n")
     except OSError as err:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -128,6 +129,6 @@ def save_all(
     }
     paths = []
     for name, fig in figures.items():
-        write_file(out / name, lambda f, fig=fig: fig.savefig(f, format="png", dpi=110))
+        write_file(out / name, partial(fig.savefig, format="png", dpi=110))
         paths.append(out / name)
     return paths

@@ -119,6 +119,22 @@ def test_baselines_outputs_and_seed_are_checked_before_the_work(tmp_path, capsys
     assert not (tmp_path / "r.json").exists()
 
 
+@pytest.mark.parametrize(
+    ("extra", "words"),
+    [
+        (["--env", "uav_fleet_v1", "--fleet-sizes", str(10**8), "--policies", "equal+rtf"],
+         "n_uavs=100000000 with 10 components per UAV"),
+        (["--fleet-sizes", "4", "--episodes", str(10**11)], "episodes=100000000000 with 1 polic"),
+    ],
+    ids=["v1-fleet-beyond-memory", "episodes-beyond-memory"],
+)
+def test_baselines_limits_are_usage_errors_not_tracebacks(tmp_path, capsys, extra, words):
+    argv = [*baselines_argv(tmp_path / "r.json")[4:], *extra]  # without --fleet-sizes 2
+    err = refused(baselines_cli.main, argv, capsys)
+    assert "error:" in err and words in err, err
+    assert not (tmp_path / "r.json").exists()
+
+
 @not_root
 def test_baselines_refuse_read_only_plots_before_the_work(tmp_path, capsys, no_work):
     locked = tmp_path / "locked"

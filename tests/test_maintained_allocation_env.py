@@ -351,8 +351,10 @@ def _assert_same(x, y):
         (-2, ValueError, "num_envs=-2 must be an integer >= 1"),
         (2.5, ValueError, "num_envs=2.5 must be an integer"),
         (float("nan"), ValueError, "num_envs=nan"),
-        (10**7, ValueError, "num_envs=10000000 is more than the .* envs of 4 UAVs that fit"),
-        (10**400, ValueError, r"num_envs=2\*\*1328 is more than"),
+        pytest.param(
+            10**7, ValueError, "num_envs=10000000 is more than the .* envs of 4 UAVs", id="10**7"
+        ),
+        pytest.param(10**400, ValueError, r"num_envs=2\*\*1328 is more than", id="10**400"),
         ("2", TypeError, "num_envs must be an integer"),
         (None, TypeError, "num_envs must be an integer"),
         (True, TypeError, "num_envs must be an integer"),

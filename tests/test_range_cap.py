@@ -11,11 +11,13 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from baselines.availability import (
+    LIFE_MARGIN,
     AvailabilityObservation,
     FleetPolicy,
     evaluate_availability,
     make_fleet_policy,
     paired,
+    range_filled,
 )
 from uav_fleet_env.allocation import masked_allocation, water_fill
 from uav_fleet_env.core.maintenance import MaintainedFleets, scenario_params
@@ -148,11 +150,13 @@ POLICIES = [
 ]
 
 
-def fly_episodes(policy: FleetPolicy, n: int = 4, fleets: int = 8, check=None) -> tuple[int, int]:
-    """Fly ``fleets`` episodes of :data:`PARAMS`; ``check(obs, out)`` after every mission.
-    Returns how many missions of a fleet had a UAV at its range, and how many of them could have
-    had another UAV with slack."""
-    sim = MaintainedFleets(n, PARAMS)
+def fly_episodes(
+    policy: FleetPolicy, params=PARAMS, n: int = 4, fleets: int = 8, check=None
+) -> tuple[int, int]:
+    """Fly ``fleets`` episodes of ``params``; ``check(obs, out)`` after every mission. Returns
+    how many missions of a fleet had a UAV at its range, and how many of them could have had
+    another UAV with slack."""
+    sim = MaintainedFleets(n, params)
     sim.reset(list(range(fleets)))
     policy.reset(fleets, n)
     capped = bound = 0
@@ -172,31 +176,74 @@ def fly_episodes(policy: FleetPolicy, n: int = 4, fleets: int = 8, check=None) -
 
 @pytest.mark.parametrize("name", POLICIES)
 def test_no_uav_is_given_more_than_its_range_while_another_has_slack(name):
-    """The fleet covers ``min(D, range * UAVs flying)`` of every mission: no distance is lost to
-    the cap that a UAV with slack could have flown."""
+    """No distance is lost to the range cap that a UAV with slack could have flown: the fleet
+    covers ``min(D, range * UAVs flying)`` of every mission, except where a wear-aware policy
+    holds a UAV at LIFE_MARGIN of its estimated remaining life (then no UAV flies less than
+    its range while distance is lost, unless it is held at that margin)."""
+    policy = make_fleet_policy(name)
+    life_capped = name.split("+")[0] not in ("equal", "proportional")
 
     def check(obs, out):
         flew = out.flew & out.active[:, None]
-        wanted = out.share * out.distance[:, None]
-        over = (flew & (wanted > RANGE * (1 + TOL))).any(axis=1)
-        slack = (flew & (wanted < RANGE * (1 - TOL))).any(axis=1)
-        assert not (over & slack).any(), (name, wanted[over & slack][:3])
         some = flew.any(axis=1)
         best = np.minimum(out.distance, flew.sum(axis=1) * RANGE)
-        np.testing.assert_allclose(out.covered[some], best[some], rtol=TOL)
+        lost = some & (out.covered < best * (1 - TOL))
+        if not life_capped:
+            assert not lost.any(), (name, out.covered[lost][:3], best[lost][:3])
+        # distance is lost only past UAVs at their range (held-back UAVs hand their part on)
+        at_range = (flew & (out.flown >= RANGE * (1 - TOL))).any(axis=1)
+        assert not (lost & ~at_range).any(), (name, out.flown[lost & ~at_range][:3])
 
-    _, bound = fly_episodes(make_fleet_policy(name), check=check)
+    _, bound = fly_episodes(policy, check=check)
     assert bound > 10, f"the cap bound in {bound} missions only: the test checks little"
 
 
+def test_range_filled_holds_a_uav_at_its_life_margin_and_fills_the_rest_under_the_range():
+    """``range_filled`` on a real observation with a chosen remaining-life estimate: the UAV
+    whose estimate is short flies LIFE_MARGIN of it, the others share the rest up to the range;
+    where the caps cannot carry the mission, the short UAV still flies only its margin."""
+    sim = MaintainedFleets(4, PARAMS)
+    sim.reset(list(range(64)))
+    obs = AvailabilityObservation.of(sim)
+    d = obs.hover + obs.cruise
+    long_ = d > 3.2 * RANGE  # three UAVs at the range cannot carry these missions
+    assert long_.any() and (~long_ & (d > 1.2 * RANGE)).any()
+    remaining = np.full(obs.health.shape, 1e9)
+    remaining[:, 0] = 0.0  # UAV 0: no life left by this estimate
+    weights = np.array([4.0, 1.0, 1.0, 1.0])[None].repeat(64, 0)  # UAV 0 asked for most
+    flying = np.ones((64, 4), bool)
+    out = range_filled(weights, flying, obs, remaining)
+    share = masked_allocation(out, flying)
+    flown = np.minimum(share * d[:, None], RANGE)
+    binds = 4 / 7 * d > RANGE  # UAV 0's share beyond the range: where the fill acts
+    assert binds.any()
+    np.testing.assert_allclose(flown[binds, 0], 0.0, atol=1e-6)  # held at its (empty) life
+    want = np.minimum(d[binds], 3 * RANGE)  # the others carry what the range lets them
+    np.testing.assert_allclose(flown[binds, 1:].sum(axis=1), want, rtol=1e-9)
+    np.testing.assert_array_equal(out[~binds], weights[~binds])  # untouched where none binds
+    # without an estimate: plain water-filling, every UAV up to its range
+    plain = masked_allocation(range_filled(weights, flying, obs), flying) * d[:, None]
+    np.testing.assert_allclose(np.minimum(plain, RANGE)[binds].sum(axis=1),
+                               np.minimum(d[binds], 4 * RANGE), rtol=1e-9)  # fmt: skip
+    assert LIFE_MARGIN == 0.5
+
+
 @pytest.mark.parametrize(
-    "name", ["wear_aware+life10", "stagger+rtf", "equal+life10", "rollout+life10"]
+    ("name", "scenario"),
+    [
+        ("wear_aware+life10", "maintenance"),
+        ("stagger+rtf", "maintenance"),
+        ("equal+life10", "maintenance"),
+        ("rollout+life10", "maintenance"),  # the planner's decision, not its base rule's
+        ("wear_aware+life10", "repair"),  # requests are ignored there: the UAV flies
+    ],
 )
-def test_the_wear_filter_is_told_what_each_uav_flew(name):
+def test_the_wear_filter_is_told_what_each_uav_flew(name, scenario):
     """Each part's recorded distance is what the simulator flew it: the hover motors the UAV's
     hover distance, the pusher its cruise distance, both capped at the range."""
     policy = make_fleet_policy(name)
-    layout = MaintainedFleets(4, PARAMS).layout
+    params = scenario_params(scenario, horizon=60, uav_range=RANGE)
+    layout = MaintainedFleets(4, params).layout
 
     def check(obs, out):
         assert policy.wear_filter is not None, name
@@ -206,7 +253,7 @@ def test_the_wear_filter_is_told_what_each_uav_flew(name):
         want = np.where(layout.is_hover, out.hover[..., None], out.cruise[..., None])[out.active]
         np.testing.assert_allclose(flown, want, rtol=TOL, atol=TOL)
 
-    capped, _ = fly_episodes(policy, check=check)
+    capped, _ = fly_episodes(policy, params, check=check)
     assert capped > 10, f"the cap bound in {capped} missions only: the test checks little"
 
 
@@ -230,9 +277,8 @@ class RangeBlind(FleetPolicy):
 
 def test_the_range_aware_wear_aware_returns_more_than_the_range_blind_one():
     """Paired episodes at 4 UAVs of range 40: the distance no longer lost is worth more than the
-    wear it costs. On these 200 episodes +566 [+464, +669]; on 1000, +348 [+165, +530] (a few
-    episodes lose a failure: a UAV waiting for the hangar's one slot has to fly its part of a
-    long mission now, where the range-blind rule let the others' excess go)."""
+    wear it costs (a UAV near its end of life, e.g. one waiting for the hangar's one slot, is
+    held at LIFE_MARGIN of its estimated life instead of flying the others' excess)."""
     res = evaluate_availability(
         {"aware": make_fleet_policy("wear_aware+life10"), "blind": RangeBlind()},
         4, scenario_params("maintenance", uav_range=RANGE), episodes=200, seed=0,

@@ -51,14 +51,14 @@ order: ``health`` ``(N, C)`` raw, ``share``, ``hover_distance``, ``cruise_distan
 
 **Vector env.** ``gym.make_vec(ID, num_envs=B, ...)`` is Gymnasium's ``SyncVectorEnv`` of ``B``
 of these envs, each made by ``gym.make(ID, ...)`` as ``vectorization_mode="sync"`` makes them
-(:func:`make_maintained_vec_env`), with two checks of its own: ``num_envs`` is an integer >= 1
-(else a ``ValueError`` or ``TypeError`` naming it; also where ``B`` such envs would not fit in
-``MAX_BATCH_BYTES``), and every slot's action is checked before any
-slot is stepped, so a bad one is an error naming the slot and the UAV (``slot 1: step(): invalid
-share weight for uav_0: nan is NaN ...``) and no slot has moved. The action of a slot that
-auto-resets in this step is checked too, though ignored (as in ``uav_fleet/UAVFleetAllocation-v0``).
-``autoreset_mode`` is ``SyncVectorEnv``'s (default ``NextStep``; gymnasium >= 1.1); for its other
-options, or ``wrappers``, pass ``vectorization_mode="sync"``, which skips the checks.
+(:func:`make_maintained_vec_env`), with two checks of its own. ``num_envs`` must be an integer
+>= 1 such that ``B`` envs fit in ``MAX_BATCH_BYTES``, else a ``ValueError`` or ``TypeError``
+naming it. Every slot's action is checked before any slot is stepped: a bad one is an error
+naming the slot and the UAV (``slot 1: step(): invalid share weight for uav_0: nan is NaN ...``),
+and no slot has moved. The action of a slot that auto-resets in the step is checked too, though
+ignored (as in ``uav_fleet/UAVFleetAllocation-v0``). ``autoreset_mode`` is ``SyncVectorEnv``'s
+(default ``NextStep``; the others from gymnasium 1.1); for its other options, or ``wrappers``,
+pass ``vectorization_mode="sync"``, which skips both checks.
 """
 
 from __future__ import annotations
@@ -235,8 +235,7 @@ def make_maintained_vec_env(
     docstring); ``kwargs`` are the single env's."""
     b = check_num_envs(num_envs)
     mode = check_autoreset_mode(autoreset_mode)
-    check_kwargs(MaintainedFleetAllocationEnv.__init__, kwargs)
-    first = gymnasium.make(ENV_ID, **kwargs)
+    first = gymnasium.make(ENV_ID, **kwargs)  # (its kwargs checked, with a did-you-mean)
     sim = first.unwrapped.sim  # type: ignore[attr-defined]
     n, c = sim.n_uavs, sim.n_components
     fit = MAX_BATCH_BYTES // (SYNC_ENV_BYTES + fleet_bytes(n, c) + sim._extra_bytes(n, c))
@@ -246,7 +245,7 @@ def make_maintained_vec_env(
             f"MAX_BATCH_BYTES = {MAX_BATCH_BYTES / 2**30:.4g} GiB"
         )
     # SyncVectorEnv's own default, not passed: gymnasium 1.0's has no autoreset_mode argument
-    extra = {} if mode == AutoresetMode.NEXT_STEP else {"autoreset_mode": mode}
+    extra: dict[str, Any] = {} if mode == AutoresetMode.NEXT_STEP else {"autoreset_mode": mode}
     return MaintainedFleetAllocationVectorEnv(
         [lambda: first] + [lambda: gymnasium.make(ENV_ID, **kwargs)] * (b - 1), **extra
     )

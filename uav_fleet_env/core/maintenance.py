@@ -850,7 +850,8 @@ class MaintainedFleets:
 
     def _shares(self, weights: np.ndarray) -> np.ndarray:
         """Normalise ``weights`` over every UAV (``weights / sum``, as v0)."""
-        total = np.add.reduce(weights, axis=1, keepdims=True)
+        with np.errstate(over="ignore"):  # a sum beyond float64: _normalise's business
+            total = np.add.reduce(weights, axis=1, keepdims=True)
         if _nonzero_finite(total):
             return weights / total
         return _normalise(weights, np.ones(weights.shape, dtype=bool))

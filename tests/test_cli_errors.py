@@ -122,8 +122,10 @@ def test_baselines_outputs_and_seed_are_checked_before_the_work(tmp_path, capsys
 @pytest.mark.parametrize(
     ("extra", "words"),
     [
-        (["--env", "uav_fleet_v1", "--fleet-sizes", str(10**8), "--policies", "equal+rtf"],
-         "n_uavs=100000000 with 10 components per UAV"),
+        (
+            ["--env", "uav_fleet_v1", "--fleet-sizes", str(10**8), "--policies", "equal+rtf"],
+            "n_uavs=100000000 with 10 components per UAV",
+        ),
         (["--fleet-sizes", "4", "--episodes", str(10**11)], "episodes=100000000000 with 1 polic"),
     ],
     ids=["v1-fleet-beyond-memory", "episodes-beyond-memory"],

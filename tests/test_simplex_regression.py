@@ -98,9 +98,15 @@ def test_actions_within_tolerance_are_accepted():
     env.step(np.array([0.25, 0.25, 0.25, 0.25 + 5e-6], np.float32))
 
 
-@pytest.mark.parametrize("k", (1, 0, 2.5))
+@pytest.mark.parametrize("k", (1, 0, 2.5, float("nan"), float("inf")))
 def test_bad_k_raises(k):
-    with pytest.raises(ValueError, match="K >= 2"):
+    with pytest.raises(ValueError, match=r"K >= 2, got k="):
+        SimplexRegressionEnv(k)
+
+
+@pytest.mark.parametrize("k", (True, "4", None))
+def test_a_k_that_is_no_number_is_a_type_error_naming_k(k):
+    with pytest.raises(TypeError, match=r"K >= 2, got k="):
         SimplexRegressionEnv(k)
 
 

@@ -700,3 +700,9 @@ def test_reset_mask_of_all_false_is_refused_as_gymnasium_refuses_it():
         sync.reset(seed=0)
         with pytest.raises(ValueError, match=r"reset_mask.*at least one True"):
             sync.reset(options={"reset_mask": np.zeros(3, bool)})
+
+
+def test_a_vector_env_beyond_the_batch_memory_is_refused_when_built():
+    """10**12 slots used to die in numpy's MemoryError while building: refused, sized, named."""
+    with pytest.raises(ValueError, match=r"a batch of 1000000000000 fleets .* MAX_BATCH_BYTES"):
+        gym.make_vec("uav_fleet/UAVFleetAllocation-v0", num_envs=10**12, n_uavs=4)

@@ -61,6 +61,8 @@ Example:
 
 from __future__ import annotations
 
+import math
+import numbers
 from typing import Any
 
 import gymnasium as gym
@@ -123,7 +125,9 @@ def validate_actions(actions: np.ndarray, k: int, atol: float = DEFAULT_ATOL) ->
 
 
 def _check_k(k: int) -> None:
-    if int(k) != k or k < 2:
+    if isinstance(k, bool) or not isinstance(k, numbers.Real):
+        raise TypeError(f"simplex regression needs an integer K >= 2, got k={k!r}")
+    if not math.isfinite(k) or int(k) != k or k < 2:  # NaN, inf: no integer
         raise ValueError(f"simplex regression needs an integer K >= 2, got k={k!r}")
 
 

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..core import DegradationParams, MissionOutcome, MissionParams
 from ..core.params import check_int
+from ..core.simulator import check_batch_memory
 from ..observation import FleetObservation, fleet_observation
 from ..uav_fleet import build_simulator, check_max_cycles
 
@@ -75,6 +76,7 @@ class FleetBatch:
         )
         self.max_cycles = check_max_cycles(max_cycles)
         self.n_uavs = self.sim.n_uavs
+        check_batch_memory(self.num_envs, self.n_uavs, self.sim.n_components)
         self.num_moves = np.zeros(self.num_envs, dtype=np.int64)
         self.started = False
         self._roots: list[np.random.SeedSequence | None] = [None] * self.num_envs

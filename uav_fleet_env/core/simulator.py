@@ -50,6 +50,18 @@ def _show(n: int, scale: int = 1) -> str:
     return str(n) if scale == 1 else f"{n / scale:.4g}"
 
 
+def check_batch_memory(n_fleets: int, n_uavs: int, n_components: int) -> None:
+    """Refuse a batch of ``n_fleets`` fleets beyond ``MAX_BATCH_BYTES`` (a ``ValueError`` saying
+    how much it would need), before anything of that size is allocated."""
+    need = n_fleets * fleet_bytes(n_uavs, n_components)
+    if need > MAX_BATCH_BYTES:
+        raise ValueError(
+            f"a batch of {n_fleets} fleets of {n_uavs} UAVs needs about "
+            f"{need / 1024**3:.4g} GiB, above MAX_BATCH_BYTES = "
+            f"{MAX_BATCH_BYTES / 1024**3:.4g} GiB; step fewer fleets at once"
+        )
+
+
 def check_fleet_memory(n_uavs: int, n_components: int, extra: int = 0, why: str = "") -> None:
     """Refuse a fleet whose estimated memory (plus ``extra`` bytes) exceeds ``MAX_FLEET_BYTES``."""
     need = fleet_bytes(n_uavs, n_components) + extra
@@ -133,13 +145,7 @@ class FleetSimulator:
         """Start one episode per seed (``None`` draws fresh OS entropy)."""
         if len(seeds) < 1:
             raise ValueError("reset needs at least one episode seed")
-        need = len(seeds) * fleet_bytes(self.n_uavs, self.n_components)
-        if need > MAX_BATCH_BYTES:
-            raise ValueError(
-                f"a batch of {len(seeds)} fleets of {self.n_uavs} UAVs needs about "
-                f"{need / 1024**3:.4g} GiB, above MAX_BATCH_BYTES = "
-                f"{MAX_BATCH_BYTES / 1024**3:.4g} GiB; step fewer fleets at once"
-            )
+        check_batch_memory(len(seeds), self.n_uavs, self.n_components)
         fleet, gens = self._draw_episodes(seeds)
         self.health = fleet["health"]
         self.factor = fleet["factor"]

@@ -26,6 +26,7 @@ if __package__ in (None, ""):
 import uav_fleet_env
 from allocator.cli import console_prog
 from allocator.policy import AllocatorPolicy
+from allocator.pretrained import file_of
 from allocator.sac import set_torch_threads
 from baselines.evaluate import markdown_table
 from baselines.harness import DEFAULT_BATCH_SIZE, EvaluationResult, evaluate
@@ -81,7 +82,8 @@ def main(argv: list[str] | None = None) -> int:
         "checkpoints",
         nargs="+",
         type=Path,
-        help="policy checkpoint files (a run's best.pt or last.pt, or allocator/pretrained/*.pt)",
+        help="policy checkpoint files (a run's best.pt or last.pt) or names of shipped ones "
+        "(uav_fleet_v0-n4: allocator/pretrained/)",
     )
     parser.add_argument(
         "--names",
@@ -148,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     allocators: dict[str, AllocatorPolicy] = {}
     for name, path in zip(names, args.checkpoints, strict=True):
         try:
-            allocators[name] = AllocatorPolicy.from_checkpoint(path, args.fleet_size)
+            allocators[name] = AllocatorPolicy.from_checkpoint(file_of(path), args.fleet_size)
         except (FileNotFoundError, ValueError) as err:
             parser.error(str(err))
         if allocators[name].maintenance:

@@ -39,7 +39,7 @@ learning curves.
 
 The search-space language is :mod:`allocator.sweep_spec` and the sweep directory's version marker
 :mod:`allocator.sweep_directory` (neither needs Ray); this module is the Ray Tune driver and the
-command line. Ray is an optional extra (``pip install "uav-fleet-rl[ray]"``) imported only inside
+command line. Ray is an optional extra (``pip install -e ".[ray]"``) imported only inside
 this module's functions; nothing else in the project imports it. ``docs/ray.md`` has the cluster
 route.
 """

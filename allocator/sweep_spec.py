@@ -31,7 +31,7 @@ from allocator.cli import coerce as cli_coerce
 from allocator.cli import from_flat, settings, unknown_setting
 from allocator.train import TrainConfig
 
-RAY_EXTRA = 'pip install "uav-fleet-rl[ray]"'
+RAY_EXTRA = 'pip install -e ".[ray]"'
 """The optional extra that brings Ray Tune (and PyYAML, for YAML spec files)."""
 SAMPLERS = ("uniform", "loguniform", "randint", "choice")
 NOT_SWEEPABLE = {"torch_threads": "it sets the CPUs per trial; give it as a fixed value"}

@@ -46,8 +46,9 @@ import math
 import re
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -513,8 +514,10 @@ def evaluate_availability(
     seed: int,
     batch: int = 250,
     mission: MissionParams | None = None,
+    progress: Callable[[str], object] | None = None,
 ) -> dict[str, AvailabilityMetrics]:
-    """Every policy on the same ``episodes`` episodes of ``seed`` (``episode_seeds``)."""
+    """Every policy on the same ``episodes`` episodes of ``seed`` (``episode_seeds``);
+    ``progress(name)`` after each policy (a long evaluation says where it is)."""
     if not isinstance(policies, Mapping):
         policies = {name: make_fleet_policy(name) for name in policies}
     seeds = np.asarray(episode_seeds(seed, episodes), dtype=np.uint32)
@@ -530,6 +533,8 @@ def evaluate_availability(
             seconds=sum(p.seconds for p in parts),
             decisions=sum(p.decisions for p in parts),
         )
+        if progress is not None:
+            progress(name)
     return out
 
 
@@ -652,6 +657,10 @@ def availability_records(
     return {"results": rows, "paired": pairs}
 
 
+def _done(n: int, d: float, t0: float, name: str) -> None:
+    print(f"N={n} D<{d:g}: {name} done ({time.perf_counter() - t0:.0f} s)", flush=True)
+
+
 def availability_document(args: Any, command: str) -> dict[str, Any]:
     """The JSON document of ``baselines.evaluate --env uav_fleet_v1`` (same shape as v0's)."""
     import uav_fleet_env
@@ -669,12 +678,11 @@ def availability_document(args: Any, command: str) -> dict[str, Any]:
                 args.episodes,
                 args.seed,
                 mission=MissionParams(max_distance=d),
+                progress=None if args.no_progress else partial(_done, n, d, time.perf_counter()),
             )
             recs = availability_records(res, n, args.scenario, d)
             out["results"] += recs["results"]
             out["paired"] += recs["paired"]
-            if not args.no_progress:
-                print(f"N={n} D<{d:g}: done", flush=True)
     return {
         "config": {
             "env": "uav_fleet_v1",

@@ -97,7 +97,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="uav_fleet_v1 only: attrition, repair or maintenance (default: maintenance)",
     )
-    p.add_argument("--fleet-sizes", type=_positive_int, nargs="+", default=[4, 8, 12])
+    p.add_argument("--fleet-sizes", type=_positive_int, nargs="+", default=[4, 8, 12],
+                   help="UAVs per fleet, one evaluation each (default: 4 8 12)")  # fmt: skip
     p.add_argument(
         "--max-distances",
         type=_positive_float,
@@ -106,8 +107,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="upper ends of the mission distance (distance units; default: 200 100 for "
         "uav_fleet_v0, 200 for uav_fleet_v1)",
     )
-    p.add_argument("--episodes", type=_positive_int, default=1000, help="paired episodes")
-    p.add_argument("--seed", type=_seed, default=0, help="root seed of the episode seeds (>= 0)")
+    p.add_argument(
+        "--episodes",
+        type=_positive_int,
+        default=1000,
+        help="paired episodes per fleet size (default: 1000)",
+    )
+    p.add_argument(
+        "--seed", type=_seed, default=0, help="root seed of the episode seeds (>= 0; default: 0)"
+    )
     p.add_argument(
         "--policies",
         nargs="+",

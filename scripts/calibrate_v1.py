@@ -48,7 +48,9 @@ from uav_fleet_env.core.maintenance import SCENARIOS, MaintenanceParams
 
 FLEET_SIZES = (4, 8, 12)
 CANDIDATES: dict[str, dict[str, Any]] = {
-    "placeholder": {},
+    # the values the scenario had before this calibration chose its costs (SCENARIOS holds the
+    # chosen ones now): spelled out, so the script screens the same four settings as ever
+    "placeholder": {"repair_cost": 400.0, "maintenance_cost": 50.0},
     "costly visits": {"repair_cost": 2000.0, "maintenance_cost": 300.0},
     "slow hangar": {
         "repair_time": 20,
@@ -58,7 +60,7 @@ CANDIDATES: dict[str, dict[str, Any]] = {
     },
     "short range": {"uav_range": 40.0, "repair_cost": 1000.0, "maintenance_cost": 200.0},
 }
-"""Settings of ``maintenance`` tried (overrides of its placeholder values)."""
+"""Settings of ``maintenance`` tried (overrides of ``SCENARIOS["maintenance"]``)."""
 GOAL = 0.10
 
 

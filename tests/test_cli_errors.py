@@ -343,3 +343,20 @@ def test_aggregate_names_the_file_and_line_of_a_garbage_row(tmp_path, capsys, na
     err = refused(agg.main, [run, "--out", tmp_path / "out"], capsys)
     assert f"{run / name}, {words}" in err, err
     assert not (tmp_path / "out" / "results.json").exists()
+
+
+def test_every_option_of_the_baselines_command_says_what_it_is_and_its_default():
+    parser = baselines_cli.build_parser()
+    for action in parser._actions:
+        assert action.help, f"{action.option_strings} has no help"
+        if action.default not in (None, False, "==SUPPRESS==") and action.dest != "help":
+            assert "default" in action.help, f"{action.option_strings}: default not said"
+
+
+def test_evaluate_takes_a_pretrained_name_where_it_takes_a_path(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)  # from any directory, as from_pretrained
+    out = tmp_path / "e.json"
+    assert allocator_cli.main(["uav_fleet_v0-n4", "--episodes", "2", "--out", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["config"]["checkpoints"] == {"allocator": "uav_fleet_v0-n4"}  # as given
+    assert any(r["policy"] == "allocator" for r in doc["results"])

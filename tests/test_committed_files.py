@@ -97,3 +97,22 @@ def test_no_committed_text_names_an_absolute_path_of_a_machine():
         offenders += [f"{name}:{i}" for i, line in enumerate(text.splitlines(), 1)
                       if ABSOLUTE.search(line)]  # fmt: skip
     assert not offenders, offenders
+
+
+def test_every_install_line_works_on_a_clone():
+    """The package is not on the index: ``pip install "uav-fleet-rl[sb3]"`` would install
+    whoever registered that name. Every install line of the docs and every message says
+    ``pip install -e ".[extra]"`` (from the root of a clone) instead."""
+    from_index = re.compile(r"pip install [^\n]*uav-fleet-rl")
+    offenders = []
+    for name in sorted(in_git()):
+        path = REPO / name
+        if name == "tests/test_committed_files.py" or path.suffix not in {".py", ".md", ".sh"}:
+            continue
+        for i, line in enumerate(path.read_text().splitlines(), 1):
+            if from_index.search(line):
+                offenders.append(f"{name}:{i}: {line.strip()}")
+    assert not offenders, offenders
+    extras = re.findall(r"^(\w+) = \[", (REPO / "pyproject.toml").read_text().split(
+        "[project.optional-dependencies]")[1].split("\n[")[0], re.M)  # fmt: skip
+    assert {"sb3", "torchrl", "ray"} <= set(extras)

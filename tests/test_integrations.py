@@ -39,7 +39,7 @@ torch.set_num_threads(1)
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 RLLIB_SKIP = (
     "RLlib is not installed here (it pins gymnasium 1.2.2, so it has its own environment): run "
-    "`bash .ci/integrations.sh --rllib`, or pip install 'uav-fleet-rl[rllib]' in a separate venv"
+    "`bash .ci/integrations.sh --rllib`, or pip install -e '.[rllib]' in a separate venv"
 )
 
 

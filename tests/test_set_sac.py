@@ -22,7 +22,7 @@ from allocator.features import FeatureConfig, uav_features
 from allocator.policy import AllocatorPolicy, FleetController, SetFleetPolicy
 from allocator.sac import SACConfig
 from allocator.set_sac import SET_POLICIES, SetSACAgent
-from baselines.availability import run_fleet_policy
+from baselines.availability import flying_uavs, run_fleet_policy
 from baselines.harness import evaluate
 from baselines.registry import make_policy
 from uav_fleet_env import uav_fleet_v0, uav_fleet_v1
@@ -323,7 +323,7 @@ class Watched(SetFleetPolicy):
 
     def act(self, obs):
         shares, maintain = super().act(obs)
-        flying = obs.up & ~maintain
+        flying = flying_uavs(maintain, obs)  # requests are ignored where nothing maintains
         assert (shares[~flying] == 0).all(), "a share for a UAV that does not fly"
         some = flying.any(axis=1)
         np.testing.assert_allclose(shares[some].sum(axis=1), 1.0, rtol=1e-5)

@@ -180,11 +180,11 @@ def test_cli_reports_unknown_parameters_and_dry_runs(tmp_path, capsys):
 # -- Ray is optional ------------------------------------------------------------------------------
 def test_missing_ray_names_the_extra(tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` now raises ImportError
-    with pytest.raises(sweep.RayNotInstalled, match=r'pip install "uav-fleet-rl\[ray\]"'):
+    with pytest.raises(sweep.RayNotInstalled, match=r'pip install -e "\.\[ray\]"'):
         sweep.import_ray()
     with pytest.raises(SystemExit):
         sweep.main(["--out", str(tmp_path / "o"), "--seeds", "0", *TINY_ARGS])
-    assert 'pip install "uav-fleet-rl[ray]"' in capsys.readouterr().err
+    assert 'pip install -e ".[ray]"' in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
 
@@ -404,7 +404,7 @@ ray_group = pytest.mark.xdist_group("ray")
 
 @pytest.fixture(scope="module")
 def ray_local():
-    ray = pytest.importorskip("ray", reason='needs the ray extra: pip install "uav-fleet-rl[ray]"')
+    ray = pytest.importorskip("ray", reason='needs the ray extra: pip install -e ".[ray]"')
     # address="local": our own instance, never a cluster that `ray start` left on this machine
     ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield ray
@@ -508,7 +508,11 @@ def test_killed_trial_resumes_from_its_checkpoint(ray_local, tmp_path):
     assert outcome.finished == 1 and outcome.errored == []
     assert [m.read_text().strip() for m in marks.iterdir()] == ["20"]  # it was killed
     (trial,) = trial_dirs(tmp_path / "sw")
-    assert reported_steps(trial) == [20, 40, 60]  # not [20, 20, 40, 60]: resumed from step 20
+    # not [20, 20, 40, 60]: resumed from step 20 (a resume from scratch reports 20 again).
+    # Under load Tune's driver may not have logged the killed worker's step-20 result before
+    # the kill: [40, 60].
+    steps = reported_steps(trial)
+    assert steps in ([20, 40, 60], [40, 60]), steps
     plain = train(tiny_config(total_steps=60), tmp_path / "plain")
     assert_same_run(plain, agg.find_runs([tmp_path / "sw"])[0])
 

@@ -347,14 +347,14 @@ def test_an_out_that_cannot_be_a_run_directory_is_named(tmp_path, capsys, monkey
         assert str(out) in err and words in err, err
     assert a_file.read_text() == "not a directory"
     # a read-only parent (simulated: root may write anywhere): no half-made directory remains
-    write_text = Path.write_text
+    os_open = os.open
 
-    def read_only(path, *args, **kwargs):
-        if path.name == "config.json":
+    def read_only(path, *args, **kwargs):  # config.json's temporary file cannot be created
+        if Path(path).name.startswith(".config.json."):
             raise PermissionError(13, "Permission denied", str(path))
-        return write_text(path, *args, **kwargs)
+        return os_open(path, *args, **kwargs)
 
-    monkeypatch.setattr(Path, "write_text", read_only)
+    monkeypatch.setattr(os, "open", read_only)
     with pytest.raises(SystemExit) as exit_:
         run(tmp_path / "new" / "run", 40)
     assert exit_.value.code == 2

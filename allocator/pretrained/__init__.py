@@ -12,6 +12,7 @@ are package data read through ``importlib.resources``.
 from __future__ import annotations
 
 import difflib
+import os
 import re
 from contextlib import AbstractContextManager
 from importlib import resources
@@ -46,3 +47,14 @@ def checkpoint(name: str) -> AbstractContextManager[Path]:
             f"no pretrained allocator named {name!r}; {hint}available: {', '.join(names)}"
         )
     return resources.as_file(resources.files(__name__) / (stem + SUFFIX))
+
+
+def file_of(path_or_name: str | os.PathLike) -> Path:
+    """The checkpoint file a command line names: ``path_or_name`` itself where that file exists
+    or it names a directory, else the shipped checkpoint of that name (``uav_fleet_v0-n4``), so
+    that every command taking a checkpoint path takes a pretrained name too."""
+    path = Path(path_or_name)
+    stem = path.name.removesuffix(SUFFIX)
+    if path.exists() or path.parent != Path(".") or stem not in available():
+        return path
+    return Path(str(resources.files(__name__) / (stem + SUFFIX)))  # package data on disk

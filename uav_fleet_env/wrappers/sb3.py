@@ -46,7 +46,7 @@ def _adapter_class() -> type:
         from stable_baselines3.common.vec_env import VecEnv
     except ImportError as e:
         raise ImportError(
-            "the SB3 adapter needs stable-baselines3: pip install 'uav-fleet-rl[sb3]'"
+            "the SB3 adapter needs stable-baselines3: pip install -e '.[sb3]'"
         ) from e
 
     class SB3VecEnvAdapter(VecEnv):

@@ -61,7 +61,7 @@ def _native_class() -> type:
         from stable_baselines3.common.vec_env import VecEnv
     except ImportError as e:
         raise ImportError(
-            "the native SB3 vec env needs stable-baselines3: pip install 'uav-fleet-rl[sb3]' "
+            "the native SB3 vec env needs stable-baselines3: pip install -e '.[sb3]' "
             "(uav_fleet_env.batched.UAVFleetAgentBatch is the same batch without it)"
         ) from e
 

@@ -45,9 +45,7 @@ def _adapter_class() -> type:
     try:
         from stable_baselines3.common.vec_env import VecEnv
     except ImportError as e:
-        raise ImportError(
-            "the SB3 adapter needs stable-baselines3: pip install -e '.[sb3]'"
-        ) from e
+        raise ImportError("the SB3 adapter needs stable-baselines3: pip install -e '.[sb3]'") from e
 
     class SB3VecEnvAdapter(VecEnv):
         """An SB3 ``VecEnv`` over a gymnasium-style (5-tuple, list-of-infos) vector env."""

@@ -136,7 +136,9 @@ def verify_checkpoint(path: str | os.PathLike) -> None:
 def _describe(err: BaseException) -> str:
     """An exception as ``Type: reason``; the type alone says something where the reason is
     empty (``EOFError()``) or a bare key (``KeyError(101)``)."""
-    return f"{type(err).__name__}: {err}" if str(err) else type(err).__name__
+    # torch's own messages end in a plea to report them upstream: not the user's business here
+    reason = str(err).split("  (Could this error message be improved?")[0].strip()
+    return f"{type(err).__name__}: {reason}" if reason else type(err).__name__
 
 
 def _load(path: Path, mmap: bool = False) -> Any:

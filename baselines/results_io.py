@@ -105,6 +105,11 @@ def write_file(
     if problem:
         raise OSError(f"{problem}: refused, nothing written")
     target = _target(path)
+    base = target.parent
+    while not base.exists() and base != base.parent:
+        base = base.parent
+    if not base.is_dir():  # mkdir would say "File exists"
+        raise OSError(f"cannot write {path}: {base} is a file, not a directory")
     # a fresh name, opened with O_EXCL: never a file (or a link planted at a known name) that
     # is someone else's
     tmp = target.with_name(f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")

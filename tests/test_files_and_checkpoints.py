@@ -335,3 +335,12 @@ def test_the_set_size_check_counts_what_the_agent_builds(hidden, policy, mainten
     built = sum(p.numel() for net in (agent.actor, agent.critic, agent.critic_target)
                 for p in net.parameters())  # fmt: skip
     assert set_parameter_count(6, hidden, policy, maintenance is not None) == built
+
+
+def test_the_writer_names_a_file_in_the_way_of_its_directory(tmp_path):
+    from baselines.results_io import write_file
+
+    (tmp_path / "file").write_text("kept")
+    with pytest.raises(OSError, match=r"file is a file, not a directory"):
+        write_file(tmp_path / "file" / "sub" / "r.json", "{}")
+    assert (tmp_path / "file").read_text() == "kept"

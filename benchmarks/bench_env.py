@@ -129,7 +129,7 @@ def single_gym_rate(n_uavs: int, missions: int) -> float:
 
 def vector_rate(num_envs: int, n_uavs: int, steps: int) -> float:
     """Fleet-missions/s of ``gym.make_vec`` (the native vector env), auto-resetting in place."""
-    envs = gym.make_vec(ALLOCATION_ID, num_envs=num_envs, n_uavs=n_uavs)
+    envs = gym.make_vec(ALLOCATION_ID, num_envs=num_envs, n_uavs=n_uavs, autoreset_mode="SameStep")
     actions = np.ones((num_envs, n_uavs), np.float32)
     envs.reset(seed=0)
     for _ in range(16):  # past the first noise refill and into steady-state resets

@@ -11,8 +11,8 @@ reports missions per finished episode. Recipe (docs/integrations.md)::
     obs, infos = envs.reset(seed=0)
     obs, rewards, terminated, truncated, infos = envs.step(weights)  # weights (256, 4)
 
-The default autoreset mode is ``SameStep``: an ended slot's final observation is in
-``infos["final_obs"]`` and the returned one is its next episode's first.
+It asks for the ``SameStep`` autoreset mode (the default is Gymnasium's ``NextStep``): an ended
+slot returns its next episode's first observation at once, so every vector step is a mission.
 """
 
 from __future__ import annotations
@@ -36,7 +36,9 @@ def weakest_health(obs: np.ndarray, n_uavs: int) -> np.ndarray:
 
 
 def fly(policy: str, args: argparse.Namespace) -> dict:
-    envs = gym.make_vec(ENV_ID, num_envs=args.num_envs, n_uavs=args.n_uavs)
+    envs = gym.make_vec(
+        ENV_ID, num_envs=args.num_envs, n_uavs=args.n_uavs, autoreset_mode="SameStep"
+    )
     obs, _ = envs.reset(seed=args.seed)
     missions = np.zeros(args.num_envs, dtype=np.int64)
     finished: list[int] = []

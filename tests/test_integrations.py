@@ -314,7 +314,7 @@ def test_torchrl_v1_remove_without_dropping_actions_of_down_uavs():
     from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
     env = PettingZooWrapper(
-        env=uav_fleet_v1.parallel_env(n_uavs=3, horizon=20),
+        env=uav_fleet_v1.parallel_env(n_uavs=3, horizon=20, agent_death="remove"),
         categorical_actions=False,
         use_mask=True,
         done_on_any=False,
@@ -356,7 +356,7 @@ def test_tianshou_v1_remove_episode_goes_on_when_a_uav_goes_down():
     pytest.importorskip("tianshou", reason="tianshou not installed ([tianshou])")
     from tianshou.env import PettingZooEnv
 
-    env = PettingZooEnv(uav_fleet_v1.env(n_uavs=3, horizon=20))
+    env = PettingZooEnv(uav_fleet_v1.env(n_uavs=3, horizon=20, agent_death="remove"))
     env.reset(seed=0)
     request = np.array([1.0, 1.0], np.float32)  # everyone asks for maintenance: one goes
     with documented_failure(AssertionError, "Tianshou ended the episode"):

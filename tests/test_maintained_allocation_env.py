@@ -308,6 +308,42 @@ def _rollout_vec(envs, steps=60, seed=0):
     return trace
 
 
+OBSERVATION_WRAPPERS = {
+    "NormalizeObservation": lambda env: gym.wrappers.vector.NormalizeObservation(env),
+    "FlattenObservation": lambda env: gym.wrappers.vector.FlattenObservation(env),
+    "DtypeObservation": lambda env: gym.wrappers.vector.DtypeObservation(env, np.float64),
+    "RescaleObservation": lambda env: gym.wrappers.vector.RescaleObservation(env, -1.0, 1.0),
+}
+"""Gymnasium's vector observation wrappers, which refuse a SameStep env (from gymnasium 1.1)."""
+
+
+@pytest.mark.parametrize("wrap", OBSERVATION_WRAPPERS.values(), ids=OBSERVATION_WRAPPERS)
+def test_make_vec_default_goes_through_gymnasiums_observation_wrappers(wrap):
+    """The default autoreset mode is Gymnasium's (NextStep): its observation wrappers take the
+    env and step it across auto-resets."""
+    envs = gym.make_vec(ID, num_envs=2, **{**BUSY, "horizon": 5})
+    assert envs.metadata["autoreset_mode"].value == "NextStep"
+    wrapped = wrap(envs)
+    obs, _ = wrapped.reset(seed=0)
+    assert obs in wrapped.observation_space
+    rng, ends = np.random.default_rng(0), 0
+    for _ in range(12):
+        obs, _, terms, truncs, _ = wrapped.step(np.stack([_random_action(rng, 3)] * 2))
+        assert obs.shape == wrapped.observation_space.shape and np.isfinite(obs).all()
+        ends += int((terms | truncs).sum())
+    assert ends >= 2, "the rollout must go through auto-resets"
+
+
+def test_make_vec_call_get_attr_set_attr_are_sync_vector_envs():
+    envs = gym.make_vec(ID, num_envs=2, n_uavs=2)
+    assert envs.get_attr("n_uavs") == (2, 2) and envs.get_attr("horizon") == envs.call("horizon")
+    envs.set_attr("tag", ["a", "b"])
+    assert envs.get_attr("tag") == ("a", "b")
+    assert envs.call("check_action", [1, 1, 0, 0]) == (None, None)
+    with pytest.raises(ValueError, match="Got `3` values for 2 environments"):
+        envs.set_attr("tag", [1, 2, 3])
+
+
 @pytest.mark.parametrize("mode", [None, "SameStep"])
 def test_make_vec_is_the_sync_vector_env_of_the_single_envs(mode):
     """The vector entry point only adds checks: its episodes, auto-resets included, are those
@@ -327,18 +363,20 @@ def test_make_vec_is_the_sync_vector_env_of_the_single_envs(mode):
     ours, theirs = _rollout_vec(envs), _rollout_vec(sync)
     ends = sum(int(t[2].sum() + t[3].sum()) for t in ours[1:])
     assert ends >= 3, "the rollout must go through auto-resets"
-    _assert_same(ours, theirs)
+    assert_same_output(ours, theirs)
 
 
-def _assert_same(x, y):
+def assert_same_output(x, y):
+    """``x`` and ``y`` (vector env outputs, infos included) are equal bit for bit: the same keys,
+    lengths, dtypes and values, object arrays (``final_obs``) element by element."""
     if isinstance(x, dict):
         assert x.keys() == y.keys()
         for key in x:
-            _assert_same(x[key], y[key])
+            assert_same_output(x[key], y[key])
     elif isinstance(x, tuple | list) or (isinstance(x, np.ndarray) and x.dtype == object):
         assert len(x) == len(y)
         for a, b in zip(x, y, strict=True):
-            _assert_same(a, b)
+            assert_same_output(a, b)
     else:
         np.testing.assert_array_equal(x, y)
         assert np.asarray(x).dtype == np.asarray(y).dtype

@@ -81,7 +81,7 @@ NO_RETURN = {"horizon": 12, "repair_time": 40, "max_distance": 800.0}
 
 @pytest.mark.parametrize("scenario", SCENARIO_NAMES)
 def test_parallel_api_test_remove(scenario):
-    kwargs = {**NO_RETURN, "n_uavs": 3, "scenario": scenario}
+    kwargs = {**NO_RETURN, "n_uavs": 3, "scenario": scenario, "agent_death": "remove"}
     if scenario == "attrition":
         kwargs.pop("repair_time")
     if scenario == "maintenance":
@@ -122,7 +122,9 @@ def test_pettingzoo_seed_and_render_tests(agent_death, capsys):
 
 def test_remove_mode_protocol_with_returns():
     """What parallel_api_test checks, except that agents may come back (and must, here)."""
-    env = uav_fleet_v1.parallel_env(**BUSY, horizon=80, scenario="maintenance")
+    env = uav_fleet_v1.parallel_env(
+        **BUSY, horizon=80, scenario="maintenance", agent_death="remove"
+    )
     left = rejoined = 0
     for seed in range(2):
         rng = np.random.default_rng(seed)
@@ -736,7 +738,7 @@ def test_all_zero_weights_split_equally_among_the_up_uavs():
 
 
 def test_action_for_an_absent_agent_names_it():
-    env = uav_fleet_v1.parallel_env(n_uavs=3)
+    env = uav_fleet_v1.parallel_env(n_uavs=3, agent_death="remove")
     env.reset(seed=0)
     env.step({"uav_0": [1, 0], "uav_1": [1, 1], "uav_2": [1, 0]})
     assert env.agents == ["uav_0", "uav_2"]

@@ -4,9 +4,12 @@ they batch, across auto-resets, plus their spaces, seeding, options and bad inpu
 
 from __future__ import annotations
 
+import inspect
+
 import gymnasium as gym
 import numpy as np
 import pytest
+from test_maintained_allocation_env import OBSERVATION_WRAPPERS, assert_same_output
 
 import uav_fleet_env  # noqa: F401  (registers the ids)
 from uav_fleet_env import UAVFleetAllocationEnv, uav_fleet_v0
@@ -92,13 +95,15 @@ def test_vector_env_equals_single_envs_bit_for_bit(b, mode):
         obs, rewards, terms, truncs, infos = envs.step(actions[t])
         assert obs.dtype == np.float32 and rewards.dtype == np.float64
         assert terms.dtype == truncs.dtype == np.bool_
+        # SameStep: the final observations are there when some slot ended, and only then
+        assert ("final_obs" in infos) == any(row["final"] is not None for row in rows)
         for j, row in enumerate(rows):
             where = f"step {t} slot {j}"
             np.testing.assert_array_equal(obs[j], row["obs"], err_msg=where)
             assert rewards[j] == row["reward"], where
             assert terms[j] == row["term"] and truncs[j] == row["trunc"], where
             assert_info_row(infos, j, row["info"])
-            if mode == AutoresetMode.SAME_STEP:
+            if "final_obs" in infos:
                 ended = row["final"] is not None
                 assert infos["_final_obs"][j] == infos["_final_info"][j] == ended, where
                 if ended:
@@ -121,40 +126,31 @@ def test_vector_env_equals_single_envs_bit_for_bit(b, mode):
     envs.close()
 
 
-@pytest.mark.parametrize("mode", MODES[:2], ids=lambda m: m.value)
+@pytest.mark.parametrize(
+    "mode", [None, *MODES[:2]], ids=lambda m: "default" if m is None else m.value
+)
 def test_vector_env_equals_gymnasiums_sync_vector_env(mode):
-    """Same results as Gymnasium's own SyncVectorEnv of single envs, in its autoreset modes."""
-    if not hasattr(gym.vector, "AutoresetMode"):
+    """Same results as Gymnasium's own SyncVectorEnv of single envs, slot for slot and bit for
+    bit, across auto-resets: observations, rewards, flags and infos (their keys, masks, dtypes
+    and values, final_obs and final_info included), by default and in each autoreset mode."""
+    if mode is not None and not hasattr(gym.vector, "AutoresetMode"):
         pytest.skip("SyncVectorEnv has autoreset modes from gymnasium 1.1")
     b = 4
-    sync = gym.make_vec(
-        ID, num_envs=b, vectorization_mode="sync", vector_kwargs={"autoreset_mode": mode}, **KW
-    )
-    native = gym.make_vec(ID, num_envs=b, autoreset_mode=mode, **KW)
-    assert native.metadata["autoreset_mode"] == sync.metadata["autoreset_mode"] == mode
+    kw = {} if mode is None else {"autoreset_mode": mode}
+    sync = gym.make_vec(ID, num_envs=b, vectorization_mode="sync", vector_kwargs=kw, **KW)
+    native = gym.make_vec(ID, num_envs=b, **kw, **KW)
+    assert native.metadata["autoreset_mode"] == sync.metadata["autoreset_mode"]
     assert native.single_observation_space == sync.single_observation_space
     assert native.observation_space == sync.observation_space
     assert native.action_space == sync.action_space
-    outs = [sync.reset(seed=5), native.reset(seed=5)]
-    np.testing.assert_array_equal(outs[0][0], outs[1][0])
-    for t, a in enumerate(random_actions(b, KW["n_uavs"], 30, seed=2)):
-        s_out, n_out = sync.step(a), native.step(a)
-        for x, y in zip(s_out[:4], n_out[:4], strict=True):
-            np.testing.assert_array_equal(x, y, err_msg=f"step {t}")
-        s_info, n_info = s_out[4], n_out[4]
-        for key in INFO_KEYS:
-            np.testing.assert_array_equal(s_info[key], n_info[key], err_msg=key)
-        ended = s_info.get("_final_obs", np.zeros(b, bool))
-        if mode == AutoresetMode.SAME_STEP:
-            np.testing.assert_array_equal(n_info["_final_obs"], ended)
-            if ended.any():
-                np.testing.assert_array_equal(
-                    np.stack(s_info["final_obs"][ended]), n_info["final_obs"][ended]
-                )
-                for key in INFO_KEYS:
-                    np.testing.assert_array_equal(
-                        s_info["final_info"][key][ended], n_info["final_info"][key][ended]
-                    )
+    assert_same_output(native.reset(seed=5), sync.reset(seed=5))
+    keys = set()
+    for a in random_actions(b, KW["n_uavs"], 30, seed=2):
+        out = native.step(a)
+        assert_same_output(out, sync.step(a))
+        keys.add(frozenset(out[4]))
+    # the rollout went through auto-resets; in SameStep, steps with and without final_obs
+    assert native.metadata["autoreset_mode"] != AutoresetMode.SAME_STEP or len(keys) == 2
     sync.close()
     native.close()
 
@@ -168,7 +164,10 @@ def test_make_vec_builds_the_native_env_with_batched_spaces():
     assert envs.single_action_space == single.action_space
     assert envs.observation_space == gym.vector.utils.batch_space(single.observation_space, 5)
     assert envs.action_space.shape == (5, 4) and envs.observation_space.shape == (5, 42)
-    assert envs.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    # Gymnasium's default autoreset mode (1.0 has no argument: NextStep is the only mode)
+    default = inspect.signature(gym.vector.SyncVectorEnv).parameters.get("autoreset_mode")
+    assert envs.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    assert default is None or default.default == AutoresetMode.NEXT_STEP
     assert envs.sim.mission_params.max_distance == 100
     # the sync route still gives B single envs
     sync = gym.make_vec(ID, num_envs=2, vectorization_mode="sync", n_uavs=4)
@@ -176,27 +175,34 @@ def test_make_vec_builds_the_native_env_with_batched_spaces():
     sync.close()
 
 
+FINAL_KEYS = {"final_obs", "_final_obs", "final_info", "_final_info"}
+
+
 @pytest.mark.parametrize("mode", MODES, ids=lambda m: m.value)
 def test_obs_in_space_and_info_keys_constant_every_step(mode):
-    """env_checker-style: obs in the space, flags bool, the same info keys/shapes/dtypes always."""
+    """env_checker-style: obs in the space, flags bool, the same info keys/shapes/dtypes at reset
+    and every step, each with its all-True mask; SameStep's final_* keys only when a slot ended."""
     envs = gym.make_vec(ID, num_envs=6, autoreset_mode=mode, **KW)
     envs.action_space.seed(0)
     obs, infos = envs.reset(seed=0)
-    signature = {
-        k: (np.shape(v), np.asarray(v).dtype) for k, v in infos.items() if k != "final_info"
-    }
+    signature = {k: (np.shape(v), np.asarray(v).dtype) for k, v in infos.items()}
     assert obs in envs.observation_space
-    assert set(INFO_KEYS) <= set(infos)
-    if mode == AutoresetMode.SAME_STEP:
-        assert not infos["_final_obs"].any() and set(infos["final_info"]) == set(INFO_KEYS)
+    assert set(infos) == set(INFO_KEYS) | {f"_{k}" for k in INFO_KEYS}
+    assert all(infos[f"_{k}"].all() for k in INFO_KEYS)
     for _ in range(60):
         obs, rewards, terms, truncs, infos = envs.step(envs.action_space.sample())
         assert obs in envs.observation_space, obs
         assert rewards.shape == terms.shape == truncs.shape == (6,)
         assert not (terms & truncs).any()
+        ended = mode == AutoresetMode.SAME_STEP and (terms | truncs).any()
+        assert set(infos) & FINAL_KEYS == (FINAL_KEYS if ended else set())
+        if ended:
+            np.testing.assert_array_equal(infos["_final_obs"], terms | truncs)
+            assert [o is None for o in infos["final_obs"]] == list(~(terms | truncs))
         assert {
-            k: (np.shape(v), np.asarray(v).dtype) for k, v in infos.items() if k != "final_info"
+            k: (np.shape(v), np.asarray(v).dtype) for k, v in infos.items() if k not in FINAL_KEYS
         } == signature
+        assert all(infos[f"_{k}"].all() for k in INFO_KEYS)
         if mode == AutoresetMode.DISABLED and (terms | truncs).any():
             obs, infos = envs.reset(options={"reset_mask": terms | truncs})
             assert obs in envs.observation_space
@@ -241,8 +247,9 @@ def test_reset_mask_restarts_only_the_masked_slots():
     obs2, infos2 = envs.reset(options={"reset_mask": mask})
     np.testing.assert_array_equal(obs2[[0, 2]], obs[[0, 2]])
     np.testing.assert_array_equal(obs2[1], singles[1].reset()[0])
-    for key in INFO_KEYS:  # unmasked slots report their last info
+    for key in INFO_KEYS:  # unmasked slots report their last info, under a False mask
         np.testing.assert_array_equal(infos2[key][[0, 2]], infos[key][[0, 2]])
+        np.testing.assert_array_equal(infos2[f"_{key}"], mask)
     assert infos2["failed_component"][1].tolist() == [-1] * KW["n_uavs"]
     obs3, *_ = envs.step(w)
     np.testing.assert_array_equal(obs3[1], singles[1].step(w[1])[0])
@@ -310,17 +317,58 @@ def test_gymnasium_episode_statistics_match_the_single_env(mode):
     np.testing.assert_allclose(returns, expected_r)
 
 
-def test_gymnasium_observation_wrappers_need_next_step():
-    """Gymnasium's observation wrappers run on NextStep; from 1.1 they refuse SameStep."""
-    envs = gym.wrappers.vector.NormalizeObservation(
-        gym.make_vec(ID, num_envs=2, autoreset_mode="NextStep", **KW)
-    )
-    envs.reset(seed=0)
-    for _ in range(10):
-        envs.step(np.ones((2, KW["n_uavs"])))
+@pytest.mark.parametrize("wrap", OBSERVATION_WRAPPERS.values(), ids=OBSERVATION_WRAPPERS)
+def test_gymnasiums_observation_wrappers_take_the_default_env(wrap):
+    """The default env (NextStep, as Gymnasium's) goes through Gymnasium's vector observation
+    wrappers and steps across auto-resets; from 1.1 they refuse SameStep, asked for explicitly."""
+    envs = wrap(gym.make_vec(ID, num_envs=2, **KW))
+    obs, _ = envs.reset(seed=0)
+    assert obs in envs.observation_space
+    ends = 0
+    for _ in range(20):
+        obs, _, terms, truncs, _ = envs.step(np.ones((2, KW["n_uavs"])))
+        assert obs.shape == envs.observation_space.shape and np.isfinite(obs).all()
+        ends += int((terms | truncs).sum())
+    assert ends >= 2, "the rollout must go through auto-resets"
     if GYM_VERSION >= (1, 1):  # an AssertionError before gymnasium 1.3
         with pytest.raises((ValueError, AssertionError)):
-            gym.wrappers.vector.NormalizeObservation(gym.make_vec(ID, num_envs=2, **KW))
+            wrap(gym.make_vec(ID, num_envs=2, autoreset_mode="SameStep", **KW))
+
+
+def test_call_get_attr_set_attr_behave_as_sync_vector_envs():
+    """get_attr/call/set_attr give what SyncVectorEnv of the single envs gives, per slot."""
+    native = gym.make_vec(ID, num_envs=3, render_mode="ansi", **KW)
+    sync = gym.make_vec(ID, num_envs=3, vectorization_mode="sync", render_mode="ansi", **KW)
+    for name in ("n_uavs", "max_cycles", "action_encoding", "render_mode", "action_space"):
+        assert native.get_attr(name) == sync.get_attr(name), name
+        assert native.call(name) == sync.call(name), name
+    assert native.get_attr("observation_space") == sync.get_attr("observation_space")
+    native.reset(seed=0)
+    sync.reset(seed=0)
+    # the frames, one per slot: the single env's, under a title naming the slot
+    for j, (ours, theirs) in enumerate(
+        zip(native.call("render"), sync.call("render"), strict=True)
+    ):
+        assert ours == f"slot {j}, mission 0\n" + theirs
+    # one value for all slots, or one per slot; a caller's own attributes come back per slot
+    for envs in (native, sync):
+        envs.set_attr("tag", ["a", "b", "c"])
+        envs.set_attr("scale", 2)
+        envs.set_attr("double", [lambda x, k=k: k * x for k in range(3)])
+        assert envs.call("double", 5) == (0, 5, 10)
+        with pytest.raises(ValueError, match="Got `2` values for 3 environments"):
+            envs.set_attr("tag", ["a", "b"])
+        with pytest.raises(AttributeError):  # the single env's own are fixed
+            envs.set_attr("render_mode", None)
+        with pytest.raises(AttributeError, match="speed"):
+            envs.get_attr("speed")
+    for name in ("tag", "scale"):
+        assert native.get_attr(name) == sync.get_attr(name), name
+    assert native.get_attr("tag") == ("a", "b", "c") and native.get_attr("scale") == (2, 2, 2)
+    with pytest.raises(AttributeError, match=r"'speed'.*'max_cycles'"):  # the known ones named
+        native.get_attr("speed")
+    with pytest.raises(AttributeError, match="render_mode is fixed when the env is built"):
+        native.set_attr("render_mode", None)
 
 
 @pytest.mark.parametrize(
@@ -579,7 +627,7 @@ def test_native_sb3_module_imports_without_sb3():
     try:
         import stable_baselines3  # noqa: F401
     except ImportError:
-        with pytest.raises(ImportError, match="uav-fleet-rl\\[sb3\\]"):
+        with pytest.raises(ImportError, match=r"pip install -e '\.\[sb3\]'"):
             make_native_sb3_vec_env(num_envs=2)
         with pytest.raises(ImportError, match="stable-baselines3"):
             _ = wrappers.NativeSB3VecEnv

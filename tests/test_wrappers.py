@@ -177,8 +177,8 @@ def test_black_death_on_v1_remove_uavs_leave_wait_and_rejoin():
     """Slot by slot against the bare env: a UAV that goes down is done (truncated: it comes back)
     with its real final obs, then a placeholder, then its first obs when it is back (reward 0:
     it did not act in that step, its slot held a placeholder)."""
-    raw = uav_fleet_v1.parallel_env(**V1_BUSY)
-    env = black_death_v0(uav_fleet_v1.parallel_env(**V1_BUSY))
+    raw = uav_fleet_v1.parallel_env(**V1_BUSY, agent_death="remove")
+    env = black_death_v0(uav_fleet_v1.parallel_env(**V1_BUSY, agent_death="remove"))
     placeholder = np.zeros(env.observation_space("uav_0").shape, np.float32)
     left = rejoined = placeholders = 0
     for seed in range(2):
@@ -228,7 +228,7 @@ def test_black_death_on_v1_remove_uavs_leave_wait_and_rejoin():
 
 
 def test_vec_env_on_v1_remove_needs_the_death_wrapper_and_mask_does_not():
-    venv = make_vec_env(uav_fleet_v1.parallel_env(**V1_BUSY))
+    venv = make_vec_env(uav_fleet_v1.parallel_env(**V1_BUSY, agent_death="remove"))
     venv.reset(seed=0)
     rng = np.random.default_rng(0)
     with pytest.raises(AgentSetError, match=r"finished while .*black_death_v0\(env\)"):
@@ -400,7 +400,9 @@ def test_sb3_adapter_on_v1_remove_bootstraps_a_uav_that_comes_back_not_a_lost_on
     rng = np.random.default_rng(0)
     for scenario, truncated in (("maintenance", True), ("attrition", False)):
         kw = {**V1_BUSY, "scenario": scenario, "horizon": 200, "max_distance": 600.0}
-        venv = make_sb3_vec_env(black_death_v0(uav_fleet_v1.parallel_env(**kw)))
+        venv = make_sb3_vec_env(
+            black_death_v0(uav_fleet_v1.parallel_env(**kw, agent_death="remove"))
+        )
         venv.reset(seed=0)
         dones = np.zeros(3, bool)
         while not dones.any():

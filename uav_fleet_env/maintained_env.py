@@ -176,7 +176,7 @@ class MaintainedFleetParallelEnv(FleetAgents):
         n_hover_motors: int = 4,
         degradation: DegradationParams | dict | None = None,
         mission: MissionParams | dict | None = None,
-        agent_death: str = "remove",
+        agent_death: str = "mask",
         render_mode: str | None = None,
         action_encoding: str = "weight",
     ) -> None:

@@ -12,8 +12,9 @@ Property                    Value
 ==========================  ===================================================================
 Import                      ``from uav_fleet_env import uav_fleet_v1``
 API                         ``parallel_env`` (native), ``env`` / ``raw_env`` (AEC)
-Agents                      ``uav_0 ... uav_{N-1}``, ``N = n_uavs >= 1``; with
-                            ``agent_death="remove"`` only the up UAVs are in ``env.agents``
+Agents                      ``uav_0 ... uav_{N-1}``, ``N = n_uavs >= 1``, all of them in
+                            ``env.agents`` until the end; with ``agent_death="remove"`` only
+                            the up UAVs (outside PettingZoo's contract: they come back)
 Action space (each agent)   ``Box(0, 1, (2,), float32)``: [share weight, maintenance request];
                             ``action_encoding="logit"``: ``Box([-5, 0], [5, 1], (2,), float32)``,
                             [share logit, maintenance request]
@@ -99,24 +100,28 @@ distance ``sum_i min(a_i D, uav_range)`` if no flying UAV failed in the mission,
 ``maintenance_costs`` is ``maintenance_cost`` times the maintenance visits started in the step.
 The infos carry the three terms.
 
-**agent_death.** ``"remove"`` (default): ``env.agents`` is the up UAVs (``possible_agents`` is
-fixed). A UAV that goes down leaves ``env.agents`` at the end of the step: it is in that step's
-dicts with ``truncated=True`` (it will be back: bootstrap) or ``terminated=True`` (lost). When it
-is back it rejoins ``env.agents`` and appears in the dicts of the step it came back in (flags
-False, its first observation; like every agent there, it gets the step's team reward, although it
-did not fly): the dicts of a step (observations, rewards, flags, infos) hold the agents that acted
-in it and those that came back at its end. When no UAV is up and the episode is not over, the step
-goes on flying the following missions (with no UAV, so reward 0 and no cost: nothing is lost) until
-one is back or the horizon is reached, so ``env.agents`` is empty only when the episode is over
-(``missions_skipped`` in the infos; one step is then several missions). Actions are required from
-exactly the agents in ``env.agents``: an action for an agent not in it (down) or a missing one is a
-``ValueError`` naming them. ``"mask"``: every agent stays in ``env.agents`` the whole episode,
+**agent_death.** ``"mask"`` (default): every agent stays in ``env.agents`` the whole episode,
 observes its availability, and must act; the actions of down agents are validated, then ignored
 (libraries with fixed agent sets send them); every agent gets the reward; the flags are all False
-until the episode ends (then all terminated or all truncated). PettingZoo's ``parallel_api_test``
-does not accept an agent that comes back ("agent cannot be revived once dead"): with ``"remove"``
-it passes only on episodes where no UAV comes back; use ``"mask"`` with libraries that assume
-agents never return.
+until the episode ends (then all terminated or all truncated). This is PettingZoo's contract:
+``parallel_api_test`` and ``api_test`` pass (``tests/test_pettingzoo_conformance.py``).
+
+``"remove"``: ``env.agents`` is the up UAVs (``possible_agents`` is fixed). A UAV that goes down
+leaves ``env.agents`` at the end of the step: it is in that step's dicts with ``truncated=True``
+(it will be back: bootstrap) or ``terminated=True`` (lost). When it is back it rejoins
+``env.agents`` and appears in the dicts of the step it came back in (flags False, its first
+observation; like every agent there, it gets the step's team reward, although it did not fly):
+the dicts of a step (observations, rewards, flags, infos) hold the agents that acted in it and
+those that came back at its end. When no UAV is up and the episode is not over, the step goes on
+flying the following missions (with no UAV, so reward 0 and no cost: nothing is lost) until one is
+back or the horizon is reached, so ``env.agents`` is empty only when the episode is over
+(``missions_skipped`` in the infos; one step is then several missions). Actions are required from
+exactly the agents in ``env.agents``: an action for an agent not in it (down) or a missing one is a
+``ValueError`` naming them. A UAV that comes back is an agent revived after it was done, which is
+outside PettingZoo's contract: ``parallel_api_test`` refuses it ("agent cannot be revived once
+dead"; it passes where no UAV comes back, as in ``attrition``, where a failed UAV is lost), RLlib
+and Tianshou cannot follow it, TorchRL only through a wrapper (``docs/integrations.md``);
+``black_death_v0`` gives its UAVs fixed slots for vector envs.
 
 **Actions.** ``step`` takes a dict ``{agent: action}``. Agent ``i``'s action is two real numbers
 ``[w_i, m_i]`` of any integer or floating dtype, in any shape holding exactly two elements
@@ -198,7 +203,7 @@ fields describe the moment of the observation; the others the mission flown in t
   ``"human"``, ``"ansi"``: the health table with each UAV's status, ``"rgb_array"``): as in v0.
   The memory guard is v0's (``MAX_FLEET_BYTES``, 2 GiB per fleet): about 233 000 UAVs, or about
   3000 with ``observe_fleet=True``.
-- ``agent_death`` (str, ``"remove"``): ``"remove"`` or ``"mask"`` (above).
+- ``agent_death`` (str, ``"mask"``): ``"mask"`` or ``"remove"`` (above).
 - ``action_encoding`` (str, ``"weight"``): ``"weight"`` or ``"logit"`` (**Actions**); another
   value is a ``ValueError`` naming the option.
 
@@ -218,8 +223,8 @@ runs episode ``s`` of ``MaintainedFleets.reset([..., s, ...])``.
 >>> obs["uav_0"].shape
 (17,)
 >>> obs, rewards, terms, truncs, infos = env.step({"uav_0": [1.0, 0.0], "uav_1": [0.5, 1.0]})
->>> infos["uav_1"]["maintenance_started"], truncs["uav_1"], env.agents
-(True, True, ['uav_0'])
+>>> infos["uav_1"]["maintenance_started"], infos["uav_1"]["up"], env.agents
+(True, False, ['uav_0', 'uav_1'])
 >>> round(infos["uav_0"]["mission_distance"], 2), infos["uav_0"]["flown_distance"]
 (135.44, 80.0)
 >>> rewards["uav_0"], infos["uav_0"]["maintenance_costs"]
@@ -229,6 +234,8 @@ runs episode ``s`` of ``MaintainedFleets.reset([..., s, ...])``.
 
 - v1: availability (failure, repair, preventive maintenance, a hangar), a range per UAV,
   ``horizon``-long episodes, scenarios, ``agent_death``; the batched core ``MaintainedFleets``.
+  The default ``agent_death`` was ``"remove"`` until issue 28 and is ``"mask"`` since (the mode
+  that passes PettingZoo's API tests); pass ``agent_death="remove"`` for the former behaviour.
 - v0: initial release (closed-form wear integration, per-episode hidden parameters per UAV and
   component, action-independent random streams).
 """

@@ -20,8 +20,8 @@ action_space                ``Box(0, 1, (B, N), float32)``; NaN, inf, negative o
                             ``action_encoding="logit"`` ``Box(-5, 5)``: logits, softmax
 Rewards                     ``(B,)`` float64: ``D`` if the slot's mission completed, else 0
 Terminated / truncated      ``(B,)`` bool: failure / ``max_cycles`` missions, per slot
-Autoreset                   ``metadata["autoreset_mode"]``: ``SameStep`` (default), ``NextStep``
-                            or ``Disabled`` (the ``autoreset_mode`` argument)
+Autoreset                   ``metadata["autoreset_mode"]``: ``NextStep`` (default, as Gymnasium),
+                            ``SameStep`` or ``Disabled`` (the ``autoreset_mode`` argument)
 Render modes                ``"ansi"``, ``"rgb_array"``: a tuple of B frames
 ==========================  ====================================================================
 
@@ -38,36 +38,46 @@ or None per slot) gives slot ``j`` that of ``reset(seed=s_j)``. Every later epis
 ``reset()`` without a seed: each slot keeps its own ``SeedSequence`` root, as the single env does.
 ``reset()`` with no seed at all draws fresh OS entropy per slot, like the single env.
 
-**Autoreset mode.** ``SameStep`` is the default because it is the batch's natural shape: the core
-flies every slot on every call and :meth:`FleetSimulator.reset_fleets` restarts the slots that
-ended in the same call, so every step is a real transition of every slot (no step with an ignored
-action and a reward of 0 to mask out of a loss, which matters here: an episode ends on the first
-component failure, often after a few dozen missions), and the final observation needed to
-bootstrap a truncated episode arrives with the step that ended it. The returned observation of an
-ended slot is its new episode's first; the final one is in ``infos["final_obs"]``.
-``autoreset_mode="NextStep"`` (Gymnasium's default) returns the final observation itself; the
-next step then resets the slot, ignores its action (it is still checked) and returns its first
-observation, reward 0, not done, and the reset info. ``"Disabled"``: nothing resets itself;
+**Autoreset mode.** The default is Gymnasium's, ``NextStep``, which every Gymnasium vector
+wrapper takes (observation wrappers such as ``NormalizeObservation``, ``FlattenObservation``,
+``DtypeObservation``, ``RescaleObservation`` refuse ``SameStep`` from gymnasium 1.1): an ended
+slot returns its final observation; the next step resets it, ignores its action (it is still
+checked) and returns its first observation, reward 0, not done, and the reset info.
+``autoreset_mode="SameStep"`` is the batch's natural shape, and what a trainer that learns from
+every step wants: the core flies every slot on every call and
+:meth:`FleetSimulator.reset_fleets` restarts the slots that ended in the same call, so every
+step is a real transition of every slot (no step with an ignored action and a reward of 0 to mask
+out of a loss, which matters here: an episode ends on the first component failure, often after a
+few dozen missions), and the final observation needed to bootstrap a truncated episode arrives
+with the step that ended it. The returned observation of an ended slot is its new episode's
+first; the final one is in ``infos["final_obs"]``. ``RecordEpisodeStatistics`` and
+``NormalizeReward`` count ``SameStep`` right from gymnasium 1.4 only (1.1-1.3 treat every env as
+``NextStep`` and drop each episode's first step). ``"Disabled"``: nothing resets itself;
 stepping a slot that ended raises ``RuntimeError`` until ``reset(options={"reset_mask": mask})``
-restarts it. Use ``NextStep`` with Gymnasium's vector wrappers where they need it:
-
-- observation wrappers (``TransformObservation``, ``NormalizeObservation``, ...) refuse
-  ``SameStep`` (from gymnasium 1.1; on 1.0 every wrapper assumes ``NextStep``);
-- ``RecordEpisodeStatistics`` and ``NormalizeReward`` handle ``SameStep`` from gymnasium 1.4 only;
-  1.1-1.3 treat every env as ``NextStep`` and drop each episode's first step from its statistics.
+restarts it.
 
 On gymnasium 1.0, which has no ``AutoresetMode``, ``metadata["autoreset_mode"]`` is this module's
 stand-in enum with the same values.
 
-**Infos** are a dict of arrays with the same keys at reset and at every step (and the same as
-the single env's, batched): ``health`` (B, N, C) raw healths, ``allocation`` (B, N),
-``hover_distance`` (B, N), ``cruise_distance`` (B, N) (flown this mission), ``failed_component``
-(B, N) int64 (or -1), ``mission_distance`` (B,). A slot that auto-reset shows its reset info. In
-``SameStep`` mode infos also hold ``final_obs`` (B, N C + 2) float32 and ``final_info`` (a dict
-with the keys above), the observation and info of the step just flown before any reset, and
-the masks ``_final_obs`` / ``_final_info`` (B,) bool: True where the slot's episode ended this
-step. Unlike ``SyncVectorEnv``, ``final_obs`` is one dense array, equal to the returned
-observation where the mask is False, so keys, shapes and dtypes never change between steps.
+**Infos** have the keys, shapes and dtypes that Gymnasium's ``SyncVectorEnv`` of the single
+envs gives, in each mode: the single env's keys batched, ``health`` (B, N, C) raw healths,
+``allocation`` (B, N), ``hover_distance`` (B, N), ``cruise_distance`` (B, N) (flown this
+mission), ``failed_component`` (B, N) int64 (or -1), ``mission_distance`` (B,), each with its
+mask ``_health``, ``_allocation``, ... (B,) bool: True for the slots the info is about (every
+slot, except after ``reset(options={"reset_mask": mask})``, where the others keep their last
+values under a False mask). A slot that auto-reset shows its reset info. In ``SameStep`` mode,
+on a step where some slot's episode ended (and only then, so testing for the key works), infos
+also hold ``final_obs``, a (B,) object array holding that slot's final observation (None for
+the others), ``final_info``, the info of that final step (its keys above, with their masks;
+zeros where the mask is False), and the masks ``_final_obs`` / ``_final_info``.
+
+**Sub-env attributes**, as ``SyncVectorEnv`` has them: ``get_attr(name)`` gives a tuple of one
+value per slot of what the single env has (``n_uavs``, ``max_cycles``, ``action_encoding``,
+``render_mode``, ``observation_space``, ``action_space``); ``call("render")`` the frames;
+``set_attr(name, values)`` takes one value or one per slot (a list or tuple of length B, else a
+``ValueError``) and sets an attribute of the caller's, which ``get_attr`` and ``call`` then give
+back per slot (the single env's are fixed when the env is built: an ``AttributeError`` says so).
+An unknown name is an ``AttributeError`` listing the known ones.
 
 **Options.** ``reset(options={"reset_mask": mask})`` (a (B,) bool array, as Gymnasium >= 1.1)
 starts new episodes in the masked slots only (seeds as above, for those slots); the other slots
@@ -80,12 +90,20 @@ by the single env.
 >>> envs = gym.make_vec("uav_fleet/UAVFleetAllocation-v0", num_envs=3, n_uavs=2, max_cycles=4)
 >>> obs, infos = envs.reset(seed=0)  # slot j: the single env after reset(seed=0 + j)
 >>> obs.shape, infos["health"].shape, envs.metadata["autoreset_mode"].value
-((3, 22), (3, 2, 10), 'SameStep')
+((3, 22), (3, 2, 10), 'NextStep')
 >>> for _ in range(4):
 ...     obs, rewards, terms, truncs, infos = envs.step(np.ones((3, 2)))
->>> truncs, infos["_final_obs"], rewards.round(1)
-(array([ True,  True,  True]), array([ True,  True,  True]), array([111.9, 196. , 185.7]))
->>> envs.close()
+>>> truncs, rewards.round(1)  # the next step starts each slot's next episode
+(array([ True,  True,  True]), array([111.9, 196. , 185.7]))
+>>> same = gym.make_vec("uav_fleet/UAVFleetAllocation-v0", num_envs=3, n_uavs=2, max_cycles=4,
+...                     autoreset_mode="SameStep")
+>>> _ = same.reset(seed=0)
+>>> for _ in range(4):
+...     obs, rewards, terms, truncs, infos = same.step(np.ones((3, 2)))
+>>> infos["_final_obs"], infos["final_obs"][0].shape  # the final observations, reset in place
+(array([ True,  True,  True]), (22,))
+>>> envs.close(), same.close()
+(None, None)
 """
 
 from __future__ import annotations
@@ -155,7 +173,7 @@ class UAVFleetAllocationVectorEnv(gymnasium.vector.VectorEnv):
         degradation: DegradationParams | dict | None = None,
         mission: MissionParams | dict | None = None,
         render_mode: str | None = None,
-        autoreset_mode: str | Enum = AutoresetMode.SAME_STEP,
+        autoreset_mode: str | Enum = AutoresetMode.NEXT_STEP,
         action_encoding: str = "weight",
     ) -> None:
         self.action_encoding = check_action_encoding(action_encoding)
@@ -192,6 +210,7 @@ class UAVFleetAllocationVectorEnv(gymnasium.vector.VectorEnv):
         # NextStep: slots to reset on the next step; Disabled: slots that may not be stepped.
         self._ended = np.zeros(b, dtype=bool)
         self._info: dict[str, Any] = {}
+        self._slot_attrs: dict[str, tuple[Any, ...]] = {}  # set_attr's, one value per slot
 
     @property
     def num_moves(self) -> np.ndarray:
@@ -215,12 +234,7 @@ class UAVFleetAllocationVectorEnv(gymnasium.vector.VectorEnv):
             info = {k: v.copy() for k, v in self._info.items()}
             self._write_reset_rows(obs, info, idx)
         self._info = info
-        if self._same_step:
-            final_info = {k: v.copy() for k, v in info.items()}
-            return obs, self._with_final(
-                info, obs.copy(), final_info, np.zeros(self.num_envs, bool)
-            )
-        return obs, info
+        return obs, self._masked(info, mask)
 
     def _reset_mask(self, options: dict | None) -> np.ndarray | None:
         if not options or options.get("reset_mask") is None:
@@ -261,20 +275,16 @@ class UAVFleetAllocationVectorEnv(gymnasium.vector.VectorEnv):
         info = self._step_info(alloc, out)
         ended = terminated | truncated
         if self._same_step:
-            final_obs, final_info = obs.copy(), info
+            if not ended.any():
+                self._info = info
+                return obs, rewards, terminated, truncated, self._masked(info)
+            idx = np.flatnonzero(ended)
+            final = self._final(obs, info, idx)
             info = {k: v.copy() for k, v in info.items()}
-            if ended.any():
-                idx = np.flatnonzero(ended)
-                self._fleets.reset_slots(idx)
-                self._write_reset_rows(obs, info, idx)
+            self._fleets.reset_slots(idx)
+            self._write_reset_rows(obs, info, idx)
             self._info = info
-            return (
-                obs,
-                rewards,
-                terminated,
-                truncated,
-                self._with_final(info, final_obs, final_info, ended),
-            )
+            return obs, rewards, terminated, truncated, {**self._masked(info), **final}
         if mode == AutoresetMode.NEXT_STEP and self._ended.any():
             # These slots were flown too (their old episode is over, nothing else sees it);
             # the reset overwrites them with their next episode's start.
@@ -286,7 +296,7 @@ class UAVFleetAllocationVectorEnv(gymnasium.vector.VectorEnv):
             ended[idx] = False
         self._ended = ended
         self._info = info
-        return obs, rewards, terminated, truncated, info
+        return obs, rewards, terminated, truncated, self._masked(info)
 
     def _allocation(self, actions) -> np.ndarray:
         b, n = self.num_envs, self.n_uavs
@@ -331,15 +341,84 @@ class UAVFleetAllocationVectorEnv(gymnasium.vector.VectorEnv):
             info[key][idx] = 0.0
         info["failed_component"][idx] = -1
 
-    @staticmethod
-    def _with_final(info, final_obs, final_info, ended) -> dict[str, Any]:
+    def _masked(self, info: dict[str, Any], mask: np.ndarray | None = None) -> dict[str, Any]:
+        """``info`` with ``SyncVectorEnv``'s mask ``_key`` beside each key: True where ``mask``
+        (every slot if None)."""
+        if mask is None:
+            mask = np.ones(self.num_envs, dtype=bool)
+        out: dict[str, Any] = {}
+        for key, value in info.items():
+            out[key], out[f"_{key}"] = value, mask.copy()
+        return out
+
+    def _final(self, obs: np.ndarray, info: dict[str, Any], idx: np.ndarray) -> dict[str, Any]:
+        """SameStep's ``final_obs`` / ``final_info`` for the slots ``idx`` that ended, laid out
+        as ``SyncVectorEnv`` lays them out: an object array, None where no episode ended, and
+        infos zero under a False mask."""
+        ended = np.zeros(self.num_envs, dtype=bool)
+        ended[idx] = True
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        for j in idx:
+            final_obs[j] = obs[j].copy()
+        final_info = {}
+        for key, value in info.items():
+            rows = np.zeros_like(value)
+            rows[idx] = value[idx]
+            final_info[key] = rows
         return {
-            **info,
             "final_obs": final_obs,
             "_final_obs": ended,
-            "final_info": final_info,
+            "final_info": self._masked(final_info, ended),
             "_final_info": ended.copy(),
         }
+
+    # -- sub-env attributes, as SyncVectorEnv has them -----------------------------------------
+    def _shared_attrs(self) -> dict[str, Any]:
+        """What every slot's single env has, the same in all slots."""
+        return {
+            "n_uavs": self.n_uavs,
+            "max_cycles": self.max_cycles,
+            "action_encoding": self.action_encoding,
+            "render_mode": self.render_mode,
+            "observation_space": self.single_observation_space,
+            "action_space": self.single_action_space,
+        }
+
+    def get_attr(self, name: str) -> tuple[Any, ...]:
+        """One value per slot of the single env's attribute ``name`` (see the module doc)."""
+        if name in self._slot_attrs:
+            return self._slot_attrs[name]
+        shared = self._shared_attrs()
+        if name not in shared:
+            known = sorted({*shared, *self._slot_attrs, "render"})
+            raise AttributeError(
+                f"get_attr({name!r}): the slots have no attribute {name!r}; they have {known}"
+            )
+        return (shared[name],) * self.num_envs
+
+    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
+        """Call ``name`` in every slot (a value that is not callable is returned as it is)."""
+        if name == "render" and name not in self._slot_attrs:
+            frames = self.render()  # one simulator draws every slot's frame
+            return (None,) * self.num_envs if frames is None else frames
+        return tuple(v(*args, **kwargs) if callable(v) else v for v in self.get_attr(name))
+
+    def set_attr(self, name: str, values: Any) -> None:
+        """Set ``name`` in every slot: one value for all, or a list/tuple of one per slot."""
+        if not isinstance(values, list | tuple):
+            values = [values] * self.num_envs
+        if len(values) != self.num_envs:
+            raise ValueError(
+                "Values must be a list or tuple with length equal to the number of environments. "
+                f"Got `{len(values)}` values for {self.num_envs} environments."
+            )
+        if name in self._shared_attrs():  # (SyncVectorEnv cannot set them either)
+            raise AttributeError(
+                f"set_attr({name!r}): {name} is fixed when the env is built; make a new one "
+                f"with gym.make_vec(..., {name}=...)"
+            )
+        else:
+            self._slot_attrs[name] = tuple(values)
 
     # -- rendering ---------------------------------------------------------------------------
     def render(self) -> tuple[Any, ...] | None:

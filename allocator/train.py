@@ -108,6 +108,9 @@ ARCHES = ("mlp", "set")
 WARMUP_POLICIES = ("random", "prognostic", "policy")
 PROGRESS_LINES = 20
 """Plain progress lines per run when stdout is not a terminal (one every 5 % of total_steps)."""
+ESTIMATE_AFTER = 10
+"""Learning steps (with updates) a progress line's time-left estimate needs: before, it says
+"estimating"."""
 
 
 @dataclass
@@ -508,7 +511,8 @@ class Trainer:
         # A bar where stderr is a terminal (tqdm's own rule); plain lines where stdout is not.
         bar = tqdm(total=cfg.total_steps, initial=prog.step, desc="train", unit="step",
                    disable=None, dynamic_ncols=True)  # fmt: skip
-        lines = ProgressLines(cfg.total_steps, prog.step) if not stdout_is_terminal() else None
+        lines = (ProgressLines(cfg.total_steps, prog.step, cfg.warmup_steps)
+                 if not stdout_is_terminal() else None)  # fmt: skip
         scale = agent.scaling
         obs = scale.obs(envs.observe())
         metrics: dict[str, float] = {}
@@ -546,8 +550,10 @@ class Trainer:
             if prog.step % cfg.log_every == 0:
                 self._log(metrics, prog.elapsed_s)
                 bar.set_postfix(self._postfix(metrics), refresh=False)
-            if lines is not None and lines.due(prog.step):
-                print(lines.line(prog, metrics_to_floats(latest) if latest else {}), flush=True)
+            if lines is not None:
+                lines.passed(prog.step)
+                if lines.due(prog.step):
+                    print(lines.line(prog, metrics_to_floats(latest) if latest else {}), flush=True)
             if prog.step % cfg.eval_every == 0 or prog.step == cfg.total_steps:
                 self._evaluate()
             if prog.step % cfg.checkpoint_every == 0 or prog.step == cfg.total_steps:
@@ -692,21 +698,31 @@ class ProgressLines:
     logs where tqdm draws nothing: step, elapsed time, an estimate of the time left, the missions
     of the last 10 training episodes and the latest update's entropy and temperature."""
 
-    def __init__(self, total_steps: int, start_step: int):
+    def __init__(self, total_steps: int, start_step: int, warmup_steps: int):
         self.total = total_steps
         self.every = max(1, math.ceil(total_steps / PROGRESS_LINES))
-        self.start_step, self.t0 = start_step, time.perf_counter()
+        # The rate is measured from the end of the first step with updates (it also runs the
+        # one-off behaviour cloning); a resumed run past it measures from its own start.
+        self.learning_from = warmup_steps + 1
+        self.since: tuple[int, float] | None = (
+            (start_step, time.perf_counter()) if start_step >= self.learning_from else None
+        )
+
+    def passed(self, step: int) -> None:
+        """Called after every step: notes when the learning phase's rate can be measured."""
+        if step == self.learning_from:
+            self.since = (step, time.perf_counter())
 
     def due(self, step: int) -> bool:
         return step % self.every == 0 or step == self.total
 
     def line(self, prog: Progress, metrics: dict[str, float]) -> str:
-        done = prog.step - self.start_step  # this process's steps: its own rate
-        rate = (time.perf_counter() - self.t0) / done if done else 0.0
+        left = time_left(prog.step, self.total, self.since, time.perf_counter())
         recent = prog.lengths[-10:]
         parts = [
             f"step {prog.step}/{self.total} ({100 * prog.step / self.total:.0f}%)",
-            f"{prog.elapsed_s:.0f} s elapsed, ~{rate * (self.total - prog.step):.0f} s left",
+            f"{prog.elapsed_s:.0f} s elapsed, "
+            + ("estimating the time left" if left is None else f"~{left:.0f} s left"),
             f"{prog.episodes} episodes, missions (last 10) "
             + (f"{recent.mean():.1f}" if recent.size else "-"),
         ]
@@ -718,6 +734,19 @@ class ProgressLines:
         else:
             parts.append("warm-up")
         return "train: " + "; ".join(parts)
+
+
+def time_left(step: int, total: int, since: tuple[int, float] | None, now: float) -> float | None:
+    """Seconds left of a run at ``step`` of ``total`` steps, at the rate of the steps run since
+    ``since`` (a step and the clock time, ``now`` on the same clock, at the end of that step;
+    None: not reached yet). ``since`` is in the learning phase: warm-up steps, without updates,
+    run many times faster, and extrapolating them under-estimates the rest. None (no estimate)
+    until ESTIMATE_AFTER steps of that phase have run; 0 at the end."""
+    if step >= total:
+        return 0.0
+    if since is None or step - since[0] < ESTIMATE_AFTER:
+        return None
+    return (now - since[1]) / (step - since[0]) * (total - step)
 
 
 def tqdm_write(text: str) -> None:

@@ -161,7 +161,9 @@ def v1_table(doc: dict[str, Any]) -> str:
 def table(doc: dict[str, Any]) -> str:
     head = ["N", "", "set (mixed 4, 8, 12)", "MLP at N", "set at N alone", "proportional",
             "wear_aware_tuned", "set missions vs set at N"]  # fmt: skip
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    caption = ("Normalised score (equal = 0, oracle = 1): learned, mean [95 % CI over seeds];"
+               " baselines, one evaluation of the same episodes.")  # fmt: skip
+    lines = [caption, "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in doc["rows"]:
 
         def cell(kind: str, row: dict[str, Any] = row) -> str:

@@ -202,6 +202,36 @@ def test_normalised_score():
         common.get_scenario("v0-n5")
 
 
+def test_the_normalised_table_shows_a_tie_as_a_tie():
+    """The allocator (0.9754) and wear_aware_tuned (0.9742) tie at v0-n4 (paired +0.00
+    [-0.01, +0.02]): the committed table gives each evaluated row its 95 % CI over the episodes
+    (its paired difference to the oracle over the oracle - equal gap), and the two overlap
+    instead of reading +0.98 against +0.97; the header says which rows' CIs are over seeds."""
+    doc = json.loads((REPO / "results" / "marl_learners.json").read_text())
+    lines = run_table.markdown(doc).splitlines()
+    head = [c.strip() for c in lines[0].strip("|").split("|")]
+    assert head[0] == "policy [95 % CI: learners over seeds, the others over episodes]"
+    col = head.index("v0-n4")
+    cells = {row[0]: row[col] for row in ([c.strip() for c in ln.strip("|").split("|")]
+                                          for ln in lines[2:])}  # fmt: skip
+    number = r"([+-]\d\.\d\d)"
+    ev = doc["baselines"]["v0-n4"]["evaluation"]["policies"]
+    gap = ev["oracle"]["missions"]["mean"] - ev["equal"]["missions"]["mean"]
+    interval = {}
+    for name in ("allocator", "wear_aware_tuned"):
+        m = re.fullmatch(rf"{number} \[{number}, {number}\] \(\d+\.\d\)", cells[name])
+        assert m, cells[name]
+        interval[name] = (float(m[2]), float(m[3]))
+        lo, hi = (1 + d / gap for d in ev[name]["minus_oracle"]["ci95"])
+        assert interval[name] == (round(lo, 2), round(hi, 2))
+        assert interval[name][0] <= float(m[1]) <= interval[name][1]
+    (a_lo, a_hi), (b_lo, b_hi) = interval.values()
+    assert a_lo <= b_hi and b_lo <= a_hi
+    # the normalisers are 0 and 1 by definition; a learner's CI is over its seeds
+    assert cells["equal"] == "+0.00 (47.2)" and cells["oracle"] == "+1.00 (50.5)"
+    assert cells["ippo_sb3"].endswith("; 3 seeds)")
+
+
 def test_write_new_refuses_to_overwrite(tmp_path):
     path = tmp_path / "a" / "cell.json"
     common.write_new(path, {"x": 1})

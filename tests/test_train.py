@@ -551,8 +551,23 @@ def test_progress_lines_when_stdout_is_not_a_terminal(tmp_path, capsys):
     assert lines[-1].startswith("train: step 40/40 (100%)")
     assert "s elapsed, ~0 s left" in lines[-1] and "episodes, missions (last 10)" in lines[-1]
     assert "warm-up" in lines[0]  # step 2 of 20 warm-up steps: no update yet
+    assert "estimating the time left" in lines[0]  # warm-up's rate says nothing of the rest
     last = lines[-1].split("; ")[-1]
     assert last.startswith("entropy ") and "(target " in last and ", alpha " in last
+
+
+def test_time_left_extrapolates_the_learning_phase_not_the_warm_up():
+    """A run of 10,000 steps whose 1,000 warm-up steps took 2 s and whose learning steps take
+    0.1 s each: the estimate is the learning steps' rate times the steps left (a linear
+    extrapolation of the elapsed time would say ~18 s at step 1,000), none before that phase
+    has run ESTIMATE_AFTER steps, 0 at the end."""
+    time_left = train_mod.time_left
+    assert time_left(500, 10_000, None, 1.0) is None  # warm-up: no learning step measured yet
+    since = (1_001, 2.1)  # the end of the first step with updates, on the run's clock
+    few = 1_001 + train_mod.ESTIMATE_AFTER - 1
+    assert time_left(few, 10_000, since, 2.1 + 0.1 * (few - 1_001)) is None
+    assert time_left(2_001, 10_000, since, 102.1) == pytest.approx(0.1 * 7_999)
+    assert time_left(10_000, 10_000, since, 902.0) == 0.0
 
 
 def test_no_progress_lines_on_a_terminal(tmp_path, capsys, monkeypatch):

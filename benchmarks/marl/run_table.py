@@ -239,11 +239,16 @@ def fmt(value: float | None, digits: int) -> str:
     return "nan" if value is None else f"{value:+.{digits}f}" if digits == 2 else f"{value:.0f}"
 
 
+MARKDOWN_POLICY = "policy [95 % CI: learners over seeds, the others over episodes]"
+
+
 def markdown(doc: dict[str, Any]) -> str:
-    """Score mean [95 % CI over seeds] and the metric per learner and scenario; baselines
-    (one evaluation, no seeds) below."""
+    """Score mean [95 % CI over seeds] and the metric per learner and scenario; below, baselines
+    and allocators (one evaluation, no seeds), score [95 % CI over episodes]: their paired
+    difference to the normaliser's 1 over the 1 - 0 gap, so that rows whose intervals overlap
+    read as the tie they may be rather than as a lead of the rounding."""
     scenarios = doc["config"]["scenarios"]
-    head = ["policy", *scenarios]
+    head = [MARKDOWN_POLICY, *scenarios]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for learner in doc["config"]["learners"]:
         cells = []
@@ -262,21 +267,36 @@ def markdown(doc: dict[str, Any]) -> str:
         lines.append("| " + " | ".join([learner, *cells]) + " |")
     names: list[str] = []
     for sc in scenarios:
-        for n in doc["baselines"][sc]["evaluation"]["policies"]:
-            if n not in names:
-                names.append(n)
-    for n in names:
+        for name in doc["baselines"][sc]["evaluation"]["policies"]:
+            if name not in names:
+                names.append(name)
+    for name in names:
         cells = []
         for sc in scenarios:
-            row = doc["baselines"][sc]["evaluation"]["policies"].get(n)
+            ev = doc["baselines"][sc]["evaluation"]
+            row = ev["policies"].get(name)
             if row is None:
                 cells.append("")
                 continue
-            metric = doc["baselines"][sc]["evaluation"]["metric"]
-            digits = 0 if metric == "return" else 1
-            cells.append(f"{row['score']:+.2f} ({row[metric]['mean']:.{digits}f})")
-        lines.append("| " + " | ".join([n, *cells]) + " |")
+            digits = 0 if ev["metric"] == "return" else 1
+            value = row[ev["metric"]]["mean"]
+            cells.append(f"{row['score']:+.2f}{episode_ci(ev, name)} ({value:.{digits}f})")
+        lines.append("| " + " | ".join([name, *cells]) + " |")
     return "\n".join(lines)
+
+
+def episode_ci(ev: dict[str, Any], name: str) -> str:
+    """`` [lo, hi]``: the 95 % CI over episodes of ``name``'s score, ``1 + d / (one - zero)`` with
+    ``d`` its paired difference to the normaliser's 1 and the gap taken as known (1000 episodes
+    give it to 3-4 % on v0, 0.2 % on v1; a score ``s`` moves by ``1 - s`` times that, so the
+    intervals away from 1 are a little narrow); "" for the normalisers, 0 and 1 by definition."""
+    paired = ev["policies"][name].get(f"minus_{ev['one']}")
+    if name == ev["zero"] or paired is None or None in paired["ci95"]:  # None: too few episodes
+        return ""
+    m = ev["metric"]
+    gap = ev["policies"][ev["one"]][m]["mean"] - ev["policies"][ev["zero"]][m]["mean"]
+    lo, hi = (1 + d / gap for d in paired["ci95"])
+    return f" [{fmt(lo, 2)}, {fmt(hi, 2)}]"
 
 
 def costs_markdown(doc: dict[str, Any]) -> str:

@@ -530,15 +530,18 @@ class MaintainedFleetParallelEnv(FleetAgents):
             f"mission {self.num_moves}/{self.horizon}: next D={s.mission_distance[0]:.1f}, "
             f"hangar {s.hangar_occupancy[0]}/{slots}, queued {s.queue_length[0]}"
         )
+        words = {UP: "up", REPAIR: "repair", MAINTENANCE: "maint", QUEUED: "queued", LOST: "lost"}
+        status = [
+            words[st] + (f" {d}" if st in (REPAIR, MAINTENANCE, QUEUED) else "")
+            for st, d in zip(s.status[0].tolist(), self._down_for.tolist(), strict=True)
+        ]
         if mode == "rgb_array":
-            return rgb_array(health, self.component_names, title)
+            # a UAV out of env.agents (agent_death="remove") has no info: it flew no share
+            shares = [self._infos.get(a, {}).get("share", 0.0) for a in self.possible_agents]
+            return rgb_array(health, self.component_names, title, status, shares)
         lines = ansi_table(health, self.component_names, title).splitlines()
         lines[1] += "  status"
-        labels = {UP: "up", REPAIR: "repair", MAINTENANCE: "maint", QUEUED: "queued", LOST: "lost"}
-        for i, (st, d) in enumerate(
-            zip(s.status[0].tolist(), self._down_for.tolist(), strict=True)
-        ):
-            label = labels[st] + (f" {d}" if st in (REPAIR, MAINTENANCE, QUEUED) else "")
+        for i, label in enumerate(status):
             lines[2 + i] += f"  {label}"
         text = "\n".join(lines) + "\n"
         if mode == "human":

@@ -25,20 +25,87 @@ def ansi_table(health: np.ndarray, component_names: Sequence[str], mission: str 
     return "\n".join(lines) + "\n"
 
 
-def rgb_array(health: np.ndarray, component_names: Sequence[str], title: str = "") -> np.ndarray:
-    """A heat map of health (UAVs x components) as an (H, W, 3) uint8 array, drawn off-screen."""
+STATUS_COLOURS = {
+    "up": "#ffffff",
+    "maint": "#9ecae1",
+    "repair": "#fdae6b",
+    "queued": "#fdd0a2",
+    "lost": "#636363",
+}
+"""Fill of a UAV's status cell by the first word of its label (the ``ansi`` view's words)."""
+
+
+def rgb_array(
+    health: np.ndarray,
+    component_names: Sequence[str],
+    title: str = "",
+    status: Sequence[str] | None = None,
+    shares: Sequence[float] | None = None,
+) -> np.ndarray:
+    """A heat map of health (UAVs x components) as an (H, W, 3) uint8 array, drawn off-screen.
+
+    With ``status`` (one label per UAV, e.g. ``"repair 3"``, first word a key of
+    :data:`STATUS_COLOURS`), a column right of the map shows each label in its colour (with the
+    UAV's last share, when ``shares`` is given) and the rows of UAVs that are not up are hatched;
+    the frame keeps its size. Without it the frame is v0's, unchanged.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     n_uavs = health.shape[0]
     fig = Figure(figsize=(6.4, 1.2 + 0.3 * n_uavs), dpi=80)
     canvas = FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
+    if status is None:
+        ax = fig.add_subplot()
+    else:  # placed by hand: tight_layout would squeeze the map for the colour bar
+        height = fig.get_figheight()  # margins in inches: the names below, the title above
+        bottom, top = 0.85 / height, 1 - 0.3 / height
+        ax = fig.add_axes((0.1, bottom, 0.56, top - bottom))
+        side = fig.add_axes((0.77, bottom, 0.21, top - bottom), sharey=ax)
     im = ax.imshow(np.clip(health, 0, 1), vmin=0, vmax=1, cmap="RdYlGn", aspect="auto")
     ax.set_xticks(range(len(component_names)), component_names, rotation=60, fontsize=6)
     ax.set_yticks(range(n_uavs), [f"uav_{i}" for i in range(n_uavs)], fontsize=6)
     ax.set_title(title, fontsize=8)
-    fig.colorbar(im, ax=ax, label="health")
-    fig.tight_layout()
+    if status is None:
+        fig.colorbar(im, ax=ax, label="health")
+        fig.tight_layout()
+    else:
+        bar = fig.colorbar(im, cax=fig.add_axes((0.68, bottom, 0.015, top - bottom)))
+        bar.set_label("health", fontsize=6)
+        bar.ax.tick_params(labelsize=6)
+        _status_column(ax, side, status, shares, len(component_names))
     canvas.draw()
     return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+
+def _status_column(ax, side, status: Sequence[str], shares, n_components: int) -> None:
+    from matplotlib.patches import Rectangle
+
+    for i, label in enumerate(status):
+        state = label.split()[0]
+        side.add_patch(Rectangle((0, i - 0.5), 1, 1, facecolor=STATUS_COLOURS[state], lw=0.5))
+        text = label if shares is None or state != "up" else f"up  {shares[i]:.2f}"
+        side.text(
+            0.5,
+            i,
+            text,
+            ha="center",
+            va="center",
+            fontsize=6,
+            color="white" if state == "lost" else "black",
+        )
+        if state != "up":  # a UAV that cannot fly: its healths greyed and hatched
+            ax.add_patch(
+                Rectangle(
+                    (-0.5, i - 0.5),
+                    n_components,
+                    1,
+                    facecolor=(0.5, 0.5, 0.5, 0.55),
+                    hatch="///",
+                    edgecolor="black",
+                    lw=0,
+                )
+            )
+    side.set_xlim(0, 1)
+    side.set_xticks([0.5], ["status" if shares is None else "status, share"], fontsize=6)
+    side.tick_params(left=False, labelleft=False)

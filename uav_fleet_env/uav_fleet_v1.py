@@ -200,7 +200,9 @@ fields describe the moment of the observation; the others the mission flown in t
   missions until back, the queue's order) within the core's int64.
 - ``n_uavs`` (int, 4), ``max_distance`` (float, 200), ``n_hover_motors`` (int, 4),
   ``degradation``, ``mission``, ``observe_fleet`` (bool, False), ``render_mode`` (None,
-  ``"human"``, ``"ansi"``: the health table with each UAV's status, ``"rgb_array"``): as in v0.
+  ``"human"``, ``"ansi"``: the health table with each UAV's status, ``"rgb_array"``: v0's heat
+  map with a status column, each UAV's status and last share, and hatched rows for UAVs not up):
+  as in v0 otherwise.
   The memory guard is v0's (``MAX_FLEET_BYTES``, 2 GiB per fleet): about 233 000 UAVs, or about
   3000 with ``observe_fleet=True``.
 - ``agent_death`` (str, ``"mask"``): ``"mask"`` or ``"remove"`` (above).

@@ -285,3 +285,15 @@ def test_the_range_aware_wear_aware_returns_more_than_the_range_blind_one():
     )  # fmt: skip
     d = paired(res["aware"], res["blind"])
     assert d.ci95[0] > 0, d
+
+
+@pytest.mark.parametrize(
+    ("shares", "cap", "want"),
+    [  # found by hypothesis in CI: subnormal shares overflowed the common factor to inf
+        ([1.0, 2.22285101e-311, 2.22285101e-311], 0.5, [0.5, 0.25, 0.25]),
+        ([1.0, 5e-324, 5e-324], 0.5, [0.5, 0.25, 0.25]),
+    ],
+)
+def test_water_fill_with_subnormal_shares(shares, cap, want):
+    out = water_fill(np.array([shares]), np.array([[cap]]))
+    np.testing.assert_allclose(out[0], want, rtol=1e-12)

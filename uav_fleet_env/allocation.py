@@ -278,16 +278,19 @@ def water_fill(shares: Any, cap: Any) -> np.ndarray:
     sr, cr = s[binds], c[binds]  # (R, N): only the rows the cap binds in
     total = sr.sum(axis=-1, keepdims=True)
     capped = sr > cr
-    # (tiny shares overflow lam to inf: they are all capped, and the next pass has lam 0)
-    with np.errstate(over="ignore", invalid="ignore"):
-        for _ in range(s.shape[-1]):  # each pass caps one UAV more, or is the last
-            room = total - np.where(capped, cr, 0.0).sum(axis=-1, keepdims=True)
-            free = np.where(capped, 0.0, sr).sum(axis=-1, keepdims=True)
-            lam = np.divide(np.maximum(room, 0.0), free, out=np.zeros_like(free), where=free > 0)
-            more = ~capped & (lam * sr > cr)
-            if not more.any():
-                break
-            capped |= more
-        out = s.copy()
-        out[binds] = np.where(capped, cr, lam * sr)
+    for _ in range(s.shape[-1]):  # each pass caps one UAV more, or is the last
+        room = np.maximum(total - np.where(capped, cr, 0.0).sum(axis=-1, keepdims=True), 0.0)
+        free = np.where(capped, 0.0, sr).sum(axis=-1, keepdims=True)
+        with np.errstate(over="ignore"):
+            lam = np.divide(room, free, out=np.zeros_like(free), where=free > 0)
+        # lam overflows where the free shares are tiny (subnormal), and would cap them all:
+        # there each UAV's part of the free total first, then of the room
+        part = np.divide(sr, free, out=np.zeros_like(sr), where=(free > 0) & ~capped)
+        fill = np.where(np.isfinite(lam), lam * sr, room * part)
+        more = ~capped & (fill > cr)
+        if not more.any():
+            break
+        capped |= more
+    out = s.copy()
+    out[binds] = np.where(capped, cr, fill)
     return out

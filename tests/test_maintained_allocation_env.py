@@ -325,7 +325,9 @@ def test_make_vec_default_goes_through_gymnasiums_observation_wrappers(wrap):
     assert envs.metadata["autoreset_mode"].value == "NextStep"
     wrapped = wrap(envs)
     obs, _ = wrapped.reset(seed=0)
-    assert obs in wrapped.observation_space
+    assert obs.shape == wrapped.observation_space.shape and np.isfinite(obs).all()
+    if not isinstance(wrapped, gym.wrappers.vector.NormalizeObservation):  # its space is the
+        assert obs in wrapped.observation_space  # env's before gymnasium 1.4: values leave it
     rng, ends = np.random.default_rng(0), 0
     for _ in range(12):
         obs, _, terms, truncs, _ = wrapped.step(np.stack([_random_action(rng, 3)] * 2))

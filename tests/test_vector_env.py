@@ -323,7 +323,9 @@ def test_gymnasiums_observation_wrappers_take_the_default_env(wrap):
     wrappers and steps across auto-resets; from 1.1 they refuse SameStep, asked for explicitly."""
     envs = wrap(gym.make_vec(ID, num_envs=2, **KW))
     obs, _ = envs.reset(seed=0)
-    assert obs in envs.observation_space
+    assert obs.shape == envs.observation_space.shape and np.isfinite(obs).all()
+    if not isinstance(envs, gym.wrappers.vector.NormalizeObservation):  # its space is the env's
+        assert obs in envs.observation_space  # before gymnasium 1.4, though its values leave it
     ends = 0
     for _ in range(20):
         obs, _, terms, truncs, _ = envs.step(np.ones((2, KW["n_uavs"])))
@@ -746,7 +748,8 @@ def test_reset_mask_of_all_false_is_refused_as_gymnasium_refuses_it():
     if GYM_VERSION >= (1, 1):  # the convention followed (SyncVectorEnv has reset_mask from 1.1)
         sync = gym.make_vec(ID, num_envs=3, vectorization_mode="sync", **KW)
         sync.reset(seed=0)
-        with pytest.raises(ValueError, match=r"reset_mask.*at least one True"):
+        # a ValueError from gymnasium 1.3, an AssertionError before
+        with pytest.raises((ValueError, AssertionError), match=r"reset_mask"):
             sync.reset(options={"reset_mask": np.zeros(3, bool)})
 
 

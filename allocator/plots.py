@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from allocator.run_directory import read_log
+from baselines.results_io import write_file
 
 WINDOW = 10
 
@@ -63,5 +64,5 @@ def training_curve(
     ax.legend(fontsize=7)
     fig.tight_layout()
     out = Path(out)
-    fig.savefig(out, dpi=120)
+    write_file(out, lambda f: fig.savefig(f, format="png", dpi=120))
     return out

@@ -143,7 +143,7 @@ def load_run(path: str | os.PathLike) -> Run:
     path = Path(path)
     meta_path = path / "config.json"
     config = flatten(read_run_config(meta_path))  # dotted names: "sac.lr"
-    for key in ("fleet_size", POLICY, "seed", "total_steps"):
+    for key in ("n_uavs", POLICY, "seed", "total_steps"):
         if key not in config:
             raise ValueError(f"{meta_path} is malformed: its config has no {key!r}")
     eval_csv = path / "eval.csv"
@@ -179,7 +179,7 @@ def varying_fields(runs: Sequence[Run]) -> list[str]:
     keys = sorted({k for r in runs for k in r.config})
     out = []
     for k in keys:
-        if k in ("fleet_size", POLICY, *NOT_GROUPED):
+        if k in ("n_uavs", POLICY, *NOT_GROUPED):
             continue
         if len({json.dumps(r.config.get(k)) for r in runs}) > 1:
             out.append(k)
@@ -205,7 +205,7 @@ def summarize(runs: Sequence[Run]) -> dict[str, Any]:
     groups: dict[tuple, list[Run]] = {}
     for r in complete:
         key = (
-            r.config["fleet_size"],
+            r.config["n_uavs"],
             r.config[POLICY],
             *(_hashable(r.config.get(k)) for k in varying),
         )
@@ -216,7 +216,7 @@ def summarize(runs: Sequence[Run]) -> dict[str, Any]:
         finals = [r.final for r in members]
         group_docs.append(
             {
-                "fleet_size": key[0],
+                "n_uavs": key[0],
                 "policy": key[1],
                 "settings": {k: members[0].config.get(k) for k in varying},
                 "seeds": [r.config["seed"] for r in members],
@@ -235,7 +235,7 @@ def summarize(runs: Sequence[Run]) -> dict[str, Any]:
         "runs": [
             {
                 "path": str(r.path),
-                "fleet_size": r.config["fleet_size"],
+                "n_uavs": r.config["n_uavs"],
                 "policy": r.config[POLICY],
                 "seed": r.config["seed"],
                 **{k: r.config.get(k) for k in varying},
@@ -279,7 +279,7 @@ def markdown_table(doc: dict[str, Any]) -> str:
     lines = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
     for g in doc["groups"]:
         row = [
-            str(g["fleet_size"]),
+            str(g["n_uavs"]),
             g["policy"],
             *(_show(g["settings"][k]) for k in doc["varying"]),
             str(len(g["seeds"])),
@@ -308,7 +308,7 @@ def _curve_groups(
     for g in doc["groups"]:
         label = ", ".join([g["policy"], *(f"{k}={_show(v)}" for k, v in g["settings"].items())])
         label += f" ({len(g['seeds'])} seeds)"
-        by_fleet.setdefault(g["fleet_size"], []).append((label, [runs[p] for p in g["runs"]]))
+        by_fleet.setdefault(g["n_uavs"], []).append((label, [runs[p] for p in g["runs"]]))
     return by_fleet
 
 

@@ -34,14 +34,16 @@ from allocator.set_sac import CHECKPOINT_FORMAT as SET_FORMAT
 from allocator.set_sac import SetSACAgent
 from baselines.results_io import write_file
 
-TRAIN_FORMAT = "uav-fleet-rl/train-state/4"
-POLICY_FORMAT = "uav-fleet-rl/policy/3"
+TRAIN_FORMAT = "uav-fleet-rl/train-state/5"
+POLICY_FORMAT = "uav-fleet-rl/policy/4"
 OLD_FORMATS = {
     "uav-fleet-rl/train-state/1": TRAIN_FORMAT,
     "uav-fleet-rl/train-state/2": TRAIN_FORMAT,
     "uav-fleet-rl/train-state/3": TRAIN_FORMAT,
+    "uav-fleet-rl/train-state/4": TRAIN_FORMAT,
     "uav-fleet-rl/policy/1": POLICY_FORMAT,
     "uav-fleet-rl/policy/2": POLICY_FORMAT,
+    "uav-fleet-rl/policy/3": POLICY_FORMAT,
 }
 """Formats of earlier versions (their configs lack settings of this one, e.g. arch): refused by
 name."""

@@ -8,7 +8,7 @@ written under the field). ``train.py``'s options (``--sac.lr 1e-4``,
 ``--sac.entropy.initial-gap 1.0``) and the sweep's search spaces (``{"sac.lr": [1e-4, 3e-4]}``)
 both go through :func:`settings`, :func:`coerce` and :func:`from_flat`; an unknown name is an
 error that suggests the closest one. Fields whose metadata has ``"derived"`` (e.g. the feature
-config's fleet size, which is the run's ``fleet_size``) are filled by their owner and are not
+config's fleet size, which is the run's ``n_uavs``) are filled by their owner and are not
 settings.
 
 :func:`to_dict` / :func:`from_dict` write and read the nested dict saved in run directories and
@@ -31,6 +31,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from uav_fleet_env.kwargs import renamed_hint
 
 DERIVED = {"derived": True}
 """Field metadata of a value its owner fills in (not a setting of its own)."""
@@ -109,6 +111,7 @@ def unknown_setting(name: str, known: Mapping[str, Setting]) -> ValueError:
     """The error for a name that is not a setting, with the closest one(s)."""
     close = closest_settings(name, known)
     hint = f"; did you mean {' or '.join(map(repr, close))}?" if close else ""
+    hint = renamed_hint(name) or hint
     return ValueError(f"unknown setting {name!r}{hint}")
 
 
@@ -221,7 +224,8 @@ def from_dict(cls: type, tree: Any, where: str = "config") -> Any:
     unknown = [k for k in tree if k not in names]
     if missing or unknown:
         parts = [f"missing {', '.join(map(repr, missing))}"] if missing else []
-        parts += [f"unknown {', '.join(map(repr, unknown))}"] if unknown else []
+        named = [repr(k) + renamed_hint(k) for k in unknown]  # a retired name says its new one
+        parts += [f"unknown {', '.join(named)}"] if unknown else []
         raise ValueError(f"{where} ({cls.__name__}) has {'; '.join(parts)}")
     docs = field_docs(cls)
     values: dict[str, Any] = {}
@@ -268,7 +272,7 @@ def console_prog(default: str) -> str:
 def add_config_arguments(
     parser: argparse.ArgumentParser, cls: type, exclude: tuple[str, ...] = ()
 ) -> None:
-    """An option per setting of ``cls`` (``--fleet-size``, ``--sac.lr``, ...), grouped by
+    """An option per setting of ``cls`` (``--n-uavs``, ``--sac.lr``, ...), grouped by
     section, each with its field's docstring and its default stated once; ``exclude``: settings
     given no option (the caller's own flag takes the name). Options not given are absent from
     the namespace (:func:`given_settings`)."""

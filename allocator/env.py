@@ -106,23 +106,23 @@ class AllocatorEnv:
         self.features.load_state_dict(state["features"])
 
 
-def slot_counts(fleet_sizes: tuple[int, ...] | list[int], num_envs: int) -> list[int]:
-    """Fleet slots per size: ``num_envs`` split as evenly as possible over ``fleet_sizes``, the
+def slot_counts(n_uavs_list: tuple[int, ...] | list[int], num_envs: int) -> list[int]:
+    """Fleet slots per size: ``num_envs`` split as evenly as possible over ``n_uavs_list``, the
     first sizes taking the remainder; a ``ValueError`` names a split that cannot be made."""
-    if not fleet_sizes or min(fleet_sizes) < 1:
-        raise ValueError(f"fleet_sizes must be non-empty, each >= 1, got {fleet_sizes}")
-    if num_envs < len(fleet_sizes):
+    if not n_uavs_list or min(n_uavs_list) < 1:
+        raise ValueError(f"n_uavs_list must be non-empty, each >= 1, got {n_uavs_list}")
+    if num_envs < len(n_uavs_list):
         raise ValueError(
-            f"num_envs={num_envs} cannot give each of the {len(fleet_sizes)} fleet sizes a slot"
+            f"num_envs={num_envs} cannot give each of the {len(n_uavs_list)} fleet sizes a slot"
         )
-    base, extra = divmod(num_envs, len(fleet_sizes))
-    return [base + (i < extra) for i in range(len(fleet_sizes))]
+    base, extra = divmod(num_envs, len(n_uavs_list))
+    return [base + (i < extra) for i in range(len(n_uavs_list))]
 
 
 class SetAllocatorEnv:
     """Fleets of several sizes at once, seen one row per UAV (the set allocator's view).
 
-    The ``num_envs`` fleet slots are split as evenly as possible over ``fleet_sizes`` (the first
+    The ``num_envs`` fleet slots are split as evenly as possible over ``n_uavs_list`` (the first
     sizes get the remainder), one :class:`AllocatorEnv` per size. Observations are
     ``(B, N_max, uav_dim)`` (``allocator.features.uav_features``) with the rows past a fleet's
     size all zero, their up flag included; actions are ``(B, N_max)`` with zero past the size.
@@ -130,15 +130,15 @@ class SetAllocatorEnv:
     """
 
     def __init__(
-        self, features: FeatureConfig, fleet_sizes: tuple[int, ...], num_envs: int,
+        self, features: FeatureConfig, n_uavs_list: tuple[int, ...], num_envs: int,
         max_cycles: int, next_seeds: SeedSource,
     ) -> None:  # fmt: skip
-        counts = slot_counts(fleet_sizes, num_envs)
-        self.fleet_sizes = tuple(fleet_sizes)
-        self.n_max = max(fleet_sizes)
+        counts = slot_counts(n_uavs_list, num_envs)
+        self.n_uavs_list = tuple(n_uavs_list)
+        self.n_max = max(n_uavs_list)
         self.groups = [
             AllocatorEnv(features.for_fleet(n), count, max_cycles, next_seeds)
-            for n, count in zip(fleet_sizes, counts, strict=True)
+            for n, count in zip(n_uavs_list, counts, strict=True)
         ]
         self.uav_dim = features.uav_dim
         self._starts = np.cumsum([0, *counts])
@@ -150,7 +150,7 @@ class SetAllocatorEnv:
     @property
     def sizes(self) -> np.ndarray:
         """(B,) the fleet size of each slot."""
-        return np.repeat(self.fleet_sizes, np.diff(self._starts))
+        return np.repeat(self.n_uavs_list, np.diff(self._starts))
 
     def _view(self, g: int, flat: np.ndarray, prior: np.ndarray | None) -> np.ndarray:
         config = self.groups[g].features.config

@@ -2,7 +2,7 @@
 
     python -m allocator.evaluate allocator/pretrained/uav_fleet_v0-n4.pt --episodes 1000 \\
         --seed 0 --out results/allocator-n4.json
-    python -m allocator.evaluate runs/set-s0/best.pt --fleet-size 16 --out results/set-n16.json
+    python -m allocator.evaluate runs/set-s0/best.pt --n-uavs 16 --out results/set-n16.json
 
 Writes the harness's JSON format (``baselines.evaluate``) with each checkpoint as a policy
 (``allocator`` for one; ``--names`` for several, e.g. to compare policy families), and prints
@@ -104,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
         help="root seed of the episode seeds, >= 0 (default: %(default)s)",
     )
     parser.add_argument(
-        "--fleet-size",
+        "--n-uavs",
         type=int,
         help="fly the allocators at this fleet size (an arch 'set' checkpoint flies any; a "
         "fixed-size one only its own; default: the checkpoint's)",
@@ -114,17 +114,15 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
-    if args.fleet_size is not None and args.fleet_size < 2:
-        parser.error(
-            f"--fleet-size must be >= 2 (one UAV has nothing to allocate), got {args.fleet_size}"
-        )
+    if args.n_uavs is not None and args.n_uavs < 2:
+        parser.error(f"--n-uavs must be >= 2 (one UAV has nothing to allocate), got {args.n_uavs}")
     largest = largest_fleet(args.episodes)
-    if args.fleet_size is not None and args.fleet_size > largest:
+    if args.n_uavs is not None and args.n_uavs > largest:
         parser.error(
-            f"--fleet-size must be at most {largest} (the harness steps "
+            f"--n-uavs must be at most {largest} (the harness steps "
             f"{min(args.episodes, DEFAULT_BATCH_SIZE)} fleets at once, within the simulator's "
             f"{MAX_BATCH_BYTES / 2**30:g} GiB per batch and {MAX_FLEET_BYTES / 2**30:g} GiB per "
-            f"fleet), got {args.fleet_size}"
+            f"fleet), got {args.n_uavs}"
         )
     if args.seed < 0:  # np.random.SeedSequence takes non-negative integers only
         parser.error(f"--seed must be >= 0, got {args.seed}")
@@ -150,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     allocators: dict[str, AllocatorPolicy] = {}
     for name, path in zip(names, args.checkpoints, strict=True):
         try:
-            allocators[name] = AllocatorPolicy.from_checkpoint(file_of(path), args.fleet_size)
+            allocators[name] = AllocatorPolicy.from_checkpoint(file_of(path), args.n_uavs)
         except (FileNotFoundError, ValueError) as err:
             parser.error(str(err))
         if allocators[name].maintenance:
@@ -163,15 +161,15 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(
             f"checkpoints are for different fleets (fleet size, max distance): {sorted(setups)}"
         )
-    ((fleet_size, max_distance),) = setups
+    ((n_uavs, max_distance),) = setups
 
     t0 = time.perf_counter()
     policies = {**allocators, **make_policies(DEFAULT_POLICIES)}
-    result = evaluate(policies, fleet_size=fleet_size, max_distance=max_distance,
+    result = evaluate(policies, n_uavs=n_uavs, max_distance=max_distance,
                       episodes=args.episodes, seed=args.seed)  # fmt: skip
     doc: dict[str, Any] = {
         "config": {
-            "fleet_sizes": [fleet_size],
+            "n_uavs_list": [n_uavs],
             "max_distances": [max_distance],
             "episodes": args.episodes,
             "seed": args.seed,

@@ -62,7 +62,7 @@ class FeatureConfig:
     """How observations are built and actions read (saved, every field, with each checkpoint).
 
     ``n_uavs`` and ``max_distance`` describe the fleet the features are for; in a training run
-    they are the run's ``fleet_size`` and ``max_distance`` (``TrainConfig`` fills them)."""
+    they are the run's ``n_uavs`` and ``max_distance`` (``TrainConfig`` fills them)."""
 
     n_uavs: int | None = field(default=None, metadata=DERIVED)
     """Fleet size N (required before features are built)."""

@@ -82,7 +82,7 @@ def check_scenario(trained: str, flown: MaintenanceParams) -> None:
         mine, theirs = getattr(params, field.name), getattr(flown, field.name)
         if mine == theirs:
             continue
-        seen = field.name in ("horizon", "hangar_slots") or (
+        seen = field.name in ("max_cycles", "hangar_slots") or (
             field.name == "maintenance_time" and (mine is None) != (theirs is None)
         )
         (read if seen else other).append(f"{field.name}: checkpoint {mine!r}, env {theirs!r}")
@@ -130,7 +130,7 @@ class MaintainedRows:
         flat = np.concatenate([state, extra.astype(np.float32)], axis=1)
         rows = uav_features(flat, self.config, None, obs.up)
         params = obs.sim.params
-        time_left = 1.0 - obs.missions_elapsed / params.horizon
+        time_left = 1.0 - obs.missions_elapsed / params.max_cycles
         # no slot a request could take where the scenario has no preventive maintenance
         free = obs.free_slots / max(obs.sim.hangar_capacity, 1) * params.preventive
         return maintenance_rows(rows, missions_left(remaining, obs), time_left, free)
@@ -167,7 +167,7 @@ def act_on_up(act: Callable[[np.ndarray], np.ndarray], obs: np.ndarray, width: i
 
 
 class MaintainedSetAllocatorEnv:
-    """``num_envs`` ``uav_fleet_v1`` fleets over ``fleet_sizes`` (one batched simulator per
+    """``num_envs`` ``uav_fleet_v1`` fleets over ``n_uavs_list`` (one batched simulator per
     size, slots split as :class:`~allocator.env.SetAllocatorEnv`'s), seen as padded set rows.
 
     Every episode lasts the scenario's horizon, so all fleets end together and start again
@@ -183,20 +183,20 @@ class MaintainedSetAllocatorEnv:
     and a failure then looks cheaper than it is (a per-transition discount is not built)."""
 
     def __init__(
-        self, features: FeatureConfig, fleet_sizes: Sequence[int], num_envs: int,
+        self, features: FeatureConfig, n_uavs_list: Sequence[int], num_envs: int,
         params: MaintenanceParams, next_seeds: SeedSource,
     ) -> None:  # fmt: skip
-        self.counts = slot_counts(list(fleet_sizes), num_envs)
+        self.counts = slot_counts(list(n_uavs_list), num_envs)
         if params.repair_time is None:
             raise ValueError(
                 "training needs a scenario whose fleets are repaired (one of "
                 f"{TRAINABLE_SCENARIOS}): in attrition each episode ends at its own mission"
             )
-        self.fleet_sizes = tuple(int(n) for n in fleet_sizes)
-        self.n_max = max(self.fleet_sizes)
+        self.n_uavs_list = tuple(int(n) for n in n_uavs_list)
+        self.n_max = max(self.n_uavs_list)
         self.params = params
-        self.sims = [MaintainedFleets(n, params) for n in self.fleet_sizes]
-        self.rows = [MaintainedRows(features.for_fleet(n)) for n in self.fleet_sizes]
+        self.sims = [MaintainedFleets(n, params) for n in self.n_uavs_list]
+        self.rows = [MaintainedRows(features.for_fleet(n)) for n in self.n_uavs_list]
         self._next_seeds = next_seeds
         self._starts = np.cumsum([0, *self.counts])
         self._obs: list[AvailabilityObservation] = []
@@ -304,7 +304,7 @@ class MaintainedSetAllocatorEnv:
         if any(sim.missions_elapsed.any() for sim in self.sims):
             raise ValueError(
                 "uav_fleet_v1 fleets are checkpointed at the start of their episodes only: "
-                f"checkpoint_every must be a multiple of the horizon ({self.params.horizon})"
+                f"checkpoint_every must be a multiple of the horizon ({self.params.max_cycles})"
             )
         return {
             "seeds": [[[int(s.entropy), list(s.spawn_key)] for s in g] for g in self._seeds]  # type: ignore[arg-type]
@@ -369,14 +369,14 @@ class MaintenanceHeadPolicy(FleetPolicy):
 
 def paired_v1_evaluation(
     agent: SetSACAgent, features: FeatureConfig, params: MaintenanceParams,
-    fleet_sizes: Sequence[int], episodes: int, seed: int,
+    n_uavs_list: Sequence[int], episodes: int, seed: int,
 ) -> dict[str, float]:  # fmt: skip
     """The agent against :data:`REFERENCE_POLICY` on the same episodes at each fleet size:
     ``allocator_return_mean`` (over sizes), and per size its mean return and the paired
     difference with its 95 % CI."""
     out: dict[str, float] = {}
     means = []
-    for n in fleet_sizes:
+    for n in n_uavs_list:
         policy = MaintenanceHeadPolicy(agent, features.for_fleet(n))
         runs = evaluate_availability(
             {"allocator": policy, REFERENCE_POLICY: make_fleet_policy(REFERENCE_POLICY)},

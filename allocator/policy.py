@@ -86,9 +86,7 @@ class AllocatorPolicy(Policy):
         self._fresh = True  # the feature memory starts from the first observed healths
 
     @classmethod
-    def from_checkpoint(
-        cls, path: str | os.PathLike, fleet_size: int | None = None
-    ) -> AllocatorPolicy:
+    def from_checkpoint(cls, path: str | os.PathLike, n_uavs: int | None = None) -> AllocatorPolicy:
         from allocator import pretrained
         from allocator.checkpoint import load_policy
 
@@ -101,18 +99,18 @@ class AllocatorPolicy(Policy):
         agent, features, train_cfg = load_policy(path)
         v1 = isinstance(train_cfg, dict) and train_cfg.get("env") == "uav_fleet_v1"
         scenario = train_cfg.get("scenario") if v1 else None
-        if fleet_size is not None and fleet_size != features.n_uavs:
+        if n_uavs is not None and n_uavs != features.n_uavs:
             if not isinstance(agent, SetSACAgent):
                 raise ValueError(
                     f"checkpoint {path} is a fixed-size (arch mlp) allocator for a fleet of "
-                    f"{features.n_uavs} UAVs, not {fleet_size}; only an arch 'set' allocator "
+                    f"{features.n_uavs} UAVs, not {n_uavs}; only an arch 'set' allocator "
                     "flies any fleet size"
                 )
-            features = features.for_fleet(check_fleet_size(fleet_size))
+            features = features.for_fleet(check_n_uavs(n_uavs))
         return cls(agent, features, scenario=scenario)
 
     @classmethod
-    def from_pretrained(cls, name: str, fleet_size: int | None = None) -> AllocatorPolicy:
+    def from_pretrained(cls, name: str, n_uavs: int | None = None) -> AllocatorPolicy:
         """A pretrained allocator shipped with the package, by name (``"uav_fleet_v0-n4"``).
 
         ``allocator.pretrained.available()`` lists the names; an unknown one raises
@@ -121,7 +119,7 @@ class AllocatorPolicy(Policy):
         from allocator import pretrained
 
         with pretrained.checkpoint(name) as path:
-            return cls.from_checkpoint(path, fleet_size)
+            return cls.from_checkpoint(path, n_uavs)
 
     def resize(self, n_uavs: int) -> None:
         """Fly fleets of ``n_uavs`` from now on (a set allocator only; a fixed-size one refuses
@@ -133,7 +131,7 @@ class AllocatorPolicy(Policy):
                 f"allocator trained for {self.n_uavs} UAVs (arch mlp, one fleet size) asked to "
                 f"fly {n_uavs}; an arch 'set' allocator flies any size"
             )
-        self.feature_config = self.feature_config.for_fleet(check_fleet_size(n_uavs))
+        self.feature_config = self.feature_config.for_fleet(check_n_uavs(n_uavs))
         self.features = FleetFeatures(self.feature_config)
         self.n_uavs = n_uavs
         self._fresh = True
@@ -173,7 +171,7 @@ class AllocatorPolicy(Policy):
         return alloc
 
 
-def check_fleet_size(n_uavs: int) -> int:
+def check_n_uavs(n_uavs: int) -> int:
     """``n_uavs`` if it is an integer >= 1, else a ``ValueError`` that says so."""
     if isinstance(n_uavs, bool) or not isinstance(n_uavs, int | np.integer) or n_uavs < 1:
         raise ValueError(f"a fleet needs at least one UAV: fleet size {n_uavs!r}")
@@ -182,24 +180,24 @@ def check_fleet_size(n_uavs: int) -> int:
 
 def paired_evaluation(
     agent: SACAgent | SetSACAgent, features: FeatureConfig, episodes: int, seed: int,
-    fleet_sizes: tuple[int, ...] | None = None,
+    n_uavs_list: tuple[int, ...] | None = None,
 ) -> dict:  # fmt: skip
     """The deterministic allocator against ``proportional`` on the same episodes (harness).
 
-    With several ``fleet_sizes`` (a set allocator), the same episodes' seeds at every size and
+    With several ``n_uavs_list`` (a set allocator), the same episodes' seeds at every size and
     each size's figures as ``n<N>_...`` columns; the unprefixed ones are the means over the
     sizes (the selection score of ``best.pt``)."""
     from baselines.harness import evaluate
     from baselines.registry import make_policy
 
-    sizes = fleet_sizes if fleet_sizes is not None else (features.size,)
+    sizes = n_uavs_list if n_uavs_list is not None else (features.size,)
     out: dict[str, float] = {}
     per_size = []
     for n in sizes:
         result = evaluate(
             {"allocator": AllocatorPolicy(agent, features.for_fleet(n)),
              "proportional": make_policy("proportional")},
-            fleet_size=n, max_distance=features.fleet[1], episodes=episodes, seed=seed,
+            n_uavs=n, max_distance=features.fleet[1], episodes=episodes, seed=seed,
         )  # fmt: skip
         mine, theirs = result.summary("allocator"), result.summary("proportional")
         diff = result.paired("allocator", "proportional")

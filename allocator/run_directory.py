@@ -25,7 +25,7 @@ import numpy as np
 import uav_fleet_env
 from baselines.results_io import write_file
 
-RUN_FORMAT = "uav-fleet-rl/run/4"
+RUN_FORMAT = "uav-fleet-rl/run/5"
 """``config.json``'s format: the resolved ``TrainConfig`` as a nested dict, every field."""
 
 
@@ -371,7 +371,7 @@ class RunDirectory:
 
         episodes = self.path / "episodes.csv"
         if episodes.exists():
-            title = f"N = {self.config['fleet_size']}, {self.config['sac']['policy']}"
+            title = f"N = {self.config['n_uavs']}, {self.config['sac']['policy']}"
             column = "return" if self.config["env"] == "uav_fleet_v1" else "missions"
             training_curve([episodes], self.path / "training_curve.png", title=title, column=column)
 

@@ -1,7 +1,7 @@
 """Sweeps of the allocator's training over seeds, fleet sizes, policies and hyperparameters on Ray
 Tune: each trial is one ``allocator.train`` run.
 
-    python -m allocator.sweep --seeds 0 1 2 --fleet-sizes 2 4 \\
+    python -m allocator.sweep --seeds 0 1 2 --n-uavs-list 2 4 \\
         --policies dirichlet gaussian-softmax logistic-normal --total-steps 30000 --out sweeps/main
     python -m allocator.sweep --spec sweeps/gap.yaml --out sweeps/gap
     python -m allocator.sweep --out sweeps/main                 # continue a stopped sweep
@@ -15,7 +15,7 @@ the same, and the command-line options override it::
 
     grid:                       # lists of values; the trials are their cartesian product
       seed: [0, 1, 2]
-      fleet_size: [2, 4]
+      n_uavs: [2, 4]
       sac.policy: [dirichlet, gaussian-softmax]
       sac.entropy.initial_gap: [0.25, 0.5]
     fixed:                      # the same in every trial
@@ -207,7 +207,7 @@ def trial_dirname(trial: Any) -> str:
     """``n<N>-<policy>-s<seed>-<trial id>``: readable, unique."""
     c = trial.config
     defaults = TrainConfig()
-    n, policy = c.get("fleet_size", defaults.fleet_size), c.get("sac.policy", defaults.sac.policy)
+    n, policy = c.get("n_uavs", defaults.n_uavs), c.get("sac.policy", defaults.sac.policy)
     return f"n{n}-{policy}-s{c.get('seed', defaults.seed)}-{trial.trial_id}"
 
 
@@ -324,8 +324,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--spec", type=Path, help="YAML or JSON search space (see the docstring)")
     parser.add_argument("--seeds", type=int, nargs="+", help="grid axis: seed")
     parser.add_argument(
-        "--fleet-sizes", dest="fleet_size_axis", type=int, nargs="+",
-        help="grid axis: fleet_size (the set arch's fleet_sizes setting: --grid or the spec)",
+        "--n-uavs-list", dest="n_uavs_axis", type=int, nargs="+",
+        help="grid axis: n_uavs (the set arch's n_uavs_list setting: --grid or the spec)",
     )  # fmt: skip
     parser.add_argument("--policies", nargs="+", help="grid axis: sac.policy")
     parser.add_argument(
@@ -357,7 +357,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--dry-run", action="store_true", help="print the trials and exit (needs no Ray)"
     )
     # fixed TrainConfig settings (the same in every trial), as train.py takes them
-    add_config_arguments(parser, TrainConfig, exclude=("fleet_sizes",))
+    add_config_arguments(parser, TrainConfig, exclude=("n_uavs_list",))
     return parser
 
 
@@ -365,7 +365,7 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec | None:
     """The spec file (if any) overridden by the command line; None when nothing was given."""
     given_fixed = {n: getattr(args, n) for n in FIELD_NAMES if hasattr(args, n)}
     axes: dict[str, list[Any]] = {}
-    axes_flags = (("seeds", "seed"), ("fleet_size_axis", "fleet_size"), ("policies", "sac.policy"))
+    axes_flags = (("seeds", "seed"), ("n_uavs_axis", "n_uavs"), ("policies", "sac.policy"))
     for flag, name in axes_flags:
         if getattr(args, flag):
             axes[name] = list(getattr(args, flag))

@@ -16,7 +16,7 @@ import uav_fleet_env
 from allocator.sweep_spec import SweepError, SweepSpec
 from baselines.results_io import write_file
 
-SWEEP_FORMAT = "uav-fleet-rl/sweep/1"
+SWEEP_FORMAT = "uav-fleet-rl/sweep/2"
 """Layout of a sweep directory; a directory with another format is refused, not guessed at."""
 MARKER = "uav_sweep.json"
 """The version marker (format, versions, search space, command) in every sweep directory."""
@@ -71,7 +71,7 @@ def prepare_directory(
     if spec is None:
         raise SweepError(
             f"{out} holds no sweep to continue; give a search space "
-            "(--spec, --seeds, --fleet-sizes, --policies, --grid)"
+            "(--spec, --seeds, --n-uavs-list, --policies, --grid)"
         )
     out.mkdir(parents=True, exist_ok=True)
     meta = {

@@ -11,10 +11,10 @@ same spec comes from a YAML or JSON file (:func:`load_spec_file`), from ``--grid
 options (:func:`parse_grid`) or from a dict (:meth:`SweepSpec.from_dict`); ``allocator.sweep``
 runs it on Ray Tune (its docstring has an example file).
 
->>> spec = SweepSpec.from_dict({"grid": {"seed": [0, 1], "fleet_size": [2, 4]},
+>>> spec = SweepSpec.from_dict({"grid": {"seed": [0, 1], "n_uavs": [2, 4]},
 ...                             "fixed": {"total_steps": 3e4}})
 >>> spec.check_trials(), next(spec.grid_points())
-(4, {'total_steps': 30000, 'seed': 0, 'fleet_size': 2})
+(4, {'total_steps': 30000, 'seed': 0, 'n_uavs': 2})
 """
 
 from __future__ import annotations

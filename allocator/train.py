@@ -1,11 +1,11 @@
 """Train the centralized SAC allocator on the UAV fleet.
 
-    python allocator/train.py --fleet-size 4 --sac.policy dirichlet --seed 0 --total-steps 10000 \\
+    python allocator/train.py --n-uavs 4 --sac.policy dirichlet --seed 0 --total-steps 10000 \\
         --out runs/n4-dirichlet-s0
     python allocator/train.py --resume runs/n4-dirichlet-s0      # continue exactly
-    python allocator/train.py --arch set --fleet-sizes 4 8 12 --features.action direct \\
+    python allocator/train.py --arch set --n-uavs-list 4 8 12 --features.action direct \\
         --out runs/set-s0       # one policy for every fleet size (docs/set_allocator.md)
-    python allocator/train.py --env uav_fleet_v1 --arch set --fleet-sizes 4 8 12 \\
+    python allocator/train.py --env uav_fleet_v1 --arch set --n-uavs-list 4 8 12 \\
         --features.action direct --total-steps 9000 --checkpoint-every 3000 \\
         --out runs/v1-s0        # shares and maintenance requests, learned together
 
@@ -131,16 +131,16 @@ class TrainConfig:
     request_entropy: float = DEFAULT_REQUEST_ENTROPY
     """uav_fleet_v1: target entropy of the maintenance requests per UAV up (nats, in (0, log 2));
     the requests have their own temperature (hybrid SAC). Unused on uav_fleet_v0."""
-    fleet_size: int = 4
-    """Number of UAVs N (the allocation has N entries); with arch set and fleet_sizes given,
+    n_uavs: int = 4
+    """Number of UAVs N (the allocation has N entries); with arch set and n_uavs_list given,
     the largest of them (derived)."""
     arch: str = "mlp"
     """Networks: 'mlp', the paper's, on a flat vector of one fleet size; 'set', one
     permutation-equivariant policy for any fleet size (allocator.set_sac), trained on
-    fleet_sizes at once."""
-    fleet_sizes: tuple[int, ...] | None = None
+    n_uavs_list at once."""
+    n_uavs_list: tuple[int, ...] | None = None
     """Fleet sizes trained on at once (arch set): the num_envs fleet slots are split evenly
-    over them. Default: fleet_size alone."""
+    over them. Default: n_uavs alone."""
     seed: int = 0
     """Root seed: networks, sampling, replay, warm-up and training episodes all derive from it."""
     total_steps: int = 10_000
@@ -200,10 +200,10 @@ class TrainConfig:
         scale = self.reward_scale
         if scale is None and _finite_number(self.max_distance) and self.max_distance > 0:
             scale = 2.0 / self.max_distance  # 0 is refused by validate, never replaced
-        sizes = self.fleet_sizes if self.fleet_sizes is not None else (self.fleet_size,)
+        sizes = self.n_uavs_list if self.n_uavs_list is not None else (self.n_uavs,)
         resolved = dataclasses.replace(
-            self, reward_scale=scale, fleet_sizes=tuple(sizes),
-            fleet_size=max(sizes) if self.arch == "set" and sizes else self.fleet_size,
+            self, reward_scale=scale, n_uavs_list=tuple(sizes),
+            n_uavs=max(sizes) if self.arch == "set" and sizes else self.n_uavs,
         )  # fmt: skip
         return dataclasses.replace(
             resolved, sac=resolved.sac_config(), features=resolved.feature_config()
@@ -216,7 +216,7 @@ class TrainConfig:
             coerce(setting, value)  # the type: a bool is no integer, a string no number
             if isinstance(value, float) and not math.isfinite(value):
                 raise ValueError(f"{name} must be a finite number, got {value!r}")
-        for name in ("fleet_size", "total_steps", "num_envs", "updates_per_step", "eval_every",
+        for name in ("n_uavs", "total_steps", "num_envs", "updates_per_step", "eval_every",
                      "eval_episodes", "checkpoint_every", "log_every", "max_cycles",
                      "torch_threads"):  # fmt: skip
             if getattr(self, name) < 1:
@@ -230,31 +230,31 @@ class TrainConfig:
             raise ValueError(f"max_distance: {err}") from None
         if self.reward_scale is not None and not self.reward_scale > 0:
             raise ValueError(f"reward_scale must be > 0, got {self.reward_scale}")
-        if self.fleet_size < 2:
-            raise ValueError("fleet_size must be >= 2: one UAV has nothing to allocate")
+        if self.n_uavs < 2:
+            raise ValueError("n_uavs must be >= 2: one UAV has nothing to allocate")
         if self.arch not in ARCHES:
             raise ValueError(f"arch {self.arch!r} is not one of {ARCHES}")
         if self.env not in ENVS:
             raise ValueError(f"env {self.env!r} is not one of {ENVS}")
         if self.env == "uav_fleet_v1":
             self._validate_v1()
-        sizes = self.fleet_sizes
+        sizes = self.n_uavs_list
         if sizes is not None:
             if not sizes or min(sizes) < 2 or len(set(sizes)) != len(sizes):
                 raise ValueError(
-                    f"fleet_sizes must be distinct sizes >= 2 (one UAV has nothing to "
+                    f"n_uavs_list must be distinct sizes >= 2 (one UAV has nothing to "
                     f"allocate), got {list(sizes)}"
                 )
-            if self.arch == "mlp" and tuple(sizes) != (self.fleet_size,):
+            if self.arch == "mlp" and tuple(sizes) != (self.n_uavs,):
                 raise ValueError(
-                    f"fleet_sizes={list(sizes)} needs arch 'set': an MLP flies one fleet size "
-                    f"(fleet_size={self.fleet_size}); pass --arch set"
+                    f"n_uavs_list={list(sizes)} needs arch 'set': an MLP flies one fleet size "
+                    f"(n_uavs={self.n_uavs}); pass --arch set"
                 )
             if self.num_envs < len(sizes):
                 raise ValueError(f"num_envs={self.num_envs} is fewer than the fleet sizes")
         if self.arch == "set":
             self._validate_set()
-        for name, run_value in (("n_uavs", self.fleet_size), ("max_distance", self.max_distance)):
+        for name, run_value in (("n_uavs", self.n_uavs), ("max_distance", self.max_distance)):
             value = getattr(self.features, name)
             if value is not None and value != run_value:
                 raise ValueError(f"features.{name}={value} is not the run's {run_value}")
@@ -284,12 +284,12 @@ class TrainConfig:
             )
         features = self.feature_config()  # validates the feature kind
         if self.arch == "mlp":
-            check_network_size(features.obs_dim, self.fleet_size, sac)
-            check_buffer_memory(sac.buffer_size, features.obs_dim, self.fleet_size)
+            check_network_size(features.obs_dim, self.n_uavs, sac)
+            check_buffer_memory(sac.buffer_size, features.obs_dim, self.n_uavs)
         else:
             v1 = self.env == "uav_fleet_v1"
-            check_buffer_memory(sac.buffer_size, self.uav_dim() * self.fleet_size,
-                                self.fleet_size * (1 + v1))  # fmt: skip
+            check_buffer_memory(sac.buffer_size, self.uav_dim() * self.n_uavs,
+                                self.n_uavs * (1 + v1))  # fmt: skip
 
     def uav_dim(self) -> int:
         """Entries of a set row (uav_fleet_v1's rows have its maintenance columns too)."""
@@ -322,11 +322,11 @@ class TrainConfig:
             raise ValueError(
                 f"request_entropy must be in (0, log 2) nats per UAV, got {self.request_entropy}"
             )
-        horizon = self.v1_params().horizon
+        horizon = self.v1_params().max_cycles
         for name in ("total_steps", "checkpoint_every"):
             if getattr(self, name) % horizon:
                 raise ValueError(
-                    f"{name}={getattr(self, name)} must be a multiple of the scenario's horizon "
+                    f"{name}={getattr(self, name)} must be a multiple of the scenario's max_cycles "
                     f"({horizon}): uav_fleet_v1 fleets are checkpointed between episodes"
                 )
 
@@ -356,9 +356,7 @@ class TrainConfig:
         symmetric = self.sac.symmetric_start
         hidden = self.sac.hidden_sizes
         if hidden is None:
-            hidden = (
-                DEFAULT_SET_HIDDEN if self.arch == "set" else self.sac.hidden_for(self.fleet_size)
-            )
+            hidden = DEFAULT_SET_HIDDEN if self.arch == "set" else self.sac.hidden_for(self.n_uavs)
         return dataclasses.replace(
             self.sac,
             hidden_sizes=hidden,
@@ -368,7 +366,7 @@ class TrainConfig:
     def feature_config(self) -> FeatureConfig:
         """The features for this run's fleet."""
         return dataclasses.replace(
-            self.features, n_uavs=self.fleet_size, max_distance=self.max_distance
+            self.features, n_uavs=self.n_uavs, max_distance=self.max_distance
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -421,23 +419,23 @@ class Trainer:
         self.agent: SACAgent | SetSACAgent
         self.v1 = cfg.env == "uav_fleet_v1"
         if self.v1:
-            assert cfg.fleet_sizes is not None, "call TrainConfig.resolved() first"
+            assert cfg.n_uavs_list is not None, "call TrainConfig.resolved() first"
             self.envs = MaintainedSetAllocatorEnv(
-                features, cfg.fleet_sizes, cfg.num_envs, cfg.v1_params(), self._next_seeds
+                features, cfg.n_uavs_list, cfg.num_envs, cfg.v1_params(), self._next_seeds
             )
             self.agent = SetSACAgent(
-                cfg.uav_dim(), cfg.fleet_size, cfg.sac_config(), cfg.seed,
+                cfg.uav_dim(), cfg.n_uavs, cfg.sac_config(), cfg.seed,
                 maintenance={"target_entropy": cfg.request_entropy},
             )  # fmt: skip
         elif cfg.arch == "set":
-            assert cfg.fleet_sizes is not None, "call TrainConfig.resolved() first"
+            assert cfg.n_uavs_list is not None, "call TrainConfig.resolved() first"
             self.envs = SetAllocatorEnv(
-                features, cfg.fleet_sizes, cfg.num_envs, cfg.max_cycles, self._next_seeds
+                features, cfg.n_uavs_list, cfg.num_envs, cfg.max_cycles, self._next_seeds
             )
-            self.agent = SetSACAgent(features.uav_dim, cfg.fleet_size, cfg.sac_config(), cfg.seed)
+            self.agent = SetSACAgent(features.uav_dim, cfg.n_uavs, cfg.sac_config(), cfg.seed)
         else:
             self.envs = AllocatorEnv(features, cfg.num_envs, cfg.max_cycles, self._next_seeds)
-            self.agent = SACAgent(features.obs_dim, cfg.fleet_size, cfg.sac_config(), cfg.seed)
+            self.agent = SACAgent(features.obs_dim, cfg.n_uavs, cfg.sac_config(), cfg.seed)
         assert cfg.reward_scale is not None, "call TrainConfig.resolved() first"
         self.agent.scaling = Scaling(reward_scale=cfg.reward_scale)
         self.progress = Progress()
@@ -523,7 +521,7 @@ class Trainer:
             act = self._warmup_actions if warm else agent.act
             if isinstance(envs, MaintainedSetAllocatorEnv):
                 # fleets with every UAV down decide nothing; their transitions span the wait
-                action = act_on_up(act, obs, 2 * cfg.fleet_size)
+                action = act_on_up(act, obs, 2 * cfg.n_uavs)
                 t = envs.step(action)
                 o, a, r, nxt, term, trunc = envs.ready
                 if len(r):
@@ -571,8 +569,8 @@ class Trainer:
             return agent.act(obs)
         shares = obs[:, cfg.feature_config().shares_slice].astype(np.float64)
         if cfg.features.action == "residual":  # the uniform action already flies the shares
-            shares = np.full_like(shares, 1.0 / cfg.fleet_size)
-        alpha = cfg.warmup_concentration * cfg.fleet_size * shares + 1e-3
+            shares = np.full_like(shares, 1.0 / cfg.n_uavs)
+        alpha = cfg.warmup_concentration * cfg.n_uavs * shares + 1e-3
         g = agent.warmup_rng.gamma(alpha)
         return (g / g.sum(axis=1, keepdims=True)).astype(np.float32)
 
@@ -632,7 +630,7 @@ class Trainer:
         cfg, prog = self.cfg, self.progress
         result = paired_evaluation(
             self.agent, cfg.feature_config(), episodes=cfg.eval_episodes, seed=cfg.eval_seed,
-            fleet_sizes=cfg.fleet_sizes,
+            n_uavs_list=cfg.n_uavs_list,
         )  # fmt: skip
         learned = self._keep(result)
         if "diff_ci95_lo" in result:
@@ -641,7 +639,7 @@ class Trainer:
         else:  # several fleet sizes: each one's difference
             versus = (
                 "("
-                + ", ".join(f"n{n} {result[f'n{n}_diff_mean']:+.2f}" for n in cfg.fleet_sizes or ())
+                + ", ".join(f"n{n} {result[f'n{n}_diff_mean']:+.2f}" for n in cfg.n_uavs_list or ())
                 + ")"
             )
         tqdm_write(
@@ -668,16 +666,16 @@ class Trainer:
 
     def _evaluate_v1(self) -> None:
         cfg, prog = self.cfg, self.progress
-        assert isinstance(self.agent, SetSACAgent) and cfg.fleet_sizes is not None
+        assert isinstance(self.agent, SetSACAgent) and cfg.n_uavs_list is not None
         result = paired_v1_evaluation(
-            self.agent, cfg.feature_config(), cfg.v1_params(), cfg.fleet_sizes,
+            self.agent, cfg.feature_config(), cfg.v1_params(), cfg.n_uavs_list,
             cfg.eval_episodes, cfg.eval_seed,
         )  # fmt: skip
         learned = self._keep(result)
         versus = ", ".join(
             f"n{n} {result[f'n{n}_diff_mean']:+.0f} ({result[f'n{n}_maintenance_mean']:.1f} "
             f"visits, {result[f'n{n}_failures_mean']:.1f} failures)"
-            for n in cfg.fleet_sizes
+            for n in cfg.n_uavs_list
         )
         tqdm_write(
             f"step {prog.step}: allocator return {result['allocator_return_mean']:.0f} vs "
@@ -803,7 +801,7 @@ def resume(path: str | os.PathLike, total_steps: int | None = None) -> Path:
 
 def default_run_name(cfg: TrainConfig) -> str:
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    sizes = "n" + "-".join(map(str, cfg.fleet_sizes or (cfg.fleet_size,)))
+    sizes = "n" + "-".join(map(str, cfg.n_uavs_list or (cfg.n_uavs,)))
     arch = "-set" if cfg.arch == "set" else ""
     return f"runs/{cfg.env}-{sizes}{arch}-{cfg.sac.policy}-s{cfg.seed}-{stamp}"
 
@@ -830,8 +828,8 @@ def main(argv: list[str] | None = None) -> None:
     args = parse_config_args(parser, TrainConfig, argv)
     given = given_settings(TrainConfig, args)
     extra = sorted(k for k in given if k != "total_steps")
-    if "fleet_size" in given and "fleet_sizes" in given:
-        parser.error("give --fleet-size (one fleet) or --fleet-sizes (arch set: several), not both")
+    if "n_uavs" in given and "n_uavs_list" in given:
+        parser.error("give --n-uavs (one fleet) or --n-uavs-list (arch set: several), not both")
     if args.resume and (extra or args.out):
         parser.error(f"--resume takes only --total-steps; the run's config is fixed ({extra})")
     try:

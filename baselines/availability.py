@@ -638,10 +638,10 @@ def family(name: str) -> str:
 
 
 def availability_records(
-    results: Mapping[str, AvailabilityMetrics], fleet_size: int, scenario: str, max_distance: float
+    results: Mapping[str, AvailabilityMetrics], n_uavs: int, scenario: str, max_distance: float
 ) -> dict[str, list[dict[str, Any]]]:
     """``{"results": [...], "paired": [...]}`` of one configuration (every ordered pair)."""
-    key = {"fleet_size": fleet_size, "scenario": scenario, "max_distance": max_distance}
+    key = {"n_uavs": n_uavs, "scenario": scenario, "max_distance": max_distance}
     rows = []
     for row in summary_records(results):
         name = row.pop("policy")
@@ -669,7 +669,7 @@ def availability_document(args: Any, command: str) -> dict[str, Any]:
     params = scenario_params(args.scenario)
     t0 = time.perf_counter()
     out: dict[str, list[dict[str, Any]]] = {"results": [], "paired": []}
-    for n in args.fleet_sizes:
+    for n in args.n_uavs_list:
         for d in args.max_distances:
             res = evaluate_availability(
                 args.policies,
@@ -688,7 +688,7 @@ def availability_document(args: Any, command: str) -> dict[str, Any]:
             "env": "uav_fleet_v1",
             "scenario": args.scenario,
             "scenario_params": dataclasses.asdict(params),
-            "fleet_sizes": list(args.fleet_sizes),
+            "n_uavs_list": list(args.n_uavs_list),
             "max_distances": list(args.max_distances),
             "episodes": args.episodes,
             "seed": args.seed,
@@ -713,7 +713,7 @@ def availability_table(doc: Mapping[str, Any]) -> str:
             if np.isfinite(lo)
             else f"{r['ret_mean']:.0f}"
         )
-        rows.setdefault((r["fleet_size"], r["max_distance"]), {})[r["policy"]] = cell
+        rows.setdefault((r["n_uavs"], r["max_distance"]), {})[r["policy"]] = cell
         if r["policy"] not in fams:
             fams.append(r["policy"])
     head = ["fleet", "max distance", *fams]

@@ -1,10 +1,10 @@
 """Command line: paired evaluation of the baselines over fleet sizes and mission distances.
 
-    python -m baselines.evaluate --fleet-sizes 4 8 12 --max-distances 200 100 \\
+    python -m baselines.evaluate --n-uavs-list 4 8 12 --max-distances 200 100 \\
         --episodes 1000 --seed 0 --out results/baselines.json [--policies ...] [--overwrite]
         [--plots DIR]
     python -m baselines.evaluate --env uav_fleet_v1 --scenario maintenance \\
-        --fleet-sizes 4 8 12 --episodes 1000 --seed 0 --out results/baselines-v1-maintenance.json
+        --n-uavs-list 4 8 12 --episodes 1000 --seed 0 --out results/baselines-v1-maintenance.json
 
 Writes one JSON file: ``config``, ``version`` (``uav_fleet_env.__version__``), ``command``, and
 ``results`` (one record per fleet size x max distance x policy: ``missions_mean``,
@@ -36,7 +36,7 @@ from typing import Any
 
 import uav_fleet_env
 
-from .harness import DEFAULT_MAX_MISSIONS, EvaluationResult, evaluate
+from .harness import DEFAULT_MAX_CYCLES, EvaluationResult, evaluate
 from .registry import DEFAULT_POLICIES, POLICIES, make_policies
 from .results_io import output_problem, write_file
 
@@ -97,7 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="uav_fleet_v1 only: attrition, repair or maintenance (default: maintenance)",
     )
-    p.add_argument("--fleet-sizes", type=_positive_int, nargs="+", default=[4, 8, 12],
+    p.add_argument("--n-uavs-list", type=_positive_int, nargs="+", default=[4, 8, 12],
                    help="UAVs per fleet, one evaluation each (default: 4 8 12)")  # fmt: skip
     p.add_argument(
         "--max-distances",
@@ -125,11 +125,11 @@ def build_parser() -> argparse.ArgumentParser:
         "scenario's tuned set, baselines.availability)",
     )
     p.add_argument(
-        "--max-missions",
+        "--max-cycles",
         type=_positive_int,
         default=None,
         help=f"uav_fleet_v0: truncate episodes after this many missions (default: "
-        f"{DEFAULT_MAX_MISSIONS}); uav_fleet_v1 episodes end at the scenario's horizon",
+        f"{DEFAULT_MAX_CYCLES}); uav_fleet_v1 episodes end at the scenario's horizon",
     )
     p.add_argument("--out", type=Path, required=True, help="JSON file to write")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
@@ -144,7 +144,7 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
             parser.error("--scenario is for --env uav_fleet_v1 (uav_fleet_v0 has no scenarios)")
         args.max_distances = args.max_distances or [200.0, 100.0]
         args.policies = args.policies or list(DEFAULT_POLICIES)
-        args.max_missions = args.max_missions or DEFAULT_MAX_MISSIONS
+        args.max_cycles = args.max_cycles or DEFAULT_MAX_CYCLES
         unknown = [n for n in args.policies if n not in POLICIES]
         if unknown:
             parser.error(f"unknown policy name(s) {unknown}; known: {sorted(POLICIES)}")
@@ -162,8 +162,8 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
         except (ValueError, TypeError) as err:
             parser.error(str(err))
         args.max_distances = args.max_distances or [200.0]
-        if args.max_missions is not None:
-            parser.error("--max-missions is for uav_fleet_v0 (a v1 episode lasts its horizon)")
+        if args.max_cycles is not None:
+            parser.error("--max-cycles is for uav_fleet_v0 (a v1 episode lasts its horizon)")
         if args.plots is not None:
             parser.error("--plots is for uav_fleet_v0 (notebooks/availability_comparison.ipynb "
                          "plots uav_fleet_v1)")  # fmt: skip
@@ -193,7 +193,7 @@ def run(args: argparse.Namespace, command: str) -> tuple[dict[str, Any], list[Ev
 
         return availability_document(args, command), []
 
-    configs = [(n, d) for n in args.fleet_sizes for d in args.max_distances]
+    configs = [(n, d) for n in args.n_uavs_list for d in args.max_distances]
     total = len(configs) * len(args.policies) * args.episodes
     results: list[EvaluationResult] = []
     t0 = time.perf_counter()
@@ -203,11 +203,11 @@ def run(args: argparse.Namespace, command: str) -> tuple[dict[str, Any], list[Ev
             results.append(
                 evaluate(
                     make_policies(args.policies),
-                    fleet_size=n,
+                    n_uavs=n,
                     max_distance=d,
                     episodes=args.episodes,
                     seed=args.seed,
-                    max_missions=args.max_missions,
+                    max_cycles=args.max_cycles,
                     progress=bar.update,
                 )
             )
@@ -219,12 +219,12 @@ def document(
 ) -> dict[str, Any]:
     return {
         "config": {
-            "fleet_sizes": list(args.fleet_sizes),
+            "n_uavs_list": list(args.n_uavs_list),
             "max_distances": list(args.max_distances),
             "episodes": args.episodes,
             "seed": args.seed,
             "policies": list(args.policies),
-            "max_missions": args.max_missions,
+            "max_cycles": args.max_cycles,
             "missions": "successful missions; the paper's count (adds the failing one) is "
             "missions_paper_*",
         },
@@ -253,10 +253,10 @@ def markdown_table(doc: dict[str, Any], key_pairs: Sequence[tuple[str, str]] = (
     for r in doc["results"]:
         lo, hi = r["missions_ci95"]
         cell = f"{r['missions_mean']:.1f}" + ("" if lo is None else f" ± {(hi - lo) / 2:.1f}")
-        rows.setdefault((r["fleet_size"], r["max_distance"]), {})[r["policy"]] = cell
+        rows.setdefault((r["n_uavs"], r["max_distance"]), {})[r["policy"]] = cell
         if r["policy"] not in policies:
             policies.append(r["policy"])
-    diffs = {(p["fleet_size"], p["max_distance"], p["policy"], p["vs"]): p for p in doc["paired"]}
+    diffs = {(p["n_uavs"], p["max_distance"], p["policy"], p["vs"]): p for p in doc["paired"]}
     heads = ["fleet", "max distance", *policies, *(f"{a} − {b}" for a, b in key_pairs)]
     lines = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
     for (n, d), cells in sorted(rows.items(), key=lambda kv: (-kv[0][1], kv[0][0])):

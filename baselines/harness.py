@@ -12,16 +12,16 @@ than those of the per-policy means.
 for truncated episodes, which have no failing mission); ``distance``: distance of the successful
 missions (the paper's objective); the ``(uav, component)`` that crossed 0 first.
 
-**Truncation.** An episode still flying after ``max_missions`` missions is cut there
-(:data:`DEFAULT_MAX_MISSIONS`, far above the ~50-350 missions fleets of 4-12 UAVs last): it
-counts ``max_missions`` successful missions, no failing one, and is reported in ``truncated``.
+**Truncation.** An episode still flying after ``max_cycles`` missions is cut there
+(:data:`DEFAULT_MAX_CYCLES`, far above the ~50-350 missions fleets of 4-12 UAVs last): it
+counts ``max_cycles`` successful missions, no failing one, and is reported in ``truncated``.
 
 Every allocation a policy returns is validated (:func:`uav_fleet_env.allocation.check_allocation`
 plus the batch shape): NaN, inf, negative entries, a wrong length or rows not summing to 1 raise
 ``ValueError`` naming the policy and the problem.
 
 >>> from baselines.harness import evaluate
->>> r = evaluate(["equal", "proportional"], fleet_size=4, max_distance=200, episodes=20, seed=0)
+>>> r = evaluate(["equal", "proportional"], n_uavs=4, max_distance=200, episodes=20, seed=0)
 >>> rec = r.paired_records()[0]
 >>> rec["policy"], rec["vs"], rec["diff_mean"] < 0
 ('equal', 'proportional', True)
@@ -45,7 +45,7 @@ from .policy import Policy
 from .registry import make_policies
 from .stats import Summary, mean_ci, paired_ci
 
-DEFAULT_MAX_MISSIONS = 10_000
+DEFAULT_MAX_CYCLES = 10_000
 """Missions after which an episode is truncated (see the module docstring)."""
 DEFAULT_BATCH_SIZE = 1000
 """Episodes stepped at once; results do not depend on it (policies act row by row)."""
@@ -82,7 +82,7 @@ class EpisodeMetrics:
     missions: np.ndarray
     """int: successful missions."""
     failed: np.ndarray
-    """bool: the episode ended with a failure (False: truncated at ``max_missions``)."""
+    """bool: the episode ended with a failure (False: truncated at ``max_cycles``)."""
     distance: np.ndarray
     """float: distance of the successful missions, distance units."""
     failed_uav: np.ndarray
@@ -112,22 +112,22 @@ class EpisodeMetrics:
 
 FleetFactory = Callable[[int], FleetBatch]
 """``make_fleets(k)``: a :class:`~uav_fleet_env.batched.FleetBatch` of ``k`` slots, one per
-episode, with the evaluation's env configuration and ``max_cycles = max_missions``."""
+episode, with the evaluation's env configuration and ``max_cycles = max_cycles``."""
 
 
 def fleet_factory(
-    fleet_size: int,
+    n_uavs: int,
     max_distance: float | None,
     *,
-    max_missions: int = DEFAULT_MAX_MISSIONS,
+    max_cycles: int = DEFAULT_MAX_CYCLES,
     degradation: DegradationParams | dict | None = None,
     mission: MissionParams | dict | None = None,
     n_hover_motors: int = 4,
 ) -> FleetFactory:
     """The batched env every evaluation steps, validated once here."""
     kwargs: dict[str, Any] = dict(
-        n_uavs=fleet_size,
-        max_cycles=max_missions,
+        n_uavs=n_uavs,
+        max_cycles=max_cycles,
         max_distance=max_distance,
         n_hover_motors=n_hover_motors,
         degradation=degradation,
@@ -199,11 +199,11 @@ def _ci(s: Summary) -> list[float | None]:
 class EvaluationResult:
     """All policies' per-episode metrics for one (fleet size, max distance) configuration."""
 
-    fleet_size: int
+    n_uavs: int
     max_distance: float
     seed: int
     episodes: int
-    max_missions: int
+    max_cycles: int
     component_names: tuple[str, ...]
     metrics: dict[str, EpisodeMetrics] = field(default_factory=dict)
     privileged: dict[str, bool] = field(default_factory=dict)
@@ -232,7 +232,7 @@ class EvaluationResult:
         return self.metrics[policy]
 
     def _key(self) -> dict[str, Any]:
-        return {"fleet_size": self.fleet_size, "max_distance": self.max_distance}
+        return {"n_uavs": self.n_uavs, "max_distance": self.max_distance}
 
     def results_records(self) -> list[dict[str, Any]]:
         """One JSON-ready record per policy (the ``"results"`` list of the CLI's file)."""
@@ -311,12 +311,12 @@ def _as_policies(policies: Mapping[str, Policy] | Iterable[str]) -> dict[str, Po
 
 def evaluate(
     policies: Mapping[str, Policy] | Iterable[str],
-    fleet_size: int,
+    n_uavs: int,
     max_distance: float,
     episodes: int,
     seed: int,
     *,
-    max_missions: int = DEFAULT_MAX_MISSIONS,
+    max_cycles: int = DEFAULT_MAX_CYCLES,
     batch_size: int = DEFAULT_BATCH_SIZE,
     degradation: DegradationParams | dict | None = None,
     mission: MissionParams | dict | None = None,
@@ -328,26 +328,26 @@ def evaluate(
     Args:
         policies: ``{name: Policy}`` (any object with ``act``/``reset``, e.g. a
             :class:`~baselines.policy.StatePolicy` around a trained agent) or registry names.
-        fleet_size: UAVs per fleet (>= 1).
+        n_uavs: UAVs per fleet (>= 1).
         max_distance: upper end of the mission distance, distance units (the paper: 200, 100).
         episodes: paired episodes per policy (>= 1).
         seed: root seed; episode ``j`` uses ``episode_seeds(seed, episodes)[j]``.
-        max_missions: truncation (see the module docstring).
+        max_cycles: truncation (see the module docstring).
         batch_size: episodes stepped at once (memory/speed only).
         degradation, mission: model parameters as for the env (``max_distance`` wins).
         n_hover_motors: hover motors per UAV.
         progress: called with the episodes finished after each batch of each policy.
     """
     named = _as_policies(policies)
-    fleet_size = _check_int("fleet_size", fleet_size)
+    n_uavs = _check_int("n_uavs", n_uavs)
     episodes = _check_int("episodes", episodes)
-    max_missions = _check_int("max_missions", max_missions)
+    max_cycles = _check_int("max_cycles", max_cycles)
     batch_size = _check_int("batch_size", batch_size)
     seed = _check_int("seed", seed, minimum=0)
     make_fleets = fleet_factory(
-        fleet_size,
+        n_uavs,
         max_distance,
-        max_missions=max_missions,
+        max_cycles=max_cycles,
         degradation=degradation,
         mission=mission,
         n_hover_motors=n_hover_motors,
@@ -365,11 +365,11 @@ def evaluate(
     # costs 36 bytes an episode (3.6 GB at 1e8 episodes) before any episode runs.
     seeds = np.random.SeedSequence(seed).generate_state(episodes)
     result = EvaluationResult(
-        fleet_size=fleet_size,
+        n_uavs=n_uavs,
         max_distance=float(sim.mission_params.max_distance),
         seed=seed,
         episodes=episodes,
-        max_missions=max_missions,
+        max_cycles=max_cycles,
         component_names=sim.layout.names,
     )
     for name, policy in named.items():
@@ -405,13 +405,13 @@ class HealthTrace:
 
 def trace_episode(
     policy: Policy,
-    fleet_size: int,
+    n_uavs: int,
     max_distance: float,
     seed: int,
     episode: int = 0,
     *,
     episodes: int | None = None,
-    max_missions: int = DEFAULT_MAX_MISSIONS,
+    max_cycles: int = DEFAULT_MAX_CYCLES,
     **sim_kwargs: Any,
 ) -> HealthTrace:
     """Health trajectories of episode ``episode`` of ``evaluate(..., seed=seed)``.
@@ -427,7 +427,7 @@ def trace_episode(
     if sim_kwargs:
         raise TypeError(f"trace_episode got unknown keyword argument(s) {sorted(sim_kwargs)}")
     make = fleet_factory(
-        _check_int("fleet_size", fleet_size), max_distance, max_missions=max_missions, **kwargs
+        _check_int("n_uavs", n_uavs), max_distance, max_cycles=max_cycles, **kwargs
     )
     fleets = make(1)
     healths, allocs = [], []

@@ -3,7 +3,7 @@
 Before each mission, for every fleet of the batch, the planner scores a few candidate
 maintenance decisions — the base policy's own, no request at all, and a request for the UAV
 with the fewest missions left — by simulating each on ``copies`` copies of the fleet for
-``horizon`` missions with the base policy deciding every later mission, and takes the one with
+``lookahead`` missions with the base policy deciding every later mission, and takes the one with
 the highest mean return. The allocation is the base policy's.
 
 The copies start from the fleet as it is (healths, who is up, the hangar, the upcoming mission)
@@ -76,11 +76,11 @@ class RolloutPolicy(FleetPolicy):
     """Rollout over ``oracle+life<knob>`` in the copies (module docstring)."""
 
     def __init__(
-        self, knob: float, privileged: bool, copies: int = 4, horizon: int = 20, seed: int = 0
+        self, knob: float, privileged: bool, copies: int = 4, lookahead: int = 20, seed: int = 0
     ) -> None:
         self.knob = float(knob)
         self.privileged = bool(privileged)
-        self.copies, self.horizon, self.seed = int(copies), int(horizon), int(seed)
+        self.copies, self.lookahead, self.seed = int(copies), int(lookahead), int(seed)
         self.name = f"{'oracle_' if privileged else ''}rollout+life{self.knob:g}"
         self._real = ComposedPolicy("oracle" if privileged else "wear_aware", "life", self.knob)
 
@@ -154,7 +154,7 @@ class RolloutPolicy(FleetPolicy):
         base = ComposedPolicy("oracle", "life", self.knob)
         base.reset(r * k * reps, n)
         total = np.zeros(r * k * reps)
-        for t in range(self.horizon):
+        for t in range(self.lookahead):
             view = AvailabilityObservation.of(copies)
             w, m = base.decide(view)
             if t == 0:

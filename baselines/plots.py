@@ -42,7 +42,7 @@ def _grid(n: int) -> tuple[Figure, np.ndarray]:
 
 
 def _title(r: EvaluationResult) -> str:
-    return f"N = {r.fleet_size}, D < {r.max_distance:g}, {r.episodes} episodes"
+    return f"N = {r.n_uavs}, D < {r.max_distance:g}, {r.episodes} episodes"
 
 
 def plot_missions(results: Sequence[EvaluationResult]) -> Figure:
@@ -117,14 +117,12 @@ def save_all(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     first = results[0]
-    trace = trace_episode(
-        make_policy(trace_policy), first.fleet_size, first.max_distance, first.seed
-    )
+    trace = trace_episode(make_policy(trace_policy), first.n_uavs, first.max_distance, first.seed)
     figures = {
         "missions.png": plot_missions(results),
         "first_failures.png": plot_failure_shares(results),
         "health_trace.png": plot_health_trace(
-            trace, f"{trace_policy}, N = {first.fleet_size}, episode 0 of seed {first.seed}"
+            trace, f"{trace_policy}, N = {first.n_uavs}, episode 0 of seed {first.seed}"
         ),
     }
     paths = []

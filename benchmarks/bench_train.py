@@ -2,7 +2,7 @@
 observation) and the allocator's features (its prognostic wear filter and action mapping, which
 ``AllocatorEnv`` wraps around the env) against acting, SAC updates, evaluation and checkpoints.
 
-    python benchmarks/bench_train.py [--fleet-size 4] [--total-steps 5000] [--repeats 3]
+    python benchmarks/bench_train.py [--n-uavs 4] [--total-steps 5000] [--repeats 3]
 
 Trains with ``allocator/train.py``'s defaults (32 fleets, 1 update per step) into a temporary
 run directory, timing each part by wrapping its method; reports each part's share of the run's
@@ -61,7 +61,7 @@ def one_run(args: argparse.Namespace) -> dict[str, float]:
     try:
         with tempfile.TemporaryDirectory() as tmp:
             config = train_mod.TrainConfig(
-                fleet_size=args.fleet_size, total_steps=args.total_steps, eval_every=2000
+                n_uavs=args.n_uavs, total_steps=args.total_steps, eval_every=2000
             )
             start = time.perf_counter()
             train_mod.train(config, Path(tmp) / "run")
@@ -77,12 +77,12 @@ def one_run(args: argparse.Namespace) -> dict[str, float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--fleet-size", type=int, default=4)
+    parser.add_argument("--n-uavs", type=int, default=4)
     parser.add_argument("--total-steps", type=int, default=5000)
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     runs = [one_run(args) for _ in range(args.repeats)]
-    print(f"| part of a training run, N = {args.fleet_size} | median of {args.repeats} |")
+    print(f"| part of a training run, N = {args.n_uavs} | median of {args.repeats} |")
     print("|---|---:|")
     for key in runs[0]:
         med = statistics.median(r[key] for r in runs)

@@ -15,7 +15,7 @@ Recipe (docs/integrations.md): register an env creator that returns
 (``policy_mapping_fn=lambda agent_id, *a, **k: "shared"``). ``ParallelPettingZooEnv.render()``
 calls ``render(self.render_mode)`` positionally: our ``render`` accepts that.
 
-``--env v1`` trains on ``uav_fleet_v1`` (``--max-cycles`` is its ``horizon``; action ``[share
+``--env v1`` trains on ``uav_fleet_v1`` (``--max-cycles`` is its ``max_cycles``; action ``[share
 weight, maintenance request > 0.5]``). RLlib lets agents leave an episode but not come back:
 ``--agent-death mask`` (every UAV stays; a down UAV observes it is down, its action is ignored)
 works in every scenario; ``--agent-death remove`` only where UAVs never return (``--scenario
@@ -60,9 +60,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--steps", type=int, default=4000, help="env steps in total (all iterations)")
     p.add_argument("--iterations", type=int, default=2)
     p.add_argument("--n-uavs", type=int, default=4)
-    p.add_argument(
-        "--max-cycles", type=int, default=50, help="missions before truncation (v1: horizon)"
-    )
+    p.add_argument("--max-cycles", type=int, default=50, help="missions before truncation (v1 too)")
     p.add_argument("--env", choices=("v0", "v1"), default="v0", help="uav_fleet_v0 or _v1")
     p.add_argument("--agent-death", choices=("remove", "mask"), default="mask", help="v1 only")
     p.add_argument("--scenario", default="maintenance", help="v1 only")
@@ -77,7 +75,7 @@ def main(argv: list[str] | None = None) -> dict:
         name, creator = ENV_NAME_V1, env_creator_v1
         env_config = {
             "n_uavs": args.n_uavs,
-            "horizon": args.max_cycles,
+            "max_cycles": args.max_cycles,
             "scenario": args.scenario,
             "agent_death": args.agent_death,
         }

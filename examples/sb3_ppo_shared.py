@@ -16,7 +16,7 @@ both.
 Rewards are the mission distance (~100 per mission): ``VecNormalize`` scales them for PPO.
 
 ``--env v1`` trains on ``uav_fleet_v1`` (failures, repairs, preventive maintenance; ``--max-cycles``
-is its ``horizon``) through the SuperSuit route (the native batched vec env is v0's). Each slot's
+is its ``max_cycles``) through the SuperSuit route (the native batched vec env is v0's). Each slot's
 action is ``[share weight, maintenance request > 0.5]``. ``--agent-death mask``: every UAV keeps
 its slot (a down UAV observes it is down; its action is ignored), slots are done at the horizon.
 ``--agent-death remove``: ``black_death_v0`` makes the slot of a UAV that goes down done
@@ -55,7 +55,7 @@ def make_venv(
     else:
         if version == "v1":
             env = uav_fleet_v1.parallel_env(
-                n_uavs=n_uavs, horizon=max_cycles, agent_death=agent_death
+                n_uavs=n_uavs, max_cycles=max_cycles, agent_death=agent_death
             )
         else:
             env = uav_fleet_v0.parallel_env(n_uavs=n_uavs, max_cycles=max_cycles)
@@ -87,7 +87,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--steps", type=int, default=20_000, help="total timesteps (slot steps)")
     p.add_argument("--n-uavs", type=int, default=4)
     p.add_argument(
-        "--max-cycles", type=int, default=100, help="missions before truncation (v1: horizon)"
+        "--max-cycles", type=int, default=100, help="missions before truncation (v1 too)"
     )
     p.add_argument("--num-vec-envs", type=int, default=2)
     p.add_argument(

@@ -14,7 +14,7 @@ one by one, wrap it in ``uav_fleet_env.wrappers.black_death_v0`` first (SuperSui
 network can tell the UAVs apart.
 
 ``--env v1`` flies ``uav_fleet_v1`` (failures, repairs, preventive maintenance; action ``[share
-weight, maintenance request > 0.5]``; ``--max-cycles`` is its ``horizon``). With
+weight, maintenance request > 0.5]``; ``--max-cycles`` is its ``max_cycles``). With
 ``--agent-death remove`` a UAV that goes down leaves ``env.agents`` and comes back later:
 ``black_death_v0`` turns that into a slot that is done (truncated; terminated if lost) when the UAV
 leaves, holds a placeholder while it is down (``info["black_death"]``) and gets the UAV's first
@@ -45,7 +45,7 @@ def make_env(
 ):
     if version == "v1":
         env = uav_fleet_v1.parallel_env(
-            n_uavs=n_uavs, horizon=max_cycles, scenario=scenario, agent_death=agent_death
+            n_uavs=n_uavs, max_cycles=max_cycles, scenario=scenario, agent_death=agent_death
         )
     else:
         env = uav_fleet_v0.parallel_env(n_uavs=n_uavs, max_cycles=max_cycles)
@@ -102,7 +102,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--steps", type=int, default=300, help="vector-env steps (missions per copy)")
     p.add_argument("--n-uavs", type=int, default=4)
     p.add_argument(
-        "--max-cycles", type=int, default=100, help="missions before truncation (v1: horizon)"
+        "--max-cycles", type=int, default=100, help="missions before truncation (v1 too)"
     )
     p.add_argument("--num-vec-envs", type=int, default=4, help="env copies")
     p.add_argument("--num-cpus", type=int, default=2, help="worker processes (0: in-process)")

@@ -15,7 +15,7 @@ With parameter sharing no dispatcher is needed: one ``Policy`` reads ``batch.obs
 observation) and ``batch.obs.agent_id``.
 
 ``--env v1`` collects on ``uav_fleet_v1.env(agent_death="mask")`` (``--max-cycles`` is its
-``horizon``): every UAV acts in turn for the whole episode (a down UAV observes it is down, its
+``max_cycles``): every UAV acts in turn for the whole episode (a down UAV observes it is down, its
 action is ignored). The action is ``[share weight, maintenance request > 0.5]``: the policy asks
 for maintenance when the weakest component is below ``--maintain-below``. Not ``"remove"``:
 Tianshou's ``PettingZooEnv`` reports the flags of the next agent to act, and the AEC view selects
@@ -66,7 +66,7 @@ class MinHealthPolicy(Policy):
 def make_env(n_uavs: int, max_cycles: int, version: str = "v0") -> PettingZooEnv:
     if version == "v1":  # every UAV stays in the episode (see the module docstring)
         return PettingZooEnv(
-            uav_fleet_v1.env(n_uavs=n_uavs, horizon=max_cycles, agent_death="mask")
+            uav_fleet_v1.env(n_uavs=n_uavs, max_cycles=max_cycles, agent_death="mask")
         )
     return PettingZooEnv(uav_fleet_v0.env(n_uavs=n_uavs, max_cycles=max_cycles))
 
@@ -75,9 +75,7 @@ def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--steps", type=int, default=400, help="agent steps to collect")
     p.add_argument("--n-uavs", type=int, default=4)
-    p.add_argument(
-        "--max-cycles", type=int, default=30, help="missions before truncation (v1: horizon)"
-    )
+    p.add_argument("--max-cycles", type=int, default=30, help="missions before truncation (v1 too)")
     p.add_argument("--num-envs", type=int, default=2)
     p.add_argument("--env", choices=("v0", "v1"), default="v0", help="uav_fleet_v0 or _v1")
     p.add_argument(

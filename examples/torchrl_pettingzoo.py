@@ -12,7 +12,7 @@ keys missing there: our env returns the same info keys at reset and step, so ``h
 ``share``, ``failed_component``... reach the tensordict. For an env whose agents leave one by one
 use ``use_mask=True, done_on_any=False``.
 
-``--env v1`` (``uav_fleet_v1``; ``--max-cycles`` is its ``horizon``; action ``[share weight,
+``--env v1`` (``uav_fleet_v1``; ``--max-cycles`` is its ``max_cycles``; action ``[share weight,
 maintenance request > 0.5]``): with ``--agent-death mask`` the defaults fit as for v0 (every UAV
 stays; a down UAV observes it is down, its action is ignored). With ``--agent-death remove``
 (UAVs leave ``env.agents`` when they go down and rejoin when back) use ``use_mask=True,
@@ -53,7 +53,7 @@ def make_env(
             categorical_actions=False,
             seed=seed,
         )
-    env = uav_fleet_v1.parallel_env(n_uavs=n_uavs, horizon=max_cycles, agent_death=agent_death)
+    env = uav_fleet_v1.parallel_env(n_uavs=n_uavs, max_cycles=max_cycles, agent_death=agent_death)
     if agent_death == "mask":  # a fixed agent set that ends together: the defaults fit
         return PettingZooWrapper(env=env, return_state=True, categorical_actions=False, seed=seed)
     return PettingZooWrapper(
@@ -70,9 +70,7 @@ def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--steps", type=int, default=200, help="frames in the Collector batch")
     p.add_argument("--n-uavs", type=int, default=4)
-    p.add_argument(
-        "--max-cycles", type=int, default=50, help="missions before truncation (v1: horizon)"
-    )
+    p.add_argument("--max-cycles", type=int, default=50, help="missions before truncation (v1 too)")
     p.add_argument("--env", choices=("v0", "v1"), default="v0", help="uav_fleet_v0 or _v1")
     p.add_argument("--agent-death", choices=("remove", "mask"), default="mask", help="v1 only")
     p.add_argument("--seed", type=int, default=0)

@@ -101,7 +101,7 @@ def measure(
         true = (ret.reshape(-1, m) - ret.reshape(-1, m)[:, :1])[ok, 1:].ravel()
         crit = (q.reshape(-1, m) - q.reshape(-1, m)[:, :1])[ok, 1:].ravel()
         rows.append(_summary(frac, int(ok.sum()), true, crit))
-    return {"checkpoint": str(path), "fleet_size": n, "gamma": gamma, "reward_scale": scale,
+    return {"checkpoint": str(path), "n_uavs": n, "gamma": gamma, "reward_scale": scale,
             "episodes": episodes, "actions": m, "seed": seed, "points": rows}  # fmt: skip
 
 

@@ -110,12 +110,12 @@ def search(n: int, args: argparse.Namespace) -> dict:
         evals.append({"seed": seed, "diff_mean": d.mean, "diff_ci95": list(d.ci95)})
         print(f"N={n} seed {seed}: searched - wear_aware_tuned {d.mean:+.3f} "
               f"[{d.ci95[0]:+.3f}, {d.ci95[1]:+.3f}]", flush=True)  # fmt: skip
-    return {"fleet_size": n, "theta": theta.tolist(), "log": log, "evaluation": evals}
+    return {"n_uavs": n, "theta": theta.tolist(), "log": log, "evaluation": evals}
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--fleet-sizes", type=int, nargs="+", default=[4, 8, 12])
+    parser.add_argument("--n-uavs-list", type=int, nargs="+", default=[4, 8, 12])
     parser.add_argument("--iters", type=int, default=60)
     parser.add_argument("--pairs", type=int, default=8, help="antithetic pairs per iteration")
     parser.add_argument("--episodes", type=int, default=200, help="episodes per iteration")
@@ -132,8 +132,8 @@ def main(argv: list[str] | None = None) -> int:
     for name in ("iters", "pairs", "episodes", "hidden", "eval_episodes"):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
-    if min(args.fleet_sizes) < 1:
-        parser.error(f"--fleet-sizes must be >= 1, got {args.fleet_sizes}")
+    if min(args.n_uavs_list) < 1:
+        parser.error(f"--n-uavs-list must be >= 1, got {args.n_uavs_list}")
     if not (args.sigma > 0 and args.lr > 0):  # False for NaN as well
         parser.error(f"--sigma and --lr must be > 0, got {args.sigma} and {args.lr}")
     if not 0 <= args.seed < 1000 or args.iters > 1000:
@@ -146,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     doc = {
         "command": shlex.join(["python", "scripts/crn_residual_search.py", *sys.argv[1:]]),
         "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
-        "fleets": [search(n, args) for n in args.fleet_sizes],
+        "fleets": [search(n, args) for n in args.n_uavs_list],
     }
     write_file(args.out, json.dumps(doc, indent=1) + "\n")
     return 0

@@ -84,8 +84,8 @@ def headline_figure(results: Path) -> Figure:
         doc = json.loads(results.read_text())
         rows = [r for r in doc["results"] if r["max_distance"] == HEADLINE_DISTANCE]
         policies = list(dict.fromkeys(r["policy"] for r in rows))
-        sizes = sorted({r["fleet_size"] for r in rows})
-        cell = {(r["policy"], r["fleet_size"]): r for r in rows}
+        sizes = sorted({r["n_uavs"] for r in rows})
+        cell = {(r["policy"], r["n_uavs"]): r for r in rows}
         episodes = rows[0]["episodes"] if rows else 0
     except (OSError, ValueError, KeyError, TypeError) as err:
         raise ValueError(f"{results}: not a baselines.evaluate result ({err!r})") from err

@@ -1,6 +1,6 @@
 """How far above the oracle can any policy get? A clairvoyant rollout planner as a higher ceiling.
 
-    python scripts/rollout_ceiling.py --fleet-sizes 4 8 12 --episodes 200 --candidates 8 \\
+    python scripts/rollout_ceiling.py --n-uavs-list 4 8 12 --episodes 200 --candidates 8 \\
         --seed 0 --out results/rollout_ceiling.json
 
 The noise streams of an episode never depend on the actions, so a copy of the simulator *is* the
@@ -65,7 +65,7 @@ def _record(summary) -> dict:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--fleet-sizes", type=int, nargs="+", default=[4, 8, 12])
+    parser.add_argument("--n-uavs-list", type=int, nargs="+", default=[4, 8, 12])
     parser.add_argument("--max-distance", type=float, default=200.0)
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--candidates", type=int, default=8, help="allocations tried per mission")
@@ -75,19 +75,19 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path)
     parser.add_argument("--overwrite", action="store_true")
     args = parser.parse_args(argv)
-    if args.candidates < 2 or args.episodes < 2 or min(args.fleet_sizes) < 2:
+    if args.candidates < 2 or args.episodes < 2 or min(args.n_uavs_list) < 2:
         parser.error("--candidates and --episodes must be >= 2, fleet sizes >= 2")
     if not args.concentration > 0:
         parser.error(f"--concentration must be > 0, got {args.concentration}")
     if args.out and (problem := output_problem(args.out, args.overwrite)):
         parser.error(problem)
     rows = []
-    for n in args.fleet_sizes:
+    for n in args.n_uavs_list:
         start = time.perf_counter()
         planner = plan(n, args.max_distance, args.episodes, args.candidates, args.seed,
                        args.concentration)  # fmt: skip
         base = evaluate(["wear_aware", "oracle"], n, args.max_distance, args.episodes, args.seed)
-        row: dict = {"fleet_size": n, "seconds": round(time.perf_counter() - start, 1)}
+        row: dict = {"n_uavs": n, "seconds": round(time.perf_counter() - start, 1)}
         for name, missions in (("planner", planner),
                                *((p, base.metrics[p].missions.astype(float))
                                  for p in ("wear_aware", "oracle"))):  # fmt: skip

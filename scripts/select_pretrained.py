@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> None:
         except ValueError as err:
             parser.error(str(err))
         action = cfg["features"]["action"]
-        groups.setdefault((cfg["fleet_size"], cfg["sac"]["policy"], action), []).append(run)
+        groups.setdefault((cfg["n_uavs"], cfg["sac"]["policy"], action), []).append(run)
         if action == "residual":
             priors.setdefault(cfg["features"]["prior"], []).append(run.name)
     if not groups:  # never replace the committed checkpoints' README with an empty one

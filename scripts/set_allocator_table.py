@@ -70,7 +70,7 @@ def evaluate_size(runs: Path, n: int, episodes: int, seed: int) -> dict[str, Any
         for kind, ps in paths.items()
         for i, p in enumerate(ps)
     }
-    result = evaluate({**allocators, **make_policies(BASELINES)}, fleet_size=n,
+    result = evaluate({**allocators, **make_policies(BASELINES)}, n_uavs=n,
                       max_distance=200.0, episodes=episodes, seed=seed)  # fmt: skip
     missions = {name: result.summary(name).mean for name in result.metrics}
     equal, oracle = missions["equal"], missions["oracle"]
@@ -78,8 +78,8 @@ def evaluate_size(runs: Path, n: int, episodes: int, seed: int) -> dict[str, Any
     def score(m: float) -> float:
         return (m - equal) / (oracle - equal)
 
-    sizes = read_checkpoint(paths["set"][0], POLICY_FORMAT)["train_config"]["fleet_sizes"]
-    row: dict[str, Any] = {"fleet_size": n, "trained": n in sizes, "missions": missions}
+    sizes = read_checkpoint(paths["set"][0], POLICY_FORMAT)["train_config"]["n_uavs_list"]
+    row: dict[str, Any] = {"n_uavs": n, "trained": n in sizes, "missions": missions}
     for kind, ps in paths.items():
         names = [f"{kind}{i}" for i in range(len(ps))]
         row[kind] = {
@@ -125,7 +125,7 @@ def evaluate_v1_size(runs: Path, n: int, episodes: int, seed: int) -> dict[str, 
     gap = [(ret[f"set{i}"] - best) / (ceiling - best) for i in range(len(paths))]
     d, g = mean_ci([x.mean for x in diffs]), mean_ci(gap)
     return {
-        "fleet_size": n,
+        "n_uavs": n,
         "scenario": "maintenance",
         "returns": ret,
         "checkpoints": [portable(p) for p in paths],
@@ -152,7 +152,7 @@ def v1_table(doc: dict[str, Any]) -> str:
         if r[V1_CEILING] - r[V1_BEST] < 1.0:  # no gap to close: a share of it means nothing
             gap = "n/a: the ceiling is not above the rule"
         lines.append(
-            f"| {row['fleet_size']} | {np.mean(sets):.0f} | {r[V1_BEST]:.0f} | {r[V1_CEILING]:.0f} "
+            f"| {row['n_uavs']} | {np.mean(sets):.0f} | {r[V1_BEST]:.0f} | {r[V1_CEILING]:.0f} "
             f"| {row['diff_vs_best_mean']:+.0f} [{lo:+.0f}, {hi:+.0f}] | {gap} |"
         )
     return "\n".join(lines)
@@ -181,7 +181,7 @@ def table(doc: dict[str, Any]) -> str:
             versus = f"{100 * (row['set']['missions_mean'] / alone['missions_mean'] - 1):+.1f} %"
         b = row["baseline_score"]
         lines.append(
-            f"| {row['fleet_size']} | {'trained' if row['trained'] else 'zero-shot'} | "
+            f"| {row['n_uavs']} | {'trained' if row['trained'] else 'zero-shot'} | "
             f"{cell('set')} | {cell('mlp')} | {cell('set_alone')} | {b['proportional']:.2f} | "
             f"{b['wear_aware_tuned']:.2f} | {versus} |"
         )

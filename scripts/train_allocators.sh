@@ -15,18 +15,18 @@ common=(--total-steps 10000 --eval-every 2000 --sac.entropy.initial-gap 1.0 --sa
 paper=(--features.action direct --sac.lr 1e-4 --sac.actor-lr 1e-4 --warmup-policy random --actor-delay 0 --num-envs 4)
 declare -A jobs=()
 for seed in 0 1 2; do  # the default: residual actions on the wear_aware_tuned prior
-  for n in 4 8 12; do jobs[n$n-dirichlet-s$seed]="--fleet-size $n --sac.policy dirichlet --seed $seed"; done
+  for n in 4 8 12; do jobs[n$n-dirichlet-s$seed]="--n-uavs $n --sac.policy dirichlet --seed $seed"; done
   for policy in gaussian-softmax logistic-normal; do
-    jobs[n4-$policy-s$seed]="--fleet-size 4 --sac.policy $policy --seed $seed"
+    jobs[n4-$policy-s$seed]="--n-uavs 4 --sac.policy $policy --seed $seed"
   done
 done
 for seed in 0 1 2; do  # the paper's direct actions: every family with the same seeds at N = 4
   for policy in dirichlet gaussian-softmax logistic-normal; do
-    jobs[direct-n4-$policy-s$seed]="${paper[*]} --fleet-size 4 --sac.policy $policy --seed $seed"
+    jobs[direct-n4-$policy-s$seed]="${paper[*]} --n-uavs 4 --sac.policy $policy --seed $seed"
   done
 done
 for seed in 0 1 2; do
-  for n in 8 12; do jobs[direct-n$n-dirichlet-s$seed]="${paper[*]} --fleet-size $n --sac.policy dirichlet --seed $seed"; done
+  for n in 8 12; do jobs[direct-n$n-dirichlet-s$seed]="${paper[*]} --n-uavs $n --sac.policy dirichlet --seed $seed"; done
 done
 names=("$@")
 [ ${#names[@]} -gt 0 ] || names=(

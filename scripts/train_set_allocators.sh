@@ -18,10 +18,10 @@ common=(--features.action direct --warmup-policy random --sac.actor-lr 1e-4 --ac
         --total-steps 10000 --eval-every 2000)
 declare -A jobs=()
 for seed in 0 1 2 3 4; do
-  jobs[set-s$seed]="--arch set --fleet-sizes 4 8 12 --seed $seed"
-  for n in 4 8 12; do jobs[mlp-n$n-s$seed]="--fleet-size $n --seed $seed"; done
+  jobs[set-s$seed]="--arch set --n-uavs-list 4 8 12 --seed $seed"
+  for n in 4 8 12; do jobs[mlp-n$n-s$seed]="--n-uavs $n --seed $seed"; done
 done
-for n in 6 16; do jobs[set-n$n-s0]="--arch set --fleet-sizes $n --seed 0"; done
+for n in 6 16; do jobs[set-n$n-s0]="--arch set --n-uavs-list $n --seed 0"; done
 names=("$@")
 [ ${#names[@]} -gt 0 ] || names=(set-s{0,1,2,3,4} mlp-n4-s{0,1,2,3,4} mlp-n{8,12}-s{0,1,2} set-n{6,16}-s0)
 mkdir -p "$runs"

@@ -29,16 +29,16 @@ def key(weight: float, sharpness: float) -> str:
     return f"lookahead={weight:g},sharpness={sharpness:g}"
 
 
-def tune(fleet_sizes, weights, sharpnesses, episodes: int, seed: int, max_distance: float) -> dict:
+def tune(n_uavs_list, weights, sharpnesses, episodes: int, seed: int, max_distance: float) -> dict:
     grid = [(w, b) for w in weights for b in sharpnesses]
     rows = []
-    for n in fleet_sizes:
+    for n in n_uavs_list:
         policies = {"wear_aware": WearAwarePolicy()}
         policies |= {key(w, b): WearAwarePolicy(w, b) for w, b in grid}
         result = evaluate(policies, n, max_distance, episodes, seed)
         for w, b in grid:
             d = result.paired(key(w, b), "wear_aware")
-            rows.append({"fleet_size": n, "lookahead_weight": w, "sharpness": b,
+            rows.append({"n_uavs": n, "lookahead_weight": w, "sharpness": b,
                          "diff_mean": d.mean, "diff_ci95": list(d.ci95)})  # fmt: skip
     worst = {(w, b): min(r["diff_mean"] for r in rows
                          if (r["lookahead_weight"], r["sharpness"]) == (w, b))
@@ -50,7 +50,7 @@ def tune(fleet_sizes, weights, sharpnesses, episodes: int, seed: int, max_distan
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--fleet-sizes", type=int, nargs="+", default=[4, 8, 12])
+    parser.add_argument("--n-uavs-list", type=int, nargs="+", default=[4, 8, 12])
     parser.add_argument("--lookahead-weights", type=float, nargs="+",
                         default=[0.2, 0.3, 0.4, 0.5])  # fmt: skip
     parser.add_argument("--sharpness", type=float, nargs="+",
@@ -68,9 +68,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--episodes must be >= 2 (a paired CI needs two), got {args.episodes}")
     if problem := output_problem(args.out, args.overwrite):
         parser.error(problem)
-    if min(args.fleet_sizes) < 1:
-        parser.error(f"--fleet-sizes must be >= 1, got {args.fleet_sizes}")
-    for name in ("fleet_sizes", "lookahead_weights", "sharpness"):
+    if min(args.n_uavs_list) < 1:
+        parser.error(f"--n-uavs-list must be >= 1, got {args.n_uavs_list}")
+    for name in ("n_uavs_list", "lookahead_weights", "sharpness"):
         values = getattr(args, name)
         if len(set(values)) != len(values):
             parser.error(f"--{name.replace('_', '-')} lists a value twice: {values}")
@@ -80,12 +80,12 @@ def main(argv: list[str] | None = None) -> int:
                 WearAwarePolicy(w, b)
     except ValueError as err:
         parser.error(str(err))
-    out = tune(args.fleet_sizes, args.lookahead_weights, args.sharpness, args.episodes,
+    out = tune(args.n_uavs_list, args.lookahead_weights, args.sharpness, args.episodes,
                args.seed, args.max_distance)  # fmt: skip
     pick = out["pick"]
     for r in out["grid"]:
         lo, hi = r["diff_ci95"]
-        print(f"N={r['fleet_size']:>2} lookahead {r['lookahead_weight']:.2f} sharpness "
+        print(f"N={r['n_uavs']:>2} lookahead {r['lookahead_weight']:.2f} sharpness "
               f"{r['sharpness']:.2f}: {r['diff_mean']:+.3f} [{lo:+.3f}, {hi:+.3f}]")  # fmt: skip
     committed = (pick["lookahead_weight"], pick["sharpness"]) == (
         TUNED_LOOKAHEAD_WEIGHT,

@@ -102,7 +102,7 @@ def evaluate_size(runs: Path, n: int, episodes: int, seed: int, planner: bool) -
     gap = [(ret[k] - best) / (ceiling - best) for k in learned] if headroom.ci95[0] > 0 else []
     d, s = mean_ci([x.mean for x in diffs]), mean_ci(scores)
     row: dict[str, Any] = {
-        "fleet_size": n,
+        "n_uavs": n,
         "policies": stats,
         "checkpoints": [portable(p) for p in paths],
         "diff_vs_best": [{"mean": x.mean, "ci95": list(x.ci95)} for x in diffs],
@@ -145,7 +145,7 @@ def table(doc: dict[str, Any]) -> str:
             glo, ghi = row["gap_closed_ci95"]
             gap = f"{row['gap_closed_mean']:+.0%} [{glo:+.0%}, {ghi:+.0%}]"
         cells = [
-            str(row["fleet_size"]),
+            str(row["n_uavs"]),
             f"{np.mean([v['return'] for v in learned]):.0f}",
             f"{np.mean([v['maintenance'] for v in learned]):.1f} / "
             f"{np.mean([v['failures'] for v in learned]):.1f}",

@@ -89,7 +89,7 @@ def test_default_spaces_are_the_weight_boxes():
 def test_explicit_weight_is_the_default_bit_for_bit_v1():
     """v1 default and ``action_encoding="weight"``: the same episode, and the same as the core
     stepped with the weights themselves (its masked normalisation)."""
-    kw = {"n_uavs": 4, "horizon": 80, "agent_death": "mask"}
+    kw = {"n_uavs": 4, "max_cycles": 80, "agent_death": "mask"}
     a, b = (
         uav_fleet_v1.parallel_env(**kw),
         uav_fleet_v1.parallel_env(**kw, action_encoding="weight"),

@@ -21,7 +21,7 @@ from baselines.availability import (
 )
 from uav_fleet_env.core.maintenance import UP, MaintainedFleets, scenario_params
 
-PARAMS = scenario_params("maintenance", horizon=60)
+PARAMS = scenario_params("maintenance", max_cycles=60)
 
 
 @pytest.mark.parametrize(
@@ -86,7 +86,7 @@ def test_the_harness_is_paired_and_deterministic():
 
 def test_preventive_maintenance_pays_where_failures_are_costly():
     """The sanity bar of the scenario: maintaining before failure beats running to failure."""
-    params = scenario_params("maintenance", horizon=150)
+    params = scenario_params("maintenance", max_cycles=150)
     res = evaluate_availability(["equal+rtf", "wear_aware+life10"], 4, params, 40, seed=1)
     d = paired(res["wear_aware+life10"], res["equal+rtf"])
     assert d.ci95[0] > 0
@@ -95,7 +95,7 @@ def test_preventive_maintenance_pays_where_failures_are_costly():
 def test_the_filter_restarts_the_parts_a_renewal_replaced():
     """After a maintenance visit the UAV's parts are new: the filter's estimate for them is a
     fresh one's, and the other UAVs' estimates keep their history."""
-    params = scenario_params("maintenance", horizon=200, maintenance_time=1)
+    params = scenario_params("maintenance", max_cycles=200, maintenance_time=1)
     sim = MaintainedFleets(2, params)
     sim.reset([5])
     filt = RenewingWearFilter()
@@ -129,7 +129,7 @@ def test_default_sets():
 
 def test_the_command_line_writes_the_v1_document(tmp_path, capsys):
     out = tmp_path / "v1.json"
-    evaluate_cli.main(["--env", "uav_fleet_v1", "--scenario", "repair", "--fleet-sizes", "3",
+    evaluate_cli.main(["--env", "uav_fleet_v1", "--scenario", "repair", "--n-uavs-list", "3",
                        "--episodes", "6", "--seed", "0", "--out", str(out),
                        "--no-progress"])  # fmt: skip
     doc = json.loads(out.read_text())
@@ -147,7 +147,7 @@ def test_the_command_line_writes_the_v1_document(tmp_path, capsys):
         (["--env", "uav_fleet_v1", "--scenario", "maintenence"], "did you mean 'maintenance'"),
         (["--env", "uav_fleet_v1", "--policies", "equal+lifee3"], "unknown v1 policy"),
         (["--env", "uav_fleet_v1", "--plots", "p"], "--plots is for uav_fleet_v0"),
-        (["--env", "uav_fleet_v1", "--max-missions", "9"], "--max-missions is for uav_fleet_v0"),
+        (["--env", "uav_fleet_v1", "--max-cycles", "9"], "--max-cycles is for uav_fleet_v0"),
         (["--env", "uav_fleet_v1", "--policies", "equal+rtf", "equal+rtf"], "a name twice"),
     ],
 )
@@ -209,7 +209,7 @@ def test_the_belief_is_consistent_with_what_was_observed():
 def test_a_planner_plays_by_the_rules(name):
     policy = make_fleet_policy(name)
     assert policy.privileged == name.startswith("oracle")
-    params = scenario_params("maintenance", horizon=70)
+    params = scenario_params("maintenance", max_cycles=70)
     sim = MaintainedFleets(4, params)
     sim.reset([11, 12, 13])
     policy.reset(3, 4)

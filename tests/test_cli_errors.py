@@ -96,7 +96,7 @@ def test_evaluate_refuses_a_read_only_out_before_the_work(tmp_path, capsys, no_w
 
 # -- python -m baselines.evaluate ----------------------------------------------------------------
 def baselines_argv(out: Path, *extra) -> list:
-    return ["--fleet-sizes", "2", "--max-distances", "200", "--episodes", "2", "--policies",
+    return ["--n-uavs-list", "2", "--max-distances", "200", "--episodes", "2", "--policies",
             "equal", "--no-progress", "--out", out, *extra]  # fmt: skip
 
 
@@ -123,15 +123,15 @@ def test_baselines_outputs_and_seed_are_checked_before_the_work(tmp_path, capsys
     ("extra", "words"),
     [
         (
-            ["--env", "uav_fleet_v1", "--fleet-sizes", str(10**8), "--policies", "equal+rtf"],
+            ["--env", "uav_fleet_v1", "--n-uavs-list", str(10**8), "--policies", "equal+rtf"],
             "n_uavs=100000000 with 10 components per UAV",
         ),
-        (["--fleet-sizes", "4", "--episodes", str(10**11)], "episodes=100000000000 with 1 polic"),
+        (["--n-uavs-list", "4", "--episodes", str(10**11)], "episodes=100000000000 with 1 polic"),
     ],
     ids=["v1-fleet-beyond-memory", "episodes-beyond-memory"],
 )
 def test_baselines_limits_are_usage_errors_not_tracebacks(tmp_path, capsys, extra, words):
-    argv = [*baselines_argv(tmp_path / "r.json")[4:], *extra]  # without --fleet-sizes 2
+    argv = [*baselines_argv(tmp_path / "r.json")[4:], *extra]  # without --n-uavs-list 2
     err = refused(baselines_cli.main, argv, capsys)
     assert "error:" in err and words in err, err
     assert not (tmp_path / "r.json").exists()
@@ -184,7 +184,7 @@ def test_an_existing_file_elsewhere_only_asks_for_overwrite(tmp_path, capsys, no
 
 def test_baselines_print_the_results_table(tmp_path, capsys):
     out = tmp_path / "r.json"
-    argv = ["--fleet-sizes", "2", "--max-distances", "200", "--episodes", "3", "--policies",
+    argv = ["--n-uavs-list", "2", "--max-distances", "200", "--episodes", "3", "--policies",
             "proportional", "wear_aware", "--no-progress", "--out", str(out)]  # fmt: skip
     assert baselines_cli.main(argv) == 0
     printed = capsys.readouterr().out
@@ -228,10 +228,10 @@ def test_a_malformed_checkpoint_is_named(tmp_path, capsys, edit, words):
 
 def test_a_malformed_run_checkpoint_is_named(tmp_path):
     path = tmp_path / "last.pt"
-    torch.save({"format": TRAIN_FORMAT, "config": {"fleet_size": 4}}, path)
+    torch.save({"format": TRAIN_FORMAT, "config": {"n_uavs": 4}}, path)
     with pytest.raises(ValueError, match="malformed: missing 'agent'"):
         load_policy(path)
-    torch.save({"format": TRAIN_FORMAT, "config": {"fleet_size": 4}, "agent": {}}, path)
+    torch.save({"format": TRAIN_FORMAT, "config": {"n_uavs": 4}, "agent": {}}, path)
     with pytest.raises(ValueError, match="missing 'features' in 'config'"):
         load_policy(path)
 
@@ -281,7 +281,7 @@ def test_the_network_size_bound(no_layers):
 # -- python -m allocator.aggregate ----------------------------------------------------------------
 def fake_run(path: Path, seed: int = 0, total: int = 40) -> Path:
     path.mkdir(parents=True)
-    config = TrainConfig(fleet_size=2, seed=seed, total_steps=total).resolved().to_dict()
+    config = TrainConfig(n_uavs=2, seed=seed, total_steps=total).resolved().to_dict()
     (path / "config.json").write_text(json.dumps({"format": RUN_FORMAT, "config": config}))
     with (path / "eval.csv").open("w", newline="") as f:
         w = csv.writer(f)

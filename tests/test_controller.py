@@ -28,7 +28,7 @@ def test_controller_on_the_parallel_env_flies_the_harness_episodes():
             env.step(actions)
         flown.append(env.num_moves - 1)  # num_moves counts the failing mission too
     policy = AllocatorPolicy.from_checkpoint(checkpoint)
-    result = evaluate({"allocator": policy}, fleet_size=4, max_distance=200, episodes=6, seed=7)
+    result = evaluate({"allocator": policy}, n_uavs=4, max_distance=200, episodes=6, seed=7)
     assert flown == result.metrics["allocator"].missions.tolist()
     other = uav_fleet_v0.parallel_env(n_uavs=4, max_distance=200)
     other.reset(seed=0)
@@ -83,10 +83,10 @@ def test_from_pretrained_loads_by_name_from_another_directory(tmp_path, monkeypa
         a, b = by_name(env), by_file(env)
         assert all((a[k] == b[k]).all() for k in a)
         env.step(a)
-    policy = AllocatorPolicy.from_pretrained("uav_fleet_v0-n8.pt", fleet_size=8)  # .pt is fine
+    policy = AllocatorPolicy.from_pretrained("uav_fleet_v0-n8.pt", n_uavs=8)  # .pt is fine
     assert policy.n_uavs == 8
     with pytest.raises(ValueError, match="not 4"):
-        AllocatorPolicy.from_pretrained("uav_fleet_v0-n8", fleet_size=4)
+        AllocatorPolicy.from_pretrained("uav_fleet_v0-n8", n_uavs=4)
 
 
 @pytest.mark.parametrize(

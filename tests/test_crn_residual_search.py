@@ -25,7 +25,7 @@ def test_a_zero_output_layer_flies_exactly_wear_aware_tuned(crn):
 
 
 def test_same_seed_same_search(crn, tmp_path):
-    args = ["--fleet-sizes", "3", "--iters", "2", "--pairs", "2", "--episodes", "20",
+    args = ["--n-uavs-list", "3", "--iters", "2", "--pairs", "2", "--episodes", "20",
             "--sigma", "2", "--hidden", "3", "--eval-seeds", "0",
             "--eval-episodes", "6"]  # fmt: skip
     docs = []
@@ -46,7 +46,7 @@ def test_same_seed_same_search(crn, tmp_path):
         (["--seed", "1000"], "--seed"),
         (["--eval-seeds", "10000"], "--eval-seeds"),
         (["--sigma", "nan"], "--sigma"),
-        (["--fleet-sizes", "0"], "--fleet-sizes"),
+        (["--n-uavs-list", "0"], "--n-uavs-list"),
     ],
 )
 def test_bad_arguments_are_rejected(crn, tmp_path, capsys, extra, message):

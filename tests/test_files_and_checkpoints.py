@@ -318,11 +318,11 @@ def test_a_set_checkpoint_claiming_absurd_sizes_is_refused_before_any_network(
     assert f"checkpoint {path} is malformed" in err and words in err, err
 
 
-def test_an_absurd_fleet_size_is_refused_naming_its_bound(tmp_path, capsys, no_work):
-    err = refused(allocator_cli.main, [SET, "--fleet-size", 10**20, "--episodes", "10", "--out",
+def test_an_absurd_n_uavs_is_refused_naming_its_bound(tmp_path, capsys, no_work):
+    err = refused(allocator_cli.main, [SET, "--n-uavs", 10**20, "--episodes", "10", "--out",
                                        tmp_path / "e.json"], capsys)  # fmt: skip
     line = err.strip().splitlines()[-1]
-    assert re.search(r"--fleet-size must be at most \d+", line), line
+    assert re.search(r"--n-uavs must be at most \d+", line), line
     assert "100000000000000000000" in line
 
 

@@ -129,8 +129,8 @@ def test_metrics_are_consistent():
     )
 
 
-def test_truncation_at_max_missions():
-    r = evaluate(["equal"], 4, 200.0, episodes=5, seed=0, max_missions=3)
+def test_truncation_at_max_cycles():
+    r = evaluate(["equal"], 4, 200.0, episodes=5, seed=0, max_cycles=3)
     m = r.metrics["equal"]
     assert (m.missions == 3).all() and m.truncated.all()
     assert (m.missions_paper == 3).all() and (m.failed_component == -1).all()
@@ -141,7 +141,7 @@ def test_records_have_the_promised_fields_and_every_pair():
     names = ["equal", "proportional", "oracle"]
     r = evaluate(names, 2, 100.0, episodes=10, seed=0)
     results, paired = r.results_records(), r.paired_records()
-    keys = {"fleet_size", "max_distance", "policy", "episodes", "missions_mean", "missions_std"}
+    keys = {"n_uavs", "max_distance", "policy", "episodes", "missions_mean", "missions_std"}
     assert all(keys | {"missions_ci95"} <= rec.keys() for rec in results)
     assert {(p["policy"], p["vs"]) for p in paired} == {
         (a, b) for a in names for b in names if a != b
@@ -191,16 +191,16 @@ def test_state_policy_plugs_into_the_harness():
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"fleet_size": 0}, "fleet_size"),
+        ({"n_uavs": 0}, "n_uavs"),
         ({"episodes": 0}, "episodes"),
-        ({"max_missions": 0}, "max_missions"),
+        ({"max_cycles": 0}, "max_cycles"),
         ({"max_distance": -5.0}, "max_distance"),
         ({"policies": ["equal", "nope"]}, "unknown policy 'nope'"),
         ({"policies": {}}, "at least one policy"),
     ],
 )
 def test_evaluate_rejects_bad_input(kwargs, match):
-    args = {"policies": ["equal"], "fleet_size": 2, "max_distance": 200.0, "episodes": 2}
+    args = {"policies": ["equal"], "n_uavs": 2, "max_distance": 200.0, "episodes": 2}
     with pytest.raises(ValueError, match=match):
         evaluate(**{**args, **kwargs}, seed=0)
 
@@ -234,7 +234,7 @@ def test_plots_are_written(tmp_path):
 
 def cli(tmp_path, *extra):
     out = tmp_path / "r.json"
-    args = ["--fleet-sizes", "2", "--max-distances", "200", "--episodes", "6", "--seed", "1"]
+    args = ["--n-uavs-list", "2", "--max-distances", "200", "--episodes", "6", "--seed", "1"]
     return out, [*args, "--policies", "equal", "oracle", "--no-progress", "--out", str(out), *extra]
 
 
@@ -243,7 +243,7 @@ def test_cli_writes_the_promised_json(tmp_path):
     assert evaluate_cli.main(argv) == 0
     doc = json.loads(out.read_text())
     assert {"config", "version", "command", "results", "paired"} <= doc.keys()
-    assert doc["command"].startswith("python -m baselines.evaluate --fleet-sizes 2")
+    assert doc["command"].startswith("python -m baselines.evaluate --n-uavs-list 2")
     assert [r["policy"] for r in doc["results"]] == ["equal", "oracle"]
     assert len(doc["paired"]) == 2
     assert "| 2 | 200 |" in evaluate_cli.markdown_table(doc, [("oracle", "equal")])
@@ -265,7 +265,7 @@ def test_cli_refuses_to_overwrite(tmp_path, capsys):
     ("bad", "message"),
     [
         (["--policies", "equal", "orcale"], "unknown policy"),
-        (["--fleet-sizes", "0"], "must be >= 1"),
+        (["--n-uavs-list", "0"], "must be >= 1"),
         (["--episodes", "0"], "must be >= 1"),
         (["--max-distances", "-1"], "positive"),
     ],

@@ -131,7 +131,7 @@ def test_pettingzoo_registry_where_available(version):
 # v1 on this environment's versions. "remove": parallel_api_test refuses an agent that comes back
 # ("agent cannot be revived once dead"), so UAVs leave (maintenance, failures) but are not back
 # within this horizon; tests/test_uav_fleet_v1.py checks the return path.
-V1_NO_RETURN = {"horizon": 12, "repair_time": 40, "maintenance_time": 30, "max_distance": 800.0}
+V1_NO_RETURN = {"max_cycles": 12, "repair_time": 40, "maintenance_time": 30, "max_distance": 800.0}
 
 
 @pytest.mark.parametrize("agent_death", ["remove", "mask"])
@@ -154,7 +154,7 @@ def test_v1_parallel_api_test(agent_death):
 
 @pytest.mark.parametrize("agent_death", ["remove", "mask"])
 def test_v1_observations_in_space_and_flags_python_bool(agent_death):
-    env = uav_fleet_v1.parallel_env(n_uavs=3, horizon=60, agent_death=agent_death)
+    env = uav_fleet_v1.parallel_env(n_uavs=3, max_cycles=60, agent_death=agent_death)
     obs, _ = env.reset(seed=0)
     rng = np.random.default_rng(0)
     down = 0
@@ -314,7 +314,7 @@ def test_torchrl_v1_remove_without_dropping_actions_of_down_uavs():
     from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
     env = PettingZooWrapper(
-        env=uav_fleet_v1.parallel_env(n_uavs=3, horizon=20, agent_death="remove"),
+        env=uav_fleet_v1.parallel_env(n_uavs=3, max_cycles=20, agent_death="remove"),
         categorical_actions=False,
         use_mask=True,
         done_on_any=False,
@@ -356,7 +356,7 @@ def test_tianshou_v1_remove_episode_goes_on_when_a_uav_goes_down():
     pytest.importorskip("tianshou", reason="tianshou not installed ([tianshou])")
     from tianshou.env import PettingZooEnv
 
-    env = PettingZooEnv(uav_fleet_v1.env(n_uavs=3, horizon=20, agent_death="remove"))
+    env = PettingZooEnv(uav_fleet_v1.env(n_uavs=3, max_cycles=20, agent_death="remove"))
     env.reset(seed=0)
     request = np.array([1.0, 1.0], np.float32)  # everyone asks for maintenance: one goes
     with documented_failure(AssertionError, "Tianshou ended the episode"):

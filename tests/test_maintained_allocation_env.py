@@ -18,7 +18,7 @@ from uav_fleet_env.maintained_env import MaintainedFleetParallelEnv
 ID = "uav_fleet/MaintainedFleetAllocation-v0"
 # Long missions and no range cap: failures within a few missions, so the one hangar slot is
 # contended (queued repairs, refused requests) and the whole fleet is sometimes down.
-BUSY = {"n_uavs": 3, "max_distance": 600.0, "uav_range": float("inf"), "horizon": 200}
+BUSY = {"n_uavs": 3, "max_distance": 600.0, "uav_range": float("inf"), "max_cycles": 200}
 
 
 def _random_action(rng, n, encoding="weight", p_request=0.2):
@@ -117,7 +117,7 @@ def test_same_episode_as_the_parallel_env_bit_for_bit(encoding):
         queued += info["queued_repairs"] > 0
         steps += 1
         done = terminated or truncated
-    assert truncated and steps == BUSY["horizon"] and not multi.agents
+    assert truncated and steps == BUSY["max_cycles"] and not multi.agents
     assert all(seen.values()) and nobody_up and queued, (seen, nobody_up, queued)
 
 
@@ -193,7 +193,7 @@ def test_a_down_uavs_pair_is_validated_before_it_is_ignored():
     env = MaintainedFleetAllocationEnv(**BUSY)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
-    for _ in range(BUSY["horizon"]):
+    for _ in range(BUSY["max_cycles"]):
         _, _, terminated, truncated, info = env.step(_random_action(rng, BUSY["n_uavs"]))
         assert not (terminated or truncated), "no UAV went down in a whole episode"
         if not info["up"].all():
@@ -257,7 +257,8 @@ def test_info_keys_are_the_same_at_reset_and_step():
     "kwargs, exc, match",
     [
         ({"n_uav": 3}, TypeError, "did you mean 'n_uavs'"),
-        ({"horizn": 3}, TypeError, "did you mean 'horizon'"),
+        ({"max_cycle": 3}, TypeError, "did you mean 'max_cycles'"),
+        ({"horizon": 3}, TypeError, "'horizon'; it is now called 'max_cycles'"),
         ({"observe_fleet": True}, TypeError, "unknown keyword argument 'observe_fleet'"),
         ({"agent_death": "mask"}, TypeError, "unknown keyword argument 'agent_death'"),
         ({"scenario": "maintenence"}, ValueError, "did you mean 'maintenance'"),
@@ -276,7 +277,7 @@ def test_invalid_configuration_raises_as_v1_does(kwargs, exc, match):
 
 
 def test_step_outside_an_episode_raises():
-    env = MaintainedFleetAllocationEnv(n_uavs=2, horizon=1)
+    env = MaintainedFleetAllocationEnv(n_uavs=2, max_cycles=1)
     with pytest.raises(RuntimeError, match="before reset"):
         env.step(np.ones(4))
     env.reset(seed=0)
@@ -321,7 +322,7 @@ OBSERVATION_WRAPPERS = {
 def test_make_vec_default_goes_through_gymnasiums_observation_wrappers(wrap):
     """The default autoreset mode is Gymnasium's (NextStep): its observation wrappers take the
     env and step it across auto-resets."""
-    envs = gym.make_vec(ID, num_envs=2, **{**BUSY, "horizon": 5})
+    envs = gym.make_vec(ID, num_envs=2, **{**BUSY, "max_cycles": 5})
     assert envs.metadata["autoreset_mode"].value == "NextStep"
     wrapped = wrap(envs)
     obs, _ = wrapped.reset(seed=0)
@@ -338,7 +339,9 @@ def test_make_vec_default_goes_through_gymnasiums_observation_wrappers(wrap):
 
 def test_make_vec_call_get_attr_set_attr_are_sync_vector_envs():
     envs = gym.make_vec(ID, num_envs=2, n_uavs=2)
-    assert envs.get_attr("n_uavs") == (2, 2) and envs.get_attr("horizon") == envs.call("horizon")
+    assert envs.get_attr("n_uavs") == (2, 2) and envs.get_attr("max_cycles") == envs.call(
+        "max_cycles"
+    )
     envs.set_attr("tag", ["a", "b"])
     assert envs.get_attr("tag") == ("a", "b")
     assert envs.call("check_action", [1, 1, 0, 0]) == (None, None)
@@ -354,9 +357,9 @@ def test_make_vec_is_the_sync_vector_env_of_the_single_envs(mode):
     if mode is not None and not hasattr(gym.vector, "AutoresetMode"):
         pytest.skip("SyncVectorEnv has autoreset modes from gymnasium 1.1")
     vector_kwargs = {} if mode is None else {"vector_kwargs": kw}
-    envs = gym.make_vec(ID, num_envs=3, **kw, **{**BUSY, "horizon": 15})
+    envs = gym.make_vec(ID, num_envs=3, **kw, **{**BUSY, "max_cycles": 15})
     sync = gym.make_vec(
-        ID, num_envs=3, vectorization_mode="sync", **vector_kwargs, **{**BUSY, "horizon": 15}
+        ID, num_envs=3, vectorization_mode="sync", **vector_kwargs, **{**BUSY, "max_cycles": 15}
     )
     assert type(envs).__name__ == "MaintainedFleetAllocationVectorEnv"
     assert envs.metadata["autoreset_mode"] == sync.metadata["autoreset_mode"]
@@ -408,8 +411,8 @@ def test_make_vec_refuses_a_bad_num_envs_naming_it(num_envs, exc, match):
 def test_make_vec_refuses_bad_arguments_naming_them():
     with pytest.raises(TypeError, match="did you mean 'n_uavs'"):
         gym.make_vec(ID, num_envs=2, n_uav=3)
-    with pytest.raises(ValueError, match="horizon"):
-        gym.make_vec(ID, num_envs=2, horizon=0)
+    with pytest.raises(ValueError, match="max_cycles"):
+        gym.make_vec(ID, num_envs=2, max_cycles=0)
     with pytest.raises(ValueError, match="autoreset_mode='Sometimes'"):
         gym.make_vec(ID, num_envs=2, autoreset_mode="Sometimes")
     assert gym.make_vec(ID, num_envs=2.0, n_uavs=2).num_envs == 2  # as n_uavs: 2.0 counts

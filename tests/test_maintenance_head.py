@@ -34,7 +34,7 @@ from uav_fleet_env.core.maintenance import MaintainedFleets, scenario_params
 HYBRID = {"target_entropy": 0.05}
 DIM = FeatureConfig(action="direct").uav_dim + MAINTENANCE_COLUMNS  # a v1 row
 V1_TINY = [
-    "--env", "uav_fleet_v1", "--arch", "set", "--fleet-sizes", "2", "3", "--num-envs", "4",
+    "--env", "uav_fleet_v1", "--arch", "set", "--n-uavs-list", "2", "3", "--num-envs", "4",
     "--warmup-steps", "40", "--sac.batch-size", "32", "--eval-every", "300",
     "--eval-episodes", "4", "--checkpoint-every", "300", "--log-every", "100",
     "--sac.hidden-sizes", "16", "16", "--sac.buffer-size", "5000", "--actor-delay", "10",
@@ -193,7 +193,7 @@ def test_the_requests_temperature_rises_when_their_entropy_is_below_target():
 # -- the v1 rows and env ----------------------------------------------------------------------
 @pytest.mark.parametrize("scenario", ["maintenance", "repair"])
 def test_the_simulator_accepts_the_requests_accepted_requests_predicts(scenario):
-    sim = MaintainedFleets(5, scenario_params(scenario, horizon=60))
+    sim = MaintainedFleets(5, scenario_params(scenario, max_cycles=60))
     sim.reset(list(range(8)))
     rng = np.random.default_rng(0)
     checked = 0
@@ -224,7 +224,7 @@ def test_v1_rows_carry_the_maintenance_columns_before_the_up_flag():
 
 def test_the_env_never_stores_a_fleet_without_a_uav_up_and_ends_every_fleet_at_the_horizon():
     # no range cap: a UAV flies all it is given and wears fast; failures queue for one slot
-    env = v1_env(sizes=(2, 3), num_envs=6, horizon=100, uav_range=math.inf)
+    env = v1_env(sizes=(2, 3), num_envs=6, max_cycles=100, uav_range=math.inf)
     env.reset()
     rng = np.random.default_rng(0)
     stored, all_down, ends = 0, 0, 0
@@ -248,10 +248,10 @@ def test_the_env_never_stores_a_fleet_without_a_uav_up_and_ends_every_fleet_at_t
 
 
 def test_the_env_checkpoints_between_episodes_and_refuses_to_mid_episode():
-    env = v1_env(horizon=20)
+    env = v1_env(max_cycles=20)
     first = env.reset()
     state = env.state_dict()
-    other = v1_env(root=7, horizon=20)
+    other = v1_env(root=7, max_cycles=20)
     other.reset()
     other.load_state_dict(state)
     np.testing.assert_array_equal(other.observe(), first)
@@ -322,7 +322,7 @@ def test_two_seeded_v1_runs_are_identical_and_a_resume_continues_exactly(tmp_pat
         (["--env", "uav_fleet_v1", "--arch", "set", "--scenario", "attrition"],
          "scenario 'attrition' is not one of"),
         (["--env", "uav_fleet_v1", "--arch", "set", "--features.action", "direct",
-          "--total-steps", "1000"], "multiple of the scenario's horizon"),
+          "--total-steps", "1000"], "multiple of the scenario's max_cycles"),
         (["--env", "uav_fleet_v1", "--arch", "set", "--features.action", "direct",
           "--request-entropy", "0.9"], "request_entropy must be in"),
         (["--env", "uav_fleet_v1", "--arch", "set", "--features.action", "residual"],
@@ -360,7 +360,7 @@ def test_a_v1_checkpoint_never_allocates_to_a_uav_that_is_down(v1_trained, n):
     assert isinstance(agent, SetSACAgent)
     policy = Watched(agent, features.for_fleet(n))
     Watched.decisions = Watched.saw_down = 0
-    metrics = run_fleet_policy(policy, n, scenario_params("maintenance", horizon=120),
+    metrics = run_fleet_policy(policy, n, scenario_params("maintenance", max_cycles=120),
                                np.arange(6, dtype=np.uint32))  # fmt: skip
     assert Watched.decisions == 120 and Watched.saw_down > 0
     assert np.isfinite(metrics.ret).all()
@@ -382,7 +382,7 @@ def test_the_controller_flies_a_v1_checkpoint_with_its_own_requests(v1_trained):
 def test_a_v1_checkpoint_is_refused_on_v0_by_name(v1_trained):
     with pytest.raises(ValueError, match="trained on uav_fleet_v1"):
         FleetController(v1_trained / "best.pt", uav_fleet_v0.parallel_env(n_uavs=3))
-    policy = AllocatorPolicy.from_checkpoint(v1_trained / "best.pt", fleet_size=3)
+    policy = AllocatorPolicy.from_checkpoint(v1_trained / "best.pt", n_uavs=3)
     env = uav_fleet_v0.parallel_env(n_uavs=3)
     env.reset(seed=0)
     obs = policy_observation(env)
@@ -400,7 +400,7 @@ def test_evaluate_cli_refuses_a_v1_checkpoint_before_flying(v1_trained, tmp_path
 
     out = tmp_path / "e.json"
     with pytest.raises(SystemExit):
-        evaluate_mod.main([str(v1_trained / "best.pt"), "--fleet-size", "3", "--episodes", "2",
+        evaluate_mod.main([str(v1_trained / "best.pt"), "--n-uavs", "3", "--episodes", "2",
                            "--out", str(out)])  # fmt: skip
     assert "trained on uav_fleet_v1" in capsys.readouterr().err and not out.exists()
 

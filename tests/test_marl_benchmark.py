@@ -42,7 +42,7 @@ def test_v1_observations_rebuilt_from_the_batch_are_the_envs(n):
         seen_down |= not env.sim.up.all()
         acts = {a: np.array([rng.random(), rng.random() < 0.1], np.float32) for a in env.agents}
         obs, *_ = env.step(acts)
-    assert seen_down and env.num_moves == env.horizon
+    assert seen_down and env.num_moves == env.max_cycles
 
 
 @pytest.mark.parametrize("n", [4, 8])

@@ -7,7 +7,7 @@ agents, outside PettingZoo's contract, and stays an option. Elsewhere: v0's defa
 ``parallel_api_test``, ``parallel_seed_test``, ``api_test``, ``state_test``, ``render_test`` and
 ``max_cycles_test`` in ``tests/test_uav_fleet_env.py``; explicit ``"mask"`` on short busy episodes
 of every scenario, and ``"remove"`` where no UAV comes back, in ``tests/test_uav_fleet_v1.py``.
-``max_cycles_test`` cannot drive v1 (its episode length is ``horizon``, not ``max_cycles``).
+Both name the episode length ``max_cycles``, so ``max_cycles_test`` drives v1 too.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from pettingzoo.test import (
     api_test,
+    max_cycles_test,
     parallel_api_test,
     parallel_seed_test,
     render_test,
@@ -72,6 +73,10 @@ def test_v1_seed_and_state_tests_on_the_defaults():
 def test_v1_render_test_on_the_defaults(capsys):
     render_test(lambda render_mode=None: uav_fleet_v1.env(render_mode=render_mode))
     assert "status" in capsys.readouterr().out  # human mode printed the health table
+
+
+def test_v1_max_cycles_test_on_the_defaults():
+    max_cycles_test(uav_fleet_v1)
 
 
 def test_v0_aec_seed_test_on_the_defaults():

@@ -26,7 +26,7 @@ FAST = settings(deadline=None, suppress_health_check=[HealthCheck.too_slow], max
 RANGE = 40.0
 # 4 UAVs of range 40 on missions of up to 200: with one UAV in the hangar, or shares apart, a
 # share of a long mission is beyond the range while another UAV has slack
-PARAMS = scenario_params("maintenance", horizon=60, uav_range=RANGE)
+PARAMS = scenario_params("maintenance", max_cycles=60, uav_range=RANGE)
 TOL = 1e-9
 
 # -- water_fill: the maths --------------------------------------------------------------------
@@ -242,7 +242,7 @@ def test_the_wear_filter_is_told_what_each_uav_flew(name, scenario):
     """Each part's recorded distance is what the simulator flew it: the hover motors the UAV's
     hover distance, the pusher its cruise distance, both capped at the range."""
     policy = make_fleet_policy(name)
-    params = scenario_params(scenario, horizon=60, uav_range=RANGE)
+    params = scenario_params(scenario, max_cycles=60, uav_range=RANGE)
     layout = MaintainedFleets(4, params).layout
 
     def check(obs, out):

@@ -188,13 +188,13 @@ def controller(**settings) -> tuple[FleetController, object]:
 
 @pytest.mark.parametrize(
     ("settings", "named"),
-    [({"horizon": 100}, ["horizon: checkpoint 300, env 100"]),
+    [({"max_cycles": 100}, ["max_cycles: checkpoint 300, env 100"]),
      ({"hangar_slots": 2}, ["hangar_slots: checkpoint 1, env 2"]),
      ({"hangar_slots": None}, ["hangar_slots: checkpoint 1, env None"]),
      ({"maintenance_time": None}, ["maintenance_time: checkpoint 3, env None"]),
      ({"scenario": "repair"}, ["hangar_slots: checkpoint 1, env None",
                                "maintenance_time: checkpoint 3, env None"]),
-     ({"scenario": "attrition"}, ["horizon: checkpoint 300, env 1000",
+     ({"scenario": "attrition"}, ["max_cycles: checkpoint 300, env 1000",
                                   "hangar_slots: checkpoint 1, env None",
                                   "maintenance_time: checkpoint 3, env None"])],
 )  # fmt: skip
@@ -233,4 +233,4 @@ def test_a_v1_checkpoint_on_its_own_scenario_says_nothing():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         controller()
-        controller(scenario="maintenance", horizon=300, uav_range=80.0)
+        controller(scenario="maintenance", max_cycles=300, uav_range=80.0)

@@ -43,7 +43,7 @@ def test_permuting_the_uavs_permutes_the_policy_and_leaves_q_alone(policy):
 
 @pytest.mark.parametrize("policy", SET_FAMILIES)
 @pytest.mark.parametrize("n", [1, 2, 5, 32])
-def test_one_network_for_any_fleet_size(n, policy):
+def test_one_network_for_any_n_uavs(n, policy):
     actor, critic = nets(policy)
     x, mask = torch.randn(3, n, F), torch.ones(3, n, dtype=torch.bool)
     a = actor(x, mask).rsample()

@@ -29,7 +29,7 @@ from uav_fleet_env import uav_fleet_v0, uav_fleet_v1
 from uav_fleet_env.core.maintenance import scenario_params
 
 SET_TINY = [
-    "--arch", "set", "--fleet-sizes", "2", "3", "--warmup-steps", "20", "--sac.batch-size", "32",
+    "--arch", "set", "--n-uavs-list", "2", "3", "--warmup-steps", "20", "--sac.batch-size", "32",
     "--num-envs", "4", "--eval-every", "20", "--eval-episodes", "4", "--checkpoint-every", "20",
     "--log-every", "10", "--sac.hidden-sizes", "16", "16", "--sac.buffer-size", "5000",
     "--actor-delay", "10", "--features.action", "direct", "--warmup-policy", "random",
@@ -141,7 +141,7 @@ def set_obs(b: int, n: int, n_max: int = 6, seed: int = 0) -> np.ndarray:
     return obs
 
 
-def test_the_agent_acts_on_any_fleet_size_and_never_on_a_padded_or_down_uav():
+def test_the_agent_acts_on_any_n_uavs_and_never_on_a_padded_or_down_uav():
     a = agent()
     for n in (1, 2, 6):
         for det in (True, False):
@@ -225,8 +225,8 @@ def test_the_symmetric_start_is_the_uniform_point_at_every_size(policy):
 # -- train.py --arch set ----------------------------------------------------------------------
 def test_a_set_run_trains_on_mixed_sizes_and_evaluates_each(trained):
     config = json.loads((trained / "config.json").read_text())["config"]
-    assert config["arch"] == "set" and config["fleet_sizes"] == [2, 3]
-    assert config["fleet_size"] == 3 and config["features"]["n_uavs"] == 3
+    assert config["arch"] == "set" and config["n_uavs_list"] == [2, 3]
+    assert config["n_uavs"] == 3 and config["features"]["n_uavs"] == 3
     header = (trained / "eval.csv").read_text().splitlines()[0].split(",")
     assert {"n2_allocator_missions_mean", "n3_diff_ci95_lo", "allocator_missions_mean"} <= set(
         header
@@ -235,12 +235,12 @@ def test_a_set_run_trains_on_mixed_sizes_and_evaluates_each(trained):
     assert isinstance(agent_, SetSACAgent) and features.uav_dim == agent_.uav_dim
 
 
-def test_a_gaussian_softmax_set_run_trains_and_flies_another_fleet_size(tmp_path):
+def test_a_gaussian_softmax_set_run_trains_and_flies_another_n_uavs(tmp_path):
     run = set_run(tmp_path / "gs", 40, "--sac.policy", "gaussian-softmax")
     agent_, _, _ = load_policy(run / "last.pt")
     assert isinstance(agent_, SetSACAgent) and agent_.config.policy == "gaussian-softmax"
-    policy = AllocatorPolicy.from_checkpoint(run / "last.pt", fleet_size=5)
-    result = evaluate({"set": policy}, fleet_size=5, max_distance=200.0, episodes=2, seed=0)
+    policy = AllocatorPolicy.from_checkpoint(run / "last.pt", n_uavs=5)
+    result = evaluate({"set": policy}, n_uavs=5, max_distance=200.0, episodes=2, seed=0)
     assert result.summary("set").mean > 0
 
 
@@ -257,10 +257,10 @@ def test_two_seeded_set_runs_are_identical_and_a_resume_continues_exactly(tmp_pa
 
 
 @pytest.mark.parametrize("n", [2, 4, 7])
-def test_a_set_checkpoint_flies_fleet_sizes_it_never_saw(trained, n):
-    policy = AllocatorPolicy.from_checkpoint(trained / "best.pt", fleet_size=n)
+def test_a_set_checkpoint_flies_n_uavs_list_it_never_saw(trained, n):
+    policy = AllocatorPolicy.from_checkpoint(trained / "best.pt", n_uavs=n)
     policies = {"set": policy, "equal": make_policy("equal")}
-    result = evaluate(policies, fleet_size=n, max_distance=200.0, episodes=3, seed=0)
+    result = evaluate(policies, n_uavs=n, max_distance=200.0, episodes=3, seed=0)
     assert result.summary("set").mean > 0
     env = uav_fleet_v0.parallel_env(n_uavs=n)
     controller = FleetController(trained / "best.pt", env)
@@ -274,19 +274,19 @@ def test_a_set_checkpoint_flies_fleet_sizes_it_never_saw(trained, n):
         steps += 1
 
 
-def test_evaluate_cli_takes_a_fleet_size_for_a_set_checkpoint_only(trained, tmp_path, capsys):
+def test_evaluate_cli_takes_a_n_uavs_for_a_set_checkpoint_only(trained, tmp_path, capsys):
     out = tmp_path / "n5.json"
-    evaluate_mod.main([str(trained / "best.pt"), "--fleet-size", "5", "--episodes", "3",
+    evaluate_mod.main([str(trained / "best.pt"), "--n-uavs", "5", "--episodes", "3",
                        "--out", str(out)])  # fmt: skip
     doc = json.loads(out.read_text())
-    assert doc["config"]["fleet_sizes"] == [5]
+    assert doc["config"]["n_uavs_list"] == [5]
     with pytest.raises(SystemExit):
-        evaluate_mod.main([str(trained / "best.pt"), "--fleet-size", "0", "--out",
+        evaluate_mod.main([str(trained / "best.pt"), "--n-uavs", "0", "--out",
                            str(tmp_path / "x.json")])  # fmt: skip
-    assert "--fleet-size must be >= 2" in capsys.readouterr().err
+    assert "--n-uavs must be >= 2" in capsys.readouterr().err
     mlp = Path(train_mod.__file__).parent / "pretrained" / "uav_fleet_v0-n4.pt"
     with pytest.raises(SystemExit):
-        evaluate_mod.main([str(mlp), "--fleet-size", "6", "--out", str(tmp_path / "y.json")])
+        evaluate_mod.main([str(mlp), "--n-uavs", "6", "--out", str(tmp_path / "y.json")])
     assert "fixed-size (arch mlp) allocator for a fleet of 4 UAVs, not 6" in capsys.readouterr().err
     env = uav_fleet_v0.parallel_env(n_uavs=6)
     with pytest.raises(ValueError, match=r"for 4 UAVs, the env has 6 \(arch mlp"):
@@ -296,10 +296,10 @@ def test_evaluate_cli_takes_a_fleet_size_for_a_set_checkpoint_only(trained, tmp_
 @pytest.mark.parametrize(
     ("args", "match"),
     [
-        (["--fleet-sizes", "4", "8"], "needs arch 'set'"),
-        (["--arch", "set", "--fleet-sizes", "1", "4"], "distinct sizes >= 2"),
-        (["--arch", "set", "--fleet-sizes", "4", "4"], "distinct sizes >= 2"),
-        (["--arch", "set", "--fleet-size", "4", "--fleet-sizes", "4", "8"], "not both"),
+        (["--n-uavs-list", "4", "8"], "needs arch 'set'"),
+        (["--arch", "set", "--n-uavs-list", "1", "4"], "distinct sizes >= 2"),
+        (["--arch", "set", "--n-uavs-list", "4", "4"], "distinct sizes >= 2"),
+        (["--arch", "set", "--n-uavs", "4", "--n-uavs-list", "4", "8"], "not both"),
         (["--arch", "set", "--sac.policy", "logistic-normal"], "has the policies"),
         (["--arch", "set", "--features.kind", "wear_rate", "--features.action", "direct"],
          "features.kind must be 'prognostic'"),
@@ -337,7 +337,7 @@ class Watched(SetFleetPolicy):
 def test_on_v1_the_set_policy_never_allocates_to_a_uav_that_is_down(trained, scenario):
     policy = Watched(AllocatorPolicy.from_checkpoint(trained / "best.pt"))
     Watched.decisions = Watched.saw_down = 0
-    params = scenario_params(scenario, horizon=120)
+    params = scenario_params(scenario, max_cycles=120)
     metrics = run_fleet_policy(policy, 5, params, np.arange(6, dtype=np.uint32))
     assert Watched.decisions == 120 or (scenario == "attrition" and Watched.decisions > 0)
     assert Watched.saw_down > 0  # availability did change mid-episode
@@ -345,7 +345,7 @@ def test_on_v1_the_set_policy_never_allocates_to_a_uav_that_is_down(trained, sce
 
 
 def test_the_controller_flies_a_set_allocator_on_a_v1_parallel_env(trained):
-    env = uav_fleet_v1.parallel_env(n_uavs=5, scenario="maintenance", horizon=80,
+    env = uav_fleet_v1.parallel_env(n_uavs=5, scenario="maintenance", max_cycles=80,
                                     agent_death="remove")  # fmt: skip
     controller = FleetController(trained / "best.pt", env)
     env.reset(seed=3)
@@ -381,7 +381,7 @@ def test_the_comparison_script_scores_seeds_against_equal_and_the_oracle(trained
     assert n2["set"]["score"][0] == pytest.approx(want)
     assert n2["set"]["score"][0] == n2["set"]["score"][1]  # the same checkpoint, same episodes
     (v1,) = doc["v1_rows"]
-    assert v1["fleet_size"] == 3 and set(v1["returns"]) >= {"set0", "wear_aware+life10"}
+    assert v1["n_uavs"] == 3 and set(v1["returns"]) >= {"set0", "wear_aware+life10"}
     printed = capsys.readouterr().out
     assert "| 5 | zero-shot |" in printed and "| 3 |" in printed
     with pytest.raises(SystemExit):  # a written result is never replaced silently

@@ -26,12 +26,12 @@ from baselines.stats import mean_ci
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = {
-    "fleet_size": 2, "total_steps": 40, "warmup_steps": 20, "sac.batch_size": 32,
+    "n_uavs": 2, "total_steps": 40, "warmup_steps": 20, "sac.batch_size": 32,
     "sac.hidden_sizes": [32, 32], "eval_every": 20, "eval_episodes": 4, "num_envs": 2,
     "sac.buffer_size": 5000, "actor_delay": 10,
 }  # fmt: skip
 TINY_ARGS = [
-    "--fleet-size", "2", "--total-steps", "40", "--warmup-steps", "20", "--sac.batch-size", "32",
+    "--n-uavs", "2", "--total-steps", "40", "--warmup-steps", "20", "--sac.batch-size", "32",
     "--sac.hidden-sizes", "32", "32", "--eval-every", "20", "--eval-episodes", "4",
     "--num-envs", "2", "--sac.buffer-size", "5000", "--actor-delay", "10",
 ]  # fmt: skip
@@ -59,7 +59,8 @@ def assert_same_run(a: Path, b: Path) -> None:
 @pytest.mark.parametrize(
     "doc, match",
     [
-        ({"grid": {"n_uavs": [2, 4]}}, "unknown setting 'n_uavs'"),
+        ({"grid": {"n_uav": [2, 4]}}, "unknown setting 'n_uav'; did you mean 'n_uavs'"),
+        ({"grid": {"fleet_size": [2, 4]}}, "'fleet_size'; it is now called 'n_uavs'"),
         ({"fixed": {"learning_rate": 1e-3}}, "unknown setting 'learning_rate'"),
         ({"sample": {"sac.lrr": {"loguniform": [1e-5, 1e-3]}}}, "did you mean 'sac.lr'"),
         ({"fixed": {"lr": 1e-3}}, "did you mean 'sac.lr'"),
@@ -168,9 +169,9 @@ def test_spec_files_and_command_line_overrides(tmp_path, suffix):
 
 def test_cli_reports_unknown_parameters_and_dry_runs(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
-        sweep.main(["--out", str(tmp_path / "o"), "--grid", "n_uavs=2,4", "--dry-run"])
+        sweep.main(["--out", str(tmp_path / "o"), "--grid", "n_uav=2,4", "--dry-run"])
     assert exc.value.code == 2
-    assert "unknown setting 'n_uavs'" in capsys.readouterr().err
+    assert "unknown setting 'n_uav'" in capsys.readouterr().err
     assert sweep.main(["--out", str(tmp_path / "o"), "--seeds", "0", "1", "--policies",
                        "dirichlet", "logistic-normal", *TINY_ARGS, "--dry-run"]) == 0  # fmt: skip
     assert "4 trials" in capsys.readouterr().out
@@ -298,7 +299,7 @@ def fake_run(
 ) -> Path:
     """A run directory with config.json, eval.csv (steps 20, 40, ...) and episodes.csv."""
     path.mkdir(parents=True)
-    config = TrainConfig(fleet_size=2, seed=seed, total_steps=total, eval_every=20,
+    config = TrainConfig(n_uavs=2, seed=seed, total_steps=total, eval_every=20,
                          sac=SACConfig(policy=policy, lr=lr)).resolved().to_dict()  # fmt: skip
     meta = {"format": RUN_FORMAT, "config": config, "command": "fake"}
     (path / "config.json").write_text(json.dumps(meta))
@@ -475,7 +476,7 @@ def test_sweep_completes_and_aggregates(finished_sweep, tmp_path):
         assert reported(trial, "complete") == [False, True]
         assert set(reported(trial, "trial_id")) == {trial.name.rsplit("-", 1)[1]}
     doc = json.loads((out / "results" / "results.json").read_text())
-    assert [(g["fleet_size"], g["policy"], g["seeds"]) for g in doc["groups"]] == [
+    assert [(g["n_uavs"], g["policy"], g["seeds"]) for g in doc["groups"]] == [
         (2, "dirichlet", [0, 1]), (2, "gaussian-softmax", [0, 1])]  # fmt: skip
     assert doc["incomplete"] == []
     assert (out / "results" / "eval-n2.png").is_file()

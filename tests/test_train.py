@@ -22,7 +22,7 @@ from script_modules import load_script
 
 from allocator import evaluate as evaluate_cli
 from allocator import train as train_mod
-from allocator.checkpoint import load_policy
+from allocator.checkpoint import POLICY_FORMAT, load_policy
 from allocator.cli import add_config_arguments, from_flat, given_settings
 from allocator.export import export
 from allocator.features import FeatureConfig
@@ -34,7 +34,7 @@ from baselines.registry import make_policy
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = [
-    "--fleet-size", "2", "--warmup-steps", "20", "--sac.batch-size", "32", "--num-envs", "2",
+    "--n-uavs", "2", "--warmup-steps", "20", "--sac.batch-size", "32", "--num-envs", "2",
     "--eval-every", "20", "--eval-episodes", "4", "--checkpoint-every", "20", "--log-every", "10",
     "--sac.hidden-sizes", "32", "32", "--sac.buffer-size", "5000", "--bc-updates", "20",
     "--actor-delay", "10",
@@ -67,7 +67,7 @@ def test_cli_smoke_run_writes_everything(tmp_path):
                  "training_curve.png"):  # fmt: skip
         assert (out / name).is_file(), name
     meta = json.loads((out / "config.json").read_text())
-    assert meta["config"]["fleet_size"] == 2 and meta["config"]["sac"]["hidden_sizes"] == [32, 32]
+    assert meta["config"]["n_uavs"] == 2 and meta["config"]["sac"]["hidden_sizes"] == [32, 32]
     assert meta["config"]["reward_scale"] == pytest.approx(0.01)
     assert len((out / "eval.csv").read_text().splitlines()) == 3  # header + steps 20 and 40
     agent, features, cfg = load_policy(out / "best.pt")
@@ -121,7 +121,7 @@ def test_script_entry_point_runs_as_a_file(tmp_path):
 def test_behaviour_cloning_starts_sac_from_the_warmup_policy(tmp_path):
     """Cloning the warm-up actions makes the actor's deterministic action the prognostic shares."""
     cfg = train_mod.TrainConfig(
-        fleet_size=3, total_steps=1, warmup_steps=50, bc_updates=2000, warmup_policy="prognostic",
+        n_uavs=3, total_steps=1, warmup_steps=50, bc_updates=2000, warmup_policy="prognostic",
         sac=SACConfig(batch_size=64, hidden_sizes=(64, 64), buffer_size=1000, lr=1e-4,
                       actor_lr=None),
         features=FeatureConfig(action="direct"),
@@ -242,7 +242,7 @@ def test_a_run_directory_of_an_earlier_version_is_refused_by_name(tmp_path, caps
     """Earlier versions wrote a flat config without a format: it is not guessed at."""
     part = run(tmp_path / "part", 40)
     meta = json.loads((part / "config.json").read_text())
-    flat = {"config": {"fleet_size": 2, "policy": "dirichlet", "lr": 3e-4}, "command": "x"}
+    flat = {"config": {"n_uavs": 2, "policy": "dirichlet", "lr": 3e-4}, "command": "x"}
     for old in (flat, {**meta, "format": "uav-fleet-rl/run/1"}):
         (part / "config.json").write_text(json.dumps(old))
         with pytest.raises(SystemExit):
@@ -287,7 +287,7 @@ def test_existing_run_directory_is_never_overwritten(tmp_path):
         (["--sac.tau", "1.5"], "tau"),
         (["--sac.lr", "-0.001"], "lr"),
         (["--sac.policy", "beta"], "policy"),
-        (["--fleet-size", "1"], "fleet_size"),
+        (["--n-uavs", "1"], "n_uavs"),
         (["--warmup-steps", "5"], "warm-up"),
         (["--warmup-policy", "expert"], "warmup_policy"),
         (["--features.kind", "hidden_state", "--warmup-policy", "random"], "feature kind"),
@@ -409,7 +409,7 @@ def test_resume_refuses_to_change_the_config(tmp_path, capsys):
 def test_checkpoint_errors_name_the_problem(tmp_path):
     out = run(tmp_path / "run", 40)
     with pytest.raises(ValueError, match="fleet of 2 UAVs, not 3"):
-        AllocatorPolicy.from_checkpoint(out / "best.pt", fleet_size=3)
+        AllocatorPolicy.from_checkpoint(out / "best.pt", n_uavs=3)
     with pytest.raises(FileNotFoundError):
         AllocatorPolicy.from_checkpoint(tmp_path / "nope.pt")
     corrupt = tmp_path / "corrupt.pt"
@@ -422,7 +422,7 @@ def test_checkpoint_errors_name_the_problem(tmp_path):
         AllocatorPolicy.from_checkpoint(foreign)
     policy = AllocatorPolicy.from_checkpoint(out / "best.pt")
     with pytest.raises(ValueError, match="2 UAVs"):
-        evaluate({"allocator": policy}, fleet_size=3, max_distance=200, episodes=2, seed=0)
+        evaluate({"allocator": policy}, n_uavs=3, max_distance=200, episodes=2, seed=0)
 
 
 def test_evaluate_cli_writes_harness_json(tmp_path, capsys):
@@ -450,13 +450,13 @@ def test_two_uav_allocator_beats_equal_split(tmp_path):
     """A short real training run of the paper's method (direct actions, no prior to lean on):
     the 2-UAV allocator beats the equal split, paired CI > 0."""
     out = tmp_path / "n2"
-    args = ["--fleet-size", "2", "--total-steps", "6000", "--eval-every", "2000",
+    args = ["--n-uavs", "2", "--total-steps", "6000", "--eval-every", "2000",
             "--eval-episodes", "100", "--sac.hidden-sizes", "64", "64", "--out", str(out),
             *PAPER_SETUP]  # fmt: skip
     train_mod.main(args)
     policy = AllocatorPolicy.from_checkpoint(out / "best.pt")
     policies = {"allocator": policy, "equal": make_policy("equal")}
-    result = evaluate(policies, fleet_size=2, max_distance=200, episodes=500, seed=99)
+    result = evaluate(policies, n_uavs=2, max_distance=200, episodes=500, seed=99)
     diff = result.paired("allocator", "equal")
     assert diff.ci95[0] > 0, f"allocator - equal = {diff.mean:+.2f} {diff.ci95}"
 
@@ -493,7 +493,7 @@ def test_critic_resolution_script_compares_critic_and_true_action_effects(tmp_pa
 def test_an_untrained_residual_allocator_flies_exactly_its_prior(prior, other):
     """Symmetric start + residual actions: before any update the allocator is its prior."""
     cfg = train_mod.TrainConfig(
-        fleet_size=3, sac=SACConfig(hidden_sizes=(16,)), features=FeatureConfig(prior=prior)
+        n_uavs=3, sac=SACConfig(hidden_sizes=(16,)), features=FeatureConfig(prior=prior)
     ).resolved()
     agent = SACAgent(cfg.feature_config().obs_dim, 3, cfg.sac_config(), seed=0)
     allocator = AllocatorPolicy(agent, cfg.feature_config())
@@ -633,7 +633,7 @@ def test_a_pretrained_checkpoints_command_trains_its_recorded_config(name, comma
     """The command in allocator/pretrained/README.md, run today, trains the very config the
     checkpoint holds (every field explicit; a resume only extends total_steps)."""
     state = torch.load(REPO / "allocator" / "pretrained" / name, weights_only=True)
-    assert state["format"] == "uav-fleet-rl/policy/3"
+    assert state["format"] == POLICY_FORMAT
     first, *resumed = command.split(" && ")
     want = dict(state["train_config"])
     if resumed:

@@ -15,7 +15,7 @@ def tuner():
 
 def test_pick_is_the_pair_with_the_largest_smallest_gain(tuner, tmp_path):
     out = tmp_path / "tuning.json"
-    args = ["--fleet-sizes", "2", "3", "--lookahead-weights", "0.3", "0.6", "--sharpness", "1",
+    args = ["--n-uavs-list", "2", "3", "--lookahead-weights", "0.3", "0.6", "--sharpness", "1",
             "1.5", "--episodes", "30", "--seed", "5", "--out", str(out)]  # fmt: skip
     assert tuner.main(args) == 0
     doc = json.loads(out.read_text())
@@ -36,7 +36,7 @@ def test_pick_is_the_pair_with_the_largest_smallest_gain(tuner, tmp_path):
     ("extra", "message"),
     [(["--seed", "0"], "seed 0"), (["--sharpness", "0"], "sharpness"),
      (["--lookahead-weights", "1.5"], "lookahead_weight"), (["--episodes", "1"], "episodes"),
-     (["--sharpness", "1", "nan"], "sharpness"), (["--fleet-sizes", "0"], "--fleet-sizes"),
+     (["--sharpness", "1", "nan"], "sharpness"), (["--n-uavs-list", "0"], "--n-uavs-list"),
      (["--sharpness", "1", "1"], "twice")],
 )  # fmt: skip
 def test_bad_arguments_are_rejected(tuner, tmp_path, capsys, extra, message):

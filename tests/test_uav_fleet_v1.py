@@ -76,7 +76,7 @@ def _assert_same(x, y):
 # With "remove", parallel_api_test refuses an agent that comes back ("agent cannot be revived
 # once dead"): there the parameters make UAVs leave (failures, maintenance) but never return
 # within the horizon. The return path is checked by test_remove_mode_protocol below.
-NO_RETURN = {"horizon": 12, "repair_time": 40, "max_distance": 800.0}
+NO_RETURN = {"max_cycles": 12, "repair_time": 40, "max_distance": 800.0}
 
 
 @pytest.mark.parametrize("scenario", SCENARIO_NAMES)
@@ -106,14 +106,14 @@ def test_parallel_api_test_remove(scenario):
 
 @pytest.mark.parametrize("scenario", SCENARIO_NAMES)
 def test_parallel_api_test_mask(scenario):
-    kwargs = {**BUSY, "horizon": 40, "scenario": scenario, "agent_death": "mask"}
+    kwargs = {**BUSY, "max_cycles": 40, "scenario": scenario, "agent_death": "mask"}
     parallel_api_test(uav_fleet_v1.parallel_env(**kwargs), num_cycles=100)
     api_test(uav_fleet_v1.env(**kwargs), num_cycles=50)
 
 
 @pytest.mark.parametrize("agent_death", ["remove", "mask"])
 def test_pettingzoo_seed_and_render_tests(agent_death, capsys):
-    kwargs = {**BUSY, "horizon": 60, "agent_death": agent_death}
+    kwargs = {**BUSY, "max_cycles": 60, "agent_death": agent_death}
     parallel_seed_test(lambda: uav_fleet_v1.parallel_env(**kwargs))
     if agent_death == "mask":
         render_test(lambda render_mode=None: uav_fleet_v1.env(**kwargs, render_mode=render_mode))
@@ -123,7 +123,7 @@ def test_pettingzoo_seed_and_render_tests(agent_death, capsys):
 def test_remove_mode_protocol_with_returns():
     """What parallel_api_test checks, except that agents may come back (and must, here)."""
     env = uav_fleet_v1.parallel_env(
-        **BUSY, horizon=80, scenario="maintenance", agent_death="remove"
+        **BUSY, max_cycles=80, scenario="maintenance", agent_death="remove"
     )
     left = rejoined = 0
     for seed in range(2):
@@ -148,15 +148,15 @@ def test_remove_mode_protocol_with_returns():
                     assert truncs[a] != terms[a] and not infos[a]["up"]
                     assert truncs[a] == (not infos[a]["lost"])
             if not over:
-                assert infos[acting[0]]["missions_elapsed"] < env.horizon
+                assert infos[acting[0]]["missions_elapsed"] < env.max_cycles
             left += len(set(acting) - now) * (not over)
             rejoined += len(now - set(acting))
-        assert env.num_moves == env.horizon
+        assert env.num_moves == env.max_cycles
     assert left > 5 and rejoined > 5
 
 
 def test_mask_mode_keeps_every_agent():
-    env = uav_fleet_v1.parallel_env(**BUSY, horizon=60, agent_death="mask")
+    env = uav_fleet_v1.parallel_env(**BUSY, max_cycles=60, agent_death="mask")
     trace = _rollout(env, seed=1)
     down_seen = False
     for step in trace[1:-1]:
@@ -173,7 +173,7 @@ def test_mask_mode_keeps_every_agent():
 @pytest.mark.parametrize("agent_death", ["remove", "mask"])
 @pytest.mark.parametrize("scenario", SCENARIO_NAMES)
 def test_full_episode_determinism(agent_death, scenario):
-    kwargs = {**BUSY, "horizon": 60, "scenario": scenario, "agent_death": agent_death}
+    kwargs = {**BUSY, "max_cycles": 60, "scenario": scenario, "agent_death": agent_death}
     a = _rollout(uav_fleet_v1.parallel_env(**kwargs), seed=7)
     b = _rollout(uav_fleet_v1.parallel_env(**kwargs), seed=7)
     _assert_same(a, b)
@@ -195,7 +195,7 @@ def test_unseeded_resets_continue_deterministically():
 
 
 def test_info_keys_identical_at_reset_and_every_step():
-    trace = _rollout(uav_fleet_v1.parallel_env(**BUSY, horizon=40), seed=2)
+    trace = _rollout(uav_fleet_v1.parallel_env(**BUSY, max_cycles=40), seed=2)
     keys = set(trace[0][1]["uav_0"])
     for step in trace[1:]:
         for info in step[4].values():
@@ -226,7 +226,7 @@ def test_same_model_as_v0_until_the_first_failure():
 
 
 def test_down_uavs_are_never_allocated_distance():
-    env = uav_fleet_v1.parallel_env(**BUSY, horizon=80, agent_death="mask", uav_range=150.0)
+    env = uav_fleet_v1.parallel_env(**BUSY, max_cycles=80, agent_death="mask", uav_range=150.0)
     down_steps = 0
     for seed in range(2):
         trace = _rollout(env, seed=seed, p_request=0.3)
@@ -343,7 +343,7 @@ def test_renewals_use_the_kth_draw_of_the_uavs_own_stream_whatever_the_policy():
     k-th draw of its stream in both."""
     seen = {}
     for p_request in (0.05, 0.3):
-        env = uav_fleet_v1.parallel_env(**BUSY, horizon=150, agent_death="mask")
+        env = uav_fleet_v1.parallel_env(**BUSY, max_cycles=150, agent_death="mask")
         rng = np.random.default_rng(int(p_request * 100))
         env.reset(seed=11)
         while env.agents:
@@ -379,7 +379,7 @@ def test_renewal_draw_is_a_whole_uav_of_draw_fleets(scheme):
 
 def test_hangar_capacity_and_refusals():
     env = uav_fleet_v1.parallel_env(
-        n_uavs=5, max_distance=400.0, horizon=120, hangar_slots=2, agent_death="mask"
+        n_uavs=5, max_distance=400.0, max_cycles=120, hangar_slots=2, agent_death="mask"
     )
     refused = 0
     for seed in range(2):
@@ -409,7 +409,7 @@ def test_hangar_capacity_and_refusals():
 def test_queue_is_fifo_and_down_for_is_exact():
     """Every prediction of missions until back comes true, queued UAVs included."""
     env = uav_fleet_v1.parallel_env(
-        n_uavs=4, max_distance=900.0, horizon=150, hangar_slots=1, agent_death="mask"
+        n_uavs=4, max_distance=900.0, max_cycles=150, hangar_slots=1, agent_death="mask"
     )
     rng = np.random.default_rng(0)
     env.reset(seed=2)
@@ -460,7 +460,7 @@ def test_range_cap_loses_the_uncovered_distance():
 
 @pytest.mark.parametrize("scenario", SCENARIO_NAMES)
 def test_reward_is_the_sum_of_the_info_terms(scenario):
-    env = uav_fleet_v1.parallel_env(**BUSY, horizon=100, scenario=scenario, agent_death="mask")
+    env = uav_fleet_v1.parallel_env(**BUSY, max_cycles=100, scenario=scenario, agent_death="mask")
     p = env.params
     failures = maint = 0
     for step in _rollout(env, seed=5, p_request=0.2)[1:]:
@@ -499,7 +499,7 @@ def test_attrition_terminates_when_every_uav_is_lost(agent_death):
     trace = _rollout(env, seed=0)
     _obs, _rew, terms, truncs, infos, _, agents = trace[-1]
     assert agents == [] and all(terms.values()) and not any(truncs.values())
-    assert env.num_moves < env.horizon
+    assert env.num_moves < env.max_cycles
     assert (env.sim.status == LOST).all() and all(i["lost"] for i in infos.values())
     assert all(i["down_for"] == -1 for i in infos.values())
     if agent_death == "remove":
@@ -521,7 +521,7 @@ def test_remove_and_mask_modes_fly_the_same_missions():
 
     results = []
     for mode in ("remove", "mask"):
-        env = uav_fleet_v1.parallel_env(**BUSY, horizon=120, agent_death=mode)
+        env = uav_fleet_v1.parallel_env(**BUSY, max_cycles=120, agent_death=mode)
         env.reset(seed=9)
         total, steps = 0.0, 0
         while env.agents:
@@ -539,11 +539,11 @@ def test_remove_and_mask_modes_fly_the_same_missions():
 
 def test_batched_core_equals_single_envs():
     seeds = episode_seeds(3, 4)
-    params = scenario_params("maintenance", uav_range=60.0, horizon=120)
+    params = scenario_params("maintenance", uav_range=60.0, max_cycles=120)
     core = MaintainedFleets(3, params, mission={"max_distance": 600.0})
     core.reset(seeds)
     envs = [
-        uav_fleet_v1.parallel_env(**BUSY, horizon=120, uav_range=60.0, agent_death="mask")
+        uav_fleet_v1.parallel_env(**BUSY, max_cycles=120, uav_range=60.0, agent_death="mask")
         for _ in seeds
     ]
     for e, s in zip(envs, seeds, strict=True):
@@ -570,7 +570,7 @@ def test_batched_core_equals_single_envs():
 
 
 def test_done_fleets_are_frozen():
-    core = MaintainedFleets(2, scenario_params("repair", horizon=3))
+    core = MaintainedFleets(2, scenario_params("repair", max_cycles=3))
     core.reset([0, 1])
     for _ in range(3):
         core.step(np.ones((2, 2)))
@@ -615,7 +615,7 @@ def test_only_the_uavs_that_fly_are_integrated_with_the_very_same_bits(
     those of the whole batch's integration at every mission (failures, waits with healths below
     0, repairs, maintenance, done fleets), whichever way the batch's size picks."""
     monkeypatch.setattr(maintenance, "SMALL_BATCH", small_batch)
-    params = scenario_params(scenario, horizon=150, uav_range=90.0)
+    params = scenario_params(scenario, max_cycles=150, uav_range=90.0)
     cores = [MaintainedFleets(3, params, mission={"max_distance": 600.0}) for _ in range(2)]
     for core in cores:
         core.reset(episode_seeds(5, 6))
@@ -636,7 +636,7 @@ def test_only_the_uavs_that_fly_are_integrated_with_the_very_same_bits(
 
 
 def test_state_dict_round_trip_continues_identically():
-    params = scenario_params("maintenance", horizon=400)
+    params = scenario_params("maintenance", max_cycles=400)
     core = MaintainedFleets(3, params, mission={"max_distance": 600.0})
     core.reset([5, 6])
     rng = np.random.default_rng(0)
@@ -656,7 +656,7 @@ def test_state_dict_round_trip_continues_identically():
 
 
 def test_pickle_round_trip_mid_episode():
-    env = uav_fleet_v1.parallel_env(**BUSY, horizon=100, agent_death="mask")
+    env = uav_fleet_v1.parallel_env(**BUSY, max_cycles=100, agent_death="mask")
     env.reset(seed=9)
     rng = np.random.default_rng(0)
     for _ in range(20):
@@ -771,12 +771,12 @@ def test_unknown_scenario_suggests_the_name():
         ({"uav_range": 0.0}, ValueError, "uav_range"),
         ({"uav_range": -math.inf}, ValueError, "uav_range"),
         ({"uav_range": math.nan}, ValueError, "uav_range"),
-        ({"horizon": 0}, ValueError, "horizon"),
-        ({"horizon": 2.5}, ValueError, "horizon"),
+        ({"max_cycles": 0}, ValueError, "max_cycles"),
+        ({"max_cycles": 2.5}, ValueError, "max_cycles"),
         ({"repair_time": 0}, ValueError, "repair_time"),
         ({"maintenance_time": 0}, ValueError, "maintenance_time"),
-        ({"horizon": "300"}, TypeError, "horizon"),
-        ({"horizon": None}, TypeError, "horizon"),
+        ({"max_cycles": "300"}, TypeError, "max_cycles"),
+        ({"max_cycles": None}, TypeError, "max_cycles"),
         ({"repair_cost": "400"}, TypeError, "repair_cost"),
         ({"uav_range": None}, TypeError, "uav_range"),
         ({"hangar_slots": True}, TypeError, "hangar_slots"),
@@ -794,9 +794,17 @@ def test_unknown_scenario_suggests_the_name():
         ({"maintenance_cost": 1e13}, ValueError, r"maintenance_cost=.* exceeds MAX_COST=1e\+12"),
         ({"repair_time": 2**63}, ValueError, r"repair_time=9223372036854775808 exceeds MAX_MISSI"),
         ({"maintenance_time": 2**63}, ValueError, "maintenance_time=.* exceeds MAX_MISSIONS"),
-        ({"horizon": 10**12 + 1}, ValueError, r"horizon=1000000000001 exceeds MAX_MISSIONS=1e\+12"),
-        ({"horizon": 1e300}, ValueError, "horizon=1e.300 exceeds MAX_MISSIONS"),
-        ({"horizon": -(10**5000)}, ValueError, r"horizon=-2\*\*16609 must be an integer >= 1"),
+        (
+            {"max_cycles": 10**12 + 1},
+            ValueError,
+            r"max_cycles=1000000000001 exceeds MAX_MISSIONS=1e\+12",
+        ),
+        ({"max_cycles": 1e300}, ValueError, "max_cycles=1e.300 exceeds MAX_MISSIONS"),
+        (
+            {"max_cycles": -(10**5000)},
+            ValueError,
+            r"max_cycles=-2\*\*16609 must be an integer >= 1",
+        ),
         ({"repair_cost": 10**5000}, ValueError, r"repair_cost=2\*\*16609 is beyond the float64"),
         ({"uav_range": Fraction(10**400)}, ValueError, "uav_range=.* beyond the float64 range"),
         ({"n_uavs": Fraction(10**400)}, ValueError, "n_uavs=.* beyond the float64 range"),
@@ -827,7 +835,7 @@ def test_rewards_at_the_cost_and_time_bounds_are_finite(agent_death):
     env = uav_fleet_v1.parallel_env(
         n_uavs=8,
         max_distance=MAX_DISTANCE,
-        horizon=6,
+        max_cycles=6,
         repair_cost=MAX_COST,
         maintenance_cost=MAX_COST,
         repair_time=MAX_MISSIONS,
@@ -854,8 +862,10 @@ def test_rewards_at_the_cost_and_time_bounds_are_finite(agent_death):
 
 
 def test_parameters_are_normalised_and_scenarios_valid():
-    p = scenario_params("maintenance", horizon=50.0, repair_cost=np.float32(10), hangar_slots=None)
-    assert type(p.horizon) is int and type(p.repair_cost) is float and p.hangar_slots is None
+    p = scenario_params(
+        "maintenance", max_cycles=50.0, repair_cost=np.float32(10), hangar_slots=None
+    )
+    assert type(p.max_cycles) is int and type(p.repair_cost) is float and p.hangar_slots is None
     assert all(isinstance(s, MaintenanceParams) for s in SCENARIOS.values())
     assert not SCENARIOS["attrition"].repairable and not SCENARIOS["repair"].preventive
     env = uav_fleet_v1.parallel_env(scenario="repair", maintenance_time=2)
@@ -867,7 +877,7 @@ def test_parameters_are_normalised_and_scenarios_valid():
 
 @pytest.mark.parametrize("observe_fleet", [False, True])
 def test_observation_and_state_layout(observe_fleet):
-    env = uav_fleet_v1.parallel_env(**BUSY, horizon=60, observe_fleet=observe_fleet)
+    env = uav_fleet_v1.parallel_env(**BUSY, max_cycles=60, observe_fleet=observe_fleet)
     n, c = 3, env.sim.n_components
     for step in _rollout(env, seed=3):
         obs, infos, state = step[0], step[1 if len(step) == 4 else 4], step[-2]
@@ -879,7 +889,7 @@ def test_observation_and_state_layout(observe_fleet):
             assert o[c + 2] == info["up"] == state[n * c + i]
             assert (o[c + 3] == 0) == (info["down_for"] == 0) and o[c + 3] == state[n * (c + 1) + i]
             np.testing.assert_array_equal(o[:c], np.clip(info["health"], 0, 1).astype(np.float32))
-            assert o[c + 6] == np.float32(info["missions_elapsed"] / env.horizon)
+            assert o[c + 6] == np.float32(info["missions_elapsed"] / env.max_cycles)
             if observe_fleet:
                 np.testing.assert_array_equal(o[c + 7 :], state[: n * (c + 2)])
 

@@ -77,7 +77,7 @@ def _valid_real(low, high, *edges):
 VALID = {
     "n_uavs": _valid_int(1, 6),
     "n_hover_motors": _valid_int(1, 4),
-    "horizon": _valid_int(1, 12, MAX_MISSIONS, 1e12),
+    "max_cycles": _valid_int(1, 12, MAX_MISSIONS, 1e12),
     "repair_time": _valid_int(2, 12, None, MAX_MISSIONS),
     "maintenance_time": _valid_int(1, 3, None, MAX_MISSIONS - 1),
     "repair_cost": _valid_real(0.0, MAX_COST, MAX_COST, 0, np.float32(1e12)),
@@ -94,7 +94,7 @@ VALID = {
 """What the spec allows for each argument, edges included."""
 EDGES = {
     "n_uavs": st.sampled_from([0, -1, 2.5, 10**8, 2**63, np.float32("nan")]),
-    "horizon": st.sampled_from([0, MAX_MISSIONS + 1, 2**63, 1e13, math.inf]),
+    "max_cycles": st.sampled_from([0, MAX_MISSIONS + 1, 2**63, 1e13, math.inf]),
     "repair_time": st.sampled_from([0, MAX_MISSIONS + 1, 2**63, 2**64, 1.5]),
     "maintenance_time": st.sampled_from([0, MAX_MISSIONS + 1, 2**63]),
     "repair_cost": st.sampled_from([np.nextafter(MAX_COST, math.inf), 1e308, -0.5, 10**13]),
@@ -121,7 +121,7 @@ CONFIG = st.one_of(
 )
 """Valid arguments, valid ones but one (of any value), and anything for any of them."""
 LONG_REPR = pytest.mark.filterwarnings("ignore:Generating overly large repr")  # (of CONFIG)
-MISSION_FIELDS = ("horizon", "repair_time", "maintenance_time")
+MISSION_FIELDS = ("max_cycles", "repair_time", "maintenance_time")
 COST_FIELDS = ("repair_cost", "maintenance_cost")
 
 
@@ -227,7 +227,7 @@ def _fly_a_few_missions(env):
     for a in env.agents:
         assert env.observation_space(a).contains(obs[a])
     assert env.state_space.contains(env.state())
-    if env.horizon > 50:  # (with everyone down, one step flies missions until one is back)
+    if env.max_cycles > 50:  # (with everyone down, one step flies missions until one is back)
         return
     for t in range(3):
         if not env.agents:
@@ -333,7 +333,7 @@ def v1_envs(draw):
     return {
         "n_uavs": draw(st.integers(1, 4)),
         "scenario": scenario,
-        "horizon": draw(st.integers(1, 12)),
+        "max_cycles": draw(st.integers(1, 12)),
         "repair_time": repair,
         "maintenance_time": draw(st.sampled_from([None, 1, repair - 1])) if repair else None,
         "repair_cost": draw(st.sampled_from([0.0, 400.0, MAX_COST])),
@@ -351,7 +351,7 @@ def _actions_test(config, data):
     env = uav_fleet_v1.parallel_env(**config)
     env.reset(seed=data.draw(st.integers(0, 2**32 - 1), label="seed"))
     encoding = config["action_encoding"]
-    for _ in range(3 * config["horizon"]):
+    for _ in range(3 * config["max_cycles"]):
         if not env.agents:
             break
         live = list(env.agents)

@@ -166,7 +166,7 @@ def test_black_death_is_a_passthrough_on_uav_fleet():
 
 
 # Short v1 episodes in which UAVs go down (maintenance requests, failures) and come back.
-V1_BUSY = {"n_uavs": 3, "horizon": 30, "scenario": "maintenance"}
+V1_BUSY = {"n_uavs": 3, "max_cycles": 30, "scenario": "maintenance"}
 
 
 def _v1_actions(rng, agents, p_request=0.3):
@@ -232,20 +232,20 @@ def test_vec_env_on_v1_remove_needs_the_death_wrapper_and_mask_does_not():
     venv.reset(seed=0)
     rng = np.random.default_rng(0)
     with pytest.raises(AgentSetError, match=r"finished while .*black_death_v0\(env\)"):
-        for _ in range(V1_BUSY["horizon"]):
+        for _ in range(V1_BUSY["max_cycles"]):
             venv.step(np.stack([rng.random(3), np.ones(3)], 1).astype(np.float32))
     # "mask": a fixed agent set, every slot done together at the horizon only
     venv = make_vec_env(uav_fleet_v1.parallel_env(**V1_BUSY, agent_death="mask"), num_vec_envs=2)
     venv.reset(seed=0)
     down = 0
-    for t in range(1, V1_BUSY["horizon"] + 1):
+    for t in range(1, V1_BUSY["max_cycles"] + 1):
         _, _, terms, truncs, infos = venv.step(
             np.stack([rng.random(6), rng.random(6) < 0.3], 1).astype(np.float32)
         )
-        assert not terms.any() and truncs.all() == truncs.any() == (t == V1_BUSY["horizon"])
+        assert not terms.any() and truncs.all() == truncs.any() == (t == V1_BUSY["max_cycles"])
         down += sum(not i["up"] for i in infos)
     assert down > 5
-    assert all(i["final_info"]["missions_elapsed"] == V1_BUSY["horizon"] for i in infos)
+    assert all(i["final_info"]["missions_elapsed"] == V1_BUSY["max_cycles"] for i in infos)
 
 
 def test_black_death_rejects_non_box_spaces():
@@ -399,7 +399,7 @@ def test_sb3_adapter_on_v1_remove_bootstraps_a_uav_that_comes_back_not_a_lost_on
 
     rng = np.random.default_rng(0)
     for scenario, truncated in (("maintenance", True), ("attrition", False)):
-        kw = {**V1_BUSY, "scenario": scenario, "horizon": 200, "max_distance": 600.0}
+        kw = {**V1_BUSY, "scenario": scenario, "max_cycles": 200, "max_distance": 600.0}
         venv = make_sb3_vec_env(
             black_death_v0(uav_fleet_v1.parallel_env(**kw, agent_death="remove"))
         )

@@ -16,7 +16,7 @@ from .allocation_env import UAVFleetAllocationEnv
 from .core import DegradationParams, FleetSimulator, MissionParams, episode_seeds
 from .maintained_allocation_env import MaintainedFleetAllocationEnv
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 __all__ = [
     "DegradationParams",
     "FleetSimulator",

@@ -14,7 +14,7 @@ Action                      ``Box(0, 1, (2N,), float32)``: ``[w_0 .. w_{N-1}, m_
                             share logits, ``Box(-5, 5)`` (the last ``N`` stay ``[0, 1]``)
 Reward                      v1's team reward: covered distance minus repair and maintenance
                             costs (distance units, unscaled)
-Termination / truncation    as ``uav_fleet_v1``: every UAV lost / ``horizon`` missions
+Termination / truncation    as ``uav_fleet_v1``: every UAV lost / ``max_cycles`` missions
 ==========================  ====================================================================
 
 It is ``uav_fleet_v1.parallel_env(..., agent_death="mask")`` seen by one agent: the arguments are
@@ -119,7 +119,7 @@ class MaintainedFleetAllocationEnv(gymnasium.Env):
         n_uavs: int = 4,
         *,
         scenario: str = DEFAULT_SCENARIO,
-        horizon: int = FROM_SCENARIO,
+        max_cycles: int = FROM_SCENARIO,
         repair_time: int | None = FROM_SCENARIO,
         repair_cost: float = FROM_SCENARIO,
         maintenance_time: int | None = FROM_SCENARIO,
@@ -137,7 +137,7 @@ class MaintainedFleetAllocationEnv(gymnasium.Env):
         self.fleet_env = MaintainedFleetParallelEnv(
             n_uavs,
             scenario=scenario,
-            horizon=horizon,
+            max_cycles=max_cycles,
             repair_time=repair_time,
             repair_cost=repair_cost,
             maintenance_time=maintenance_time,
@@ -153,7 +153,7 @@ class MaintainedFleetAllocationEnv(gymnasium.Env):
             action_encoding=action_encoding,
         )
         fleet = self.fleet_env
-        self.sim, self.params, self.horizon = fleet.sim, fleet.params, fleet.horizon
+        self.sim, self.params, self.max_cycles = fleet.sim, fleet.params, fleet.max_cycles
         self.scenario, self.action_encoding = fleet.scenario, fleet.action_encoding
         self.render_mode = fleet.render_mode
         self.n_uavs = n = fleet.n_uavs

@@ -69,8 +69,8 @@ class _FromScenario:
 
 
 FROM_SCENARIO: Any = _FromScenario()
-"""Default of ``horizon``, ``repair_time``, ... in :func:`uav_fleet_v1.parallel_env`: the value of
-the chosen scenario (None cannot say it: it means "never"/"unlimited" for some of them)."""
+"""Default of ``max_cycles``, ``repair_time``, ... in :func:`uav_fleet_v1.parallel_env`: the value
+of the chosen scenario (None cannot say it: it means "never"/"unlimited" for some of them)."""
 
 
 def obs_dim(n_uavs: int, n_components: int, observe_fleet: bool) -> int:
@@ -164,7 +164,7 @@ class MaintainedFleetParallelEnv(FleetAgents):
         n_uavs: int = 4,
         *,
         scenario: str = DEFAULT_SCENARIO,
-        horizon: int = FROM_SCENARIO,
+        max_cycles: int = FROM_SCENARIO,
         repair_time: int | None = FROM_SCENARIO,
         repair_cost: float = FROM_SCENARIO,
         maintenance_time: int | None = FROM_SCENARIO,
@@ -182,7 +182,7 @@ class MaintainedFleetParallelEnv(FleetAgents):
     ) -> None:
         self.action_encoding = check_action_encoding(action_encoding)
         given = {
-            "horizon": horizon,
+            "max_cycles": max_cycles,
             "repair_time": repair_time,
             "repair_cost": repair_cost,
             "maintenance_time": maintenance_time,
@@ -219,7 +219,7 @@ class MaintainedFleetParallelEnv(FleetAgents):
             why += " (observe_fleet=True: every UAV's healths, so memory grows as n_uavs**2)"
         extra = n * (AGENT_BYTES + OBS_ENTRY_BYTES * dim) + self.sim._extra_bytes(n, c)
         check_fleet_memory(n, c, extra=extra, why=why)
-        self.horizon = self.params.horizon
+        self.max_cycles = self.params.max_cycles
         self.component_names = self.sim.layout.names
         self.possible_agents = [f"uav_{i}" for i in range(n)]
         self.agents: list[str] = []
@@ -319,7 +319,7 @@ class MaintainedFleetParallelEnv(FleetAgents):
                 cruise[0] / max_d,
                 self._occupancy / s.hangar_capacity,
                 self._queued / self.n_uavs,
-                s.missions_elapsed[0] / self.params.horizon,
+                s.missions_elapsed[0] / self.params.max_cycles,
             ]
         )
 
@@ -527,7 +527,7 @@ class MaintainedFleetParallelEnv(FleetAgents):
         health = s.health[0]
         slots = "unlimited" if self.params.hangar_slots is None else str(s.hangar_capacity)
         title = (
-            f"mission {self.num_moves}/{self.horizon}: next D={s.mission_distance[0]:.1f}, "
+            f"mission {self.num_moves}/{self.max_cycles}: next D={s.mission_distance[0]:.1f}, "
             f"hangar {s.hangar_occupancy[0]}/{slots}, queued {s.queue_length[0]}"
         )
         words = {UP: "up", REPAIR: "repair", MAINTENANCE: "maint", QUEUED: "queued", LOST: "lost"}

@@ -5,7 +5,7 @@ The fleet of :mod:`uav_fleet_env.uav_fleet_v0` (same UAVs, components, hidden de
 missions), but a failure no longer ends the episode: the failed UAV goes to the hangar for repair
 (or is lost, in ``attrition``), and UAVs may be sent to preventive maintenance. UAVs are *up* or
 *down*; only up UAVs fly. The team's goal: cover as much mission distance as possible over
-``horizon`` missions, net of repair and maintenance costs.
+``max_cycles`` missions, net of repair and maintenance costs.
 
 ==========================  ===================================================================
 Property                    Value
@@ -26,7 +26,7 @@ Reward                      cooperative, the same for every agent: covered dista
                             maintenance costs
 Termination                 when every UAV is lost (only where failures are not repaired:
                             ``attrition``)
-Truncation                  after ``horizon`` missions
+Truncation                  after ``max_cycles`` missions
 ==========================  ===================================================================
 
 **Scenarios** (``scenario=``; the values are in ``SCENARIOS`` of
@@ -167,7 +167,7 @@ missions until back of a queued UAV are exact (its wait plus ``repair_time``), a
 **State** (``N (C + 2) + 5`` entries): ``[0, NC)`` every UAV's clipped healths in agent order,
 ``[NC, NC+N)`` every UAV's availability, ``[NC+N, NC+2N)`` every UAV's missions until back (as in
 the observation), then hangar occupancy (/ ``slots``), queued repairs (/ N), the upcoming hover
-and cruise distance (/ ``max_distance``) and missions elapsed (/ ``horizon``).
+and cruise distance (/ ``max_distance``) and missions elapsed (/ ``max_cycles``).
 
 **Infos** (the same keys at reset and at every step). Per agent: ``health`` (raw healths, float64
 array), ``share`` (allocation used, 0 if it did not fly), ``hover_distance``,
@@ -185,7 +185,7 @@ fields describe the moment of the observation; the others the mission flown in t
 
 - ``scenario`` (str, ``"maintenance"``): ``"attrition"``, ``"repair"`` or ``"maintenance"``; an
   unknown name is a ``ValueError`` with a did-you-mean hint.
-- ``horizon`` (int in ``[1, MAX_MISSIONS]``), ``repair_time`` (int in ``[1, MAX_MISSIONS]``,
+- ``max_cycles`` (int in ``[1, MAX_MISSIONS]``), ``repair_time`` (int in ``[1, MAX_MISSIONS]``,
   or None: failed UAVs are lost), ``repair_cost`` (in ``[0, MAX_COST]``), ``maintenance_time``
   (int in ``[1, MAX_MISSIONS]`` and < ``repair_time``, or None: no preventive maintenance),
   ``maintenance_cost`` (in ``[0, MAX_COST]``), ``hangar_slots`` (int >= 1, or None: unlimited),
@@ -235,7 +235,7 @@ runs episode ``s`` of ``MaintainedFleets.reset([..., s, ...])``.
 **Version history.**
 
 - v1: availability (failure, repair, preventive maintenance, a hangar), a range per UAV,
-  ``horizon``-long episodes, scenarios, ``agent_death``; the batched core ``MaintainedFleets``.
+  ``max_cycles``-long episodes, scenarios, ``agent_death``; the batched core ``MaintainedFleets``.
   The default ``agent_death`` was ``"remove"`` until issue 28 and is ``"mask"`` since (the mode
   that passes PettingZoo's API tests); pass ``agent_death="remove"`` for the former behaviour.
 - v0: initial release (closed-form wear integration, per-episode hidden parameters per UAV and

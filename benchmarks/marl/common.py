@@ -188,7 +188,7 @@ def v1_agent_observations(sim: MaintainedFleets) -> np.ndarray:
     out[:, :, c + 3] = back
     out[:, :, c + 4] = (sim.hangar_occupancy / sim.hangar_capacity)[:, None]
     out[:, :, c + 5] = (sim.queue_length / n)[:, None]
-    out[:, :, c + 6] = (sim.missions_elapsed / params.horizon)[:, None]
+    out[:, :, c + 6] = (sim.missions_elapsed / params.max_cycles)[:, None]
     return out
 
 

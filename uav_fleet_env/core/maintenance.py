@@ -6,7 +6,7 @@ per component unchanged: the same wear integration (:func:`~.dynamics.integrate_
 same :class:`~.params.DegradationParams`, :class:`~.params.MissionParams` and
 :class:`~.params.ComponentLayout`, the same missions and wear noise for a given episode seed. What
 it adds is a life for the fleet after a failure: UAVs are *up* or *down* (in repair, in
-maintenance, queued for the hangar, or lost for good), and the episode runs ``horizon`` missions.
+maintenance, queued for the hangar, or lost for good), and the episode runs ``max_cycles`` missions.
 The environment ``uav_fleet_v1`` is a batch of one of it; its module docstring is the full
 specification of the rules (order of events in a step, costs, renewals, the hangar queue).
 
@@ -79,7 +79,7 @@ return above ``-MAX_COST * MAX_UAVS * MAX_MISSIONS`` (about -1.1e30): finite, in
 (where replay buffers store rewards)."""
 
 MAX_MISSIONS = 10**12
-"""Upper bound of ``horizon``, ``repair_time`` and ``maintenance_time``, missions: no episode or
+"""Upper bound of ``max_cycles``, ``repair_time`` and ``maintenance_time``, missions: no episode or
 hangar visit is that long, and below it every count of missions of the core fits its int64
 arrays for any fleet up to ``MAX_UAVS``: the clocks, a queued UAV's missions until back (at most
 ``n_uavs * repair_time``) and the hangar queue's tickets (``missions_elapsed * n_uavs + i``)."""
@@ -128,7 +128,7 @@ class MaintenanceParams:
     """The maintenance regime of a fleet (the scenario). Every field is required: the named sets
     live in :data:`SCENARIOS` only; build one with :func:`scenario_params`."""
 
-    horizon: int
+    max_cycles: int
     """Missions per episode (truncation), an integer in ``[1, MAX_MISSIONS]``."""
     repair_time: int | None
     """Missions a failed UAV spends in the hangar once it has a slot, in ``[1, MAX_MISSIONS]``;
@@ -149,7 +149,7 @@ class MaintenanceParams:
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__  # frozen: store the validated, normalised values
-        set_(self, "horizon", _check_missions("horizon", self.horizon))
+        set_(self, "max_cycles", _check_missions("max_cycles", self.max_cycles))
         set_(self, "repair_time", _check_missions("repair_time", self.repair_time, True))
         m = _check_missions("maintenance_time", self.maintenance_time, True)
         set_(self, "maintenance_time", m)
@@ -186,15 +186,15 @@ SCENARIOS: dict[str, MaintenanceParams] = {
     # Set here and only here. `maintenance` is the setting of scripts/calibrate_v1.py's
     # candidates with the largest headroom (results/v1_calibration.json: none reaches the goal).
     "attrition": MaintenanceParams(
-        horizon=1000, repair_time=None, repair_cost=0.0, maintenance_time=None,
+        max_cycles=1000, repair_time=None, repair_cost=0.0, maintenance_time=None,
         maintenance_cost=0.0, hangar_slots=None, uav_range=math.inf,
     ),
     "repair": MaintenanceParams(
-        horizon=300, repair_time=10, repair_cost=400.0, maintenance_time=None,
+        max_cycles=300, repair_time=10, repair_cost=400.0, maintenance_time=None,
         maintenance_cost=0.0, hangar_slots=None, uav_range=math.inf,
     ),
     "maintenance": MaintenanceParams(
-        horizon=300, repair_time=10, repair_cost=2000.0, maintenance_time=3,
+        max_cycles=300, repair_time=10, repair_cost=2000.0, maintenance_time=3,
         maintenance_cost=300.0, hangar_slots=1, uav_range=80.0,
     ),
 }  # fmt: skip
@@ -411,7 +411,7 @@ class MaintainedFleets:
         self.terminated = np.zeros(b, dtype=bool)
         """(B,) every UAV is lost: the episode is over."""
         self.truncated = np.zeros(b, dtype=bool)
-        """(B,) the episode reached ``horizon`` missions."""
+        """(B,) the episode reached ``max_cycles`` missions."""
         self.total_failures = np.zeros(b, dtype=np.int64)
         self.total_maintenance = np.zeros(b, dtype=np.int64)
         self._renewal_roots: list[np.random.SeedSequence] = roots
@@ -718,10 +718,10 @@ class MaintainedFleets:
         self.missions_elapsed += live
         if failures is not None and not p.repairable:
             terminated = live & (status == LOST).all(axis=1)
-            truncated = live & ~terminated & (self.missions_elapsed >= p.horizon)
+            truncated = live & ~terminated & (self.missions_elapsed >= p.max_cycles)
         else:  # nobody lost in this mission: a fleet all lost before is done already
             terminated = np.zeros(b, dtype=bool)
-            truncated = self.missions_elapsed >= p.horizon
+            truncated = self.missions_elapsed >= p.max_cycles
             if not all_live:
                 truncated &= live
         self.terminated = self.terminated | terminated
@@ -841,7 +841,7 @@ class MaintainedFleets:
             maintenance_ignored=ignored,
             returned=np.zeros((b, n), dtype=bool),
             terminated=np.zeros(b, dtype=bool),
-            truncated=self.missions_elapsed >= self.params.horizon,
+            truncated=self.missions_elapsed >= self.params.max_cycles,
             active=self._every_fleet.copy(),
         )
         self.truncated = self.truncated | outcome.truncated

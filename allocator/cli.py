@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from uav_fleet_env.kwargs import renamed_hint
+from uav_fleet_env.checks import renamed_hint
 
 DERIVED = {"derived": True}
 """Field metadata of a value its owner fills in (not a setting of its own)."""

@@ -13,7 +13,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from allocator.checkpoint import POLICY_FORMAT, atomic_save, read_checkpoint, slim_agent_keys
+from allocator.checkpoint import slim_agent_keys
+from allocator.checkpoint_file import POLICY_FORMAT, atomic_save, read_checkpoint
 
 
 def export(src: Path, dst: Path, overwrite: bool = False) -> Path:

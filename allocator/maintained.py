@@ -27,12 +27,12 @@ from baselines.availability import (
     ComposedPolicy,
     FleetPolicy,
     RenewingWearFilter,
-    evaluate_availability,
     flown_distance,
     flying_uavs,
-    make_fleet_policy,
     missions_left,
 )
+from baselines.harness import evaluate_availability
+from baselines.registry import make_fleet_policy
 from baselines.stats import paired_ci
 from uav_fleet_env.core.maintenance import (
     MaintainedFleets,

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from allocator.run_directory import read_log
+from allocator.run_directory import RunDirectory, read_log
 from baselines.results_io import write_file
 
 WINDOW = 10
@@ -66,3 +66,12 @@ def training_curve(
     out = Path(out)
     write_file(out, lambda f: fig.savefig(f, format="png", dpi=120))
     return out
+
+
+def plot_run(run: RunDirectory) -> None:
+    """A run's ``training_curve.png`` from its episodes.csv (missions on v0, the return on v1)."""
+    episodes = run.path / "episodes.csv"
+    if episodes.exists():
+        title = f"N = {run.config['n_uavs']}, {run.config['sac']['policy']}"
+        column = "return" if run.config["env"] == "uav_fleet_v1" else "missions"
+        training_curve([episodes], run.path / "training_curve.png", title=title, column=column)

@@ -36,9 +36,9 @@ from baselines.availability import (
     RenewingWearFilter,
     flown_distance,
     flying_uavs,
-    make_fleet_policy,
 )
 from baselines.policy import Policy
+from baselines.registry import make_fleet_policy
 from uav_fleet_env.core import DegradationParams
 from uav_fleet_env.core.maintenance import MaintainedFleets
 from uav_fleet_env.observation import FleetObservation, fleet_state

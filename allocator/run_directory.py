@@ -366,15 +366,6 @@ class RunDirectory:
                     "where it started, fly the starting policy instead")  # fmt: skip
         return f"{text} ({best[1] - start:+.2f} against {start_name}, {start:.2f})"
 
-    def plot_training_curve(self) -> None:
-        from allocator.plots import training_curve
-
-        episodes = self.path / "episodes.csv"
-        if episodes.exists():
-            title = f"N = {self.config['n_uavs']}, {self.config['sac']['policy']}"
-            column = "return" if self.config["env"] == "uav_fleet_v1" else "missions"
-            training_curve([episodes], self.path / "training_curve.png", title=title, column=column)
-
 
 def _lock_holder(fd: int) -> str:
     with contextlib.suppress(OSError, ValueError):

@@ -49,6 +49,7 @@ import torch
 from torch import Tensor
 from torch.nn import functional as F
 
+from allocator.checkpoint_file import read_checkpoint
 from allocator.cli import from_dict, to_dict
 from allocator.distributions import POLICIES, make_policy_family
 from allocator.entropy import EntropyScheduleConfig, TargetEntropySchedule
@@ -401,8 +402,6 @@ class SACAgent:
             ValueError: if the file is damaged or not a readable SAC checkpoint (it is verified
                 as every checkpoint is, ``allocator.checkpoint.verify_checkpoint``).
         """
-        from allocator.checkpoint import read_checkpoint  # it imports this module
-
         state = read_checkpoint(path, CHECKPOINT_FORMAT)
         agent = cls(state["obs_dim"], state["act_dim"], SACConfig.from_dict(state["config"]), seed)
         agent.load_state_dict(state)

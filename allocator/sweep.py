@@ -63,6 +63,7 @@ if __package__ in (None, ""):
 
 from allocator.aggregate import EVAL_KEYS
 from allocator.cli import add_config_arguments, parse_config_args
+from allocator.plots import plot_run
 from allocator.sweep_directory import prepare_directory
 from allocator.sweep_spec import (
     FIELD_NAMES,
@@ -133,7 +134,7 @@ def train_in_periods(trainer: Any, on_period: Callable[[dict[str, float]], None]
             )
             trainer.run_loop()
             if trainer.progress.step >= total:
-                trainer.run.plot_training_curve()
+                plot_run(trainer.run)
             on_period(last_eval(trainer.run.path))
     finally:
         cfg.total_steps = total

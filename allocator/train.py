@@ -58,15 +58,8 @@ if __package__ in (None, ""):  # `python allocator/train.py` as well as `python 
 
 import numpy as np
 
-from allocator.checkpoint import (
-    TRAIN_FORMAT,
-    atomic_save,
-    checkpoint_step,
-    read_checkpoint,
-    save_policy,
-    to_numpy,
-    to_torch,
-)
+from allocator.checkpoint import save_policy, to_numpy, to_torch
+from allocator.checkpoint_file import TRAIN_FORMAT, atomic_save, checkpoint_step, read_checkpoint
 from allocator.cli import (
     add_config_arguments,
     coerce,
@@ -88,6 +81,7 @@ from allocator.maintained import (
     act_on_up,
     paired_v1_evaluation,
 )
+from allocator.plots import plot_run
 from allocator.policy import paired_evaluation
 from allocator.replay import check_buffer_memory
 from allocator.run_directory import RunDirectory, actor_learned
@@ -765,7 +759,7 @@ def train(config: TrainConfig, out: str | os.PathLike, argv: list[str] | None = 
         trainer = Trainer(config, run)
         trainer.start()
         trainer.run_loop()
-        run.plot_training_curve()
+        plot_run(run)
     print(run.selection_report())
     return run.path
 
@@ -794,7 +788,7 @@ def resume(path: str | os.PathLike, total_steps: int | None = None) -> Path:
         trainer = Trainer(config, run)
         trainer.load_checkpoint()
         trainer.run_loop()
-        run.plot_training_curve()
+        plot_run(run)
     print(run.selection_report())
     return run.path
 

@@ -26,18 +26,33 @@ of the returns.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import re
 import shlex
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from functools import partial
 from pathlib import Path
 from typing import Any
 
-import uav_fleet_env
+import numpy as np
 
-from .harness import DEFAULT_MAX_CYCLES, EvaluationResult, evaluate
-from .registry import DEFAULT_POLICIES, POLICIES, make_policies
+import uav_fleet_env
+from uav_fleet_env.core.maintenance import scenario_params
+from uav_fleet_env.core.params import MissionParams
+
+from .harness import (
+    DEFAULT_MAX_CYCLES,
+    AvailabilityMetrics,
+    EvaluationResult,
+    evaluate,
+    evaluate_availability,
+    paired,
+    summary_records,
+)
+from .registry import DEFAULT_POLICIES, POLICIES, default_policies, make_fleet_policy, make_policies
 from .results_io import output_problem, write_file
 
 ENVS = ("uav_fleet_v0", "uav_fleet_v1")
@@ -151,8 +166,6 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
     else:
         from uav_fleet_env.core.maintenance import scenario_params
 
-        from .availability import default_policies, make_fleet_policy
-
         args.scenario = args.scenario or "maintenance"
         try:
             params = scenario_params(args.scenario)
@@ -189,8 +202,6 @@ def run(args: argparse.Namespace, command: str) -> tuple[dict[str, Any], list[Ev
     from tqdm.auto import tqdm
 
     if args.env == "uav_fleet_v1":
-        from .availability import availability_document
-
         return availability_document(args, command), []
 
     configs = [(n, d) for n in args.n_uavs_list for d in args.max_distances]
@@ -289,8 +300,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as err:
         parser.error(str(err))
     if args.env == "uav_fleet_v1":
-        from .availability import availability_table
-
         print(availability_table(doc))
     else:
         pairs = [(a, b) for a, b in TABLE_PAIRS if a in args.policies and b in args.policies]
@@ -302,6 +311,97 @@ def main(argv: Sequence[str] | None = None) -> int:
         for path in save_all(results, args.plots):
             print(f"wrote {path}")
     return 0
+
+
+# -- the command line's document (``python -m baselines.evaluate --env uav_fleet_v1``) ----------
+def family(name: str) -> str:
+    """A policy name without its knob (``wear_aware+life10`` -> ``wear_aware+life``)."""
+    return re.sub(r"[0-9.]+$", "", name)
+
+
+def availability_records(
+    results: Mapping[str, AvailabilityMetrics], n_uavs: int, scenario: str, max_distance: float
+) -> dict[str, list[dict[str, Any]]]:
+    """``{"results": [...], "paired": [...]}`` of one configuration (every ordered pair)."""
+    key = {"n_uavs": n_uavs, "scenario": scenario, "max_distance": max_distance}
+    rows = []
+    for row in summary_records(results):
+        name = row.pop("policy")
+        rows.append({**key, "policy": name, "family": family(name),
+                     "privileged": make_fleet_policy(name).privileged, **row})  # fmt: skip
+    pairs = []
+    for a, ma in results.items():
+        for b, mb in results.items():
+            if a != b:
+                d = paired(ma, mb)
+                pairs.append({**key, "policy": a, "vs": b, "diff_mean": d.mean,
+                              "diff_ci95": list(d.ci95)})  # fmt: skip
+    return {"results": rows, "paired": pairs}
+
+
+def _done(n: int, d: float, t0: float, name: str) -> None:
+    print(f"N={n} D<{d:g}: {name} done ({time.perf_counter() - t0:.0f} s)", flush=True)
+
+
+def availability_document(args: Any, command: str) -> dict[str, Any]:
+    """The JSON document of ``baselines.evaluate --env uav_fleet_v1`` (same shape as v0's)."""
+    params = scenario_params(args.scenario)
+    t0 = time.perf_counter()
+    out: dict[str, list[dict[str, Any]]] = {"results": [], "paired": []}
+    for n in args.n_uavs_list:
+        for d in args.max_distances:
+            res = evaluate_availability(
+                args.policies,
+                n,
+                params,
+                args.episodes,
+                args.seed,
+                mission=MissionParams(max_distance=d),
+                progress=None if args.no_progress else partial(_done, n, d, time.perf_counter()),
+            )
+            recs = availability_records(res, n, args.scenario, d)
+            out["results"] += recs["results"]
+            out["paired"] += recs["paired"]
+    return {
+        "config": {
+            "env": "uav_fleet_v1",
+            "scenario": args.scenario,
+            "scenario_params": dataclasses.asdict(params),
+            "n_uavs_list": list(args.n_uavs_list),
+            "max_distances": list(args.max_distances),
+            "episodes": args.episodes,
+            "seed": args.seed,
+            "policies": list(args.policies),
+            "return": "distance flown on completed missions minus repair and maintenance costs",
+        },
+        "version": uav_fleet_env.__version__,
+        "command": command,
+        "wall_seconds": round(time.perf_counter() - t0, 1),
+        **out,
+    }
+
+
+def availability_table(doc: Mapping[str, Any]) -> str:
+    """Markdown: return mean ± 95 % CI half-width per fleet size and policy family."""
+    fams: list[str] = []
+    rows: dict[tuple[int, float], dict[str, str]] = {}
+    for r in doc["results"]:
+        lo, hi = r["ret_ci95"]
+        cell = (
+            f"{r['ret_mean']:.0f} ± {(hi - lo) / 2:.0f}"
+            if np.isfinite(lo)
+            else f"{r['ret_mean']:.0f}"
+        )
+        rows.setdefault((r["n_uavs"], r["max_distance"]), {})[r["policy"]] = cell
+        if r["policy"] not in fams:
+            fams.append(r["policy"])
+    head = ["fleet", "max distance", *fams]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for (n, d), cells in sorted(rows.items()):
+        lines.append(
+            "| " + " | ".join([str(n), f"{d:g}", *(cells.get(f, "") for f in fams)]) + " |"
+        )
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -30,6 +30,7 @@ plus the batch shape): NaN, inf, negative entries, a wrong length or rows not su
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -39,10 +40,12 @@ import numpy as np
 from uav_fleet_env.allocation import check_allocation
 from uav_fleet_env.batched import FleetBatch
 from uav_fleet_env.core import DegradationParams, FleetSimulator, MissionParams, episode_seeds
+from uav_fleet_env.core.maintenance import MaintainedFleets, MaintenanceParams
 from uav_fleet_env.observation import FleetObservation
 
+from .availability import AvailabilityObservation, FleetPolicy
 from .policy import Policy
-from .registry import make_policies
+from .registry import make_fleet_policy, make_policies
 from .stats import Summary, mean_ci, paired_ci
 
 DEFAULT_MAX_CYCLES = 10_000
@@ -446,3 +449,136 @@ def trace_episode(
         failed_component=int(m.failed_component[0]),
         component_names=sim.layout.names,
     )
+
+
+# -- the harness of uav_fleet_v1 ----------------------------------------------------------------
+@dataclass
+class AvailabilityMetrics:
+    """Per-episode totals of one policy (arrays ``(episodes,)``)."""
+
+    ret: np.ndarray
+    mission_reward: np.ndarray
+    repair_costs: np.ndarray
+    maintenance_costs: np.ndarray
+    failures: np.ndarray
+    maintenance: np.ndarray
+    availability: np.ndarray
+    """Mean share of the fleet up over the episode's missions."""
+    missions: np.ndarray
+    seconds: float = 0.0
+    decisions: int = 0
+
+    @property
+    def seconds_per_decision(self) -> float:
+        return self.seconds / max(self.decisions, 1)
+
+
+def run_fleet_policy(
+    policy: FleetPolicy,
+    n_uavs: int,
+    params: MaintenanceParams,
+    seeds: np.ndarray,
+    degradation: DegradationParams | None = None,
+    mission: MissionParams | None = None,
+) -> AvailabilityMetrics:
+    """Every episode of ``seeds`` (one batch) flown by ``policy`` to its end."""
+    sim = MaintainedFleets(n_uavs, params, degradation=degradation, mission=mission)
+    b = len(seeds)
+    sim.reset([int(s) for s in seeds])
+    policy.reset(b, n_uavs)
+    totals = {k: np.zeros(b) for k in ("ret", "mission", "repair", "maint", "up")}
+    failures = np.zeros(b, dtype=np.int64)
+    maint = np.zeros(b, dtype=np.int64)
+    missions = np.zeros(b, dtype=np.int64)
+    spent, decisions = 0.0, 0
+    while not sim.done.all():
+        live = ~sim.done
+        obs = AvailabilityObservation.of(sim)
+        t0 = time.perf_counter()
+        weights, requests = policy.act(obs)
+        spent += time.perf_counter() - t0
+        decisions += 1
+        totals["up"] += np.where(live, obs.up.mean(axis=1), 0.0)
+        out = sim.step(np.asarray(weights, dtype=float), np.asarray(requests, dtype=bool))
+        act = out.active
+        totals["ret"] += np.where(act, out.reward, 0.0)
+        totals["mission"] += np.where(act, out.mission_reward, 0.0)
+        totals["repair"] += np.where(act, out.repair_costs, 0.0)
+        totals["maint"] += np.where(act, out.maintenance_costs, 0.0)
+        failures += (out.failed & act[:, None]).sum(axis=1)
+        maint += (out.maintenance_started & act[:, None]).sum(axis=1)
+        missions += act
+    return AvailabilityMetrics(
+        ret=totals["ret"],
+        mission_reward=totals["mission"],
+        repair_costs=totals["repair"],
+        maintenance_costs=totals["maint"],
+        failures=failures,
+        maintenance=maint,
+        availability=totals["up"] / np.maximum(missions, 1),
+        missions=missions,
+        seconds=spent,
+        decisions=decisions * b,
+    )
+
+
+def evaluate_availability(
+    policies: Mapping[str, FleetPolicy] | list[str],
+    n_uavs: int,
+    params: MaintenanceParams,
+    episodes: int,
+    seed: int,
+    batch: int = 250,
+    mission: MissionParams | None = None,
+    progress: Callable[[str], object] | None = None,
+) -> dict[str, AvailabilityMetrics]:
+    """Every policy on the same ``episodes`` episodes of ``seed`` (``episode_seeds``);
+    ``progress(name)`` after each policy (a long evaluation says where it is)."""
+    if not isinstance(policies, Mapping):
+        policies = {name: make_fleet_policy(name) for name in policies}
+    seeds = np.asarray(episode_seeds(seed, episodes), dtype=np.uint32)
+    out: dict[str, AvailabilityMetrics] = {}
+    for name, policy in policies.items():
+        parts = [
+            run_fleet_policy(policy, n_uavs, params, seeds[i : i + batch], mission=mission)
+            for i in range(0, episodes, batch)
+        ]
+        arrays = {f: np.concatenate([getattr(p, f) for p in parts]) for f in _ARRAYS}
+        out[name] = AvailabilityMetrics(
+            **arrays,
+            seconds=sum(p.seconds for p in parts),
+            decisions=sum(p.decisions for p in parts),
+        )
+        if progress is not None:
+            progress(name)
+    return out
+
+
+_ARRAYS = (
+    "ret",
+    "mission_reward",
+    "repair_costs",
+    "maintenance_costs",
+    "failures",
+    "maintenance",
+    "availability",
+    "missions",
+)
+
+
+def summary_records(results: Mapping[str, AvailabilityMetrics]) -> list[dict[str, Any]]:
+    """Mean and 95 % CI per policy of every per-episode total."""
+    rows = []
+    for name, m in results.items():
+        row: dict[str, Any] = {"policy": name, "episodes": len(m.ret)}
+        for f in _ARRAYS:
+            s = mean_ci(getattr(m, f))
+            row[f"{f}_mean"], row[f"{f}_ci95"] = s.mean, list(s.ci95)
+        row["seconds_per_decision"] = m.seconds_per_decision
+        rows.append(row)
+    return rows
+
+
+def paired(a: AvailabilityMetrics, b: AvailabilityMetrics) -> Summary:
+    """Paired difference of the returns ``a - b`` on the same episodes, with its 95 % CI."""
+    return paired_ci(a.ret, b.ret)

@@ -52,12 +52,15 @@ centralized state (:func:`uav_fleet_env.observation.fleet_state`) and calls a fu
 from __future__ import annotations
 
 import difflib
+import re
 from collections.abc import Callable, Iterable
 from functools import partial
 from typing import Any
 
+from .availability import _KNOB, _RULE, ALLOCATIONS, ComposedPolicy, FleetPolicy
 from .heuristics import EqualPolicy, ProportionalPolicy, SoftmaxMinPolicy
 from .oracle import OraclePolicy
+from .planner import RolloutPolicy
 from .policy import Policy
 from .wear_filter import WEAR_AWARE_KNOBS, WearAwarePolicy
 
@@ -103,3 +106,77 @@ def make_policies(names: Iterable[str] = DEFAULT_POLICIES) -> dict[str, Policy]:
     if dupes:
         raise ValueError(f"policy name(s) given more than once: {dupes}")
     return {n: make_policy(n) for n in names}
+
+
+# -- uav_fleet_v1 ----------------------------------------------------------------------------
+PLANNERS = ("rollout", "oracle_rollout")
+"""Rollout planners (:mod:`baselines.planner`), named ``rollout+life<k>``."""
+
+
+def make_fleet_policy(name: str) -> FleetPolicy:
+    """``<allocation>+<rule><knob>``, e.g. ``equal+rtf``, ``wear_aware+life10``,
+    ``oracle+life10``, or a planner ``rollout+life10`` / ``oracle_rollout+life10``; a clear
+    ``ValueError`` for anything else."""
+    allocation, sep, rule = name.partition("+")
+    if allocation in PLANNERS:
+        m = re.match(rf"^life{_KNOB}$", rule)
+        if m is None:
+            raise ValueError(f"{name!r}: a planner is {allocation}+life<k> (its base policy)")
+        return RolloutPolicy(float(m.group(1)), privileged=allocation == "oracle_rollout")
+    m = _RULE.match(rule) if sep else None
+    if m is None or allocation not in ALLOCATIONS:
+        raise ValueError(
+            f"unknown v1 policy {name!r}: expected <allocation>+<rule><knob> with allocation in "
+            f"{ALLOCATIONS} and rule rtf, health<h>, life<k> or periodic<T> (e.g. "
+            "'wear_aware+life10')"
+        )
+    kind, knob = m.group(1), m.group(2) or ""
+    if (kind == "rtf") != (knob == ""):
+        raise ValueError(f"{name!r}: rtf takes no knob, every other rule needs one")
+    return ComposedPolicy(allocation, kind, float(knob) if knob else 0.0, name=name)
+
+
+FAMILIES: dict[str, tuple[str, tuple[float, ...]]] = {
+    "equal+health": ("knob: weakest health", (0.2, 0.3, 0.4, 0.5, 0.6)),
+    "equal+periodic": ("knob: missions flown", (30, 45, 60, 80, 100)),
+    "wear_aware+life": ("knob: missions left", (4, 6, 10, 15, 20, 30)),
+    "stagger+life": ("knob: missions left", (6, 10, 15, 20, 30)),
+    "oracle+life": ("knob: missions left (true)", (2, 4, 6, 10, 15, 20)),
+    "oracle_stagger+life": ("knob: missions left (true)", (4, 6, 10, 15, 20, 30)),
+}
+"""Tuned families of policies with their knob grids (``scripts/calibrate_v1.py``)."""
+
+UNTUNED = (
+    "equal+rtf",
+    "proportional+rtf",
+    "wear_aware+rtf",
+    "stagger+rtf",
+    "oracle+rtf",
+    "oracle_stagger+rtf",
+)
+"""Policies without a knob, in every scenario."""
+
+TUNED_KNOBS: dict[str, dict[str, float]] = {
+    "maintenance": {
+        "equal+health": 0.5,
+        "equal+periodic": 30,
+        "wear_aware+life": 10,
+        "stagger+life": 30,
+        "oracle+life": 10,
+        "oracle_stagger+life": 30,
+    },
+}
+"""The pick of ``scripts/calibrate_v1.py`` per scenario with preventive maintenance (one knob
+per family for every fleet size, tuned on held-out seed-1 episodes; ``results/v1_calibration.json``
+holds the search). Scenarios without preventive maintenance have no knob to tune."""
+
+
+def default_policies(scenario: str, preventive: bool) -> list[str]:
+    """The policies ``baselines.evaluate --env uav_fleet_v1`` runs for ``scenario``."""
+    names = list(UNTUNED)
+    if preventive:
+        knobs = TUNED_KNOBS.get(scenario)
+        if knobs is None:
+            raise ValueError(f"scenario {scenario!r} has no tuned knobs in TUNED_KNOBS")
+        names += [f"{family}{knobs[family]:g}" for family in FAMILIES]
+    return names

@@ -5,7 +5,7 @@
 For every scenario (and, for ``maintenance``, every candidate parameter setting of
 ``CANDIDATES``) and fleet size 4, 8 and 12:
 
-1. tune each family of :data:`baselines.availability.FAMILIES` (its knob grid) on held-out
+1. tune each family of :data:`baselines.registry.FAMILIES` (its knob grid) on held-out
    episodes of ``--tune-seed`` (default 1; never the reporting seed 0): one knob per family
    for every fleet size, the one with the largest return summed over the fleet sizes. The same
    episodes *screen* the candidate settings: their headroom is read off the tuning grid (the
@@ -21,7 +21,7 @@ For every scenario (and, for ``maintenance``, every candidate parameter setting 
 
 The issue's goal (``maintenance`` at 8 UAVs): headroom >= 10 % with its CI above 0, and gain >=
 10 %. The JSON records every setting tried, the tuning grid's returns, the picks and the
-figures; ``baselines.availability.TUNED_KNOBS`` and ``uav_fleet_env.core.maintenance.SCENARIOS``
+figures; ``baselines.registry.TUNED_KNOBS`` and ``uav_fleet_env.core.maintenance.SCENARIOS``
 hold what was chosen.
 """
 
@@ -36,13 +36,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from baselines.availability import (
-    FAMILIES,
-    UNTUNED,
-    evaluate_availability,
-    make_fleet_policy,
-    paired,
-)
+from baselines.harness import evaluate_availability, paired
+from baselines.registry import FAMILIES, UNTUNED, make_fleet_policy
 from baselines.results_io import output_problem, write_file
 from uav_fleet_env.core.maintenance import SCENARIOS, MaintenanceParams
 

@@ -32,7 +32,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from allocator.checkpoint import POLICY_FORMAT, TRAIN_FORMAT, load_policy, read_checkpoint
+from allocator.checkpoint import load_policy
+from allocator.checkpoint_file import POLICY_FORMAT, TRAIN_FORMAT, read_checkpoint
 from allocator.features import FleetFeatures
 from allocator.sac import set_torch_threads
 from baselines.results_io import output_problem, write_file

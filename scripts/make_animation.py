@@ -28,7 +28,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from baselines.availability import AvailabilityObservation, make_fleet_policy
+from baselines.availability import AvailabilityObservation
+from baselines.registry import make_fleet_policy
 from baselines.results_io import output_problem, write_file
 from uav_fleet_env import uav_fleet_v1
 

@@ -30,7 +30,7 @@ if __package__ in (None, ""):
 import numpy as np
 
 import uav_fleet_env
-from allocator.checkpoint import POLICY_FORMAT, read_checkpoint
+from allocator.checkpoint_file import POLICY_FORMAT, read_checkpoint
 from allocator.policy import AllocatorPolicy
 from allocator.sac import set_torch_threads
 from baselines.harness import evaluate
@@ -107,7 +107,8 @@ def evaluate_v1_size(runs: Path, n: int, episodes: int, seed: int) -> dict[str, 
     """The set runs flying the ``maintenance`` scenario at ``n`` UAVs (their shares, the
     ``life10`` rule) on the episodes of ``wear_aware+life10`` and ``oracle+life10``."""
     from allocator.policy import SetFleetPolicy
-    from baselines.availability import evaluate_availability, make_fleet_policy, paired
+    from baselines.harness import evaluate_availability, paired
+    from baselines.registry import make_fleet_policy
     from uav_fleet_env.core.maintenance import scenario_params
 
     paths = runs_at(runs, n)["set"]
@@ -159,8 +160,10 @@ def v1_table(doc: dict[str, Any]) -> str:
 
 
 def table(doc: dict[str, Any]) -> str:
-    head = ["N", "", "set (mixed 4, 8, 12)", "MLP at N", "set at N alone", "proportional",
-            "wear_aware_tuned", "set missions vs set at N"]  # fmt: skip
+    # each column says what its interval is over: training seeds, or none (one evaluation)
+    head = ["N", "", "set (mixed 4, 8, 12) [95 % CI over seeds]", "MLP at N [95 % CI over seeds]",
+            "set at N alone (one seed)", "proportional (same episodes)",
+            "wear_aware_tuned (same episodes)", "set missions vs set at N"]  # fmt: skip
     caption = ("Normalised score (equal = 0, oracle = 1): learned, mean [95 % CI over seeds];"
                " baselines, one evaluation of the same episodes.")  # fmt: skip
     lines = [caption, "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]

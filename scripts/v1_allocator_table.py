@@ -40,7 +40,8 @@ from allocator.maintained import MaintenanceHeadPolicy
 from allocator.policy import AllocatorPolicy, SetFleetPolicy
 from allocator.sac import set_torch_threads
 from allocator.set_sac import SetSACAgent
-from baselines.availability import evaluate_availability, make_fleet_policy, paired
+from baselines.harness import evaluate_availability, paired
+from baselines.registry import make_fleet_policy
 from baselines.results_io import output_problem, write_file
 from baselines.stats import mean_ci
 from uav_fleet_env.core.maintenance import scenario_params
@@ -131,7 +132,7 @@ def table(doc: dict[str, Any]) -> str:
     head = ["N", "learned (seed mean)", "its visits / failures", BEST, "visits / failures",
             CEILING, V0_SET, *((PLANNER,) if planner else ()),
             f"learned − {BEST} [95 % CI over seeds]",
-            f"its shares with life10 − {BEST}", "normalised score",
+            f"its shares with life10 − {BEST}", "normalised score [95 % CI over seeds]",
             "gap to the ceiling closed [95 % CI]"]  # fmt: skip
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in doc["rows"]:

@@ -20,9 +20,9 @@ from uav_fleet_env.allocation import (
     weights_to_allocation,
 )
 from uav_fleet_env.batched import UAVFleetAgentBatch, UAVFleetAllocationVectorEnv
+from uav_fleet_env.checks import build_simulator
 from uav_fleet_env.core.maintenance import MaintainedFleets
 from uav_fleet_env.observation import agent_observations
-from uav_fleet_env.uav_fleet import build_simulator
 
 L = LOGIT_BOUND
 

@@ -8,17 +8,9 @@ import numpy as np
 import pytest
 
 from baselines import evaluate as evaluate_cli
-from baselines.availability import (
-    FAMILIES,
-    TUNED_KNOBS,
-    UNTUNED,
-    AvailabilityObservation,
-    RenewingWearFilter,
-    default_policies,
-    evaluate_availability,
-    make_fleet_policy,
-    paired,
-)
+from baselines.availability import AvailabilityObservation, RenewingWearFilter
+from baselines.harness import evaluate_availability, paired
+from baselines.registry import FAMILIES, TUNED_KNOBS, UNTUNED, default_policies, make_fleet_policy
 from uav_fleet_env.core.maintenance import UP, MaintainedFleets, scenario_params
 
 PARAMS = scenario_params("maintenance", max_cycles=60)

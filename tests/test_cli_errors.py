@@ -17,7 +17,8 @@ import baselines.evaluate as baselines_cli
 from allocator import aggregate as agg
 from allocator import evaluate as allocator_cli
 from allocator import networks
-from allocator.checkpoint import TRAIN_FORMAT, load_policy
+from allocator.checkpoint import load_policy
+from allocator.checkpoint_file import TRAIN_FORMAT
 from allocator.run_directory import RUN_FORMAT
 from allocator.sac import SACAgent, SACConfig
 from allocator.train import TrainConfig

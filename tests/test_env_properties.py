@@ -21,9 +21,9 @@ from hypothesis.extra import numpy as hnp
 
 from uav_fleet_env import UAVFleetAllocationEnv, uav_fleet_v0
 from uav_fleet_env.allocation import weights_to_allocation
+from uav_fleet_env.checks import RENDER_MODES
 from uav_fleet_env.core import DegradationParams, MissionParams
 from uav_fleet_env.core.params import MAX_DISTANCE, MAX_WEAR_RATE, MIN_WEAR_RATE
-from uav_fleet_env.uav_fleet import RENDER_MODES
 
 FAST = settings(deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

@@ -26,7 +26,7 @@ import baselines.evaluate as baselines_cli
 from allocator import aggregate as agg
 from allocator import evaluate as allocator_cli
 from allocator import train as train_mod
-from allocator.checkpoint import POLICY_FORMAT
+from allocator.checkpoint_file import POLICY_FORMAT
 from allocator.policy import FleetController
 from allocator.sac import SACConfig
 from allocator.set_sac import SetSACAgent, set_parameter_count

@@ -27,7 +27,8 @@ from allocator.policy import AllocatorPolicy, FleetController
 from allocator.sac import SACConfig
 from allocator.set_policy import MaskedBernoulli, SetActor, SetCritic, request_advantages
 from allocator.set_sac import SetSACAgent, check_maintenance
-from baselines.availability import AvailabilityObservation, run_fleet_policy
+from baselines.availability import AvailabilityObservation
+from baselines.harness import run_fleet_policy
 from uav_fleet_env import uav_fleet_v0, uav_fleet_v1
 from uav_fleet_env.core.maintenance import MaintainedFleets, scenario_params
 

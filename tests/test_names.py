@@ -16,7 +16,7 @@ import uav_fleet_env  # noqa: F401  (registers the Gymnasium ids)
 from allocator.checkpoint import load_policy
 from allocator.train import TrainConfig
 from uav_fleet_env import uav_fleet_v0, uav_fleet_v1
-from uav_fleet_env.kwargs import RENAMED
+from uav_fleet_env.checks import RENAMED
 
 REPO = Path(__file__).resolve().parents[1]
 PRETRAINED = REPO / "allocator" / "pretrained" / "uav_fleet_v0-n4.pt"
@@ -44,7 +44,7 @@ def test_both_envs_take_max_cycles_and_end_there():
         env.reset(seed=0)
         steps = 0
         while env.agents:
-            _, _, _, truncs, _ = env.step({a: env.action_space(a).sample() for a in env.agents})
+            env.step({a: env.action_space(a).sample() for a in env.agents})
             steps += 1
         assert steps <= 4 and env.max_cycles == 4
 
@@ -67,7 +67,7 @@ def test_a_checkpoint_written_before_the_rename_is_refused_by_name(tmp_path):
 
 RETIRED = re.compile(r"fleet_sizes?\b|fleet-sizes?\b|max_missions|max-missions|horizon=|"
                      r"[\"'`.]horizon\b")  # fmt: skip
-ALLOWED = {"uav_fleet_env/kwargs.py", "tests/test_names.py"}
+ALLOWED = {"uav_fleet_env/checks.py", "tests/test_names.py"}
 
 
 def test_no_committed_file_uses_a_retired_name():
@@ -84,6 +84,8 @@ def test_no_committed_file_uses_a_retired_name():
             text = path.read_text()
         except UnicodeDecodeError:
             continue
-        offenders += [f"{name}:{i}: {line.strip()[:120]}"
-                      for i, line in enumerate(text.splitlines(), 1) if RETIRED.search(line)]  # fmt: skip
+        lines = enumerate(text.splitlines(), 1)
+        offenders += [
+            f"{name}:{i}: {line.strip()[:120]}" for i, line in lines if RETIRED.search(line)
+        ]
     assert not offenders, offenders

@@ -17,7 +17,7 @@ from script_modules import load_script
 
 from allocator.run_directory import RUN_FORMAT
 from allocator.train import TrainConfig
-from uav_fleet_env.kwargs import RENAMED
+from uav_fleet_env.checks import RENAMED
 
 REPO = Path(__file__).resolve().parents[1]
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

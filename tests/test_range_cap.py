@@ -10,15 +10,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from baselines.availability import (
-    LIFE_MARGIN,
-    AvailabilityObservation,
-    FleetPolicy,
-    evaluate_availability,
-    make_fleet_policy,
-    paired,
-    range_filled,
-)
+from baselines.availability import LIFE_MARGIN, AvailabilityObservation, FleetPolicy, range_filled
+from baselines.harness import evaluate_availability, paired
+from baselines.registry import make_fleet_policy
 from uav_fleet_env.allocation import masked_allocation, water_fill
 from uav_fleet_env.core.maintenance import MaintainedFleets, scenario_params
 

@@ -111,7 +111,7 @@ def committed_tables(monkeypatch, capsys) -> str:
     monkeypatch.setattr(sys, "argv", ["failure_spread.py", "--runs", "1000", "--seed", "0"])
     load_script("failure_spread").main()
     failures = capsys.readouterr().out
-    from baselines.availability import availability_table
+    from baselines.evaluate import availability_table
 
     headroom = load_script("calibrate_v1").headroom_table(
         json.loads((ROOT / "results" / "v1_calibration.json").read_text())

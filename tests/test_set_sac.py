@@ -22,8 +22,8 @@ from allocator.features import FeatureConfig, uav_features
 from allocator.policy import AllocatorPolicy, FleetController, SetFleetPolicy
 from allocator.sac import SACConfig
 from allocator.set_sac import SET_POLICIES, SetSACAgent
-from baselines.availability import flying_uavs, run_fleet_policy
-from baselines.harness import evaluate
+from baselines.availability import flying_uavs
+from baselines.harness import evaluate, run_fleet_policy
 from baselines.registry import make_policy
 from uav_fleet_env import uav_fleet_v0, uav_fleet_v1
 from uav_fleet_env.core.maintenance import scenario_params

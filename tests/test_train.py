@@ -22,7 +22,8 @@ from script_modules import load_script
 
 from allocator import evaluate as evaluate_cli
 from allocator import train as train_mod
-from allocator.checkpoint import POLICY_FORMAT, load_policy
+from allocator.checkpoint import load_policy
+from allocator.checkpoint_file import POLICY_FORMAT
 from allocator.cli import add_config_arguments, from_flat, given_settings
 from allocator.export import export
 from allocator.features import FeatureConfig

@@ -22,10 +22,10 @@ from test_env_properties import ANY_VALUE, FAST, _raises_naming
 
 from uav_fleet_env import uav_fleet_v1
 from uav_fleet_env.allocation import ACTION_ENCODINGS
+from uav_fleet_env.checks import RENDER_MODES
 from uav_fleet_env.core.maintenance import MAX_COST, MAX_MISSIONS, SCENARIOS
 from uav_fleet_env.core.params import MAX_DISTANCE
 from uav_fleet_env.maintained_env import AGENT_DEATH_MODES
-from uav_fleet_env.uav_fleet import RENDER_MODES
 
 # -- numbers of every type ---------------------------------------------------------------------
 

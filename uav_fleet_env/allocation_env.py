@@ -44,16 +44,10 @@ from .allocation import (
     share_bounds,
     weights_to_allocation,
 )
+from .checks import RENDER_MODES, build_simulator, check_max_cycles, check_render_mode, check_seed
 from .core import DegradationParams, MissionParams
 from .observation import fleet_state, state_dim
 from .render import ansi_table, rgb_array
-from .uav_fleet import (
-    RENDER_MODES,
-    build_simulator,
-    check_max_cycles,
-    check_render_mode,
-    check_seed,
-)
 
 
 class UAVFleetAllocationEnv(gymnasium.Env):

@@ -72,13 +72,12 @@ import numpy as np
 from .allocation import real_weights, share_bounds
 from .batched.allocation_vector import AutoresetMode, check_autoreset_mode
 from .batched.fleets import check_num_envs
+from .checks import RENDER_MODES, check_kwargs, check_seed
 from .core import DegradationParams, MissionParams
 from .core.maintenance import DEFAULT_SCENARIO
 from .core.params import shown
 from .core.simulator import MAX_BATCH_BYTES, fleet_bytes
-from .kwargs import check_kwargs
 from .maintained_env import FROM_SCENARIO, MaintainedFleetParallelEnv, action_pair
-from .uav_fleet import RENDER_MODES, check_seed
 
 ENV_ID = "uav_fleet/MaintainedFleetAllocation-v0"
 SYNC_ENV_BYTES = 32 * 1024

@@ -14,6 +14,7 @@ import gymnasium
 import numpy as np
 
 from .allocation import check_action_encoding, logits_to_weights, share_bounds
+from .checks import RENDER_MODES, check_bool, check_render_mode
 from .core import ComponentLayout, DegradationParams, MissionParams
 from .core.maintenance import (
     DEFAULT_SCENARIO,
@@ -30,14 +31,7 @@ from .core.maintenance import (
 from .core.params import check_choice, check_real, coerce
 from .core.simulator import check_fleet_memory
 from .render import ansi_table, rgb_array
-from .uav_fleet import (
-    AGENT_BYTES,
-    OBS_ENTRY_BYTES,
-    RENDER_MODES,
-    FleetAgents,
-    check_bool,
-    check_render_mode,
-)
+from .uav_fleet import AGENT_BYTES, OBS_ENTRY_BYTES, FleetAgents
 
 AGENT_DEATH_MODES = ("remove", "mask")
 AVAILABILITY_FEATURES = (

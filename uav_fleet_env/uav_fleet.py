@@ -118,7 +118,6 @@ seed continue deterministically.
 from __future__ import annotations
 
 import difflib
-import numbers
 from collections.abc import Mapping
 from typing import Any
 
@@ -132,13 +131,19 @@ from .allocation import (
     share_bounds,
     weights_to_allocation,
 )
-from .core import ComponentLayout, DegradationParams, FleetSimulator, MissionParams
-from .core.params import check_int, check_real, coerce
+from .checks import (
+    RENDER_MODES,
+    build_simulator,
+    check_bool,
+    check_max_cycles,
+    check_render_mode,
+    check_seed,
+)
+from .core import DegradationParams, MissionParams
 from .core.simulator import check_fleet_memory
 from .observation import agent_obs_dim, agent_observations, fleet_state, state_dim
 from .render import ansi_table, rgb_array
 
-RENDER_MODES = ("human", "ansi", "rgb_array")
 _FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
 
 AGENT_BYTES = 4096
@@ -146,50 +151,6 @@ AGENT_BYTES = 4096
 OBS_ENTRY_BYTES = 20
 """Memory per entry of an agent's observation (measured: the float32 value and the float32 low,
 high and bool bounds of its Box space, with the temporaries of building them)."""
-
-
-def build_simulator(
-    n_uavs: int,
-    *,
-    max_distance: float | None,
-    n_hover_motors: int,
-    degradation: Any,
-    mission: Any,
-) -> FleetSimulator:
-    """The simulator an env runs on, from the env's keyword arguments (validated)."""
-    n_uavs = check_int("n_uavs", n_uavs)
-    mission_p = coerce(MissionParams, mission, "mission")
-    if max_distance is not None:
-        fields_ = {**mission_p.__dict__, "max_distance": check_real("max_distance", max_distance)}
-        mission_p = MissionParams(**fields_)
-    return FleetSimulator(
-        n_uavs,
-        degradation=coerce(DegradationParams, degradation, "degradation"),
-        mission=mission_p,
-        layout=ComponentLayout(n_hover_motors),
-    )
-
-
-def check_max_cycles(max_cycles: int) -> int:
-    return check_int("max_cycles", max_cycles)
-
-
-def check_seed(seed: Any) -> int | None:
-    """``reset``'s seed: None or an int >= 0 (``SeedSequence`` would take True as 1)."""
-    if seed is None:
-        return None
-    if isinstance(seed, bool | np.bool_) or not isinstance(seed, numbers.Integral):
-        raise TypeError(f"seed must be None or an int >= 0, got {seed!r} ({type(seed).__name__})")
-    if seed < 0:
-        raise ValueError(f"seed={seed} must be >= 0")
-    return int(seed)
-
-
-def check_bool(name: str, value: Any) -> bool:
-    # bool("no") is True: only a real bool says what it means.
-    if not isinstance(value, bool | np.bool_):
-        raise TypeError(f"{name} must be a bool, got {value!r} ({type(value).__name__})")
-    return bool(value)
 
 
 def share_weight(agent: str, value: Any) -> np.ndarray:
@@ -222,14 +183,6 @@ def share_weight(agent: str, value: Any) -> np.ndarray:
             "a scalar or any other shape of size 1"
         )
     return v.reshape(())
-
-
-def check_render_mode(render_mode: str | None) -> str | None:
-    if render_mode is not None and not (
-        isinstance(render_mode, str) and render_mode in RENDER_MODES
-    ):
-        raise ValueError(f"render_mode={render_mode!r} is not one of {RENDER_MODES} or None")
-    return render_mode
 
 
 class FleetAgents(ParallelEnv):
@@ -276,6 +229,20 @@ class UAVFleetParallelEnv(FleetAgents):
         "is_parallelizable": True,
         "render_fps": 4,
     }
+
+    def batch_config(self) -> dict[str, Any]:
+        """The keyword arguments of this env's configuration, as the batched core takes them
+        (``UAVFleetAgentBatch.from_parallel_env``)."""
+        return dict(
+            n_uavs=self.n_uavs,
+            max_cycles=self.max_cycles,
+            observe_fleet=self.observe_fleet,
+            n_hover_motors=self.sim.layout.n_hover_motors,
+            degradation=self.sim.degradation,
+            mission=self.sim.mission_params,
+            render_mode=self.render_mode,
+            action_encoding=self.action_encoding,
+        )
 
     def __init__(
         self,

@@ -1,7 +1,7 @@
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from . import uav_fleet
-from .kwargs import check_kwargs
+from .checks import check_kwargs
 from .uav_fleet import UAVFleetParallelEnv
 
 __doc__ = uav_fleet.__doc__

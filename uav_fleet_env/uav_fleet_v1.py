@@ -244,7 +244,7 @@ runs episode ``s`` of ``MaintainedFleets.reset([..., s, ...])``.
 
 from pettingzoo.utils.conversions import parallel_to_aec
 
-from .kwargs import check_kwargs
+from .checks import check_kwargs
 from .maintained_env import FROM_SCENARIO, MaintainedFleetParallelEnv
 
 __all__ = ["FROM_SCENARIO", "MaintainedFleetParallelEnv", "env", "parallel_env", "raw_env"]

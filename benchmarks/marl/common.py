@@ -4,7 +4,7 @@ command line.
 
 Every learner is evaluated by the project's harness, never by the library's own evaluation: v0
 cells by :func:`baselines.harness.evaluate`, v1 cells by
-:func:`baselines.availability.evaluate_availability`, on the episodes of ``--eval-seed`` (0 by
+:func:`baselines.harness.evaluate_availability`, on the episodes of ``--eval-seed`` (0 by
 default: the seed of ``results/baselines.json`` and ``results/v1_calibration.json``), next to the
 two policies that fix the score's scale on those very episodes. So the learner meets the same
 initial fleets, hidden parameters, missions and wear noise as every baseline (common random
@@ -46,17 +46,10 @@ from typing import Any
 
 import numpy as np
 
-from baselines.availability import (
-    AvailabilityMetrics,
-    AvailabilityObservation,
-    FleetPolicy,
-    default_policies,
-    evaluate_availability,
-    make_fleet_policy,
-)
-from baselines.harness import evaluate
+from baselines.availability import AvailabilityObservation, FleetPolicy
+from baselines.harness import AvailabilityMetrics, evaluate, evaluate_availability
 from baselines.policy import Policy
-from baselines.registry import DEFAULT_POLICIES, make_policies
+from baselines.registry import DEFAULT_POLICIES, default_policies, make_fleet_policy, make_policies
 from baselines.results_io import write_file
 from baselines.stats import mean_ci, paired_ci
 from uav_fleet_env.allocation import (
@@ -398,7 +391,7 @@ def evaluate_policies(
             row["share_weights"] = stats.record()
         out[name] = row
     return {
-        "harness": "baselines.availability.evaluate_availability"
+        "harness": "baselines.harness.evaluate_availability"
         if scenario.is_v1
         else "baselines.harness.evaluate",
         "episodes": episodes,

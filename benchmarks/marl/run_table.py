@@ -36,8 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from baselines.availability import make_fleet_policy
-from baselines.registry import make_policies
+from baselines.registry import make_fleet_policy, make_policies
 from baselines.results_io import output_problem, write_file
 from baselines.stats import mean_ci
 from benchmarks.marl import common
@@ -203,7 +202,12 @@ def baseline_rows(scenario: common.Scenario, episodes: int, seed: int) -> dict[s
             policies[name] = make()
         except Exception as e:  # the table stands without it; say why it is missing
             notes[name] = f"not evaluated: {type(e).__name__}: {e}"
+    # the last minute or so of a table: say what it is doing (issue 28: no silent long steps)
+    print(f"{scenario.name}: evaluating {len(policies)} baselines and allocators on {episodes} "
+          "paired episodes ...", flush=True)  # fmt: skip
+    t0 = time.perf_counter()
     ev = common.evaluate_policies(scenario, policies, episodes, seed)
+    print(f"  {scenario.name}: done in {time.perf_counter() - t0:.0f} s", flush=True)
     return {"evaluation": ev, "notes": notes}
 
 
@@ -319,7 +323,7 @@ def costs_markdown(doc: dict[str, Any]) -> str:
 
 
 UPKEEP = ("failures", "maintenance", "availability")
-"""Per-episode means of v1 (:func:`baselines.availability.evaluate_availability`)."""
+"""Per-episode means of v1 (:func:`baselines.harness.evaluate_availability`)."""
 
 
 def upkeep_markdown(doc: dict[str, Any]) -> str:

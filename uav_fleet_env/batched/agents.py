@@ -65,10 +65,10 @@ import gymnasium
 import numpy as np
 
 from ..allocation import batch_to_allocation, check_action_encoding, real_weights, share_bounds
+from ..checks import RENDER_MODES, check_render_mode
 from ..core import DegradationParams, MissionParams
 from ..observation import agent_obs_dim, agent_observations
 from ..render import ansi_table, rgb_array
-from ..uav_fleet import RENDER_MODES, UAVFleetParallelEnv, check_render_mode
 from .allocation_vector import AutoresetMode
 from .fleets import FleetBatch, SlotSeeds, check_num_envs
 
@@ -128,24 +128,17 @@ class UAVFleetAgentBatch:
     @classmethod
     def from_parallel_env(cls, par_env: Any, num_fleets: int = 1) -> UAVFleetAgentBatch:
         """``num_fleets`` fleets configured like ``par_env`` (a bare ``uav_fleet_v0`` env)."""
-        if not isinstance(par_env, UAVFleetParallelEnv):
+        # asked of the class, not the instance: PettingZoo's wrappers forward attribute reads, and
+        # a wrapper the native path would silently drop must be refused (the engine imports no view)
+        batch_config = getattr(type(par_env), "batch_config", None)
+        if batch_config is None:
             raise TypeError(
                 "the native batch copies the configuration of a bare uav_fleet_v0.parallel_env(...)"
                 f"; got {type(par_env).__name__}. Wrappers are not applied by the native path: "
                 "build the vector env with uav_fleet_env.wrappers.make_sb3_vec_env / make_vec_env"
                 " for a wrapped env"
             )
-        return cls(
-            num_fleets,
-            par_env.n_uavs,
-            max_cycles=par_env.max_cycles,
-            observe_fleet=par_env.observe_fleet,
-            n_hover_motors=par_env.sim.layout.n_hover_motors,
-            degradation=par_env.sim.degradation,
-            mission=par_env.sim.mission_params,
-            render_mode=par_env.render_mode,
-            action_encoding=par_env.action_encoding,
-        )
+        return cls(num_fleets, **batch_config(par_env))
 
     @property
     def num_moves(self) -> np.ndarray:

@@ -116,8 +116,8 @@ import numpy as np
 from gymnasium.vector.utils import batch_space
 
 from ..allocation import batch_to_allocation, check_action_encoding, real_weights, share_bounds
+from ..checks import check_kwargs
 from ..core import DegradationParams, MissionOutcome, MissionParams
-from ..kwargs import check_kwargs
 from ..observation import fleet_state, state_dim
 from ..render import ansi_table, rgb_array
 from .fleets import FleetBatch, SlotSeeds

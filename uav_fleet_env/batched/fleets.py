@@ -15,11 +15,11 @@ from typing import Any
 
 import numpy as np
 
+from ..checks import build_simulator, check_max_cycles
 from ..core import DegradationParams, MissionOutcome, MissionParams
 from ..core.params import check_int
 from ..core.simulator import check_batch_memory
 from ..observation import FleetObservation, fleet_observation
-from ..uav_fleet import build_simulator, check_max_cycles
 
 SlotSeeds = int | Sequence[int | np.random.SeedSequence | None] | None
 

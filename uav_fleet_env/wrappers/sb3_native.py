@@ -43,7 +43,7 @@ import numpy as np
 
 from ..batched import UAVFleetAgentBatch
 from ..batched.fleets import check_num_envs
-from ..kwargs import check_kwargs
+from ..checks import check_kwargs
 from ..uav_fleet import UAVFleetParallelEnv
 
 __all__ = ["make_native_sb3_vec_env"]  # and NativeSB3VecEnv, built on first access

@@ -67,18 +67,24 @@ def test_a_checkpoint_written_before_the_rename_is_refused_by_name(tmp_path):
 
 RETIRED = re.compile(r"fleet_sizes?\b|fleet-sizes?\b|max_missions|max-missions|horizon=|"
                      r"[\"'`.]horizon\b")  # fmt: skip
-ALLOWED = {"uav_fleet_env/checks.py", "tests/test_names.py"}
+ALLOWED = {"uav_fleet_env/checks.py"}
 
 
 def test_no_committed_file_uses_a_retired_name():
     """Docs, code, notebooks and results speak the one name; prose may still say 'horizon'.
-    The planner's look-ahead is ``lookahead``, not an episode length."""
+    The planner's look-ahead is ``lookahead``, not an episode length. Tests may name a retired
+    name to see it refused (a test that passes one to an env fails by itself)."""
     names = subprocess.run(["git", "ls-files"], cwd=REPO, capture_output=True, text=True,
                            check=True).stdout.split()  # fmt: skip
     offenders = []
     for name in names:
         path = REPO / name
-        if name in ALLOWED or not path.is_file() or path.suffix in {".pt", ".png", ".gif"}:
+        if (
+            name in ALLOWED
+            or name.startswith("tests/")
+            or not path.is_file()
+            or path.suffix in {".pt", ".png", ".gif"}
+        ):
             continue
         try:
             text = path.read_text()

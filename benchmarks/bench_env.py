@@ -54,6 +54,7 @@ import numpy as np
 from uav_fleet_env import uav_fleet_v0, uav_fleet_v1
 from uav_fleet_env.core import FleetSimulator, MaintainedFleets, episode_seeds
 
+V1_ALLOCATION_ID = "uav_fleet/MaintainedFleetAllocation-v0"
 ALLOCATION_ID = "uav_fleet/UAVFleetAllocation-v0"
 VEC_TARGET = (300_000.0, 30.0)  # fleet-missions/s, and x the single env
 SB3_TARGET = 10.0  # x the SuperSuit route
@@ -127,10 +128,21 @@ def single_gym_rate(n_uavs: int, missions: int) -> float:
     return missions / (time.perf_counter() - start)
 
 
-def vector_rate(num_envs: int, n_uavs: int, steps: int) -> float:
-    """Fleet-missions/s of ``gym.make_vec`` (the native vector env), auto-resetting in place."""
-    envs = gym.make_vec(ALLOCATION_ID, num_envs=num_envs, n_uavs=n_uavs, autoreset_mode="SameStep")
-    actions = np.ones((num_envs, n_uavs), np.float32)
+def vector_rate(
+    num_envs: int, n_uavs: int, steps: int, env_id: str = ALLOCATION_ID, mode: str = "native"
+) -> float:
+    """Fleet-missions/s of ``gym.make_vec`` (the native vector env, or ``mode="sync"``:
+    Gymnasium's SyncVectorEnv of single envs), auto-resetting in place."""
+    kwargs: dict = (
+        {"vectorization_mode": "sync", "vector_kwargs": {"autoreset_mode": "SameStep"}}
+        if mode == "sync"
+        else {"autoreset_mode": "SameStep"}  # a native vector env takes it as a kwarg
+    )
+    envs = gym.make_vec(env_id, num_envs=num_envs, n_uavs=n_uavs, **kwargs)
+    width = envs.single_action_space.shape[0]
+    actions = np.ones((num_envs, width), np.float32)
+    if width == 2 * n_uavs:  # v1: shares, then no maintenance requests
+        actions[:, n_uavs:] = 0.0
     envs.reset(seed=0)
     for _ in range(16):  # past the first noise refill and into steady-state resets
         envs.step(actions)
@@ -259,6 +271,17 @@ def batched_rows(repeats: int) -> list[tuple[str, str, float, str, float, str]]:
             f">= {target_rate:,.0f}/s, >= {target_ratio:.0f}x: {'met' if ok else 'MISSED'}",
         )
     )
+    b1 = 64
+    sync, native = interleaved(
+        repeats,
+        lambda: vector_rate(b1, n, 30, V1_ALLOCATION_ID, "sync"),
+        lambda: vector_rate(b1, n, 200, V1_ALLOCATION_ID),
+    )
+    rows.append((f"v1 SyncVectorEnv, {b1} x {n}", "fleet-missions/s", sync, "", 1.0, ""))
+    rows.append(
+        (f"v1 gym.make_vec, {b1} x {n}", "fleet-missions/s", native, "SyncVectorEnv",
+         native / sync, "")
+    )  # fmt: skip
     try:
         import stable_baselines3  # noqa: F401
     except ImportError:

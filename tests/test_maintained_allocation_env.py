@@ -438,7 +438,7 @@ def test_make_vec_bad_action_names_the_slot_and_the_uav_and_moves_no_slot(
     bad[slot, index] = value
     with pytest.raises(exc, match=match):
         envs.step(bad)
-    assert [e.unwrapped.num_moves for e in envs.envs] == [0, 0, 0]
+    assert list(envs.get_attr("num_moves")) == [0, 0, 0]
     np.testing.assert_array_equal(envs.step(good)[0], twin.step(good)[0])
 
 
@@ -453,4 +453,4 @@ def test_make_vec_bad_action_shapes_and_types_name_the_actions():
         envs.step(np.ones((2, 4), bool))
     with pytest.raises(ValueError, match=r"actions are .*; expected \(2, 4\)"):
         envs.step([[1, 1, 0, 0], [1, 1, 0]])  # ragged
-    assert [e.unwrapped.num_moves for e in envs.envs] == [0, 0]
+    assert list(envs.get_attr("num_moves")) == [0, 0]

@@ -21,7 +21,11 @@ import pytest
 
 from benchmarks.marl import common, run_table
 from uav_fleet_env import uav_fleet_v0, uav_fleet_v1
-from uav_fleet_env.observation import fleet_observation
+from uav_fleet_env.observation import (
+    fleet_observation,
+    maintained_agent_observations,
+    maintained_state,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 LIBRARY = {name: learner.library for name, learner in run_table.LEARNERS.items()}
@@ -37,7 +41,7 @@ def test_v1_observations_rebuilt_from_the_batch_are_the_envs(n):
     rng = np.random.default_rng(0)
     seen_down = False
     while env.agents:
-        mine = common.v1_agent_observations(env.sim)[0]
+        mine = maintained_agent_observations(env.sim)[0]
         np.testing.assert_array_equal(mine, np.stack([obs[a] for a in env.possible_agents]))
         seen_down |= not env.sim.up.all()
         acts = {a: np.array([rng.random(), rng.random() < 0.1], np.float32) for a in env.agents}
@@ -53,7 +57,7 @@ def test_v1_states_rebuilt_from_the_batch_are_the_envs(n):
     rng = np.random.default_rng(2)
     seen_down = False
     while env.agents:
-        np.testing.assert_array_equal(common.v1_state(env.sim)[0], env.state())
+        np.testing.assert_array_equal(maintained_state(env.sim)[0], env.state())
         seen_down |= not env.sim.up.all()
         env.step({a: np.array([rng.random(), rng.random() < 0.1], np.float32) for a in env.agents})
     assert seen_down
@@ -150,7 +154,7 @@ def test_central_fleet_adapter_is_the_centralized_v1_env(encoding):
         x = rng.uniform(-1, 6, 8) if encoding == "logit" else rng.uniform(-0.2, 1.2, 8)
         x[4:] = rng.random(4) < 0.05  # rare requests, so that the fleet flies
         sim = env.unwrapped.fleet_env.sim
-        np.testing.assert_array_equal(common.v1_state(sim)[0], obs)
+        np.testing.assert_array_equal(maintained_state(sim)[0], obs)
         policy = common.CentralFleetPolicy(lambda s, x=x: x[None], "x", encoding)
         w, req = policy.act(AvailabilityObservation.of(sim))
         obs, _, terminated, truncated, info = env.step(np.clip(x, env.action_space.low,

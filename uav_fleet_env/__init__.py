@@ -38,7 +38,7 @@ _GYM_IDS = {
     # its own name, not UAVFleetAllocation-v1: Gymnasium would read that as v0's successor
     "uav_fleet/MaintainedFleetAllocation-v0": (
         "uav_fleet_env.maintained_allocation_env:MaintainedFleetAllocationEnv",
-        "uav_fleet_env.maintained_allocation_env:make_maintained_vec_env",
+        "uav_fleet_env.batched.maintained_vector:make_maintained_allocation_vec_env",
     ),
     "uav_fleet/SimplexRegression-v0": (
         "uav_fleet_env.simplex_regression:SimplexRegressionEnv",

@@ -49,41 +49,25 @@ order: ``health`` ``(N, C)`` raw, ``share``, ``hover_distance``, ``cruise_distan
 >>> info["maintenance_started"].tolist(), info["share"].tolist(), info["up"].tolist()
 ([False, False, True], [0.5, 0.5, 0.0], [True, True, False])
 
-**Vector env.** ``gym.make_vec(ID, num_envs=B, ...)`` is Gymnasium's ``SyncVectorEnv`` of ``B``
-of these envs, each made by ``gym.make(ID, ...)`` as ``vectorization_mode="sync"`` makes them
-(:func:`make_maintained_vec_env`), with two checks of its own. ``num_envs`` must be an integer
->= 1 such that ``B`` envs fit in ``MAX_BATCH_BYTES``, else a ``ValueError`` or ``TypeError``
-naming it. Every slot's action is checked before any slot is stepped: a bad one is an error
-naming the slot and the UAV (``slot 1: step(): invalid share weight for uav_0: nan is NaN ...``),
-and no slot has moved. The action of a slot that auto-resets in the step is checked too, though
-ignored (as in ``uav_fleet/UAVFleetAllocation-v0``). ``autoreset_mode`` is ``SyncVectorEnv``'s
-(default ``NextStep``; the others from gymnasium 1.1); for its other options, or ``wrappers``,
-pass ``vectorization_mode="sync"``, which skips both checks.
+**Vector env.** ``gym.make_vec(ID, num_envs=B, ...)`` is native: ``B`` fleets in one batched
+core, each slot bit for bit the single env's episodes across auto-resets
+(:mod:`uav_fleet_env.batched.maintained_vector`).
 """
 
 from __future__ import annotations
 
-from enum import Enum
 from typing import Any
 
 import gymnasium
 import numpy as np
 
 from .allocation import real_weights, share_bounds
-from .batched.allocation_vector import AutoresetMode, check_autoreset_mode
-from .batched.fleets import check_num_envs
 from .checks import RENDER_MODES, check_kwargs, check_seed
 from .core import DegradationParams, MissionParams
-from .core.maintenance import DEFAULT_SCENARIO
-from .core.params import shown
-from .core.simulator import MAX_BATCH_BYTES, fleet_bytes
-from .maintained_env import FROM_SCENARIO, MaintainedFleetParallelEnv, action_pair
+from .core.maintenance import DEFAULT_SCENARIO, FROM_SCENARIO
+from .maintained_env import MaintainedFleetParallelEnv, action_pair
 
 ENV_ID = "uav_fleet/MaintainedFleetAllocation-v0"
-SYNC_ENV_BYTES = 32 * 1024
-"""Memory of one env of the vector env beyond its fleet's arrays (``gym.make``'s wrappers, the
-spaces, a step's dicts), measured: about 26 KiB."""
-
 TEAM_INFO_KEYS = (
     "mission_distance",
     "covered_distance",
@@ -210,41 +194,3 @@ class MaintainedFleetAllocationEnv(gymnasium.Env):
 
     def close(self) -> None:
         self.fleet_env.close()
-
-
-class MaintainedFleetAllocationVectorEnv(gymnasium.vector.SyncVectorEnv):
-    """What ``gym.make_vec`` of ``uav_fleet/MaintainedFleetAllocation-v0`` builds: see the module
-    docstring (**Vector env**)."""
-
-    def step(self, actions):
-        b, width = self.num_envs, self.single_action_space.shape[0]
-        rows = real_weights(actions, (b, width), f"one row of {width} numbers per slot")
-        for j, env in enumerate(self.envs):
-            try:
-                env.unwrapped.check_action(rows[j])
-            except (TypeError, ValueError) as err:
-                raise type(err)(f"slot {j}: {err}") from None
-        return super().step(rows)
-
-
-def make_maintained_vec_env(
-    num_envs: int = 1, *, autoreset_mode: str | Enum = AutoresetMode.NEXT_STEP, **kwargs: Any
-) -> MaintainedFleetAllocationVectorEnv:
-    """The ``vector_entry_point`` of ``uav_fleet/MaintainedFleetAllocation-v0`` (see the module
-    docstring); ``kwargs`` are the single env's."""
-    b = check_num_envs(num_envs)
-    mode = check_autoreset_mode(autoreset_mode)
-    first = gymnasium.make(ENV_ID, **kwargs)  # (its kwargs checked, with a did-you-mean)
-    sim = first.unwrapped.sim  # type: ignore[attr-defined]
-    n, c = sim.n_uavs, sim.n_components
-    fit = MAX_BATCH_BYTES // (SYNC_ENV_BYTES + fleet_bytes(n, c) + sim._extra_bytes(n, c))
-    if b > fit:
-        raise ValueError(
-            f"num_envs={shown(b)} is more than the {fit} envs of {n} UAVs that fit in "
-            f"MAX_BATCH_BYTES = {MAX_BATCH_BYTES / 2**30:.4g} GiB"
-        )
-    # SyncVectorEnv's own default, not passed: gymnasium 1.0's has no autoreset_mode argument
-    extra: dict[str, Any] = {} if mode == AutoresetMode.NEXT_STEP else {"autoreset_mode": mode}
-    return MaintainedFleetAllocationVectorEnv(
-        [lambda: first] + [lambda: gymnasium.make(ENV_ID, **kwargs)] * (b - 1), **extra
-    )

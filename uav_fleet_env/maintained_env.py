@@ -15,65 +15,33 @@ import numpy as np
 
 from .allocation import check_action_encoding, logits_to_weights, share_bounds
 from .checks import RENDER_MODES, check_bool, check_render_mode
-from .core import ComponentLayout, DegradationParams, MissionParams
+from .core import DegradationParams, MissionParams
 from .core.maintenance import (
     DEFAULT_SCENARIO,
+    FROM_SCENARIO,
     LOST,
     MAINTENANCE,
     QUEUED,
     REPAIR,
-    STATUS_NAMES,
     UP,
-    MaintainedFleets,
     MaintenanceOutcome,
-    scenario_params,
+    build_maintained_fleets,
 )
-from .core.params import check_choice, check_real, coerce
+from .core.params import check_choice
 from .core.simulator import check_fleet_memory
+from .observation import (
+    AvailabilityFeatures,
+    availability_features,
+    maintained_agent_observations,
+    maintained_obs_dim,
+    maintained_state,
+    maintained_state_dim,
+)
 from .render import ansi_table, rgb_array
 from .uav_fleet import AGENT_BYTES, OBS_ENTRY_BYTES, FleetAgents
 
 AGENT_DEATH_MODES = ("remove", "mask")
-AVAILABILITY_FEATURES = (
-    "up",
-    "missions_until_back",
-    "hangar_occupancy",
-    "queued_repairs",
-    "missions_elapsed",
-)
-"""The entries after v0's ``C + 2`` in an agent's observation."""
 _FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
-
-
-class _FromScenario:
-    """Default of the scenario's fields: take the scenario's value."""
-
-    _instance: _FromScenario | None = None
-
-    def __new__(cls) -> _FromScenario:  # one object, also after unpickling
-        if cls._instance is None:
-            cls._instance = super().__new__(cls)
-        return cls._instance
-
-    def __repr__(self) -> str:
-        return "FROM_SCENARIO"
-
-    def __reduce__(self) -> str:
-        return "FROM_SCENARIO"
-
-
-FROM_SCENARIO: Any = _FromScenario()
-"""Default of ``max_cycles``, ``repair_time``, ... in :func:`uav_fleet_v1.parallel_env`: the value
-of the chosen scenario (None cannot say it: it means "never"/"unlimited" for some of them)."""
-
-
-def obs_dim(n_uavs: int, n_components: int, observe_fleet: bool) -> int:
-    own = n_components + 2 + len(AVAILABILITY_FEATURES)
-    return own + n_uavs * (n_components + 2) if observe_fleet else own
-
-
-def state_dim(n_uavs: int, n_components: int) -> int:
-    return n_uavs * (n_components + 2) + 5
 
 
 def _holds_bool(value: Any) -> bool:
@@ -175,39 +143,21 @@ class MaintainedFleetParallelEnv(FleetAgents):
         action_encoding: str = "weight",
     ) -> None:
         self.action_encoding = check_action_encoding(action_encoding)
-        given = {
-            "max_cycles": max_cycles,
-            "repair_time": repair_time,
-            "repair_cost": repair_cost,
-            "maintenance_time": maintenance_time,
-            "maintenance_cost": maintenance_cost,
-            "hangar_slots": hangar_slots,
-            "uav_range": uav_range,
-        }
         self.scenario = scenario
-        self.params = scenario_params(
-            scenario, **{k: v for k, v in given.items() if v is not FROM_SCENARIO}
-        )
-        mission_p = coerce(MissionParams, mission, "mission")
-        if max_distance is not None:
-            fields_ = {
-                **mission_p.__dict__,
-                "max_distance": check_real("max_distance", max_distance),
-            }
-            mission_p = MissionParams(**fields_)
-        self.sim = MaintainedFleets(
-            n_uavs,
-            self.params,
-            degradation=coerce(DegradationParams, degradation, "degradation"),
-            mission=mission_p,
-            layout=ComponentLayout(n_hover_motors),
-        )
+        self.sim = build_maintained_fleets(
+            n_uavs, scenario=scenario, max_cycles=max_cycles, repair_time=repair_time,
+            repair_cost=repair_cost, maintenance_time=maintenance_time,
+            maintenance_cost=maintenance_cost, hangar_slots=hangar_slots, uav_range=uav_range,
+            max_distance=max_distance, n_hover_motors=n_hover_motors, degradation=degradation,
+            mission=mission,
+        )  # fmt: skip
+        self.params = self.sim.params
         self.observe_fleet = check_bool("observe_fleet", observe_fleet)
         self.agent_death = check_choice("agent_death", agent_death, AGENT_DEATH_MODES)
         self.render_mode = check_render_mode(render_mode)
         self.n_uavs = n = self.sim.n_uavs
         c = self.sim.n_components
-        dim = obs_dim(n, c, self.observe_fleet)
+        dim = maintained_obs_dim(n, c, self.observe_fleet)
         why = f" with {n} agents observing {dim} entries each"
         if self.observe_fleet:
             why += " (observe_fleet=True: every UAV's healths, so memory grows as n_uavs**2)"
@@ -233,7 +183,7 @@ class MaintainedFleetParallelEnv(FleetAgents):
         self.action_spaces = {
             a: gymnasium.spaces.Box(low, high, (2,), np.float32) for a in self.possible_agents
         }
-        self.state_space = gymnasium.spaces.Box(0.0, 1.0, (state_dim(n, c),), np.float32)
+        self.state_space = gymnasium.spaces.Box(0.0, 1.0, (maintained_state_dim(n, c),), np.float32)
         self._seed_seq: np.random.SeedSequence | None = None
         self._started = False
         self.num_moves = 0
@@ -241,9 +191,7 @@ class MaintainedFleetParallelEnv(FleetAgents):
         self._up = np.ones(n, dtype=bool)
         self._lost = np.zeros(n, dtype=bool)
         self._occupancy = self._queued = 0
-        self._back = np.zeros(n)  # missions until back, / back_scale, clipped (obs, state)
-        self._team = np.zeros(5)  # upcoming legs, occupancy, queue, elapsed (normalised)
-        self._obs_dim = dim
+        self._features: AvailabilityFeatures | None = None  # read once per step (_refresh)
         self._infos: dict[str, dict[str, Any]] = {}
 
     # -- episode -----------------------------------------------------------------------------
@@ -261,72 +209,19 @@ class MaintainedFleetParallelEnv(FleetAgents):
 
     def _observations(self) -> np.ndarray:
         """(N, obs_dim) float32, agent order (from what :meth:`_refresh` read)."""
-        n, c = self.n_uavs, self.sim.n_components
-        out = np.empty((n, self._obs_dim), np.float32)
-        own = out[:, :c]
-        np.clip(self.sim.health[0], 0.0, 1.0, out=own)  # float64 clipped, then stored
-        team = self._team  # [hover, cruise, occupancy, queued, elapsed], normalised
-        out[:, c : c + 2] = team[:2]
-        out[:, c + 2] = self._up
-        out[:, c + 3] = self._back
-        out[:, c + 4 : c + 7] = team[2:]
-        if self.observe_fleet:
-            k = c + 7 + n * c
-            out[:, c + 7 : k] = own.reshape(-1)
-            out[:, k : k + n] = out[:, c + 2]
-            out[:, k + n :] = out[:, c + 3]
-        return out
+        return maintained_agent_observations(self.sim, self.observe_fleet, self._features)[0]
 
     def _refresh(self) -> None:
         """Read the availability of the fleet once per step (obs, state, infos use it)."""
-        s = self.sim
-        n = self.n_uavs
-        status = s._status[0]
-        if np.count_nonzero(status):  # someone is down
-            self._up = status == UP
-            self._lost = status == LOST
-            d = self._down_for = s.down_for()[0]
-            counts = np.bincount(status, minlength=len(STATUS_NAMES)).tolist()
-            self._occupancy = counts[REPAIR] + counts[MAINTENANCE]
-            self._queued = counts[QUEUED]
-            back = np.minimum(d / self.params.back_scale, 1.0)
-            self._back = np.where(d < 0, 1.0, back) if counts[LOST] else back  # lost: d = -1
-        else:
-            self._up = np.ones(n, dtype=bool)
-            self._lost = np.zeros(n, dtype=bool)
-            d = self._down_for = s._clock[0].copy()  # what down_for() gives when all are up
-            self._occupancy = self._queued = 0
-            if np.count_nonzero(d):
-                self._back = np.minimum(d / self.params.back_scale, 1.0)
-            else:
-                self._back = np.zeros(n)  # (those very numbers)
-        self._team = self._team_features()
-
-    def _team_features(self) -> np.ndarray:
-        """[hover, cruise (/ max_distance), occupancy, queued, elapsed] (normalised)."""
-        s = self.sim
-        hover, cruise = s.upcoming_legs()
-        max_d = s.mission_params.max_distance
-        return np.array(
-            [
-                hover[0] / max_d,
-                cruise[0] / max_d,
-                self._occupancy / s.hangar_capacity,
-                self._queued / self.n_uavs,
-                s.missions_elapsed[0] / self.params.max_cycles,
-            ]
-        )
+        f = self._features = availability_features(self.sim)
+        self._up, self._lost, self._down_for = f.up[0], f.lost[0], f.down_for[0]
+        self._occupancy = int(f.hangar_occupancy[0])
+        self._queued = int(f.queued_repairs[0])
 
     def state(self) -> np.ndarray:
         if not self._started:
             raise RuntimeError("state() called before reset()")
-        n, c = self.n_uavs, self.sim.n_components
-        out = np.empty(state_dim(n, c), dtype=np.float32)
-        np.clip(self.sim.health[0], 0.0, 1.0, out=out[: n * c].reshape(n, c))
-        out[n * c : n * (c + 1)] = self._up
-        out[n * (c + 1) : n * (c + 2)] = self._back
-        out[n * (c + 2) :] = self._team_features()[[2, 3, 0, 1, 4]]
-        return out
+        return maintained_state(self.sim, self._features)[0]
 
     def _make_infos(
         self,

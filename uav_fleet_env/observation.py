@@ -7,10 +7,20 @@ the info); mission distances are divided by ``max_distance`` so every entry lies
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from .core import ComponentLayout, DegradationParams, FleetSimulator, MissionParams
+from .core.maintenance import (
+    LOST,
+    MAINTENANCE,
+    QUEUED,
+    REPAIR,
+    STATUS_NAMES,
+    UP,
+    MaintainedFleets,
+)
 
 MISSION_FEATURES = ("upcoming_hover_distance", "upcoming_cruise_distance")
 
@@ -114,3 +124,155 @@ def fleet_observation(sim: FleetSimulator, privileged: bool = False) -> FleetObs
         degradation=sim.degradation,
         sim=sim if privileged else None,
     )
+
+
+# -- uav_fleet_v1: fleets with failures, repairs and maintenance (MaintainedFleets) ---------------
+AVAILABILITY_FEATURES = (
+    "up",
+    "missions_until_back",
+    "hangar_occupancy",
+    "queued_repairs",
+    "missions_elapsed",
+)
+"""The entries after v0's ``C + 2`` in a ``uav_fleet_v1`` agent's observation."""
+
+
+def maintained_obs_dim(n_uavs: int, n_components: int, observe_fleet: bool = False) -> int:
+    """Entries of a ``uav_fleet_v1`` agent's observation: its own ``C + 7`` (v0's ``C + 2``,
+    then :data:`AVAILABILITY_FEATURES`), then with ``observe_fleet`` every UAV's healths,
+    availability and missions until back (``N (C + 2)``)."""
+    own = n_components + len(MISSION_FEATURES) + len(AVAILABILITY_FEATURES)
+    return own + n_uavs * (n_components + 2) if observe_fleet else own
+
+
+def maintained_state_dim(n_uavs: int, n_components: int) -> int:
+    """Entries of a ``uav_fleet_v1`` ``state()``: ``N (C + 2) + 5``."""
+    return n_uavs * (n_components + 2) + 5
+
+
+class AvailabilityFeatures(NamedTuple):
+    """What the ``uav_fleet_v1`` observations read of a batch's availability, once per step (the
+    envs' infos use it too). Every array is new (the caller's)."""
+
+    up: np.ndarray
+    """(B, N) bool: the UAV is up."""
+    lost: np.ndarray
+    """(B, N) bool: the UAV is lost for good."""
+    down_for: np.ndarray
+    """(B, N) int64: upcoming missions it will miss (0 if up, -1 if lost), as
+    :meth:`MaintainedFleets.down_for` gives them."""
+    back: np.ndarray
+    """(B, N) float64: missions until back ``/ back_scale``, at most 1 (lost: 1)."""
+    hangar_occupancy: np.ndarray
+    """(B,) int64: UAVs in the hangar (repair or maintenance)."""
+    queued_repairs: np.ndarray
+    """(B,) int64: failed UAVs waiting for a hangar slot."""
+    team: np.ndarray
+    """(B, 5) float64: the upcoming hover and cruise distances ``/ max_distance``, the hangar
+    occupancy ``/ hangar_capacity``, the queued repairs ``/ N`` and the missions elapsed
+    ``/ max_cycles``."""
+
+
+_STATUSES = np.arange(len(STATUS_NAMES), dtype=np.int8)
+
+
+def availability_features(sim: MaintainedFleets) -> AvailabilityFeatures:
+    """:class:`AvailabilityFeatures` of every fleet of ``sim`` before its next mission, in the
+    float64 operations ``MaintainedFleetParallelEnv`` uses for its batch of one (so the float32
+    observations below are its very bits)."""
+    status = sim.status
+    b, n = status.shape
+    params = sim.params
+    d = sim.down_for()
+    team = np.empty((b, 5))
+    team[:, 0], team[:, 1] = sim.upcoming_legs()
+    team[:, :2] /= sim.mission_params.max_distance  # (hover / max_distance, cruise / ...)
+    team[:, 4] = sim.missions_elapsed
+    team[:, 4] /= params.max_cycles  # (the int64 count as float64, divided: as int / int)
+    if not np.count_nonzero(status):  # everyone up: the general branch's numbers, quicker
+        zeros = np.zeros(b, dtype=np.int64)
+        team[:, 2:4] = 0.0
+        return AvailabilityFeatures(
+            up=status == UP,
+            lost=np.zeros((b, n), dtype=bool),
+            down_for=d,  # (the clocks: 0 outside the hangar)
+            back=np.minimum(d / params.back_scale, 1.0)
+            if np.count_nonzero(d)
+            else np.zeros((b, n)),
+            hangar_occupancy=zeros,
+            queued_repairs=zeros.copy(),
+            team=team,
+        )
+    # one pass over the status row by row (the counts of a few UAVs: quicker than the core's
+    # per-property scans, the same integers)
+    counts = np.count_nonzero(status[:, :, None] == _STATUSES, axis=1)  # (B, statuses)
+    occupancy = counts[:, REPAIR] + counts[:, MAINTENANCE]
+    queued = counts[:, QUEUED]
+    team[:, 2] = occupancy / sim.hangar_capacity
+    team[:, 3] = queued / n
+    lost = status == LOST
+    back = np.minimum(d / params.back_scale, 1.0)
+    if counts[:, LOST].any():
+        back[lost] = 1.0  # lost: d = -1, shown as "never back"
+    return AvailabilityFeatures(
+        up=status == UP,
+        lost=lost,
+        down_for=d,
+        back=back,
+        hangar_occupancy=occupancy.astype(np.int64),
+        queued_repairs=queued.astype(np.int64),
+        team=team,
+    )
+
+
+def maintained_agent_observations(
+    sim: MaintainedFleets,
+    observe_fleet: bool = False,
+    features: AvailabilityFeatures | None = None,
+) -> np.ndarray:
+    """(B, N, :func:`maintained_obs_dim`) float32: every UAV's ``uav_fleet_v1`` observation,
+    bit for bit what ``MaintainedFleetParallelEnv`` gives each agent (its batch of one): its
+    healths clipped to [0, 1], the upcoming hover and cruise ``/ max_distance``, then
+    :data:`AVAILABILITY_FEATURES`; with ``observe_fleet`` every UAV's clipped healths (UAV by
+    UAV), availability and missions until back. ``features``: :func:`availability_features`
+    of ``sim`` if already at hand."""
+    f = availability_features(sim) if features is None else features
+    b, n = f.up.shape
+    c = sim.n_components
+    out = np.empty((b, n, maintained_obs_dim(n, c, observe_fleet)), np.float32)
+    own = out[:, :, :c]
+    np.clip(sim.health, 0.0, 1.0, out=own)  # float64 clipped, then stored
+    out[:, :, c : c + 2] = f.team[:, None, :2]
+    out[:, :, c + 2] = f.up
+    out[:, :, c + 3] = f.back
+    out[:, :, c + 4 : c + 7] = f.team[:, None, 2:]
+    if observe_fleet:
+        k = c + 7 + n * c
+        out[:, :, c + 7 : k] = own.reshape(b, 1, n * c)
+        out[:, :, k : k + n] = out[:, None, :, c + 2]
+        out[:, :, k + n :] = out[:, None, :, c + 3]
+    return out
+
+
+_STATE_TEAM = np.array([2, 3, 0, 1, 4])
+"""The state's order of :attr:`AvailabilityFeatures.team`: occupancy, queued, hover, cruise,
+elapsed."""
+
+
+def maintained_state(
+    sim: MaintainedFleets, features: AvailabilityFeatures | None = None
+) -> np.ndarray:
+    """(B, :func:`maintained_state_dim`) float32: every fleet's ``uav_fleet_v1`` ``state()``
+    (the observation of ``uav_fleet/MaintainedFleetAllocation-v0``), bit for bit: all healths
+    clipped to [0, 1] UAV by UAV, every UAV's availability, its missions until back, then the
+    hangar occupancy, the queued repairs, the upcoming hover and cruise and the missions
+    elapsed (normalised as in :class:`AvailabilityFeatures`)."""
+    f = availability_features(sim) if features is None else features
+    b, n = f.up.shape
+    c = sim.n_components
+    out = np.empty((b, maintained_state_dim(n, c)), dtype=np.float32)
+    out[:, : n * c] = np.clip(sim.health, 0.0, 1.0).reshape(b, n * c)  # clipped in float64
+    out[:, n * c : n * (c + 1)] = f.up
+    out[:, n * (c + 1) : n * (c + 2)] = f.back
+    out[:, n * (c + 2) :] = f.team[:, _STATE_TEAM]
+    return out

@@ -245,7 +245,8 @@ runs episode ``s`` of ``MaintainedFleets.reset([..., s, ...])``.
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from .checks import check_kwargs
-from .maintained_env import FROM_SCENARIO, MaintainedFleetParallelEnv
+from .core.maintenance import FROM_SCENARIO
+from .maintained_env import MaintainedFleetParallelEnv
 
 __all__ = ["FROM_SCENARIO", "MaintainedFleetParallelEnv", "env", "parallel_env", "raw_env"]
 

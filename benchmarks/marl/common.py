@@ -58,8 +58,13 @@ from uav_fleet_env.allocation import (
     share_bounds,
     weights_to_allocation,
 )
-from uav_fleet_env.core.maintenance import MaintainedFleets, MaintenanceParams, scenario_params
-from uav_fleet_env.observation import FleetObservation, agent_observations
+from uav_fleet_env.core.maintenance import MaintenanceParams, scenario_params
+from uav_fleet_env.observation import (
+    FleetObservation,
+    agent_observations,
+    maintained_agent_observations,
+    maintained_state,
+)
 
 MAX_DISTANCE = 200.0
 """Upper end of the mission distance in every cell (the README's tables)."""
@@ -162,42 +167,6 @@ def v0_agent_observations(obs: FleetObservation) -> np.ndarray:
     return agent_observations(obs.health, obs.hover, obs.cruise, obs.max_distance, False)
 
 
-def v1_agent_observations(sim: MaintainedFleets) -> np.ndarray:
-    """(B, N, C + 7) float32: every UAV's ``uav_fleet_v1`` observation (``observe_fleet=False``)
-    of a batch of fleets, built as :class:`uav_fleet_env.maintained_env.MaintainedFleetParallelEnv`
-    builds it for its batch of one (float64 features, stored as float32)."""
-    b, n = sim.up.shape
-    c = sim.n_components
-    params = sim.params
-    out = np.empty((b, n, c + 7), np.float32)
-    out[:, :, :c] = np.clip(sim.health, 0.0, 1.0)
-    hover, cruise = sim.upcoming_legs()
-    max_d = sim.mission_params.max_distance
-    d = sim.down_for()
-    back = np.where(d < 0, 1.0, np.minimum(d / params.back_scale, 1.0))
-    out[:, :, c] = (hover / max_d)[:, None]
-    out[:, :, c + 1] = (cruise / max_d)[:, None]
-    out[:, :, c + 2] = sim.up
-    out[:, :, c + 3] = back
-    out[:, :, c + 4] = (sim.hangar_occupancy / sim.hangar_capacity)[:, None]
-    out[:, :, c + 5] = (sim.queue_length / n)[:, None]
-    out[:, :, c + 6] = (sim.missions_elapsed / params.max_cycles)[:, None]
-    return out
-
-
-def v1_state(sim: MaintainedFleets) -> np.ndarray:
-    """(B, N (C + 2) + 5) float32: every fleet's ``uav_fleet_v1`` ``state()`` (the observation
-    of ``uav_fleet/MaintainedFleetAllocation-v0``): healths, availability, missions until back,
-    then the hangar occupancy, queued repairs, upcoming hover and cruise and missions elapsed."""
-    own = v1_agent_observations(sim)  # the same features, per UAV, in the same float64 steps
-    b, n, _ = own.shape
-    c = sim.n_components
-    team = own[:, 0, [c + 4, c + 5, c, c + 1, c + 6]]
-    return np.concatenate(
-        [own[:, :, :c].reshape(b, n * c), own[:, :, c + 2], own[:, :, c + 3], team], axis=1
-    )
-
-
 class ActionStats:
     """How often the learner's deterministic share actions sit on the Box's bounds (``low``,
     ``high``): with weights, all at 0 is the env's equal split, all at 1 too (a policy can hide
@@ -296,7 +265,7 @@ class SharedAgentFleetPolicy(_LearnedFleetPolicy):
     and normalises over the UAVs that fly, as the env does."""
 
     def act(self, obs: AvailabilityObservation) -> tuple[np.ndarray, np.ndarray]:
-        a = _shared_actions(self.act_fn, v1_agent_observations(obs.sim), 2, self.encoding)
+        a = _shared_actions(self.act_fn, maintained_agent_observations(obs.sim), 2, self.encoding)
         self.stats.add(a[~obs.sim.done][..., 0])
         return actions_to_weights(a[..., 0], self.encoding), a[..., 1] > 0.5
 
@@ -307,7 +276,7 @@ class CentralFleetPolicy(_LearnedFleetPolicy):
     share actions decoded as the env decodes them, a request iff ``m_i > 0.5``."""
 
     def act(self, obs: AvailabilityObservation) -> tuple[np.ndarray, np.ndarray]:
-        state = v1_state(obs.sim)
+        state = maintained_state(obs.sim)
         n = obs.sim.up.shape[1]
         a = np.asarray(self.act_fn(state), dtype=np.float64).reshape(len(state), 2, n)
         if not np.isfinite(a).all():

@@ -38,8 +38,8 @@ build the algorithm.
 The evaluation is the harness's (:mod:`benchmarks.marl.common`): the trained module's
 deterministic action (the Gaussian's mean, what RLlib's ``GetActions`` takes with
 ``explore=False``), clipped to the Box by RLlib's own ``clip_action`` as its connector does, on
-the observations :func:`common.v0_agent_observations` / :func:`common.v1_agent_observations`
-rebuild (bit for bit the env's).
+the observations :func:`common.v0_agent_observations` /
+:func:`uav_fleet_env.observation.maintained_agent_observations` rebuild (bit for bit the env's).
 """
 
 from __future__ import annotations

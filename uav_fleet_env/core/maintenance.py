@@ -226,6 +226,72 @@ def scenario_params(name: str = DEFAULT_SCENARIO, **overrides: Any) -> Maintenan
     return dataclasses.replace(SCENARIOS[name], **overrides)
 
 
+class _FromScenario:
+    """Default of the scenario's fields: take the scenario's value."""
+
+    _instance: _FromScenario | None = None
+
+    def __new__(cls) -> _FromScenario:  # one object, also after unpickling
+        if cls._instance is None:
+            cls._instance = super().__new__(cls)
+        return cls._instance
+
+    def __repr__(self) -> str:
+        return "FROM_SCENARIO"
+
+    def __reduce__(self) -> str:
+        return "FROM_SCENARIO"
+
+
+FROM_SCENARIO: Any = _FromScenario()
+"""Default of ``max_cycles``, ``repair_time``, ... in the ``uav_fleet_v1`` envs' arguments and
+:func:`build_maintained_fleets`: the value of the chosen scenario (None cannot say it: it means
+"never"/"unlimited" for some of them)."""
+
+
+def build_maintained_fleets(
+    n_uavs: int,
+    *,
+    scenario: str = DEFAULT_SCENARIO,
+    max_cycles: int = FROM_SCENARIO,
+    repair_time: int | None = FROM_SCENARIO,
+    repair_cost: float = FROM_SCENARIO,
+    maintenance_time: int | None = FROM_SCENARIO,
+    maintenance_cost: float = FROM_SCENARIO,
+    hangar_slots: int | None = FROM_SCENARIO,
+    uav_range: float = FROM_SCENARIO,
+    max_distance: float | None = None,
+    n_hover_motors: int = 4,
+    degradation: DegradationParams | dict | None = None,
+    mission: MissionParams | dict | None = None,
+) -> MaintainedFleets:
+    """The core a ``uav_fleet_v1`` env runs on (not reset), from the env's keyword arguments,
+    validated in the order and with the errors of ``uav_fleet_v1.parallel_env``: the scenario
+    and its fields (:func:`scenario_params`), ``mission`` and ``max_distance`` (which replaces
+    the mission's), ``degradation``, ``n_uavs`` and ``n_hover_motors``."""
+    given = {
+        "max_cycles": max_cycles,
+        "repair_time": repair_time,
+        "repair_cost": repair_cost,
+        "maintenance_time": maintenance_time,
+        "maintenance_cost": maintenance_cost,
+        "hangar_slots": hangar_slots,
+        "uav_range": uav_range,
+    }
+    params = scenario_params(scenario, **{k: v for k, v in given.items() if v is not FROM_SCENARIO})
+    mission_p = coerce(MissionParams, mission, "mission")
+    if max_distance is not None:
+        fields_ = {**mission_p.__dict__, "max_distance": check_real("max_distance", max_distance)}
+        mission_p = MissionParams(**fields_)
+    return MaintainedFleets(
+        n_uavs,
+        params,
+        degradation=coerce(DegradationParams, degradation, "degradation"),
+        mission=mission_p,
+        layout=ComponentLayout(n_hover_motors),
+    )
+
+
 def spawn_maintained_streams(
     seed: SeedLike,
 ) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator, np.random.SeedSequence]:
@@ -292,6 +358,9 @@ class MaintenanceOutcome:
     active: np.ndarray
     """(B,) bool: the fleet was still running (fleets already done are frozen)."""
 
+
+_Generators = tuple[np.random.Generator, np.random.Generator]
+"""The (mission, noise) generators of one episode."""
 
 Failures = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 """``(failed (B, N), fleets (k,), agents (k,), components below 0 (k, C), progress (k, C))`` of
@@ -377,13 +446,7 @@ class MaintainedFleets:
                 f"{len(seeds) * per_fleet / 1024**3:.4g} GiB, above MAX_BATCH_BYTES = "
                 f"{MAX_BATCH_BYTES / 1024**3:.4g} GiB; step fewer fleets at once"
             )
-        fleet_rngs, gens, roots = [], [], []
-        for seed in seeds:
-            fleet_rng, mission_rng, noise_rng, renewal = spawn_maintained_streams(seed)
-            fleet_rngs.append(fleet_rng)
-            gens.append((mission_rng, noise_rng))
-            roots.append(renewal)
-        fleet = draw_fleets(fleet_rngs, n, self.layout, self.degradation)
+        fleet, gens, roots = self._draw_episodes(seeds)
         b = len(seeds)
         self.health = fleet["health"]
         self.factor = fleet["factor"]
@@ -418,6 +481,109 @@ class MaintainedFleets:
         self._renewal_gens: list[dict[int, np.random.Generator]] = [{} for _ in range(b)]
         self._streams = MissionNoiseStreams(gens, (n, c, 2), self.mission_params)
         self._draw_mission()
+
+    def _draw_episodes(
+        self, seeds: Sequence[SeedLike]
+    ) -> tuple[dict[str, np.ndarray], list[_Generators], list[np.random.SeedSequence]]:
+        """The initial fleets (stacked), the (mission, noise) generators and the renewal roots
+        of new episodes, one per seed, each drawn from its own streams in the order given."""
+        fleet_rngs, gens, roots = [], [], []
+        for seed in seeds:
+            fleet_rng, mission_rng, noise_rng, renewal = spawn_maintained_streams(seed)
+            fleet_rngs.append(fleet_rng)
+            gens.append((mission_rng, noise_rng))
+            roots.append(renewal)
+        fleet = draw_fleets(fleet_rngs, self.n_uavs, self.layout, self.degradation)
+        return fleet, gens, roots
+
+    def reset_fleets(self, indices: Sequence[int] | np.ndarray, seeds: Sequence[SeedLike]) -> None:
+        """Start new episodes in some slots of the batch only (auto-reset for vector envs).
+
+        Slot ``indices[k]`` then runs exactly the episode that ``reset([seeds[k]])`` would: its
+        UAVs and hidden parameters, the hangar (status, clocks, queue tickets, parts pending
+        renewal), its counters and flags, its mission, noise and renewal streams and its upcoming
+        mission. The other slots are left as they were, bit for bit.
+
+        ``indices`` are slot numbers (ints; negative ones count from the end, as numpy's); a
+        slot given twice is reset twice, in the order given (the last seed's episode stays; every
+        seed is drawn from, as one ``reset_fleets`` call per pair would). Everything is checked
+        before any slot changes: an index that is not an integer is a ``TypeError``, one out of
+        the batch an ``IndexError``, as many indices as seeds a ``ValueError``, and a seed that
+        ``numpy.random.SeedSequence`` refuses its error. ``reset_fleets([], [])`` does nothing.
+        """
+        if self._streams is None:
+            raise RuntimeError("reset_fleets() called before reset()")
+        slots = self._slot_indices(indices)
+        if len(slots) != len(seeds):
+            raise ValueError(f"{len(slots)} indices but {len(seeds)} seeds")
+        if not slots:
+            return
+        fleet, gens, roots = self._draw_episodes(seeds)  # (every seed, in order: its streams)
+        last = {i: k for k, i in enumerate(slots)}  # a slot given twice: its last episode
+        keep = list(last.values())
+        idx = np.array(list(last), dtype=np.intp)
+        if len(keep) != len(slots):
+            fleet = {name: value[keep] for name, value in fleet.items()}
+            gens = [gens[k] for k in keep]
+            roots = [roots[k] for k in keep]
+        self._reset_slots(idx, fleet, gens, roots)
+
+    def _slot_indices(self, indices: Sequence[int] | np.ndarray) -> list[int]:
+        """``indices`` as slot numbers in ``[0, B)`` (see :meth:`reset_fleets` for the errors)."""
+        b = self.batch_size
+        if isinstance(indices, np.ndarray):
+            if indices.ndim != 1:
+                raise ValueError(
+                    f"indices must be one-dimensional (one slot each), got shape {indices.shape}"
+                )
+            if indices.size and indices.dtype.kind not in "iu":
+                raise TypeError(f"indices must be integers, got dtype {indices.dtype}")
+            indices = indices.tolist()
+        elif isinstance(indices, str | bytes) or not isinstance(indices, Sequence):
+            raise TypeError(f"indices must be a sequence of slot numbers, got {indices!r:.80}")
+        slots = []
+        for i in indices:
+            if isinstance(i, bool | np.bool_) or not isinstance(i, int | np.integer):
+                raise TypeError(f"indices must be integers (slot numbers), got {i!r:.80}")
+            if not -b <= i < b:
+                raise IndexError(f"index {i} is out of bounds for axis 0 with size {b}")
+            slots.append(int(i) % b)
+        return slots
+
+    def _reset_slots(
+        self,
+        idx: np.ndarray,
+        fleet: dict[str, np.ndarray],
+        gens: list[_Generators],
+        roots: list[np.random.SeedSequence],
+    ) -> None:
+        """New episodes in the distinct slots ``idx`` (drawn by :meth:`_draw_episodes`): what
+        :meth:`reset` sets for a fleet, written with one indexed assignment per array."""
+        assert self._streams is not None
+        for name in ("health", "factor", "threshold", "severity"):
+            getattr(self, name)[idx] = fleet[name]
+        self._log_severity[idx] = np.log(fleet["severity"])
+        self._status[idx] = UP
+        self._clock[idx] = 0
+        self._ticket[idx] = -1
+        self._renewals[idx] = 0
+        self._pending[idx] = False
+        self.missions_elapsed[idx] = 0
+        self.terminated[idx] = False
+        self.truncated[idx] = False
+        self.total_failures[idx] = 0
+        self.total_maintenance[idx] = 0
+        for i, root in zip(idx.tolist(), roots, strict=True):
+            self._renewal_roots[i] = root
+            self._renewal_gens[i] = {}
+        # (_fill_due stays: a new fleet has no queue, and the others' is as it was.)
+        # The slots' upcoming missions come from their new streams, the rest of the buffered
+        # chunk too (MissionNoiseStreams.replace_many), as for v0's FleetSimulator.
+        d, p, z = self._streams.replace_many(idx, gens)
+        self.mission_distance[idx], self.cruise_fraction[idx], self._noise[idx] = d, p, z
+        self._hover, self._cruise = (
+            _readonly(x) for x in _legs(self.mission_distance, self.cruise_fraction)
+        )
 
     @property
     def done(self) -> np.ndarray:

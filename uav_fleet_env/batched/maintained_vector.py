@@ -1,0 +1,728 @@
+"""A native Gymnasium vector env of ``uav_fleet_v1``'s centralized view: B fleets, one core step.
+
+``gym.make_vec("uav_fleet/MaintainedFleetAllocation-v0", num_envs=B, ...)`` builds
+:class:`MaintainedFleetAllocationVectorEnv`, which steps all B fleets with a single
+:meth:`MaintainedFleets.step <uav_fleet_env.core.MaintainedFleets.step>` call instead of B
+``MaintainedFleetAllocationEnv`` copies in a ``SyncVectorEnv``. Slot ``j`` is that single env,
+bit for bit (observations, rewards, flags and infos), given the seed rule below; slots whose
+episodes end at different missions (``attrition`` ends when the last UAV is lost) restart on
+their own, with :meth:`MaintainedFleets.reset_fleets`.
+
+==========================  ====================================================================
+Property                    Value
+==========================  ====================================================================
+Make                        ``gym.make_vec("uav_fleet/MaintainedFleetAllocation-v0",
+                            num_envs=B, ...)`` (``vectorization_mode="sync"``: B single envs)
+Slots                       ``num_envs = B >= 1`` fleets of ``N = n_uavs`` UAVs
+single_observation_space    the single env's: ``Box(0, 1, (N (C + 2) + 5,), float32)``, v1's
+                            ``state()``
+observation_space           ``Box(0, 1, (B, N (C + 2) + 5), float32)`` (``batch_space``)
+single_action_space         the single env's: ``Box(0, 1, (2N,), float32)``, ``[w_0 .. w_{N-1},
+                            m_0 .. m_{N-1}]`` (share weights, then maintenance requests:
+                            ``m_i > 0.5``); ``action_encoding="logit"``: the first ``N`` in
+                            ``Box(-5, 5)``
+action_space                ``batch_space`` of it, ``(B, 2N)``; NaN, inf, negative weights or
+                            NaN requests: the single env's ``ValueError`` naming the slot and the
+                            UAV (``slot 1: step(): invalid share weight for uav_0: ...``)
+Rewards                     ``(B,)`` float64: v1's team reward (covered distance minus repair and
+                            maintenance costs)
+Terminated / truncated      ``(B,)`` bool: every UAV lost / ``max_cycles`` missions, per slot
+Autoreset                   ``metadata["autoreset_mode"]``: ``NextStep`` (default, as Gymnasium),
+                            ``SameStep`` or ``Disabled`` (the ``autoreset_mode`` argument)
+Render modes                ``"ansi"``, ``"rgb_array"``: a tuple of B frames
+==========================  ====================================================================
+
+**Arguments**: those of ``MaintainedFleetAllocationEnv`` (``n_uavs``, ``scenario``,
+``max_cycles``, ``repair_time``, ``repair_cost``, ``maintenance_time``, ``maintenance_cost``,
+``hangar_slots``, ``uav_range``, ``max_distance``, ``n_hover_motors``, ``degradation``,
+``mission``, ``render_mode``, ``action_encoding``), validated as it validates them, ``num_envs``,
+and ``autoreset_mode`` (an ``AutoresetMode`` or its value ``"SameStep"``, ``"NextStep"``,
+``"Disabled"``). Unknown keyword arguments raise ``TypeError`` with a did-you-mean hint; a
+``num_envs`` whose fleets do not fit in ``MAX_BATCH_BYTES`` a ``ValueError`` naming it, before
+anything of that size is allocated.
+
+**Seeding, autoreset modes, options** are those of ``uav_fleet/UAVFleetAllocation-v0``'s native
+vector env (:mod:`uav_fleet_env.batched.allocation_vector`): ``reset(seed=s)`` gives slot ``j``
+the single env's episode after ``reset(seed=s + j)``, a list one per slot; every later episode of
+a slot (an auto-reset, or ``reset()`` without a seed) is the one the single env plays at its
+next ``reset()``. ``NextStep``: an ended slot returns its final observation; the next step
+resets it, checks and ignores its action and returns its first observation, reward 0, not done,
+and the reset info. ``SameStep``: the ended slots restart in the step that ended them; their final
+observation and info are in ``infos["final_obs"]`` / ``infos["final_info"]``. ``Disabled``:
+stepping an ended slot is a ``RuntimeError`` until ``reset(options={"reset_mask": mask})``.
+
+**Infos** have the keys, shapes and dtypes that Gymnasium's ``SyncVectorEnv`` of the single envs
+gives: the single env's per-UAV entries as ``(B, N)`` arrays (``health`` ``(B, N, C)``), its team
+entries as ``(B,)`` arrays (float64, or int64 for the counts), each with its mask ``_key``.
+
+**Sub-env attributes**, as ``SyncVectorEnv`` has them: ``get_attr`` gives one value per slot of
+the single env's ``n_uavs``, ``max_cycles``, ``scenario``, ``params``, ``action_encoding``,
+``render_mode``, ``observation_space``, ``action_space``, ``num_moves`` and ``check_action``
+(``call("check_action", action)`` checks one slot's action as the single env does);
+``call("render")`` the frames; ``set_attr`` sets a caller's attribute per slot.
+
+>>> import gymnasium as gym, numpy as np, uav_fleet_env
+>>> envs = gym.make_vec("uav_fleet/MaintainedFleetAllocation-v0", num_envs=3, n_uavs=2,
+...                     scenario="attrition", max_distance=600.0)
+>>> obs, infos = envs.reset(seed=0)  # slot j: the single env after reset(seed=0 + j)
+>>> obs.shape, infos["health"].shape, envs.metadata["autoreset_mode"].value
+((3, 29), (3, 2, 10), 'NextStep')
+>>> shares = np.ones((3, 4)) * [1, 1, 0, 0]  # equal weights, no maintenance requests
+>>> for _ in range(5):
+...     obs, rewards, terms, truncs, infos = envs.step(shares)
+>>> terms, infos["up"].sum(axis=1)  # attrition: a slot ends when its last UAV is lost
+(array([False, False,  True]), array([2, 2, 0]))
+>>> obs, rewards, terms, truncs, infos = envs.step(shares)  # slot 2 starts its next episode
+>>> float(rewards[2]), infos["missions_elapsed"]
+(0.0, array([6, 6, 0]))
+>>> same = gym.make_vec("uav_fleet/MaintainedFleetAllocation-v0", num_envs=3, n_uavs=2,
+...                     scenario="attrition", max_distance=600.0, autoreset_mode="SameStep")
+>>> _ = same.reset(seed=0)
+>>> for _ in range(5):
+...     obs, rewards, terms, truncs, infos = same.step(shares)
+>>> infos["_final_obs"], infos["final_info"]["missions_elapsed"], infos["missions_elapsed"]
+(array([False, False,  True]), array([0, 0, 5]), array([5, 5, 0]))
+>>> envs.close(), same.close()
+(None, None)
+"""
+
+from __future__ import annotations
+
+import math
+from enum import Enum
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium.vector.utils import batch_space
+
+from ..allocation import check_action_encoding, logits_to_weights, real_weights, share_bounds
+from ..checks import check_kwargs
+from ..core import DegradationParams, MaintainedFleets, MaintenanceOutcome, MissionParams
+from ..core.maintenance import (
+    DEFAULT_SCENARIO,
+    FROM_SCENARIO,
+    LOST,
+    MAINTENANCE,
+    QUEUED,
+    REPAIR,
+    UP,
+    build_maintained_fleets,
+)
+from ..core.params import shown
+from ..core.simulator import BYTES_PER_COMPONENT, MAX_BATCH_BYTES
+from ..observation import (
+    AvailabilityFeatures,
+    availability_features,
+    maintained_state,
+    maintained_state_dim,
+)
+from ..render import ansi_table, rgb_array
+from .allocation_vector import VECTOR_RENDER_MODES, AutoresetMode, check_autoreset_mode
+from .fleets import SlotSeeds, check_num_envs, slot_seeds
+
+__all__ = [
+    "FleetBatchVectorEnv",
+    "MaintainedFleetAllocationVectorEnv",
+    "MaintainedFleetBatch",
+    "make_maintained_allocation_vec_env",
+]
+
+AGENT_INFO_KEYS = (
+    "health",
+    "share",
+    "hover_distance",
+    "cruise_distance",
+    "flown_distance",
+    "flew",
+    "failed",
+    "failed_component",
+    "maintenance_requested",
+    "maintenance_started",
+    "maintenance_refused",
+    "maintenance_ignored",
+    "returned",
+    "up",
+    "down_for",
+    "lost",
+)
+"""The single env's per-UAV info entries, in its order (arrays ``(N,)``; ``health`` ``(N, C)``)."""
+TEAM_INFO_KEYS = (
+    "mission_distance",
+    "covered_distance",
+    "mission_reward",
+    "repair_costs",
+    "maintenance_costs",
+    "reward",
+    "failures",
+    "maintenance_count",
+    "hangar_occupancy",
+    "queued_repairs",
+    "missions_elapsed",
+    "missions_skipped",
+)
+"""Its team entries, after those (Python floats, then ints from ``failures`` on)."""
+INFO_KEYS = AGENT_INFO_KEYS + TEAM_INFO_KEYS
+
+
+# -- the autoreset bookkeeping of a vector env whose slots are the rows of one batch core ----------
+class FleetBatchVectorEnv(gymnasium.vector.VectorEnv):
+    """A Gymnasium ``VectorEnv`` whose slot ``j`` is row ``j`` of one batched core, stepped by one
+    call: seeding through its ``_fleets``, Gymnasium's autoreset modes, ``reset_mask``,
+    ``SyncVectorEnv``'s info masks and ``final_obs``/``final_info``, ``get_attr``/``call``/
+    ``set_attr``. The same bookkeeping as :class:`~.allocation_vector.UAVFleetAllocationVectorEnv`
+    (whose module docstring specifies it).
+
+    A subclass sets ``_fleets`` (``reset(seed, mask) -> slots``, ``reset_slots(slots)``,
+    ``step(action) -> (outcome, terminated, truncated)``, ``started``), ``num_envs``,
+    ``autoreset_mode`` and ``metadata``, calls :meth:`_init_bookkeeping`, and implements the
+    hooks: ``_allocation`` (the batch action, checked), ``_obs``, ``_step_info``, ``_reset_info``,
+    ``_write_reset_rows``, ``_shared_attrs`` and ``render``.
+    """
+
+    _fleets: Any
+    autoreset_mode: AutoresetMode
+
+    def _init_bookkeeping(self) -> None:
+        self._same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
+        # NextStep: slots to reset on the next step; Disabled: slots that may not be stepped.
+        self._ended = np.zeros(self.num_envs, dtype=bool)
+        self._info: dict[str, Any] = {}
+        self._slot_attrs: dict[str, tuple[Any, ...]] = {}  # set_attr's, one value per slot
+
+    # -- hooks -------------------------------------------------------------------------------
+    def _allocation(self, actions: Any) -> Any:
+        raise NotImplementedError
+
+    def _obs(self) -> np.ndarray:
+        """(B, ...) the observation of every slot now."""
+        raise NotImplementedError
+
+    def _step_info(self, action: Any, out: Any) -> dict[str, Any]:
+        """The info of every slot after a step (arrays, one row per slot; new ones)."""
+        raise NotImplementedError
+
+    def _reset_info(self) -> dict[str, Any]:
+        """The info of every slot just after a reset (arrays, one row per slot; new ones)."""
+        raise NotImplementedError
+
+    def _write_reset_rows(self, obs: np.ndarray, info: dict[str, Any], idx: np.ndarray) -> None:
+        """Overwrite rows ``idx`` with the first observation and info of their new episode."""
+        raise NotImplementedError
+
+    def _shared_attrs(self) -> dict[str, Any]:
+        """What every slot's single env has, the same in all slots."""
+        raise NotImplementedError
+
+    def _per_slot_attrs(self) -> dict[str, tuple[Any, ...]]:
+        """What every slot's single env has, one value per slot (e.g. ``num_moves``)."""
+        return {}
+
+    # -- episode -----------------------------------------------------------------------------
+    def reset(self, *, seed: SlotSeeds = None, options: dict | None = None):
+        if self.closed:
+            raise RuntimeError("reset() called after close()")
+        if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+            super().reset(seed=int(seed))
+        mask = self._reset_mask(options)
+        idx = self._fleets.reset(seed, mask)
+        obs = self._obs()
+        if mask is None:
+            self._ended[:] = False
+            info = self._reset_info()
+        else:
+            self._ended[idx] = False
+            info = {k: v.copy() for k, v in self._info.items()}
+            self._write_reset_rows(obs, info, idx)
+        self._info = info
+        return obs, self._masked(info, mask)
+
+    def _reset_mask(self, options: dict | None) -> np.ndarray | None:
+        if not options or options.get("reset_mask") is None:
+            return None
+        mask = options["reset_mask"]
+        if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_:
+            raise TypeError(
+                f"options['reset_mask'] must be a numpy bool array of shape ({self.num_envs},)"
+            )
+        if mask.shape != (self.num_envs,):
+            raise ValueError(
+                f"options['reset_mask'] has shape {mask.shape}; expected ({self.num_envs},)"
+            )
+        if not mask.any():
+            raise ValueError(
+                "options['reset_mask'] has no True value: it must select at least one slot to "
+                "reset, as in Gymnasium's SyncVectorEnv (pass options=None to reset every slot)"
+            )
+        if not self._fleets.started:
+            raise RuntimeError("reset(options={'reset_mask': ...}) before the first full reset()")
+        return mask
+
+    def step(self, actions):
+        if self.closed:
+            raise RuntimeError("step() called after close()")
+        if not self._fleets.started:
+            raise RuntimeError("step() called before reset()")
+        action = self._allocation(actions)
+        mode = self.autoreset_mode
+        if mode == AutoresetMode.DISABLED and self._ended.any():
+            raise RuntimeError(
+                f"slot(s) {np.flatnonzero(self._ended).tolist()} ended their episode and "
+                "autoreset_mode is Disabled: call reset(options={'reset_mask': mask}) first"
+            )
+        out, terminated, truncated = self._fleets.step(action)
+        rewards = np.array(out.reward, dtype=np.float64)
+        obs = self._obs()
+        info = self._step_info(action, out)
+        ended = terminated | truncated
+        if self._same_step:
+            if not ended.any():
+                self._info = info
+                return obs, rewards, terminated, truncated, self._masked(info)
+            idx = np.flatnonzero(ended)
+            final = self._final(obs, info, idx)
+            info = {k: v.copy() for k, v in info.items()}
+            self._fleets.reset_slots(idx)
+            self._write_reset_rows(obs, info, idx)
+            self._info = info
+            return obs, rewards, terminated, truncated, {**self._masked(info), **final}
+        if mode == AutoresetMode.NEXT_STEP and self._ended.any():
+            # These slots were flown too (their old episode is over: the core keeps them
+            # frozen); the reset overwrites them with their next episode's start.
+            idx = np.flatnonzero(self._ended)
+            self._fleets.reset_slots(idx)
+            self._write_reset_rows(obs, info, idx)
+            rewards[idx] = 0.0
+            terminated[idx] = truncated[idx] = False
+            ended[idx] = False
+        self._ended = ended
+        self._info = info
+        return obs, rewards, terminated, truncated, self._masked(info)
+
+    def _masked(self, info: dict[str, Any], mask: np.ndarray | None = None) -> dict[str, Any]:
+        """``info`` with ``SyncVectorEnv``'s mask ``_key`` beside each key: True where ``mask``
+        (every slot if None)."""
+        if mask is None:
+            mask = np.ones(self.num_envs, dtype=bool)
+        out: dict[str, Any] = {}
+        for key, value in info.items():
+            out[key], out[f"_{key}"] = value, mask.copy()
+        return out
+
+    def _final(self, obs: np.ndarray, info: dict[str, Any], idx: np.ndarray) -> dict[str, Any]:
+        """SameStep's ``final_obs`` / ``final_info`` for the slots ``idx`` that ended, laid out
+        as ``SyncVectorEnv`` lays them out: an object array, None where no episode ended, and
+        infos zero under a False mask."""
+        ended = np.zeros(self.num_envs, dtype=bool)
+        ended[idx] = True
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        for j in idx:
+            final_obs[j] = obs[j].copy()
+        final_info = {}
+        for key, value in info.items():
+            rows = np.zeros_like(value)
+            rows[idx] = value[idx]
+            final_info[key] = rows
+        return {
+            "final_obs": final_obs,
+            "_final_obs": ended,
+            "final_info": self._masked(final_info, ended),
+            "_final_info": ended.copy(),
+        }
+
+    # -- sub-env attributes, as SyncVectorEnv has them -----------------------------------------
+    def get_attr(self, name: str) -> tuple[Any, ...]:
+        """One value per slot of the single env's attribute ``name``."""
+        if name in self._slot_attrs:
+            return self._slot_attrs[name]
+        shared = self._shared_attrs()
+        if name in shared:
+            return (shared[name],) * self.num_envs
+        per_slot = self._per_slot_attrs()
+        if name in per_slot:
+            return per_slot[name]
+        known = sorted({*shared, *per_slot, *self._slot_attrs, "render"})
+        raise AttributeError(
+            f"get_attr({name!r}): the slots have no attribute {name!r}; they have {known}"
+        )
+
+    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
+        """Call ``name`` in every slot (a value that is not callable is returned as it is)."""
+        if name == "render" and name not in self._slot_attrs:
+            frames = self.render()  # one core draws every slot's frame
+            return (None,) * self.num_envs if frames is None else frames
+        return tuple(v(*args, **kwargs) if callable(v) else v for v in self.get_attr(name))
+
+    def set_attr(self, name: str, values: Any) -> None:
+        """Set ``name`` in every slot: one value for all, or a list/tuple of one per slot."""
+        if not isinstance(values, list | tuple):
+            values = [values] * self.num_envs
+        if len(values) != self.num_envs:
+            raise ValueError(
+                "Values must be a list or tuple with length equal to the number of environments. "
+                f"Got `{len(values)}` values for {self.num_envs} environments."
+            )
+        if name in self._shared_attrs() or name in self._per_slot_attrs():
+            raise AttributeError(  # (SyncVectorEnv cannot set them either)
+                f"set_attr({name!r}): {name} is fixed when the env is built; make a new one "
+                f"with gym.make_vec(..., {name}=...)"
+            )
+        self._slot_attrs[name] = tuple(values)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        pass
+
+
+# -- uav_fleet_v1 -------------------------------------------------------------------------------
+class MaintainedFleetBatch:
+    """Seeding and stepping of ``num_envs`` fleets on one :class:`MaintainedFleets` (``sim``, not
+    reset yet), with :class:`~.fleets.FleetBatch`'s interface and seed rule: slot ``j`` keeps a
+    ``SeedSequence`` root as the single env does; a seed (or the first reset) makes a new root,
+    whose first episode is the root itself, and every later episode is its next child. The core
+    truncates and terminates episodes itself."""
+
+    def __init__(self, num_envs: int, sim: MaintainedFleets) -> None:
+        self.num_envs = check_num_envs(num_envs)
+        self.sim = sim
+        self.n_uavs = sim.n_uavs
+        self.max_cycles = sim.params.max_cycles
+        self.started = False
+        self._roots: list[np.random.SeedSequence | None] = [None] * self.num_envs
+
+    @property
+    def num_moves(self) -> np.ndarray:
+        """(B,) missions of each slot's current episode (a new array)."""
+        if not self.started:
+            return np.zeros(self.num_envs, dtype=np.int64)
+        return self.sim.missions_elapsed.copy()
+
+    def _episode(self, j: int, seed: int | np.random.SeedSequence | None) -> np.random.SeedSequence:
+        # FleetBatch._episode: the single envs' rule (FleetAgents._next_episode), slot by slot.
+        root = self._roots[j]
+        if isinstance(seed, np.random.SeedSequence):
+            root = self._roots[j] = seed
+        elif seed is not None or root is None:
+            root = self._roots[j] = np.random.SeedSequence(seed)
+        return root if root.n_children_spawned == 0 else root.spawn(1)[0]
+
+    def reset(self, seed: SlotSeeds = None, mask: np.ndarray | None = None) -> np.ndarray:
+        """Start new episodes in every slot (or those in ``mask``); return the slots reset."""
+        seeds = slot_seeds(seed, self.num_envs)
+        if mask is None:
+            self.sim.reset([self._episode(j, s) for j, s in enumerate(seeds)])
+            self.started = True
+            return np.arange(self.num_envs)
+        if not self.started:
+            raise RuntimeError("a partial reset (reset_mask) needs a full reset() first")
+        idx = np.flatnonzero(mask)
+        slots = idx.tolist()
+        self.sim.reset_fleets(slots, [self._episode(j, seeds[j]) for j in slots])
+        return idx
+
+    def reset_slots(self, idx: np.ndarray, seeds: SlotSeeds = None) -> None:
+        """Auto-reset: the next episode of each slot's own stream, as a single env's ``reset()``
+        (or of ``seeds``, one per slot of ``idx``)."""
+        slots = idx.tolist()
+        given = slot_seeds(seeds, len(slots))
+        self.sim.reset_fleets(
+            slots, [self._episode(j, s) for j, s in zip(slots, given, strict=True)]
+        )
+
+    def step(
+        self, action: tuple[np.ndarray, np.ndarray]
+    ) -> tuple[MaintenanceOutcome, np.ndarray, np.ndarray]:
+        """Fly one mission in every slot with ``(weights, requests)``, each (B, N): (outcome,
+        terminated (B,), truncated (B,)) of the slots' episodes (slots already done stay
+        frozen: their flags stay up)."""
+        out = self.sim.step(*action)
+        terminated = self.sim.terminated.copy()
+        return out, terminated, self.sim.truncated & ~terminated
+
+
+def batch_bytes_per_fleet(sim: MaintainedFleets) -> int:
+    """Memory of one fleet of the batch, as :meth:`MaintainedFleets.reset` estimates it."""
+    n, c = sim.n_uavs, sim.n_components
+    return n * c * BYTES_PER_COMPONENT + sim._extra_bytes(n, c)
+
+
+class MaintainedFleetAllocationVectorEnv(FleetBatchVectorEnv):
+    """See the module docstring: it is the specification of this vector env."""
+
+    metadata = {"render_modes": list(VECTOR_RENDER_MODES), "render_fps": 4}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        n_uavs: int = 4,
+        *,
+        scenario: str = DEFAULT_SCENARIO,
+        max_cycles: int = FROM_SCENARIO,
+        repair_time: int | None = FROM_SCENARIO,
+        repair_cost: float = FROM_SCENARIO,
+        maintenance_time: int | None = FROM_SCENARIO,
+        maintenance_cost: float = FROM_SCENARIO,
+        hangar_slots: int | None = FROM_SCENARIO,
+        uav_range: float = FROM_SCENARIO,
+        max_distance: float | None = None,
+        n_hover_motors: int = 4,
+        degradation: DegradationParams | dict | None = None,
+        mission: MissionParams | dict | None = None,
+        render_mode: str | None = None,
+        autoreset_mode: str | Enum = AutoresetMode.NEXT_STEP,
+        action_encoding: str = "weight",
+    ) -> None:
+        b = check_num_envs(num_envs)
+        # The single env's checks of its arguments, in its order (uav_fleet_v1.parallel_env's).
+        self.action_encoding = check_action_encoding(action_encoding)
+        self.sim: MaintainedFleets = build_maintained_fleets(
+            n_uavs,
+            scenario=scenario,
+            max_cycles=max_cycles,
+            repair_time=repair_time,
+            repair_cost=repair_cost,
+            maintenance_time=maintenance_time,
+            maintenance_cost=maintenance_cost,
+            hangar_slots=hangar_slots,
+            uav_range=uav_range,
+            max_distance=max_distance,
+            n_hover_motors=n_hover_motors,
+            degradation=degradation,
+            mission=mission,
+        )
+        if render_mode is not None and render_mode not in VECTOR_RENDER_MODES:
+            raise ValueError(
+                f"render_mode={render_mode!r}: the vector env renders {VECTOR_RENDER_MODES} (a "
+                "tuple of frames, one per slot) or None; 'human' is the single env's"
+            )
+        self.autoreset_mode = check_autoreset_mode(autoreset_mode)
+        self.n_uavs = n = self.sim.n_uavs
+        per_fleet = batch_bytes_per_fleet(self.sim)
+        fit = MAX_BATCH_BYTES // per_fleet
+        if b > fit:
+            raise ValueError(
+                f"num_envs={shown(b)} is more than the {fit} envs of {n} UAVs that fit in "
+                f"MAX_BATCH_BYTES = {MAX_BATCH_BYTES / 2**30:.4g} GiB (about {per_fleet} bytes "
+                "per fleet); step fewer fleets at once"
+            )
+        self._fleets = MaintainedFleetBatch(b, self.sim)
+        self.num_envs = b
+        self.scenario, self.params = scenario, self.sim.params
+        self.max_cycles = self.params.max_cycles
+        self.render_mode = render_mode
+        self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
+        # The single env's spaces: v1's state(), and [share actions, maintenance requests].
+        dim = maintained_state_dim(n, self.sim.n_components)
+        self.single_observation_space = gymnasium.spaces.Box(0.0, 1.0, (dim,), np.float32)
+        w_low, w_high = share_bounds(self.action_encoding)
+        low = np.concatenate([np.full(n, w_low), np.zeros(n)]).astype(np.float32)
+        high = np.concatenate([np.full(n, w_high), np.ones(n)]).astype(np.float32)
+        self.single_action_space = gymnasium.spaces.Box(low, high, (2 * n,), np.float32)
+        self.observation_space = batch_space(self.single_observation_space, b)
+        self.action_space = batch_space(self.single_action_space, b)
+        self._agents = [f"uav_{i}" for i in range(n)]
+        self._features: AvailabilityFeatures | None = None
+        self._init_bookkeeping()
+
+    @property
+    def num_moves(self) -> np.ndarray:
+        """(B,) missions of each slot's current episode."""
+        return self._fleets.num_moves
+
+    # -- actions -----------------------------------------------------------------------------
+    def _allocation(self, actions: Any) -> tuple[np.ndarray, np.ndarray]:
+        """``(weights, requests)`` (B, N) of the batch action, checked as the single env checks
+        each slot's (the first bad slot named); the core drops those of UAVs that do not fly."""
+        b, n = self.num_envs, self.n_uavs
+        rows = real_weights(actions, (b, 2 * n), f"one row of {2 * n} numbers per slot")
+        rows = rows.astype(float, copy=False)
+        w, m = rows[:, :n], rows[:, n:]
+        ok = np.isfinite(w)
+        if self.action_encoding == "weight":
+            ok &= w >= 0
+        ok &= ~np.isnan(m)
+        if np.count_nonzero(ok) != ok.size:
+            j = int(np.flatnonzero(~ok.all(axis=1))[0])
+            error = self._row_error(rows[j])
+            assert error is not None, rows[j]
+            raise ValueError(f"slot {j}: {error}")
+        weights = w if self.action_encoding == "weight" else logits_to_weights(w)
+        return weights, m > 0.5
+
+    def check_action(self, action: Any) -> None:
+        """Raise the ``ValueError``/``TypeError`` the single env's ``step`` (and its
+        ``check_action``) raises for one slot's ``action``, without stepping."""
+        n = self.n_uavs
+        share = "logits" if self.action_encoding == "logit" else "weights"
+        what = f"{n} share {share} then {n} maintenance requests"
+        row = real_weights(action, (2 * n,), what).astype(float, copy=False)
+        error = self._row_error(row)
+        if error is not None:
+            raise ValueError(error)
+
+    def _row_error(self, row: np.ndarray) -> str | None:
+        """The single env's message for the first bad entry of one slot's float64 action (UAV
+        by UAV, its share action then its request), None if there is none."""
+        n = self.n_uavs
+        values = row.tolist()
+        for i, agent in enumerate(self._agents):
+            w, m = values[i], values[n + i]
+            if self.action_encoding != "weight":
+                if not math.isfinite(w):
+                    return (
+                        f"step(): invalid share logit for {agent}: {w!r} is "
+                        f"{'NaN' if math.isnan(w) else 'inf'}; with action_encoding='logit' the "
+                        "share logit must be finite (values beyond the Box's bounds are clipped "
+                        "to them)"
+                    )
+            elif not (math.isfinite(w) and w >= 0):
+                what = "NaN" if math.isnan(w) else ("inf" if math.isinf(w) else "negative")
+                return (
+                    f"step(): invalid share weight for {agent}: {w!r} is {what}; weights must be "
+                    "finite and >= 0"
+                )
+            if math.isnan(m):
+                return (
+                    f"step(): maintenance request of {agent} is NaN; expected a number (> 0.5: "
+                    "request)"
+                )
+        return None
+
+    # -- observations and infos --------------------------------------------------------------
+    def _obs(self) -> np.ndarray:
+        # (the features are read once: the infos of the same call use them)
+        self._features = availability_features(self.sim)
+        return maintained_state(self.sim, self._features)
+
+    def _availability(self) -> AvailabilityFeatures:
+        f = self._features
+        assert f is not None  # _obs() comes first in every call
+        return f
+
+    def _step_info(
+        self, action: tuple[np.ndarray, np.ndarray], out: MaintenanceOutcome
+    ) -> dict[str, Any]:
+        # New arrays, of the dtypes SyncVectorEnv gives the single env's entries: the infos are
+        # the caller's, and must not follow the core's buffers.
+        f = self._availability()
+        s = self.sim
+        return {
+            "health": s.health.copy(),
+            "share": np.array(out.share, dtype=float),
+            "hover_distance": np.array(out.hover, dtype=float),
+            "cruise_distance": np.array(out.cruise, dtype=float),
+            "flown_distance": np.array(out.flown, dtype=float),
+            "flew": np.array(out.flew, dtype=bool),
+            "failed": np.array(out.failed, dtype=bool),
+            "failed_component": np.array(out.failed_component, dtype=int),
+            "maintenance_requested": np.array(action[1], dtype=bool),
+            "maintenance_started": np.array(out.maintenance_started, dtype=bool),
+            "maintenance_refused": np.array(out.maintenance_refused, dtype=bool),
+            "maintenance_ignored": np.array(out.maintenance_ignored, dtype=bool),
+            "returned": np.array(out.returned, dtype=bool),
+            "up": f.up,
+            "down_for": np.array(f.down_for, dtype=int),
+            "lost": f.lost,
+            "mission_distance": np.array(out.distance, dtype=float),
+            "covered_distance": np.array(out.covered, dtype=float),
+            "mission_reward": np.array(out.mission_reward, dtype=float),
+            "repair_costs": np.array(out.repair_costs, dtype=float),
+            "maintenance_costs": np.array(out.maintenance_costs, dtype=float),
+            "reward": np.array(out.reward, dtype=float),
+            "failures": np.count_nonzero(out.failed, axis=1).astype(int),
+            "maintenance_count": np.count_nonzero(out.maintenance_started, axis=1).astype(int),
+            "hangar_occupancy": np.array(f.hangar_occupancy, dtype=int),
+            "queued_repairs": np.array(f.queued_repairs, dtype=int),
+            "missions_elapsed": np.array(s.missions_elapsed, dtype=int),
+            "missions_skipped": np.zeros(self.num_envs, dtype=int),
+        }
+
+    def _reset_info(self) -> dict[str, Any]:
+        f = self._availability()
+        s = self.sim
+        b, n = self.num_envs, self.n_uavs
+        info: dict[str, Any] = {"health": s.health.copy()}
+        for key in ("share", "hover_distance", "cruise_distance", "flown_distance"):
+            info[key] = np.zeros((b, n))
+        for key in ("flew", "failed"):
+            info[key] = np.zeros((b, n), dtype=bool)
+        info["failed_component"] = np.full((b, n), -1, dtype=int)
+        for key in AGENT_INFO_KEYS[8:13]:  # maintenance_requested .. returned
+            info[key] = np.zeros((b, n), dtype=bool)
+        info["up"], info["down_for"], info["lost"] = f.up, np.array(f.down_for, int), f.lost
+        for key in TEAM_INFO_KEYS[:6]:  # mission_distance .. reward
+            info[key] = np.zeros(b)
+        for key in TEAM_INFO_KEYS[6:]:  # failures .. missions_skipped
+            info[key] = np.zeros(b, dtype=int)
+        info["hangar_occupancy"] = np.array(f.hangar_occupancy, dtype=int)
+        info["queued_repairs"] = np.array(f.queued_repairs, dtype=int)
+        info["missions_elapsed"] = np.array(s.missions_elapsed, dtype=int)
+        return info
+
+    def _write_reset_rows(self, obs: np.ndarray, info: dict[str, Any], idx: np.ndarray) -> None:
+        """Overwrite rows ``idx`` with the first observation and info of their new episode."""
+        obs[idx] = self._obs()[idx]
+        fresh = self._reset_info()
+        for key, value in info.items():
+            value[idx] = fresh[key][idx]
+
+    # -- sub-env attributes ------------------------------------------------------------------
+    def _shared_attrs(self) -> dict[str, Any]:
+        return {
+            "n_uavs": self.n_uavs,
+            "max_cycles": self.max_cycles,
+            "scenario": self.scenario,
+            "params": self.params,
+            "action_encoding": self.action_encoding,
+            "render_mode": self.render_mode,
+            "observation_space": self.single_observation_space,
+            "action_space": self.single_action_space,
+            "check_action": self.check_action,
+        }
+
+    def _per_slot_attrs(self) -> dict[str, tuple[Any, ...]]:
+        return {"num_moves": tuple(self.num_moves.tolist())}
+
+    # -- rendering ---------------------------------------------------------------------------
+    def render(self) -> tuple[Any, ...] | None:
+        """One frame per slot: the single env's, under a title naming the slot (as v0's)."""
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; nothing to render")
+            return None
+        if not self._fleets.started:
+            raise RuntimeError("render() called before reset()")
+        f = availability_features(self.sim)
+        return tuple(self._frame(j, f) for j in range(self.num_envs))
+
+    def _frame(self, j: int, f: AvailabilityFeatures) -> Any:
+        # MaintainedFleetParallelEnv.render's frame of slot j (its title, after "slot j, ").
+        s = self.sim
+        health = s.health[j]
+        names = s.layout.names
+        slots = "unlimited" if self.params.hangar_slots is None else str(s.hangar_capacity)
+        title = (
+            f"slot {j}, mission {int(s.missions_elapsed[j])}/{self.max_cycles}: next "
+            f"D={s.mission_distance[j]:.1f}, hangar {f.hangar_occupancy[j]}/{slots}, "
+            f"queued {f.queued_repairs[j]}"
+        )
+        words = {UP: "up", REPAIR: "repair", MAINTENANCE: "maint", QUEUED: "queued", LOST: "lost"}
+        status = [
+            words[st] + (f" {d}" if st in (REPAIR, MAINTENANCE, QUEUED) else "")
+            for st, d in zip(s.status[j].tolist(), f.down_for[j].tolist(), strict=True)
+        ]
+        if self.render_mode == "rgb_array":
+            shares = self._info["share"][j].tolist() if self._info else [0.0] * self.n_uavs
+            return rgb_array(health, names, title, status, shares)
+        lines = ansi_table(health, names, title).splitlines()
+        lines[1] += "  status"
+        for i, label in enumerate(status):
+            lines[2 + i] += f"  {label}"
+        return "\n".join(lines) + "\n"
+
+
+def make_maintained_allocation_vec_env(
+    num_envs: int = 1, **kwargs: Any
+) -> MaintainedFleetAllocationVectorEnv:
+    """The ``vector_entry_point`` of ``uav_fleet/MaintainedFleetAllocation-v0`` (see the module
+    docstring)."""
+    check_kwargs(MaintainedFleetAllocationVectorEnv.__init__, {"num_envs": num_envs, **kwargs})
+    return MaintainedFleetAllocationVectorEnv(num_envs, **kwargs)

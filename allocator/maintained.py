@@ -43,9 +43,6 @@ from uav_fleet_env.core.maintenance import (
 from uav_fleet_env.observation import fleet_state
 
 SeedSource = Callable[[int], list[np.random.SeedSequence]]
-TRAINABLE_SCENARIOS = ("maintenance", "repair")
-"""Scenarios a run can train on: their episodes all end at the horizon together. In
-``attrition`` fleets end when their last UAV is lost, each at its own mission."""
 REFERENCE_POLICY = "wear_aware+life10"
 """The baseline every evaluation is paired against: the best tuned non-privileged policy of the
 ``maintenance`` scenario (docs/availability.md)."""
@@ -135,6 +132,17 @@ class MaintainedRows:
         free = obs.free_slots / max(obs.sim.hangar_capacity, 1) * params.preventive
         return maintenance_rows(rows, missions_left(remaining, obs), time_left, free)
 
+    def state_dict(self) -> dict[str, Any]:
+        return {"filter": self._filter.state_dict()}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self._filter.load_state_dict(state["filter"])
+
+    def restart(self, obs: AvailabilityObservation, slots: np.ndarray) -> None:
+        """The fleets ``slots`` began new episodes (``obs``: after their reset): their filter
+        starts afresh, the others' stands (:meth:`RenewingWearFilter.restart`)."""
+        self._filter.restart(obs, slots)
+
     def record(self, shares: np.ndarray, requests: np.ndarray, obs: AvailabilityObservation):
         """Fold in the mission just decided: what each UAV flies of ``shares`` (B, N) once the
         accepted ``requests`` (B, N) are in the hangar (the simulator's normalisation and
@@ -187,11 +195,6 @@ class MaintainedSetAllocatorEnv:
         params: MaintenanceParams, next_seeds: SeedSource,
     ) -> None:  # fmt: skip
         self.counts = slot_counts(list(n_uavs_list), num_envs)
-        if params.repair_time is None:
-            raise ValueError(
-                "training needs a scenario whose fleets are repaired (one of "
-                f"{TRAINABLE_SCENARIOS}): in attrition each episode ends at its own mission"
-            )
         self.n_uavs_list = tuple(int(n) for n in n_uavs_list)
         self.n_max = max(self.n_uavs_list)
         self.params = params
@@ -266,15 +269,35 @@ class MaintainedSetAllocatorEnv:
         done = np.concatenate([sim.done for sim in self.sims])
         self._gather(action, reward, final, done)
         obs = final
-        if done.all():
-            ended = np.arange(self.num_envs)
-            missions = np.concatenate([sim.missions_elapsed for sim in self.sims]).copy()
-            obs = self.reset()
+        if done.any():
+            ended = np.flatnonzero(done)
+            missions = np.concatenate([sim.missions_elapsed for sim in self.sims])[done]
+            # every fleet at once (the scenarios with a fixed horizon), or those that ended
+            # (attrition: each at its own mission) while the others fly on
+            obs = self.reset() if done.all() else self._restart(final)
         self._current = obs
         return AllocatorStep(
             obs=obs, reward=reward, terminated=done,
             truncated=np.zeros_like(done), final_obs=final, ended=ended, missions=missions,
         )  # fmt: skip
+
+    def _restart(self, final: np.ndarray) -> np.ndarray:
+        """New episodes in the fleets that ended (their seeds drawn in slot order, as a whole
+        reset draws them); the rows of ``final`` but for theirs (the others' filters read the
+        last mission already: they are not read again)."""
+        obs = final.copy()
+        for g, (sim, rows) in enumerate(zip(self.sims, self.rows, strict=True)):
+            slots = np.flatnonzero(sim.done)
+            if not slots.size:
+                continue
+            seeds = self._next_seeds(slots.size)
+            sim.reset_fleets(slots, seeds)
+            self._obs[g] = seen = AvailabilityObservation.of(sim)
+            rows.restart(seen, slots)
+            obs[self._starts[g] : self._starts[g + 1]] = self._pad(rows.rows(seen))
+            for i, seed in zip(slots.tolist(), seeds, strict=True):
+                self._seeds[g][i] = seed
+        return obs
 
     def _gather(
         self, action: np.ndarray, reward: np.ndarray, final: np.ndarray, done: np.ndarray
@@ -298,17 +321,21 @@ class MaintainedSetAllocatorEnv:
         )  # fmt: skip
         self._held &= ~close
 
+    _HELD = ("_current", "_from", "_action", "_reward", "_held")
+    """What a mid-episode state holds besides the fleets and the filters: the rows flown next
+    and the transitions awaiting their next rows."""
+
     def state_dict(self) -> dict[str, Any]:
-        """The seeds of the episodes under way; only at their start (the trainer checkpoints
-        every whole number of horizons), where they are the fleets' whole state."""
-        if any(sim.missions_elapsed.any() for sim in self.sims):
-            raise ValueError(
-                "uav_fleet_v1 fleets are checkpointed at the start of their episodes only: "
-                f"checkpoint_every must be a multiple of the horizon ({self.params.max_cycles})"
-            )
-        return {
+        """The seeds of the episodes under way; mid-episode (attrition's fleets end each at its
+        own mission) also the fleets, the wear filters and the held transitions."""
+        state: dict[str, Any] = {
             "seeds": [[[int(s.entropy), list(s.spawn_key)] for s in g] for g in self._seeds]  # type: ignore[arg-type]
         }
+        if any(sim.missions_elapsed.any() for sim in self.sims):
+            state["fleets"] = [sim.state_dict() for sim in self.sims]
+            state["filters"] = [rows.state_dict() for rows in self.rows]
+            state.update({k.lstrip("_"): np.array(getattr(self, k)) for k in self._HELD})
+        return state
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         self._start(
@@ -317,6 +344,16 @@ class MaintainedSetAllocatorEnv:
                 for group in state["seeds"]
             ]
         )
+        if "fleets" not in state:
+            return
+        for sim, rows, fleet, filt in zip(
+            self.sims, self.rows, state["fleets"], state["filters"], strict=True
+        ):
+            sim.load_state_dict(fleet)
+            rows.load_state_dict(filt)
+        self._obs = [AvailabilityObservation.of(sim) for sim in self.sims]
+        for k in self._HELD:
+            setattr(self, k, np.array(state[k.lstrip("_")]))
 
 
 class MaintenanceHeadPolicy(FleetPolicy):

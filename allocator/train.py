@@ -76,7 +76,6 @@ from allocator.env import AllocatorEnv, SetAllocatorEnv
 from allocator.features import MAINTENANCE_COLUMNS, FeatureConfig
 from allocator.maintained import (
     REFERENCE_POLICY,
-    TRAINABLE_SCENARIOS,
     MaintainedSetAllocatorEnv,
     act_on_up,
     paired_v1_evaluation,
@@ -95,7 +94,7 @@ from allocator.sac import (
 from allocator.scaling import Scaling
 from allocator.set_sac import DEFAULT_REQUEST_ENTROPY, DEFAULT_SET_HIDDEN, SET_POLICIES, SetSACAgent
 from uav_fleet_env.core import MissionParams
-from uav_fleet_env.core.maintenance import MaintenanceParams, scenario_params
+from uav_fleet_env.core.maintenance import SCENARIOS, MaintenanceParams, scenario_params
 
 ENVS = ("uav_fleet_v0", "uav_fleet_v1")
 ARCHES = ("mlp", "set")
@@ -120,8 +119,9 @@ class TrainConfig:
     'uav_fleet_v1' (arch set: failures, repairs and preventive maintenance over the scenario's
     horizon; the policy also requests maintenance per UAV, allocator.maintained)."""
     scenario: str = "maintenance"
-    """uav_fleet_v1's scenario (uav_fleet_env.core.maintenance.SCENARIOS): 'maintenance' or
-    'repair' (in 'attrition' each episode ends at its own mission). Unused on uav_fleet_v0."""
+    """uav_fleet_v1's scenario (uav_fleet_env.core.maintenance.SCENARIOS): 'maintenance',
+    'repair' or 'attrition' (each fleet's episode ends at its own mission, and starts again
+    while the others fly on). Unused on uav_fleet_v0."""
     request_entropy: float = DEFAULT_REQUEST_ENTROPY
     """uav_fleet_v1: target entropy of the maintenance requests per UAV up (nats, in (0, log 2));
     the requests have their own temperature (hybrid SAC). Unused on uav_fleet_v0."""
@@ -296,11 +296,8 @@ class TrainConfig:
                 "env 'uav_fleet_v1' needs arch 'set': its UAVs go down and come back, and an "
                 "MLP's flat vector has one slot per UAV, always there"
             )
-        if self.scenario not in TRAINABLE_SCENARIOS:
-            raise ValueError(
-                f"scenario {self.scenario!r} is not one of {TRAINABLE_SCENARIOS} (training "
-                "needs episodes that all end at the horizon)"
-            )
+        if self.scenario not in SCENARIOS:
+            raise ValueError(f"scenario {self.scenario!r} is not one of {tuple(SCENARIOS)}")
         if self.features.action != "direct":
             raise ValueError(
                 "env 'uav_fleet_v1' trains direct actions (features.action 'direct'): the "
@@ -316,13 +313,6 @@ class TrainConfig:
             raise ValueError(
                 f"request_entropy must be in (0, log 2) nats per UAV, got {self.request_entropy}"
             )
-        horizon = self.v1_params().max_cycles
-        for name in ("total_steps", "checkpoint_every"):
-            if getattr(self, name) % horizon:
-                raise ValueError(
-                    f"{name}={getattr(self, name)} must be a multiple of the scenario's max_cycles "
-                    f"({horizon}): uav_fleet_v1 fleets are checkpointed between episodes"
-                )
 
     def v1_params(self) -> MaintenanceParams:
         """The uav_fleet_v1 scenario's parameters (its mission distances are v0's)."""

@@ -44,6 +44,7 @@ from __future__ import annotations
 import math
 import re
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -165,6 +166,18 @@ class RenewingWearFilter:
                     getattr(f, name)[renewed] = value[renewed]
         return self._filter.estimated_remaining(view)
 
+    def restart(self, obs: AvailabilityObservation, slots: np.ndarray) -> None:
+        """New episodes in the fleets ``slots`` of the batch (trainers that auto-reset), after
+        :meth:`remaining` read the last mission of every fleet: the restarted fleets start from
+        the prior at their first healths, the others keep their estimates, and the next
+        :meth:`remaining` of the same observation reads nothing new (no distance flown since)."""
+        view = obs.v0_view()
+        self._filter.restart(view, slots)
+        f = self._filter._f
+        assert f is not None and self._last is not None, "restart() before the first estimate"
+        f.flown[...] = 0.0  # the mission just read; an update over 0 distance changes nothing
+        self._last[slots] = view.health[slots]
+
     def record(self, flown: np.ndarray, obs: AvailabilityObservation) -> None:
         """(B, N) distance each UAV flew on the mission just decided (:func:`flown_distance`),
         split into hover and cruise at the mission's mix as the simulator flies it."""
@@ -179,6 +192,15 @@ class RenewingWearFilter:
         """The filter's arrays (``flown``: (B, N, C) the distance each component flew on the
         mission last recorded), or None before the first estimate."""
         return self._filter.filter_state()
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything :meth:`remaining` reads next (for checkpoints mid-episode)."""
+        last = None if self._last is None else self._last.copy()
+        return {"filter": self._filter.filter_state(), "last": last}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self._filter.load_filter_state(state["filter"])
+        self._last = None if state["last"] is None else np.array(state["last"])
 
 
 def flying_uavs(requests: np.ndarray, obs: AvailabilityObservation) -> np.ndarray:

@@ -248,17 +248,75 @@ def test_the_env_never_stores_a_fleet_without_a_uav_up_and_ends_every_fleet_at_t
     assert kept == pytest.approx(paid, rel=1e-5)
 
 
-def test_the_env_checkpoints_between_episodes_and_refuses_to_mid_episode():
-    env = v1_env(max_cycles=20)
-    first = env.reset()
-    state = env.state_dict()
-    other = v1_env(root=7, max_cycles=20)
-    other.reset()
-    other.load_state_dict(state)
-    np.testing.assert_array_equal(other.observe(), first)
-    env.step(np.zeros((4, 6), np.float32))
-    with pytest.raises(ValueError, match="multiple of the horizon"):
-        env.state_dict()
+def v1_scenario_env(scenario, sizes=(2, 3), num_envs=4, root=0, **overrides):
+    params = scenario_params(scenario, **overrides)
+    source = np.random.SeedSequence(root)
+    env = MaintainedSetAllocatorEnv(FeatureConfig(action="direct"), sizes, num_envs, params,
+                                    source.spawn)  # fmt: skip
+    env.source = source  # type: ignore[attr-defined]
+    return env
+
+
+def busy_actions(env, rng) -> np.ndarray:
+    """Random shares and some maintenance requests, zero past each size."""
+    a = rng.random((env.num_envs, 2 * env.n_max)).astype(np.float32)
+    a[:, env.n_max :] = (a[:, env.n_max :] > 0.9).astype(np.float32)
+    return a
+
+
+@pytest.mark.parametrize("scenario", ["maintenance", "attrition"])
+def test_the_env_resumes_exactly_from_a_state_at_an_episode_start_or_mid_episode(scenario):
+    kw = {"max_cycles": 12}
+    for cut in (0, 5):  # at the start (the seeds alone), mid-episode (the whole state)
+        a = v1_scenario_env(scenario, **kw)
+        a.reset()
+        rng = np.random.default_rng(3)
+        for _ in range(cut):
+            a.step(busy_actions(a, rng))
+        state = a.state_dict()
+        assert ("fleets" in state) == (cut > 0)
+        b = v1_scenario_env(scenario, root=7, **kw)
+        b.reset()
+        b.load_state_dict(state)
+        np.testing.assert_array_equal(b.observe(), a.observe())
+        # the seed source is the trainer's own state: b's continues where a's is
+        spawned = a.source.n_children_spawned
+        source = np.random.SeedSequence(0, n_children_spawned=spawned)
+        b._next_seeds = source.spawn
+        for _ in range(20):  # across episode ends
+            act = busy_actions(a, rng)
+            ta, tb = a.step(act), b.step(act)
+            np.testing.assert_array_equal(ta.obs, tb.obs)
+            np.testing.assert_array_equal(ta.reward, tb.reward)
+            np.testing.assert_array_equal(ta.ended, tb.ended)
+            for x, y in zip(a.ready, b.ready, strict=True):
+                np.testing.assert_array_equal(x, y)
+
+
+def test_attrition_fleets_restart_each_at_its_own_end_and_the_others_fly_on():
+    """Partial resets: a fleet whose UAVs are all lost starts its next episode at once, as a
+    whole reset would start it; the others' rows are what they would have been without it."""
+    env = v1_scenario_env("attrition", sizes=(2,), num_envs=6, max_cycles=400)
+    twin = v1_scenario_env("attrition", sizes=(2,), num_envs=6, max_cycles=400)
+    env.reset()
+    twin.reset()
+    rng = np.random.default_rng(0)
+    restarted = set()
+    for _ in range(400):
+        act = busy_actions(env, rng)
+        t = env.step(act)
+        u = twin.step(act)
+        if t.ended.size and t.ended.size < env.num_envs:
+            restarted.update(t.ended.tolist())
+            ended = np.zeros(env.num_envs, bool)
+            ended[t.ended] = True
+            # the fleets flying on see exactly their twin's rows; the restarted ones a fresh
+            # episode (its first rows: every UAV up, no mission flown)
+            np.testing.assert_array_equal(t.obs[~ended], u.final_obs[~ended])
+            assert (t.obs[ended][..., -1][:, :2] == 1.0).all()
+            assert (env.sims[0].missions_elapsed[ended] == 0).all()
+            break
+    assert restarted, "no fleet ended before the others: the test tests nothing"
 
 
 def test_bad_v1_actions_are_named():
@@ -275,9 +333,6 @@ def test_bad_v1_actions_are_named():
     action[2, 1], action[3, 0] = 0.5, -0.1
     with pytest.raises(ValueError, match=r"\[3\] are NaN, inf or negative"):
         env.step(action)
-    with pytest.raises(ValueError, match="attrition"):
-        MaintainedSetAllocatorEnv(FeatureConfig(action="direct"), (2,), 2,
-                                  scenario_params("attrition"), seeds())  # fmt: skip
 
 
 # -- train.py --env uav_fleet_v1 --------------------------------------------------------------
@@ -315,15 +370,32 @@ def test_two_seeded_v1_runs_are_identical_and_a_resume_continues_exactly(tmp_pat
     assert (whole / "episodes.csv").read_text() == (part / "episodes.csv").read_text()
 
 
+def test_an_attrition_run_resumes_exactly_from_a_checkpoint_mid_episode(tmp_path):
+    """attrition's fleets end each at its own mission and start again while the others fly on
+    (partial resets); a checkpoint between two of those ends holds the whole state."""
+    args = ("--scenario", "attrition", "--checkpoint-every", "125", "--eval-every", "250")
+    whole = v1_run(tmp_path / "whole", 250, *args)
+    part = v1_run(tmp_path / "part", 125, *args)
+    assert "fleets" in torch.load(part / "last.pt", weights_only=True)["envs"]  # mid-episode
+    train_mod.main(["--resume", str(part), "--total-steps", "250"])
+    a = torch.load(whole / "last.pt", weights_only=True)["agent"]["actor"]
+    b = torch.load(part / "last.pt", weights_only=True)["agent"]["actor"]
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    episodes = (whole / "episodes.csv").read_text()
+    assert episodes == (part / "episodes.csv").read_text()
+    ends = {row.split(",")[0] for row in episodes.splitlines()[1:]}
+    missions = {row.split(",")[3] for row in episodes.splitlines()[1:]}
+    assert len(ends) > 1 and len(missions) > 1, "the fleets did not end at their own missions"
+
+
 @pytest.mark.parametrize(
     ("args", "match"),
     [
         (["--env", "uav_fleet_v1"], "needs arch 'set'"),
         (["--env", "uav_fleet_v2", "--arch", "set"], "env 'uav_fleet_v2' is not one of"),
-        (["--env", "uav_fleet_v1", "--arch", "set", "--scenario", "attrition"],
-         "scenario 'attrition' is not one of"),
-        (["--env", "uav_fleet_v1", "--arch", "set", "--features.action", "direct",
-          "--total-steps", "1000"], "multiple of the scenario's max_cycles"),
+        (["--env", "uav_fleet_v1", "--arch", "set", "--scenario", "attrit"],
+         "scenario 'attrit' is not one of"),
         (["--env", "uav_fleet_v1", "--arch", "set", "--features.action", "direct",
           "--request-entropy", "0.9"], "request_entropy must be in"),
         (["--env", "uav_fleet_v1", "--arch", "set", "--features.action", "residual"],

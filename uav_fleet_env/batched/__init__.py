@@ -8,26 +8,36 @@ or :class:`~uav_fleet_env.core.MaintainedFleets`).
 - :class:`UAVFleetAgentBatch`: B fleets x N UAV agents as ``N * B`` slots of one shared policy,
   without any RL library; :func:`uav_fleet_env.wrappers.make_native_sb3_vec_env` is its SB3
   ``VecEnv``.
+- :class:`FleetBatchVectorEnv` (``vector_base``): the autoreset bookkeeping both vector envs share,
+  with ``AutoresetMode``; :class:`SlotEpisodes` (``fleets``): the slots' seeding both batches share.
 """
 
 from .agents import UAVFleetAgentBatch
-from .allocation_vector import AutoresetMode, UAVFleetAllocationVectorEnv, make_allocation_vec_env
-from .fleets import FleetBatch
+from .allocation_vector import UAVFleetAllocationVectorEnv, make_allocation_vec_env
+from .fleets import FleetBatch, SlotEpisodes
 from .maintained_vector import (
-    FleetBatchVectorEnv,
     MaintainedFleetAllocationVectorEnv,
     MaintainedFleetBatch,
     make_maintained_allocation_vec_env,
 )
+from .vector_base import (
+    VECTOR_RENDER_MODES,
+    AutoresetMode,
+    FleetBatchVectorEnv,
+    check_autoreset_mode,
+)
 
 __all__ = [
+    "VECTOR_RENDER_MODES",
     "AutoresetMode",
     "FleetBatch",
     "FleetBatchVectorEnv",
     "MaintainedFleetAllocationVectorEnv",
     "MaintainedFleetBatch",
+    "SlotEpisodes",
     "UAVFleetAgentBatch",
     "UAVFleetAllocationVectorEnv",
+    "check_autoreset_mode",
     "make_allocation_vec_env",
     "make_maintained_allocation_vec_env",
 ]

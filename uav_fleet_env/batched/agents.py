@@ -69,8 +69,8 @@ from ..checks import RENDER_MODES, check_render_mode
 from ..core import DegradationParams, MissionParams
 from ..observation import agent_obs_dim, agent_observations
 from ..render import ansi_table, rgb_array
-from .allocation_vector import AutoresetMode
 from .fleets import FleetBatch, SlotSeeds, check_num_envs
+from .vector_base import AutoresetMode
 
 __all__ = ["UAVFleetAgentBatch"]
 

@@ -56,8 +56,8 @@ first; the final one is in ``infos["final_obs"]``. ``RecordEpisodeStatistics`` a
 stepping a slot that ended raises ``RuntimeError`` until ``reset(options={"reset_mask": mask})``
 restarts it.
 
-On gymnasium 1.0, which has no ``AutoresetMode``, ``metadata["autoreset_mode"]`` is this module's
-stand-in enum with the same values.
+On gymnasium 1.0, which has no ``AutoresetMode``, ``metadata["autoreset_mode"]`` is the stand-in
+enum of :mod:`~uav_fleet_env.batched.vector_base` (where this bookkeeping lives), same values.
 
 **Infos** have the keys, shapes and dtypes that Gymnasium's ``SyncVectorEnv`` of the single
 envs gives, in each mode: the single env's keys batched, ``health`` (B, N, C) raw healths,
@@ -120,23 +120,11 @@ from ..checks import check_kwargs
 from ..core import DegradationParams, MissionOutcome, MissionParams
 from ..observation import fleet_state, state_dim
 from ..render import ansi_table, rgb_array
-from .fleets import FleetBatch, SlotSeeds
+from .fleets import FleetBatch
+from .vector_base import AutoresetMode, FleetBatchVectorEnv
 
-try:
-    from gymnasium.vector import AutoresetMode
-except ImportError:  # gymnasium 1.0
+__all__ = ["UAVFleetAllocationVectorEnv", "make_allocation_vec_env"]
 
-    class AutoresetMode(Enum):  # type: ignore[no-redef]
-        """Stand-in for ``gymnasium.vector.AutoresetMode`` (gymnasium >= 1.1), same values."""
-
-        NEXT_STEP = "NextStep"
-        SAME_STEP = "SameStep"
-        DISABLED = "Disabled"
-
-
-__all__ = ["AutoresetMode", "UAVFleetAllocationVectorEnv", "make_allocation_vec_env"]
-
-VECTOR_RENDER_MODES = ("ansi", "rgb_array")
 INFO_KEYS = (
     "health",
     "allocation",
@@ -147,20 +135,8 @@ INFO_KEYS = (
 )
 
 
-def check_autoreset_mode(value: Any) -> AutoresetMode:
-    if isinstance(value, Enum) and not isinstance(value, AutoresetMode):
-        value = value.value  # our stand-in and gymnasium's enum are interchangeable by value
-    try:
-        return AutoresetMode(value)
-    except ValueError:
-        valid = ", ".join(repr(m.value) for m in AutoresetMode)
-        raise ValueError(f"autoreset_mode={value!r} is not one of {valid}") from None
-
-
-class UAVFleetAllocationVectorEnv(gymnasium.vector.VectorEnv):
+class UAVFleetAllocationVectorEnv(FleetBatchVectorEnv):
     """See the module docstring: it is the specification of this vector env."""
-
-    metadata = {"render_modes": list(VECTOR_RENDER_MODES), "render_fps": 4}
 
     def __init__(
         self,
@@ -186,14 +162,7 @@ class UAVFleetAllocationVectorEnv(gymnasium.vector.VectorEnv):
             degradation=degradation,
             mission=mission,
         )
-        if render_mode is not None and render_mode not in VECTOR_RENDER_MODES:
-            raise ValueError(
-                f"render_mode={render_mode!r}: the vector env renders {VECTOR_RENDER_MODES} (a "
-                "tuple of frames, one per slot) or None; 'human' is the single env's"
-            )
-        self.render_mode = render_mode
-        self.autoreset_mode = check_autoreset_mode(autoreset_mode)
-        self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
+        self._init_modes(render_mode, autoreset_mode)
         self.sim = self._fleets.sim
         self.num_envs = self._fleets.num_envs
         self.n_uavs = self._fleets.n_uavs
@@ -206,98 +175,9 @@ class UAVFleetAllocationVectorEnv(gymnasium.vector.VectorEnv):
         self.single_action_space = gymnasium.spaces.Box(low, high, (n,), np.float32)
         self.observation_space = batch_space(self.single_observation_space, b)
         self.action_space = batch_space(self.single_action_space, b)
-        self._same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
-        # NextStep: slots to reset on the next step; Disabled: slots that may not be stepped.
-        self._ended = np.zeros(b, dtype=bool)
-        self._info: dict[str, Any] = {}
-        self._slot_attrs: dict[str, tuple[Any, ...]] = {}  # set_attr's, one value per slot
+        self._init_bookkeeping()
 
-    @property
-    def num_moves(self) -> np.ndarray:
-        """(B,) missions flown in each slot's current episode."""
-        return self._fleets.num_moves
-
-    # -- episode -----------------------------------------------------------------------------
-    def reset(self, *, seed: SlotSeeds = None, options: dict | None = None):
-        if self.closed:
-            raise RuntimeError("reset() called after close()")
-        if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
-            super().reset(seed=int(seed))
-        mask = self._reset_mask(options)
-        idx = self._fleets.reset(seed, mask)
-        obs = self._obs()
-        if mask is None:
-            self._ended[:] = False
-            info = self._reset_info()
-        else:
-            self._ended[idx] = False
-            info = {k: v.copy() for k, v in self._info.items()}
-            self._write_reset_rows(obs, info, idx)
-        self._info = info
-        return obs, self._masked(info, mask)
-
-    def _reset_mask(self, options: dict | None) -> np.ndarray | None:
-        if not options or options.get("reset_mask") is None:
-            return None
-        mask = options["reset_mask"]
-        if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_:
-            raise TypeError(
-                f"options['reset_mask'] must be a numpy bool array of shape ({self.num_envs},)"
-            )
-        if mask.shape != (self.num_envs,):
-            raise ValueError(
-                f"options['reset_mask'] has shape {mask.shape}; expected ({self.num_envs},)"
-            )
-        if not mask.any():
-            raise ValueError(
-                "options['reset_mask'] has no True value: it must select at least one slot to "
-                "reset, as in Gymnasium's SyncVectorEnv (pass options=None to reset every slot)"
-            )
-        if not self._fleets.started:
-            raise RuntimeError("reset(options={'reset_mask': ...}) before the first full reset()")
-        return mask
-
-    def step(self, actions):
-        if self.closed:
-            raise RuntimeError("step() called after close()")
-        if not self._fleets.started:
-            raise RuntimeError("step() called before reset()")
-        alloc = self._allocation(actions)
-        mode = self.autoreset_mode
-        if mode == AutoresetMode.DISABLED and self._ended.any():
-            raise RuntimeError(
-                f"slot(s) {np.flatnonzero(self._ended).tolist()} ended their episode and "
-                "autoreset_mode is Disabled: call reset(options={'reset_mask': mask}) first"
-            )
-        out, terminated, truncated = self._fleets.step(alloc)
-        rewards = np.array(out.reward, dtype=np.float64)
-        obs = self._obs()
-        info = self._step_info(alloc, out)
-        ended = terminated | truncated
-        if self._same_step:
-            if not ended.any():
-                self._info = info
-                return obs, rewards, terminated, truncated, self._masked(info)
-            idx = np.flatnonzero(ended)
-            final = self._final(obs, info, idx)
-            info = {k: v.copy() for k, v in info.items()}
-            self._fleets.reset_slots(idx)
-            self._write_reset_rows(obs, info, idx)
-            self._info = info
-            return obs, rewards, terminated, truncated, {**self._masked(info), **final}
-        if mode == AutoresetMode.NEXT_STEP and self._ended.any():
-            # These slots were flown too (their old episode is over, nothing else sees it);
-            # the reset overwrites them with their next episode's start.
-            idx = np.flatnonzero(self._ended)
-            self._fleets.reset_slots(idx)
-            self._write_reset_rows(obs, info, idx)
-            rewards[idx] = 0.0
-            terminated[idx] = truncated[idx] = False
-            ended[idx] = False
-        self._ended = ended
-        self._info = info
-        return obs, rewards, terminated, truncated, self._masked(info)
-
+    # -- actions -----------------------------------------------------------------------------
     def _allocation(self, actions) -> np.ndarray:
         b, n = self.num_envs, self.n_uavs
         w = real_weights(actions, (b, n), "one row of share weights per slot")
@@ -341,37 +221,6 @@ class UAVFleetAllocationVectorEnv(gymnasium.vector.VectorEnv):
             info[key][idx] = 0.0
         info["failed_component"][idx] = -1
 
-    def _masked(self, info: dict[str, Any], mask: np.ndarray | None = None) -> dict[str, Any]:
-        """``info`` with ``SyncVectorEnv``'s mask ``_key`` beside each key: True where ``mask``
-        (every slot if None)."""
-        if mask is None:
-            mask = np.ones(self.num_envs, dtype=bool)
-        out: dict[str, Any] = {}
-        for key, value in info.items():
-            out[key], out[f"_{key}"] = value, mask.copy()
-        return out
-
-    def _final(self, obs: np.ndarray, info: dict[str, Any], idx: np.ndarray) -> dict[str, Any]:
-        """SameStep's ``final_obs`` / ``final_info`` for the slots ``idx`` that ended, laid out
-        as ``SyncVectorEnv`` lays them out: an object array, None where no episode ended, and
-        infos zero under a False mask."""
-        ended = np.zeros(self.num_envs, dtype=bool)
-        ended[idx] = True
-        final_obs = np.full(self.num_envs, None, dtype=object)
-        for j in idx:
-            final_obs[j] = obs[j].copy()
-        final_info = {}
-        for key, value in info.items():
-            rows = np.zeros_like(value)
-            rows[idx] = value[idx]
-            final_info[key] = rows
-        return {
-            "final_obs": final_obs,
-            "_final_obs": ended,
-            "final_info": self._masked(final_info, ended),
-            "_final_info": ended.copy(),
-        }
-
     # -- sub-env attributes, as SyncVectorEnv has them -----------------------------------------
     def _shared_attrs(self) -> dict[str, Any]:
         """What every slot's single env has, the same in all slots."""
@@ -384,58 +233,14 @@ class UAVFleetAllocationVectorEnv(gymnasium.vector.VectorEnv):
             "action_space": self.single_action_space,
         }
 
-    def get_attr(self, name: str) -> tuple[Any, ...]:
-        """One value per slot of the single env's attribute ``name`` (see the module doc)."""
-        if name in self._slot_attrs:
-            return self._slot_attrs[name]
-        shared = self._shared_attrs()
-        if name not in shared:
-            known = sorted({*shared, *self._slot_attrs, "render"})
-            raise AttributeError(
-                f"get_attr({name!r}): the slots have no attribute {name!r}; they have {known}"
-            )
-        return (shared[name],) * self.num_envs
-
-    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
-        """Call ``name`` in every slot (a value that is not callable is returned as it is)."""
-        if name == "render" and name not in self._slot_attrs:
-            frames = self.render()  # one simulator draws every slot's frame
-            return (None,) * self.num_envs if frames is None else frames
-        return tuple(v(*args, **kwargs) if callable(v) else v for v in self.get_attr(name))
-
-    def set_attr(self, name: str, values: Any) -> None:
-        """Set ``name`` in every slot: one value for all, or a list/tuple of one per slot."""
-        if not isinstance(values, list | tuple):
-            values = [values] * self.num_envs
-        if len(values) != self.num_envs:
-            raise ValueError(
-                "Values must be a list or tuple with length equal to the number of environments. "
-                f"Got `{len(values)}` values for {self.num_envs} environments."
-            )
-        if name in self._shared_attrs():  # (SyncVectorEnv cannot set them either)
-            raise AttributeError(
-                f"set_attr({name!r}): {name} is fixed when the env is built; make a new one "
-                f"with gym.make_vec(..., {name}=...)"
-            )
-        else:
-            self._slot_attrs[name] = tuple(values)
-
     # -- rendering ---------------------------------------------------------------------------
-    def render(self) -> tuple[Any, ...] | None:
-        if self.render_mode is None:
-            gymnasium.logger.warn("render() called without a render_mode; nothing to render")
-            return None
-        if not self._fleets.started:
-            raise RuntimeError("render() called before reset()")
+    def _frames(self) -> tuple[Any, ...]:
         names = self.sim.layout.names
         draw = rgb_array if self.render_mode == "rgb_array" else ansi_table
         return tuple(
             draw(self.sim.health[j], names, f"slot {j}, mission {self.num_moves[j]}")
             for j in range(self.num_envs)
         )
-
-    def close_extras(self, **kwargs: Any) -> None:
-        pass
 
 
 def make_allocation_vec_env(num_envs: int = 1, **kwargs: Any) -> UAVFleetAllocationVectorEnv:

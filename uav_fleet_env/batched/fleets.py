@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..checks import build_simulator, check_max_cycles
-from ..core import DegradationParams, MissionOutcome, MissionParams
+from ..core import DegradationParams, FleetSimulator, MissionOutcome, MissionParams
 from ..core.params import check_int
 from ..core.simulator import check_batch_memory
 from ..observation import FleetObservation, fleet_observation
@@ -52,7 +52,63 @@ def slot_seeds(seed: SlotSeeds, n: int) -> list[int | np.random.SeedSequence | N
     return [s if s is None or isinstance(s, np.random.SeedSequence) else int(s) for s in seeds]
 
 
-class FleetBatch:
+class SlotEpisodes:
+    """The episode streams of ``num_envs`` slots on one batched core ``sim`` (its ``reset(seeds)``
+    and ``reset_fleets(slots, seeds)``), seeded as the single envs seed theirs (see the module
+    docstring): :class:`FleetBatch`'s and ``MaintainedFleetBatch``'s seeding and resets. A
+    subclass sets ``sim`` and calls ``__init__`` with ``num_envs`` checked (:func:`check_num_envs`)
+    and its memory too (this allocates per slot); :meth:`_restarted` hears of the slots that start
+    a new episode."""
+
+    sim: Any
+
+    def __init__(self, num_envs: int) -> None:
+        self.num_envs = num_envs
+        self.started = False
+        self._roots: list[np.random.SeedSequence | None] = [None] * self.num_envs
+
+    def _restarted(self, idx: np.ndarray | None) -> None:
+        """Slots ``idx`` (every slot if None) just started a new episode."""
+
+    def _episode(self, j: int, seed: int | np.random.SeedSequence | None) -> np.random.SeedSequence:
+        # The single envs' rule (FleetAgents._next_episode), slot by slot: a seed (or the first
+        # reset) makes a new root, whose first episode is the root itself; later episodes are its
+        # next children.
+        root = self._roots[j]
+        if isinstance(seed, np.random.SeedSequence):
+            root = self._roots[j] = seed
+        elif seed is not None or root is None:
+            root = self._roots[j] = np.random.SeedSequence(seed)
+        return root if root.n_children_spawned == 0 else root.spawn(1)[0]
+
+    def reset(self, seed: SlotSeeds = None, mask: np.ndarray | None = None) -> np.ndarray:
+        """Start new episodes in every slot (or those in ``mask``); return the slots reset."""
+        seeds = slot_seeds(seed, self.num_envs)
+        if mask is None:
+            self.sim.reset([self._episode(j, s) for j, s in enumerate(seeds)])
+            self._restarted(None)
+            self.started = True
+            return np.arange(self.num_envs)
+        if not self.started:
+            raise RuntimeError("a partial reset (reset_mask) needs a full reset() first")
+        idx = np.flatnonzero(mask)
+        slots = idx.tolist()
+        self.sim.reset_fleets(slots, [self._episode(j, seeds[j]) for j in slots])
+        self._restarted(idx)
+        return idx
+
+    def reset_slots(self, idx: np.ndarray, seeds: SlotSeeds = None) -> None:
+        """Auto-reset: the next episode of each slot's own stream, as a single env's ``reset()``
+        (or of ``seeds``, one per slot of ``idx``)."""
+        slots = idx.tolist()
+        given = slot_seeds(seeds, len(slots))
+        self.sim.reset_fleets(
+            slots, [self._episode(j, s) for j, s in zip(slots, given, strict=True)]
+        )
+        self._restarted(idx)
+
+
+class FleetBatch(SlotEpisodes):
     """Seeding, stepping and truncation of ``num_envs`` fleets (see the module docstring)."""
 
     def __init__(
@@ -66,8 +122,8 @@ class FleetBatch:
         degradation: DegradationParams | dict | None,
         mission: MissionParams | dict | None,
     ) -> None:
-        self.num_envs = check_num_envs(num_envs)
-        self.sim = build_simulator(
+        b = check_num_envs(num_envs)
+        self.sim: FleetSimulator = build_simulator(
             n_uavs,
             max_distance=max_distance,
             n_hover_motors=n_hover_motors,
@@ -76,46 +132,15 @@ class FleetBatch:
         )
         self.max_cycles = check_max_cycles(max_cycles)
         self.n_uavs = self.sim.n_uavs
-        check_batch_memory(self.num_envs, self.n_uavs, self.sim.n_components)
-        self.num_moves = np.zeros(self.num_envs, dtype=np.int64)
-        self.started = False
-        self._roots: list[np.random.SeedSequence | None] = [None] * self.num_envs
+        check_batch_memory(b, self.n_uavs, self.sim.n_components)
+        self.num_moves = np.zeros(b, dtype=np.int64)
+        super().__init__(b)
 
-    def _episode(self, j: int, seed: int | np.random.SeedSequence | None) -> np.random.SeedSequence:
-        # The single envs' rule, slot by slot: a seed (or the first reset) makes a new root, whose
-        # first episode is the root itself; later episodes are its next children.
-        root = self._roots[j]
-        if isinstance(seed, np.random.SeedSequence):
-            root = self._roots[j] = seed
-        elif seed is not None or root is None:
-            root = self._roots[j] = np.random.SeedSequence(seed)
-        return root if root.n_children_spawned == 0 else root.spawn(1)[0]
-
-    def reset(self, seed: SlotSeeds = None, mask: np.ndarray | None = None) -> np.ndarray:
-        """Start new episodes in every slot (or those in ``mask``); return the slots reset."""
-        seeds = slot_seeds(seed, self.num_envs)
-        if mask is None:
-            self.sim.reset([self._episode(j, s) for j, s in enumerate(seeds)])
+    def _restarted(self, idx: np.ndarray | None) -> None:
+        if idx is None:
             self.num_moves[:] = 0
-            self.started = True
-            return np.arange(self.num_envs)
-        if not self.started:
-            raise RuntimeError("a partial reset (reset_mask) needs a full reset() first")
-        idx = np.flatnonzero(mask)
-        slots = idx.tolist()
-        self.sim.reset_fleets(slots, [self._episode(j, seeds[j]) for j in slots])
-        self.num_moves[idx] = 0
-        return idx
-
-    def reset_slots(self, idx: np.ndarray, seeds: SlotSeeds = None) -> None:
-        """Auto-reset: the next episode of each slot's own stream, as a single env's ``reset()``
-        (or of ``seeds``, one per slot of ``idx``)."""
-        slots = idx.tolist()
-        given = slot_seeds(seeds, len(slots))
-        self.sim.reset_fleets(
-            slots, [self._episode(j, s) for j, s in zip(slots, given, strict=True)]
-        )
-        self.num_moves[idx] = 0
+        else:
+            self.num_moves[idx] = 0
 
     def observation(self, privileged: bool = False) -> FleetObservation:
         """What a policy sees of every fleet before the next mission (:class:`FleetObservation`);

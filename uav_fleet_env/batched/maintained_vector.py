@@ -118,11 +118,10 @@ from ..observation import (
     maintained_state_dim,
 )
 from ..render import ansi_table, rgb_array
-from .allocation_vector import VECTOR_RENDER_MODES, AutoresetMode, check_autoreset_mode
-from .fleets import SlotSeeds, check_num_envs, slot_seeds
+from .fleets import SlotEpisodes, check_num_envs
+from .vector_base import AutoresetMode, FleetBatchVectorEnv
 
 __all__ = [
-    "FleetBatchVectorEnv",
     "MaintainedFleetAllocationVectorEnv",
     "MaintainedFleetBatch",
     "make_maintained_allocation_vec_env",
@@ -165,229 +164,20 @@ TEAM_INFO_KEYS = (
 INFO_KEYS = AGENT_INFO_KEYS + TEAM_INFO_KEYS
 
 
-# -- the autoreset bookkeeping of a vector env whose slots are the rows of one batch core ----------
-class FleetBatchVectorEnv(gymnasium.vector.VectorEnv):
-    """A Gymnasium ``VectorEnv`` whose slot ``j`` is row ``j`` of one batched core, stepped by one
-    call: seeding through its ``_fleets``, Gymnasium's autoreset modes, ``reset_mask``,
-    ``SyncVectorEnv``'s info masks and ``final_obs``/``final_info``, ``get_attr``/``call``/
-    ``set_attr``. The same bookkeeping as :class:`~.allocation_vector.UAVFleetAllocationVectorEnv`
-    (whose module docstring specifies it).
-
-    A subclass sets ``_fleets`` (``reset(seed, mask) -> slots``, ``reset_slots(slots)``,
-    ``step(action) -> (outcome, terminated, truncated)``, ``started``), ``num_envs``,
-    ``autoreset_mode`` and ``metadata``, calls :meth:`_init_bookkeeping`, and implements the
-    hooks: ``_allocation`` (the batch action, checked), ``_obs``, ``_step_info``, ``_reset_info``,
-    ``_write_reset_rows``, ``_shared_attrs`` and ``render``.
-    """
-
-    _fleets: Any
-    autoreset_mode: AutoresetMode
-
-    def _init_bookkeeping(self) -> None:
-        self._same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
-        # NextStep: slots to reset on the next step; Disabled: slots that may not be stepped.
-        self._ended = np.zeros(self.num_envs, dtype=bool)
-        self._info: dict[str, Any] = {}
-        self._slot_attrs: dict[str, tuple[Any, ...]] = {}  # set_attr's, one value per slot
-
-    # -- hooks -------------------------------------------------------------------------------
-    def _allocation(self, actions: Any) -> Any:
-        raise NotImplementedError
-
-    def _obs(self) -> np.ndarray:
-        """(B, ...) the observation of every slot now."""
-        raise NotImplementedError
-
-    def _step_info(self, action: Any, out: Any) -> dict[str, Any]:
-        """The info of every slot after a step (arrays, one row per slot; new ones)."""
-        raise NotImplementedError
-
-    def _reset_info(self) -> dict[str, Any]:
-        """The info of every slot just after a reset (arrays, one row per slot; new ones)."""
-        raise NotImplementedError
-
-    def _write_reset_rows(self, obs: np.ndarray, info: dict[str, Any], idx: np.ndarray) -> None:
-        """Overwrite rows ``idx`` with the first observation and info of their new episode."""
-        raise NotImplementedError
-
-    def _shared_attrs(self) -> dict[str, Any]:
-        """What every slot's single env has, the same in all slots."""
-        raise NotImplementedError
-
-    def _per_slot_attrs(self) -> dict[str, tuple[Any, ...]]:
-        """What every slot's single env has, one value per slot (e.g. ``num_moves``)."""
-        return {}
-
-    # -- episode -----------------------------------------------------------------------------
-    def reset(self, *, seed: SlotSeeds = None, options: dict | None = None):
-        if self.closed:
-            raise RuntimeError("reset() called after close()")
-        if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
-            super().reset(seed=int(seed))
-        mask = self._reset_mask(options)
-        idx = self._fleets.reset(seed, mask)
-        obs = self._obs()
-        if mask is None:
-            self._ended[:] = False
-            info = self._reset_info()
-        else:
-            self._ended[idx] = False
-            info = {k: v.copy() for k, v in self._info.items()}
-            self._write_reset_rows(obs, info, idx)
-        self._info = info
-        return obs, self._masked(info, mask)
-
-    def _reset_mask(self, options: dict | None) -> np.ndarray | None:
-        if not options or options.get("reset_mask") is None:
-            return None
-        mask = options["reset_mask"]
-        if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_:
-            raise TypeError(
-                f"options['reset_mask'] must be a numpy bool array of shape ({self.num_envs},)"
-            )
-        if mask.shape != (self.num_envs,):
-            raise ValueError(
-                f"options['reset_mask'] has shape {mask.shape}; expected ({self.num_envs},)"
-            )
-        if not mask.any():
-            raise ValueError(
-                "options['reset_mask'] has no True value: it must select at least one slot to "
-                "reset, as in Gymnasium's SyncVectorEnv (pass options=None to reset every slot)"
-            )
-        if not self._fleets.started:
-            raise RuntimeError("reset(options={'reset_mask': ...}) before the first full reset()")
-        return mask
-
-    def step(self, actions):
-        if self.closed:
-            raise RuntimeError("step() called after close()")
-        if not self._fleets.started:
-            raise RuntimeError("step() called before reset()")
-        action = self._allocation(actions)
-        mode = self.autoreset_mode
-        if mode == AutoresetMode.DISABLED and self._ended.any():
-            raise RuntimeError(
-                f"slot(s) {np.flatnonzero(self._ended).tolist()} ended their episode and "
-                "autoreset_mode is Disabled: call reset(options={'reset_mask': mask}) first"
-            )
-        out, terminated, truncated = self._fleets.step(action)
-        rewards = np.array(out.reward, dtype=np.float64)
-        obs = self._obs()
-        info = self._step_info(action, out)
-        ended = terminated | truncated
-        if self._same_step:
-            if not ended.any():
-                self._info = info
-                return obs, rewards, terminated, truncated, self._masked(info)
-            idx = np.flatnonzero(ended)
-            final = self._final(obs, info, idx)
-            info = {k: v.copy() for k, v in info.items()}
-            self._fleets.reset_slots(idx)
-            self._write_reset_rows(obs, info, idx)
-            self._info = info
-            return obs, rewards, terminated, truncated, {**self._masked(info), **final}
-        if mode == AutoresetMode.NEXT_STEP and self._ended.any():
-            # These slots were flown too (their old episode is over: the core keeps them
-            # frozen); the reset overwrites them with their next episode's start.
-            idx = np.flatnonzero(self._ended)
-            self._fleets.reset_slots(idx)
-            self._write_reset_rows(obs, info, idx)
-            rewards[idx] = 0.0
-            terminated[idx] = truncated[idx] = False
-            ended[idx] = False
-        self._ended = ended
-        self._info = info
-        return obs, rewards, terminated, truncated, self._masked(info)
-
-    def _masked(self, info: dict[str, Any], mask: np.ndarray | None = None) -> dict[str, Any]:
-        """``info`` with ``SyncVectorEnv``'s mask ``_key`` beside each key: True where ``mask``
-        (every slot if None)."""
-        if mask is None:
-            mask = np.ones(self.num_envs, dtype=bool)
-        out: dict[str, Any] = {}
-        for key, value in info.items():
-            out[key], out[f"_{key}"] = value, mask.copy()
-        return out
-
-    def _final(self, obs: np.ndarray, info: dict[str, Any], idx: np.ndarray) -> dict[str, Any]:
-        """SameStep's ``final_obs`` / ``final_info`` for the slots ``idx`` that ended, laid out
-        as ``SyncVectorEnv`` lays them out: an object array, None where no episode ended, and
-        infos zero under a False mask."""
-        ended = np.zeros(self.num_envs, dtype=bool)
-        ended[idx] = True
-        final_obs = np.full(self.num_envs, None, dtype=object)
-        for j in idx:
-            final_obs[j] = obs[j].copy()
-        final_info = {}
-        for key, value in info.items():
-            rows = np.zeros_like(value)
-            rows[idx] = value[idx]
-            final_info[key] = rows
-        return {
-            "final_obs": final_obs,
-            "_final_obs": ended,
-            "final_info": self._masked(final_info, ended),
-            "_final_info": ended.copy(),
-        }
-
-    # -- sub-env attributes, as SyncVectorEnv has them -----------------------------------------
-    def get_attr(self, name: str) -> tuple[Any, ...]:
-        """One value per slot of the single env's attribute ``name``."""
-        if name in self._slot_attrs:
-            return self._slot_attrs[name]
-        shared = self._shared_attrs()
-        if name in shared:
-            return (shared[name],) * self.num_envs
-        per_slot = self._per_slot_attrs()
-        if name in per_slot:
-            return per_slot[name]
-        known = sorted({*shared, *per_slot, *self._slot_attrs, "render"})
-        raise AttributeError(
-            f"get_attr({name!r}): the slots have no attribute {name!r}; they have {known}"
-        )
-
-    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
-        """Call ``name`` in every slot (a value that is not callable is returned as it is)."""
-        if name == "render" and name not in self._slot_attrs:
-            frames = self.render()  # one core draws every slot's frame
-            return (None,) * self.num_envs if frames is None else frames
-        return tuple(v(*args, **kwargs) if callable(v) else v for v in self.get_attr(name))
-
-    def set_attr(self, name: str, values: Any) -> None:
-        """Set ``name`` in every slot: one value for all, or a list/tuple of one per slot."""
-        if not isinstance(values, list | tuple):
-            values = [values] * self.num_envs
-        if len(values) != self.num_envs:
-            raise ValueError(
-                "Values must be a list or tuple with length equal to the number of environments. "
-                f"Got `{len(values)}` values for {self.num_envs} environments."
-            )
-        if name in self._shared_attrs() or name in self._per_slot_attrs():
-            raise AttributeError(  # (SyncVectorEnv cannot set them either)
-                f"set_attr({name!r}): {name} is fixed when the env is built; make a new one "
-                f"with gym.make_vec(..., {name}=...)"
-            )
-        self._slot_attrs[name] = tuple(values)
-
-    def close_extras(self, **kwargs: Any) -> None:
-        pass
-
-
 # -- uav_fleet_v1 -------------------------------------------------------------------------------
-class MaintainedFleetBatch:
+class MaintainedFleetBatch(SlotEpisodes):
     """Seeding and stepping of ``num_envs`` fleets on one :class:`MaintainedFleets` (``sim``, not
-    reset yet), with :class:`~.fleets.FleetBatch`'s interface and seed rule: slot ``j`` keeps a
-    ``SeedSequence`` root as the single env does; a seed (or the first reset) makes a new root,
-    whose first episode is the root itself, and every later episode is its next child. The core
-    truncates and terminates episodes itself."""
+    reset yet), with :class:`~.fleets.FleetBatch`'s interface and seed rule (their
+    :class:`~.fleets.SlotEpisodes`): slot ``j`` keeps a ``SeedSequence`` root as the single env
+    does; a seed (or the first reset) makes a new root, whose first episode is the root itself,
+    and every later episode is its next child. The core truncates and terminates episodes
+    itself."""
 
     def __init__(self, num_envs: int, sim: MaintainedFleets) -> None:
-        self.num_envs = check_num_envs(num_envs)
-        self.sim = sim
+        super().__init__(check_num_envs(num_envs))
+        self.sim: MaintainedFleets = sim
         self.n_uavs = sim.n_uavs
         self.max_cycles = sim.params.max_cycles
-        self.started = False
-        self._roots: list[np.random.SeedSequence | None] = [None] * self.num_envs
 
     @property
     def num_moves(self) -> np.ndarray:
@@ -395,38 +185,6 @@ class MaintainedFleetBatch:
         if not self.started:
             return np.zeros(self.num_envs, dtype=np.int64)
         return self.sim.missions_elapsed.copy()
-
-    def _episode(self, j: int, seed: int | np.random.SeedSequence | None) -> np.random.SeedSequence:
-        # FleetBatch._episode: the single envs' rule (FleetAgents._next_episode), slot by slot.
-        root = self._roots[j]
-        if isinstance(seed, np.random.SeedSequence):
-            root = self._roots[j] = seed
-        elif seed is not None or root is None:
-            root = self._roots[j] = np.random.SeedSequence(seed)
-        return root if root.n_children_spawned == 0 else root.spawn(1)[0]
-
-    def reset(self, seed: SlotSeeds = None, mask: np.ndarray | None = None) -> np.ndarray:
-        """Start new episodes in every slot (or those in ``mask``); return the slots reset."""
-        seeds = slot_seeds(seed, self.num_envs)
-        if mask is None:
-            self.sim.reset([self._episode(j, s) for j, s in enumerate(seeds)])
-            self.started = True
-            return np.arange(self.num_envs)
-        if not self.started:
-            raise RuntimeError("a partial reset (reset_mask) needs a full reset() first")
-        idx = np.flatnonzero(mask)
-        slots = idx.tolist()
-        self.sim.reset_fleets(slots, [self._episode(j, seeds[j]) for j in slots])
-        return idx
-
-    def reset_slots(self, idx: np.ndarray, seeds: SlotSeeds = None) -> None:
-        """Auto-reset: the next episode of each slot's own stream, as a single env's ``reset()``
-        (or of ``seeds``, one per slot of ``idx``)."""
-        slots = idx.tolist()
-        given = slot_seeds(seeds, len(slots))
-        self.sim.reset_fleets(
-            slots, [self._episode(j, s) for j, s in zip(slots, given, strict=True)]
-        )
 
     def step(
         self, action: tuple[np.ndarray, np.ndarray]
@@ -447,8 +205,6 @@ def batch_bytes_per_fleet(sim: MaintainedFleets) -> int:
 
 class MaintainedFleetAllocationVectorEnv(FleetBatchVectorEnv):
     """See the module docstring: it is the specification of this vector env."""
-
-    metadata = {"render_modes": list(VECTOR_RENDER_MODES), "render_fps": 4}
 
     def __init__(
         self,
@@ -489,12 +245,7 @@ class MaintainedFleetAllocationVectorEnv(FleetBatchVectorEnv):
             degradation=degradation,
             mission=mission,
         )
-        if render_mode is not None and render_mode not in VECTOR_RENDER_MODES:
-            raise ValueError(
-                f"render_mode={render_mode!r}: the vector env renders {VECTOR_RENDER_MODES} (a "
-                "tuple of frames, one per slot) or None; 'human' is the single env's"
-            )
-        self.autoreset_mode = check_autoreset_mode(autoreset_mode)
+        self._init_modes(render_mode, autoreset_mode)
         self.n_uavs = n = self.sim.n_uavs
         per_fleet = batch_bytes_per_fleet(self.sim)
         fit = MAX_BATCH_BYTES // per_fleet
@@ -508,8 +259,6 @@ class MaintainedFleetAllocationVectorEnv(FleetBatchVectorEnv):
         self.num_envs = b
         self.scenario, self.params = scenario, self.sim.params
         self.max_cycles = self.params.max_cycles
-        self.render_mode = render_mode
-        self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
         # The single env's spaces: v1's state(), and [share actions, maintenance requests].
         dim = maintained_state_dim(n, self.sim.n_components)
         self.single_observation_space = gymnasium.spaces.Box(0.0, 1.0, (dim,), np.float32)
@@ -522,11 +271,6 @@ class MaintainedFleetAllocationVectorEnv(FleetBatchVectorEnv):
         self._agents = [f"uav_{i}" for i in range(n)]
         self._features: AvailabilityFeatures | None = None
         self._init_bookkeeping()
-
-    @property
-    def num_moves(self) -> np.ndarray:
-        """(B,) missions of each slot's current episode."""
-        return self._fleets.num_moves
 
     # -- actions -----------------------------------------------------------------------------
     def _allocation(self, actions: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -683,13 +427,8 @@ class MaintainedFleetAllocationVectorEnv(FleetBatchVectorEnv):
         return {"num_moves": tuple(self.num_moves.tolist())}
 
     # -- rendering ---------------------------------------------------------------------------
-    def render(self) -> tuple[Any, ...] | None:
+    def _frames(self) -> tuple[Any, ...]:
         """One frame per slot: the single env's, under a title naming the slot (as v0's)."""
-        if self.render_mode is None:
-            gymnasium.logger.warn("render() called without a render_mode; nothing to render")
-            return None
-        if not self._fleets.started:
-            raise RuntimeError("render() called before reset()")
         f = availability_features(self.sim)
         return tuple(self._frame(j, f) for j in range(self.num_envs))
 

@@ -203,24 +203,28 @@ def availability_features(sim: MaintainedFleets) -> AvailabilityFeatures:
             queued_repairs=zeros.copy(),
             team=team,
         )
-    # one pass over the status row by row (the counts of a few UAVs: quicker than the core's
-    # per-property scans, the same integers)
-    counts = np.count_nonzero(status[:, :, None] == _STATUSES, axis=1)  # (B, statuses)
+    # the counts of each status per fleet in one pass (the same integers as the core's scans)
+    if b == 1:  # the single envs' batch of one: one bincount, no (B, N, statuses) temporary
+        counts = np.bincount(status[0], minlength=len(STATUS_NAMES))[None, :]
+    else:
+        counts = np.count_nonzero(status[:, :, None] == _STATUSES, axis=1)
     occupancy = counts[:, REPAIR] + counts[:, MAINTENANCE]
     queued = counts[:, QUEUED]
     team[:, 2] = occupancy / sim.hangar_capacity
     team[:, 3] = queued / n
-    lost = status == LOST
     back = np.minimum(d / params.back_scale, 1.0)
     if counts[:, LOST].any():
+        lost = status == LOST
         back[lost] = 1.0  # lost: d = -1, shown as "never back"
+    else:
+        lost = np.zeros((b, n), dtype=bool)
     return AvailabilityFeatures(
         up=status == UP,
         lost=lost,
         down_for=d,
         back=back,
-        hangar_occupancy=occupancy.astype(np.int64),
-        queued_repairs=queued.astype(np.int64),
+        hangar_occupancy=occupancy,
+        queued_repairs=queued,
         team=team,
     )
 

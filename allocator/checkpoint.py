@@ -31,6 +31,7 @@ from allocator.sac import SACAgent, SACConfig
 from allocator.scaling import Scaling
 from allocator.set_sac import CHECKPOINT_FORMAT as SET_FORMAT
 from allocator.set_sac import SetSACAgent
+from allocator.shipped import ShippedActor
 
 SIZE_KEYS = {SAC_FORMAT: ("obs_dim", "act_dim"), SET_FORMAT: ("uav_dim", "n_max", "maintenance")}
 """The sizes each kind of agent state records (an MLP's input and output, a set agent's
@@ -107,19 +108,9 @@ def _require(state: Any, keys: tuple[str, ...], path: Path, where: str = "") -> 
         )
 
 
-def load_policy(
-    path: str | os.PathLike,
-) -> tuple[SACAgent | SetSACAgent, FeatureConfig, dict]:
-    """(agent, feature config, training config) from a policy checkpoint (or a ``last.pt``).
-
-    The agent is a :class:`SACAgent` (arch mlp) or a :class:`SetSACAgent` (arch set; the
-    feature config is then for its largest trained fleet, ``for_fleet`` gives any other).
-    Raises ``FileNotFoundError``, or ``ValueError`` naming the file for anything else: not a
-    checkpoint, a damaged one (:func:`verify_checkpoint`), a checkpoint of another kind, missing
-    or inconsistent entries, networks beyond ``allocator.sac.MAX_PARAMETERS`` (refused before
-    anything is allocated) or a replay buffer no memory holds.
-    """
-    path = Path(path)
+def _saved_agent(path: Path) -> tuple[dict, str, bool, FeatureConfig, dict]:
+    """(the saved agent, its format, whether slim, the features, the training config) of a
+    policy checkpoint or a ``last.pt``, every entry the agents read checked."""
     state = read_checkpoint(path, (POLICY_FORMAT, TRAIN_FORMAT))
     if state["format"] == POLICY_FORMAT:
         _require(state, ("agent", "features", "train_config"), path)
@@ -143,33 +134,77 @@ def load_policy(
             f"{sorted(SIZE_KEYS)}"
         )
     slim = bool(state.get("slim"))
-    keys = slim_agent_keys(kind) if slim else (*slim_agent_keys(kind), *_FULL_AGENT_KEYS)
-    _require(saved, keys[1:], path, "agent")
+    _require(saved, slim_agent_keys(kind)[1:], path, "agent")
     try:
         feature_config = FeatureConfig.from_dict(features)
+    except (KeyError, TypeError, ValueError) as err:
+        raise ValueError(f"checkpoint {path} is malformed: {err}") from err
+    return saved, kind, slim, feature_config, train_cfg
+
+
+def _check_sizes(saved: dict, kind: str, features: FeatureConfig) -> None:
+    if kind == SET_FORMAT:
+        # a maintenance head reads uav_fleet_v1's columns besides the features' rows
+        expect = features.uav_dim + MAINTENANCE_COLUMNS * (saved["maintenance"] is not None)
+        if saved["uav_dim"] != expect:
+            raise ValueError(
+                f"its agent has {saved['uav_dim']} features per UAV, its features give {expect}"
+            )
+        if saved["n_max"] != features.n_uavs:  # the largest fleet it trained on, both ways
+            raise ValueError(
+                f"its agent holds fleets of up to n_max={saved['n_max']!r} UAVs, its features "
+                f"are for {features.n_uavs}"
+            )
+    elif (saved["obs_dim"], saved["act_dim"]) != (features.obs_dim, features.n_uavs):
+        raise ValueError(
+            f"its agent is for obs_dim={saved['obs_dim']}, act_dim={saved['act_dim']}, its "
+            f"features give {features.obs_dim}, {features.n_uavs}"
+        )
+
+
+def load_actor(path: str | os.PathLike) -> tuple[ShippedActor, FeatureConfig, dict]:
+    """(actor, feature config, training config) of a policy checkpoint (or a ``last.pt``): the
+    policy as it is shipped (:class:`~allocator.shipped.ShippedActor`), without the critics,
+    optimisers or replay buffer a training agent holds. Errors as :func:`load_policy`'s."""
+    path = Path(path)
+    saved, kind, _, features, train_cfg = _saved_agent(path)
+    try:
+        _check_sizes(saved, kind, features)
+        actor = ShippedActor(kind, saved)
+    except KeyError as err:
+        raise ValueError(f"checkpoint {path} is malformed: missing {err.args[0]!r}") from err
+    except (TypeError, ValueError, RuntimeError, AttributeError, OverflowError) as err:
+        raise ValueError(f"checkpoint {path} is malformed: {err}") from err
+    return actor, features, train_cfg
+
+
+def load_policy(
+    path: str | os.PathLike,
+) -> tuple[SACAgent | SetSACAgent, FeatureConfig, dict]:
+    """(agent, feature config, training config) from a policy checkpoint (or a ``last.pt``).
+
+    The whole training agent (for its critics; to act, :func:`load_actor` is lighter): a
+    :class:`SACAgent` (arch mlp) or a :class:`SetSACAgent` (arch set; the feature config is then
+    for its largest trained fleet, ``for_fleet`` gives any other). Raises ``FileNotFoundError``,
+    or ``ValueError`` naming the file for anything else: not a checkpoint, a damaged one
+    (:func:`verify_checkpoint`), a checkpoint of another kind, missing or inconsistent entries,
+    networks beyond ``allocator.sac.MAX_PARAMETERS`` (refused before anything is allocated) or
+    a replay buffer no memory holds.
+    """
+    path = Path(path)
+    saved, kind, slim, feature_config, train_cfg = _saved_agent(path)
+    if not slim:
+        _require(saved, _FULL_AGENT_KEYS, path, "agent")
+    try:
+        _check_sizes(saved, kind, feature_config)
         config = SACConfig.from_dict(saved["config"])
         agent: SACAgent | SetSACAgent
         if kind == SET_FORMAT:
-            # a maintenance head reads uav_fleet_v1's columns besides the features' rows
-            expect = feature_config.uav_dim + MAINTENANCE_COLUMNS * (
-                saved["maintenance"] is not None
-            )
-            if saved["uav_dim"] != expect:
-                raise ValueError(
-                    f"its agent has {saved['uav_dim']} features per UAV, its features give {expect}"
-                )
             agent = SetSACAgent(
                 saved["uav_dim"], saved["n_max"], config, maintenance=saved["maintenance"]
             )
-        else:
-            obs_dim, act_dim = saved["obs_dim"], saved["act_dim"]
-            if (obs_dim, act_dim) != (feature_config.obs_dim, feature_config.n_uavs):
-                raise ValueError(
-                    f"its agent is for obs_dim={obs_dim}, act_dim={act_dim}, its features give "
-                    f"{feature_config.obs_dim}, {feature_config.n_uavs}"
-                )
-            # SACAgent refuses networks beyond MAX_PARAMETERS before building any
-            agent = SACAgent(obs_dim, act_dim, config)
+        else:  # SACAgent refuses networks beyond MAX_PARAMETERS before building any
+            agent = SACAgent(saved["obs_dim"], saved["act_dim"], config)
         if slim:
             agent.actor.load_state_dict(saved["actor"])
             agent.scaling = Scaling.from_state_dict(saved["scaling"])

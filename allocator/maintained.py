@@ -22,6 +22,7 @@ import numpy as np
 from allocator.env import AllocatorStep, slot_counts
 from allocator.features import FeatureConfig, maintenance_rows, prognostic_features, uav_features
 from allocator.set_sac import SetSACAgent
+from allocator.shipped import ShippedActor
 from baselines.availability import (
     AvailabilityObservation,
     ComposedPolicy,
@@ -367,8 +368,8 @@ class MaintenanceHeadPolicy(FleetPolicy):
     privileged = False
 
     def __init__(
-        self, agent: SetSACAgent, features: FeatureConfig, deterministic: bool = True,
-        rule: str | None = None,
+        self, agent: SetSACAgent | ShippedActor, features: FeatureConfig,
+        deterministic: bool = True, rule: str | None = None,
     ) -> None:  # fmt: skip
         if agent.maintenance is None:
             raise ValueError(

@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -43,6 +44,11 @@ from uav_fleet_env.core import DegradationParams
 from uav_fleet_env.core.maintenance import MaintainedFleets
 from uav_fleet_env.observation import FleetObservation, fleet_state
 
+Acting = Any
+"""What flies: a :class:`SACAgent` or :class:`SetSACAgent` (training), or a
+:class:`ShippedActor` (loaded): each has a ``kind`` ("mlp": ``obs_dim``, ``act_dim``; "set":
+``uav_dim``, ``maintenance``), a ``scaling`` and ``act(obs, deterministic)``."""
+
 
 class AllocatorPolicy(Policy):
     """Allocations from a trained agent for a batch of fleets (deterministic by default).
@@ -57,13 +63,13 @@ class AllocatorPolicy(Policy):
     privileged = False
 
     def __init__(
-        self, agent: SACAgent | SetSACAgent, features: FeatureConfig, deterministic: bool = True,
+        self, agent: Acting, features: FeatureConfig, deterministic: bool = True,
         scenario: str | None = None,
     ):  # fmt: skip
         self.scenario = scenario
-        self.any_size = isinstance(agent, SetSACAgent)
-        self.maintenance = isinstance(agent, SetSACAgent) and agent.maintenance is not None
-        if isinstance(agent, SetSACAgent):
+        self.any_size = agent.kind == "set"
+        self.maintenance = agent.kind == "set" and agent.maintenance is not None
+        if agent.kind == "set":
             expect = features.uav_dim + MAINTENANCE_COLUMNS * self.maintenance
             if agent.uav_dim != expect:
                 raise ValueError(
@@ -88,7 +94,7 @@ class AllocatorPolicy(Policy):
     @classmethod
     def from_checkpoint(cls, path: str | os.PathLike, n_uavs: int | None = None) -> AllocatorPolicy:
         from allocator import pretrained
-        from allocator.checkpoint import load_policy
+        from allocator.checkpoint import load_actor
 
         stem = Path(path).name.removesuffix(pretrained.SUFFIX)
         if not Path(path).exists() and stem in pretrained.available():
@@ -96,11 +102,11 @@ class AllocatorPolicy(Policy):
                 f"checkpoint not found: {path}; {stem!r} is a pretrained allocator: load it by "
                 f"name with from_pretrained({stem!r}), from any directory"
             )
-        agent, features, train_cfg = load_policy(path)
+        agent, features, train_cfg = load_actor(path)
         v1 = isinstance(train_cfg, dict) and train_cfg.get("env") == "uav_fleet_v1"
         scenario = train_cfg.get("scenario") if v1 else None
         if n_uavs is not None and n_uavs != features.n_uavs:
-            if not isinstance(agent, SetSACAgent):
+            if agent.kind != "set":
                 raise ValueError(
                     f"checkpoint {path} is a fixed-size (arch mlp) allocator for a fleet of "
                     f"{features.n_uavs} UAVs, not {n_uavs}; only an arch 'set' allocator "
@@ -139,7 +145,7 @@ class AllocatorPolicy(Policy):
     def set_rows(self, remaining: np.ndarray, obs: FleetObservation, up: np.ndarray) -> np.ndarray:
         """(B, N, uav_dim) scaled set observations from estimated ``remaining`` distances
         (B, N, C) with only the UAVs ``up`` (B, N) to allocate (v1: the filter is the caller's)."""
-        assert isinstance(self.agent, SetSACAgent), "a set allocator's rows"
+        assert self.agent.kind == "set", "a set allocator's rows"
         extra, prior = prognostic_features(remaining, obs, self.feature_config, up)
         state = fleet_state(obs.health, obs.hover, obs.cruise, obs.mission.max_distance)
         flat = self.agent.scaling.obs(np.concatenate([state, extra.astype(np.float32)], axis=1))
@@ -161,7 +167,7 @@ class AllocatorPolicy(Policy):
             self.features.reset(obs)
             self._fresh = False
         features = self.agent.scaling.obs(self.features.observe(obs))
-        if isinstance(self.agent, SetSACAgent):
+        if self.agent.kind == "set":
             residual = self.feature_config.action == "residual"
             prior = self.features.prior_shares if residual else None
             features = uav_features(features, self.feature_config, prior)

@@ -176,6 +176,15 @@ def parameter_count(obs_dim: int, act_dim: int, config: SACConfig) -> int:
     return actor + 4 * mlp_parameters(obs_dim + act_dim, 1, hidden)
 
 
+def flat_obs(obs: np.ndarray, obs_dim: int, device: torch.device) -> Tensor:
+    """Scaled flat observations ``(B, obs_dim)`` (or 1-D) as a float32 tensor, or the
+    ``ValueError`` that names the shape wanted."""
+    obs_t = torch.as_tensor(np.asarray(obs, np.float32), device=device)
+    if obs_t.shape[-1] != obs_dim or obs_t.ndim not in (1, 2):
+        raise ValueError(f"obs must have shape (B, {obs_dim}), got {tuple(obs_t.shape)}")
+    return obs_t
+
+
 def check_network_size(obs_dim: int, act_dim: int, config: SACConfig) -> None:
     """Raise ``ValueError`` if the agent's networks would exceed ``MAX_PARAMETERS``."""
     for name, value in (("obs_dim", obs_dim), ("act_dim", act_dim)):
@@ -209,6 +218,8 @@ class SACAgent:
         scaling: the ``Scaling`` the trainer applied; saved in checkpoints.
         n_updates: gradient updates done.
     """
+
+    kind = "mlp"
 
     def __init__(
         self,
@@ -270,9 +281,7 @@ class SACAgent:
         ones are the family's evaluation action (Dirichlet: the mean). float32, rows on the
         simplex up to float32 rounding.
         """
-        obs_t = torch.as_tensor(np.asarray(obs, np.float32), device=self.device)
-        if obs_t.shape[-1] != self.obs_dim or obs_t.ndim not in (1, 2):
-            raise ValueError(f"obs must have shape (B, {self.obs_dim}), got {tuple(obs_t.shape)}")
+        obs_t = flat_obs(obs, self.obs_dim, self.device)
         with torch.inference_mode():
             dist = self.actor(obs_t)
             action = dist.deterministic if deterministic else dist.rsample(self.generator)

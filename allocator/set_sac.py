@@ -106,6 +106,29 @@ def split(obs: Tensor) -> tuple[Tensor, Tensor]:
     return obs[..., :-1], obs[..., -1] > 0.5
 
 
+def set_obs(obs: np.ndarray, uav_dim: int, device: torch.device) -> Tensor:
+    """Scaled set observations ``(B, N, uav_dim)`` as a float32 tensor, or the ``ValueError``
+    that names the shape wanted (or the NaN)."""
+    obs_t = torch.as_tensor(np.asarray(obs, np.float32), device=device)
+    if obs_t.ndim != 3 or obs_t.shape[-1] != uav_dim:
+        raise ValueError(
+            f"set observations must have shape (B, N, {uav_dim}) (one row per UAV, "
+            f"the last entry its up flag), got {tuple(obs_t.shape)}"
+        )
+    if not torch.isfinite(obs_t).all():
+        raise ValueError("set observations contain NaN or inf")
+    return obs_t
+
+
+def evaluation_action(actor: SetActor, features: Tensor, mask: Tensor, hybrid: bool) -> Tensor:
+    """The deterministic action of a set actor: the shares' mean (the Dirichlet's), then with
+    a maintenance head the requests whose probability is above 1/2."""
+    if not hybrid:
+        return actor(features, mask).mean
+    dist, requests = actor.with_requests(features, mask)
+    return torch.cat([dist.mean, requests.mode], dim=1)
+
+
 def set_parameter_count(
     feature_dim: int, hidden_sizes: Sequence[int], policy: str, requests: bool
 ) -> int:
@@ -136,6 +159,8 @@ class SetSACAgent:
             (``{"target_entropy": nats per UAV up}``, module docstring): actions are then
             ``(B, 2 N)``, the shares and the requests.
     """
+
+    kind = "set"
 
     def __init__(
         self, uav_dim: int, n_max: int, config: SACConfig | None = None, seed: int | None = None,
@@ -234,15 +259,7 @@ class SetSACAgent:
         return self.log_alpha.detach().exp()
 
     def _obs(self, obs: np.ndarray) -> Tensor:
-        obs_t = torch.as_tensor(np.asarray(obs, np.float32), device=self.device)
-        if obs_t.ndim != 3 or obs_t.shape[-1] != self.uav_dim:
-            raise ValueError(
-                f"set observations must have shape (B, N, {self.uav_dim}) (one row per UAV, "
-                f"the last entry its up flag), got {tuple(obs_t.shape)}"
-            )
-        if not torch.isfinite(obs_t).all():
-            raise ValueError("set observations contain NaN or inf")
-        return obs_t
+        return set_obs(obs, self.uav_dim, self.device)
 
     def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
         """(B, N) shares for ``(B, N, uav_dim)`` observations: 0 for UAVs that are down, the
@@ -250,13 +267,14 @@ class SetSACAgent:
         ``(B, 2 N)``: the shares, then the 0/1 requests (deterministic: probability > 1/2)."""
         features, mask = split(self._obs(obs))
         with torch.inference_mode():
+            if deterministic:
+                hybrid = self.maintenance is not None
+                return evaluation_action(self.actor, features, mask, hybrid).cpu().numpy()
             if self.maintenance is None:
-                dist = self.actor(features, mask)
-                action = dist.mean if deterministic else self._rsample(dist)[0]
-                return action.cpu().numpy()
+                return self._rsample(self.actor(features, mask))[0].cpu().numpy()
             dist, requests = self.actor.with_requests(features, mask)
-            shares = dist.mean if deterministic else self._rsample(dist)[0]
-            asks = requests.mode if deterministic else requests.sample(self._uniform(mask))
+            shares = self._rsample(dist)[0]
+            asks = requests.sample(self._uniform(mask))
         return torch.cat([shares, asks], dim=1).cpu().numpy()
 
     def _uniform(self, like: Tensor) -> Tensor:

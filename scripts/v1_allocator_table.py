@@ -35,11 +35,10 @@ if __package__ in (None, ""):
 import numpy as np
 
 import uav_fleet_env
-from allocator.checkpoint import load_policy
+from allocator.checkpoint import load_actor
 from allocator.maintained import MaintenanceHeadPolicy
 from allocator.policy import AllocatorPolicy, SetFleetPolicy
 from allocator.sac import set_torch_threads
-from allocator.set_sac import SetSACAgent
 from baselines.harness import evaluate_availability, paired
 from baselines.registry import make_fleet_policy
 from baselines.results_io import output_problem, write_file
@@ -72,8 +71,8 @@ def evaluate_size(runs: Path, n: int, episodes: int, seed: int, planner: bool) -
     paths = checkpoints(runs)
     policies: dict[str, Any] = {}
     for i, path in enumerate(paths):
-        agent, features, _ = load_policy(path)
-        if not isinstance(agent, SetSACAgent) or agent.maintenance is None:
+        agent, features, _ = load_actor(path)
+        if agent.kind != "set" or agent.maintenance is None:
             raise ValueError(f"{path} has no maintenance head: not a uav_fleet_v1 run")
         policies[f"learned{i}"] = MaintenanceHeadPolicy(agent, features.for_fleet(n))
         # an ablation: its shares with the rule's visits, to tell which part loses

@@ -55,7 +55,7 @@ if [ -n "$ONLY" ] && ! printf '%s\n' "${ENVS[@]}" | grep -q "^$ONLY|"; then
   exit 2
 fi
 
-TESTS=(tests/test_integrations.py tests/test_wrappers.py tests/test_vector_env.py tests/test_marl_benchmark.py
+TESTS=(tests/test_integrations.py tests/test_wrappers.py tests/test_vector_env.py tests/test_native_sb3_v1.py tests/test_marl_benchmark.py
        uav_fleet_env/wrappers uav_fleet_env/batched)
 # BenchMARL's own test, and TorchRL's tests on the torchrl BenchMARL pins (test_marl_benchmark's
 # mappo_torchrl needs torchrl 0.13: not here)

@@ -156,7 +156,9 @@ def vector_rate(
 
 def sb3_rate(venv, num_fleets: int, steps: int) -> float:
     """Fleet-missions/s of an SB3 VecEnv with one slot per UAV (its num_envs)."""
-    actions = np.ones((venv.num_envs, 1), np.float32)
+    width = venv.action_space.shape[0]  # v0: a share weight; v1: [share, request]
+    actions = np.ones((venv.num_envs, width), np.float32)
+    actions[:, 1:] = 0.0  # v1: no maintenance requests
     venv.seed(0)
     venv.reset()
     for _ in range(4):
@@ -297,6 +299,19 @@ def batched_rows(repeats: int) -> list[tuple[str, str, float, str, float, str]]:
         ),
         lambda: sb3_rate(make_native_sb3_vec_env(num_envs=fleets, n_uavs=n), fleets, 250),
     )
+    v1 = uav_fleet_v1.parallel_env(n_uavs=n, scenario="maintenance", agent_death="mask")
+    route1, native1 = interleaved(
+        repeats,
+        lambda: sb3_rate(make_sb3_vec_env(v1, num_vec_envs=fleets), fleets, 25),
+        lambda: sb3_rate(
+            make_native_sb3_vec_env(num_envs=fleets, n_uavs=n, env="uav_fleet_v1"), fleets, 250
+        ),
+    )
+    rows.append(
+        (f"v1 SuperSuit SB3 route, {fleets} x {n}", "fleet-missions/s", route1, "", 1.0, "")
+    )
+    rows.append((f"v1 native SB3 vec env, {fleets} x {n}", "fleet-missions/s", native1,
+                 "SuperSuit route", native1 / route1, ""))  # fmt: skip
     rows.append((f"SuperSuit SB3 route, {fleets} x {n}", "fleet-missions/s", route, "", 1.0, ""))
     ok = native / route >= SB3_TARGET
     rows.append(

@@ -16,9 +16,10 @@ both.
 Rewards are the mission distance (~100 per mission): ``VecNormalize`` scales them for PPO.
 
 ``--env v1`` trains on ``uav_fleet_v1`` (failures, repairs, preventive maintenance; ``--max-cycles``
-is its ``max_cycles``) through the SuperSuit route (the native batched vec env is v0's). Each slot's
-action is ``[share weight, maintenance request > 0.5]``. ``--agent-death mask``: every UAV keeps
-its slot (a down UAV observes it is down; its action is ignored), slots are done at the horizon.
+is its ``max_cycles``) through the SuperSuit route, or natively with ``--agent-death mask``. Each
+slot's action is ``[share weight, maintenance request > 0.5]``. ``--agent-death mask``: every UAV
+keeps its slot (a down UAV observes it is down; its action is ignored), slots are done at the
+horizon.
 ``--agent-death remove``: ``black_death_v0`` makes the slot of a UAV that goes down done
 (``TimeLimit.truncated``: it comes back, so SB3 bootstraps), then a placeholder until the UAV is
 back (``info["black_death"]``: SB3 learns from those transitions too, with reward 0).
@@ -51,7 +52,10 @@ def make_venv(
 ):
     if backend == "native":
         # SB3 clips PPO's Gaussian actions to the Box itself; the env reads them as share weights
-        raw = make_native_sb3_vec_env(num_envs=num_vec_envs, n_uavs=n_uavs, max_cycles=max_cycles)
+        raw = make_native_sb3_vec_env(
+            num_envs=num_vec_envs, n_uavs=n_uavs, max_cycles=max_cycles,
+            env=f"uav_fleet_{version}",
+        )  # fmt: skip
     else:
         if version == "v1":
             env = uav_fleet_v1.parallel_env(
@@ -97,7 +101,7 @@ def main(argv: list[str] | None = None) -> dict:
         "--backend",
         choices=("native", "supersuit"),
         default=None,
-        help="default: native for v0, supersuit for v1 (the only one there)",
+        help="default: native for v0, supersuit for v1 (native there: --agent-death mask)",
     )
     p.add_argument("--n-steps", type=int, default=64, help="PPO rollout length per slot")
     p.add_argument("--env", choices=("v0", "v1"), default="v0", help="uav_fleet_v0 or _v1")
@@ -106,8 +110,9 @@ def main(argv: list[str] | None = None) -> dict:
     args = p.parse_args(argv)
     if args.backend is None:
         args.backend = "supersuit" if args.env == "v1" else "native"
-    if args.env == "v1" and args.backend == "native":
-        p.error("--env v1 runs on --backend supersuit (the native batched vec env is v0's)")
+    if args.env == "v1" and args.backend == "native" and args.agent_death != "mask":
+        p.error("--env v1 --backend native runs --agent-death mask (every UAV keeps its slot); "
+                "'remove' runs on --backend supersuit (black_death_v0)")  # fmt: skip
     torch.set_num_threads(1)
 
     venv = make_venv(

@@ -263,8 +263,13 @@ def test_sb3_ppo_v1_example(agent_death):
         assert out["ep_len_mean"] == 20  # a slot's episode is the team's: horizon missions
     else:
         assert out["ep_len_mean"] < 20  # a slot's episode ends when its UAV goes down
-    with pytest.raises(SystemExit):  # the native batched vec env is v0's
-        ppo.main(["--backend", "native", *V1_ARGS])
+    if agent_death == "remove":  # the native batch keeps every UAV's slot: "mask" only
+        with pytest.raises(SystemExit):
+            ppo.main(["--backend", "native", "--agent-death", "remove", *V1_ARGS])
+    else:
+        native = ppo.main(["--backend", "native", "--steps", "512", "--n-steps", "32",
+                           "--agent-death", "mask", *V1_ARGS])  # fmt: skip
+        assert native["num_slots"] == 6 and native["ep_len_mean"] == 20
 
 
 def test_sb3_sac_allocation_example():

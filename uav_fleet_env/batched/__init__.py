@@ -7,12 +7,14 @@ or :class:`~uav_fleet_env.core.MaintainedFleets`).
   ``VectorEnv`` (``gym.make_vec("uav_fleet/MaintainedFleetAllocation-v0", num_envs=B)``).
 - :class:`UAVFleetAgentBatch`: B fleets x N UAV agents as ``N * B`` slots of one shared policy,
   without any RL library; :func:`uav_fleet_env.wrappers.make_native_sb3_vec_env` is its SB3
-  ``VecEnv``.
+  ``VecEnv``. :class:`MaintainedFleetAgentBatch`: the same of ``uav_fleet_v1`` fleets
+  (``agent_death="mask"``; ``make_native_sb3_vec_env(env="uav_fleet_v1")``), both on
+  :class:`FleetAgentBatch` (``agents``).
 - :class:`FleetBatchVectorEnv` (``vector_base``): the autoreset bookkeeping both vector envs share,
   with ``AutoresetMode``; :class:`SlotEpisodes` (``fleets``): the slots' seeding both batches share.
 """
 
-from .agents import UAVFleetAgentBatch
+from .agents import FleetAgentBatch, MaintainedFleetAgentBatch, UAVFleetAgentBatch
 from .allocation_vector import UAVFleetAllocationVectorEnv, make_allocation_vec_env
 from .fleets import FleetBatch, SlotEpisodes
 from .maintained_vector import (
@@ -30,8 +32,10 @@ from .vector_base import (
 __all__ = [
     "VECTOR_RENDER_MODES",
     "AutoresetMode",
+    "FleetAgentBatch",
     "FleetBatch",
     "FleetBatchVectorEnv",
+    "MaintainedFleetAgentBatch",
     "MaintainedFleetAllocationVectorEnv",
     "MaintainedFleetBatch",
     "SlotEpisodes",

@@ -9,7 +9,8 @@
   (needs stable-baselines3, imported on first use).
 - :func:`make_native_sb3_vec_env` / ``NativeSB3VecEnv``: the same SB3 slots without SuperSuit, B
   fleets stepped by one core call (:class:`uav_fleet_env.batched.UAVFleetAgentBatch`; SB3 imported
-  on first use).
+  on first use); ``env="uav_fleet_v1"``: of ``uav_fleet_v1`` fleets, ``agent_death="mask"``
+  (:class:`uav_fleet_env.batched.MaintainedFleetAgentBatch`).
 
 See ``docs/integrations.md`` for the recipe per library.
 """

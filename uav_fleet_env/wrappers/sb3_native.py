@@ -13,11 +13,19 @@ one difference in the infos of a done slot, is that of
 (SuperSuit's ``agent_indicator_v0``, ...) are not supported: the native path rebuilds the fleets
 from the bare env's configuration.
 
+``env="uav_fleet_v1"`` makes the same ``VecEnv`` of ``uav_fleet_v1`` fleets, the drop-in for
+``make_sb3_vec_env(uav_fleet_v1.parallel_env(..., agent_death="mask"), num_vec_envs=B)``: every
+UAV a slot that acts every step (a down UAV's action ignored), the per-agent observations, the
+team reward, all slots of a fleet done together, each fleet restarting at the end of its own
+episode (:class:`~uav_fleet_env.batched.MaintainedFleetAgentBatch`). A bare
+``uav_fleet_v1.parallel_env(...)`` (``agent_death="mask"``) as ``par_env`` is copied too.
+
 Stable-Baselines3 is imported on first use, so this module imports without it. Usage::
 
     venv = VecMonitor(make_native_sb3_vec_env(num_envs=32, n_uavs=4))
     venv = VecMonitor(make_native_sb3_vec_env(uav_fleet_v0.parallel_env(n_uavs=4), 32))  # same
     PPO("MlpPolicy", venv, seed=0).learn(10_000)
+    v1 = make_native_sb3_vec_env(num_envs=32, n_uavs=4, env="uav_fleet_v1", scenario="attrition")
 
 >>> import pytest
 >>> _ = pytest.importorskip("stable_baselines3")
@@ -31,22 +39,34 @@ Stable-Baselines3 is imported on first use, so this module imports without it. U
 ...     obs, rewards, dones, infos = venv.step(np.ones((6, 1), np.float32))
 >>> obs.shape, dones.all(), infos[5]["TimeLimit.truncated"]
 ((6, 12), np.True_, True)
+>>> v1 = make_native_sb3_vec_env(num_envs=2, n_uavs=3, env="uav_fleet_v1", max_cycles=2)
+>>> obs = v1.reset()  # fleet j: uav_fleet_v1.parallel_env(n_uavs=3).reset(seed=... + j)
+>>> obs.shape, v1.action_space.shape
+((6, 17), (2,))
 """
 
 from __future__ import annotations
 
+import difflib
 import functools
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from ..batched import UAVFleetAgentBatch
+from ..batched import FleetAgentBatch, MaintainedFleetAgentBatch, UAVFleetAgentBatch
 from ..batched.fleets import check_num_envs
 from ..checks import check_kwargs
+from ..maintained_env import MaintainedFleetParallelEnv
 from ..uav_fleet import UAVFleetParallelEnv
 
-__all__ = ["make_native_sb3_vec_env"]  # and NativeSB3VecEnv, built on first access
+__all__ = ["NATIVE_ENVS", "make_native_sb3_vec_env"]  # and NativeSB3VecEnv, built on first access
+
+NATIVE_ENVS: dict[str, tuple[Any, Any]] = {
+    "uav_fleet_v0": (UAVFleetAgentBatch, UAVFleetParallelEnv),
+    "uav_fleet_v1": (MaintainedFleetAgentBatch, MaintainedFleetParallelEnv),
+}
+"""The envs of ``make_native_sb3_vec_env(env=...)``: (agent batch, ParallelEnv it batches)."""
 
 
 def __getattr__(name: str):
@@ -66,11 +86,15 @@ def _native_class() -> type:
         ) from e
 
     class NativeSB3VecEnv(VecEnv):
-        """An SB3 ``VecEnv`` over a :class:`~uav_fleet_env.batched.UAVFleetAgentBatch`."""
+        """An SB3 ``VecEnv`` over an agent batch (:class:`~uav_fleet_env.batched.UAVFleetAgentBatch`
+        or :class:`~uav_fleet_env.batched.MaintainedFleetAgentBatch`)."""
 
-        def __init__(self, batch: UAVFleetAgentBatch):
-            if not isinstance(batch, UAVFleetAgentBatch):
-                raise TypeError(f"expected a UAVFleetAgentBatch, got {type(batch).__name__}")
+        def __init__(self, batch: FleetAgentBatch):
+            if not isinstance(batch, FleetAgentBatch):
+                raise TypeError(
+                    "expected a UAVFleetAgentBatch or a MaintainedFleetAgentBatch, got "
+                    f"{type(batch).__name__}"
+                )
             self.batch = batch
             super().__init__(batch.num_envs, batch.observation_space, batch.action_space)
             self._actions: np.ndarray | None = None
@@ -137,18 +161,35 @@ def _native_class() -> type:
     return NativeSB3VecEnv
 
 
+def _env_name(env: Any) -> str:
+    """``env`` (a name of :data:`NATIVE_ENVS`, or the module ``uav_fleet_v0`` / ``uav_fleet_v1``)
+    as its name."""
+    name = getattr(env, "__name__", env) if not isinstance(env, str) else env
+    if isinstance(name, str):
+        name = name.rpartition(".")[2]
+        if name in NATIVE_ENVS:
+            return name
+    hint = difflib.get_close_matches(str(name), list(NATIVE_ENVS), n=1)
+    extra = f"; did you mean {hint[0]!r}?" if hint else ""
+    raise ValueError(f"env={env!r:.80} is not one of {sorted(NATIVE_ENVS)}{extra}")
+
+
 def make_native_sb3_vec_env(
     par_env: Any = None,
     num_vec_envs: int | None = None,
     *,
     num_envs: int | None = None,
+    env: Any = None,
     **env_kwargs: Any,
 ):
     """``num_envs`` fleets (``num_vec_envs``, as in ``make_sb3_vec_env``, is the same) of
-    ``uav_fleet_v0`` as one SB3 ``VecEnv`` with ``num_envs * n_uavs`` slots (see module doc).
+    ``env`` (``"uav_fleet_v0"``, the default, or ``"uav_fleet_v1"``; the modules are accepted
+    too) as one SB3 ``VecEnv`` with ``num_envs * n_uavs`` slots (see module doc).
 
-    The fleets are configured by ``env_kwargs`` (those of ``uav_fleet_v0.parallel_env``), or
-    copied from ``par_env``, a bare ``uav_fleet_v0.parallel_env(...)``.
+    The fleets are configured by ``env_kwargs`` (those of ``env``'s ``parallel_env``; unknown
+    ones are a ``TypeError`` with a did-you-mean hint), or copied from ``par_env``, a bare
+    ``uav_fleet_v0.parallel_env(...)`` or ``uav_fleet_v1.parallel_env(...)`` (whose version
+    ``env``, if given, must name).
     """
     if num_vec_envs is not None and num_envs is not None:
         raise TypeError("give num_envs or num_vec_envs (the same thing: the number of fleets)")
@@ -156,9 +197,11 @@ def make_native_sb3_vec_env(
         fleets = check_num_envs(num_vec_envs, "num_vec_envs")
     else:
         fleets = check_num_envs(1 if num_envs is None else num_envs, "num_envs")
+    name = None if env is None else _env_name(env)
     if par_env is None:
-        check_kwargs(UAVFleetParallelEnv.__init__, env_kwargs)
-        batch = UAVFleetAgentBatch(fleets, **env_kwargs)
+        batch_cls, par_cls = NATIVE_ENVS[name or "uav_fleet_v0"]
+        check_kwargs(par_cls.__init__, env_kwargs)
+        batch: FleetAgentBatch = batch_cls(fleets, **env_kwargs)
     else:
         if isinstance(par_env, int | np.integer) and not isinstance(par_env, bool):
             raise TypeError(
@@ -170,5 +213,9 @@ def make_native_sb3_vec_env(
                 f"got both a ParallelEnv and env keyword arguments {sorted(env_kwargs)}; the "
                 "fleets copy the env's configuration, so configure the env instead"
             )
-        batch = UAVFleetAgentBatch.from_parallel_env(par_env, fleets)
+        version = getattr(type(par_env), "metadata", {}).get("name")
+        if name is not None and version in NATIVE_ENVS and version != name:
+            raise ValueError(f"env={name!r} but the ParallelEnv given is {version}'s")
+        batch_cls = NATIVE_ENVS[version if version in NATIVE_ENVS else name or "uav_fleet_v0"][0]
+        batch = batch_cls.from_parallel_env(par_env, fleets)
     return _native_class()(batch)

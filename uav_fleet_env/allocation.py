@@ -23,6 +23,7 @@ turns into exactly that softmax: the v1 core's masked normalisation needs nothin
 from __future__ import annotations
 
 import difflib
+import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -294,3 +295,25 @@ def water_fill(shares: Any, cap: Any) -> np.ndarray:
     out = s.copy()
     out[binds] = np.where(capped, cr, fill)
     return out
+
+
+def pair_error(agent: str, w: float, m: float, encoding: str = "weight") -> str | None:
+    """The message for the first bad entry of one ``uav_fleet_v1`` agent's action (its share
+    action ``w``, then its request ``m``), or None: a weight must be finite and >= 0, a logit
+    finite, a request not NaN. Every v1 view raises it (a ``ValueError``), word for word."""
+    if encoding != "weight":
+        if not math.isfinite(w):
+            return (
+                f"step(): invalid share logit for {agent}: {w!r} is "
+                f"{'NaN' if math.isnan(w) else 'inf'}; with action_encoding='logit' the share "
+                "logit must be finite (values beyond the Box's bounds are clipped to them)"
+            )
+    elif not (math.isfinite(w) and w >= 0):
+        what = "NaN" if math.isnan(w) else ("inf" if math.isinf(w) else "negative")
+        return (
+            f"step(): invalid share weight for {agent}: {w!r} is {what}; weights must be finite "
+            "and >= 0"
+        )
+    if math.isnan(m):
+        return f"step(): maintenance request of {agent} is NaN; expected a number (> 0.5: request)"
+    return None

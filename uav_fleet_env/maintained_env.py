@@ -5,7 +5,6 @@ Its specification is the docstring of :mod:`uav_fleet_env.uav_fleet_v1`.
 
 from __future__ import annotations
 
-import math
 import numbers
 from collections.abc import Mapping
 from typing import Any
@@ -13,7 +12,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from .allocation import check_action_encoding, logits_to_weights, share_bounds
+from .allocation import check_action_encoding, logits_to_weights, pair_error, share_bounds
 from .checks import RENDER_MODES, check_bool, check_render_mode
 from .core import DegradationParams, MissionParams
 from .core.maintenance import (
@@ -91,23 +90,9 @@ def action_pair(agent: str, value: Any, encoding: str = "weight") -> tuple[float
                 "weight, maintenance request]: shape (2,) or any other shape of size 2"
             )
         w, m = (float(x) for x in v.reshape(-1).tolist())
-    if encoding != "weight":
-        if not math.isfinite(w):
-            raise ValueError(
-                f"step(): invalid share logit for {agent}: {w!r} is "
-                f"{'NaN' if math.isnan(w) else 'inf'}; with action_encoding='logit' the share "
-                "logit must be finite (values beyond the Box's bounds are clipped to them)"
-            )
-    elif not (math.isfinite(w) and w >= 0):
-        what = "NaN" if math.isnan(w) else ("inf" if math.isinf(w) else "negative")
-        raise ValueError(
-            f"step(): invalid share weight for {agent}: {w!r} is {what}; weights must be finite "
-            "and >= 0"
-        )
-    if math.isnan(m):
-        raise ValueError(
-            f"step(): maintenance request of {agent} is NaN; expected a number (> 0.5: request)"
-        )
+    error = pair_error(agent, w, m, encoding)
+    if error is not None:
+        raise ValueError(error)
     return w, m > 0.5
 
 
@@ -120,6 +105,29 @@ class MaintainedFleetParallelEnv(FleetAgents):
         "is_parallelizable": True,
         "render_fps": 4,
     }
+
+    def batch_config(self) -> dict[str, Any]:
+        """The keyword arguments of this env's configuration, as the batched core takes them
+        (``MaintainedFleetAgentBatch.from_parallel_env``)."""
+        p, sim = self.params, self.sim
+        return dict(
+            n_uavs=self.n_uavs,
+            scenario=self.scenario,
+            max_cycles=p.max_cycles,
+            repair_time=p.repair_time,
+            repair_cost=p.repair_cost,
+            maintenance_time=p.maintenance_time,
+            maintenance_cost=p.maintenance_cost,
+            hangar_slots=p.hangar_slots,
+            uav_range=p.uav_range,
+            observe_fleet=self.observe_fleet,
+            n_hover_motors=sim.layout.n_hover_motors,
+            degradation=sim.degradation,
+            mission=sim.mission_params,
+            agent_death=self.agent_death,
+            render_mode=self.render_mode,
+            action_encoding=self.action_encoding,
+        )
 
     def __init__(
         self,

@@ -101,7 +101,6 @@ the rule above, with the v1 ParallelEnv.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import gymnasium
@@ -111,6 +110,7 @@ from ..allocation import (
     batch_to_allocation,
     check_action_encoding,
     logits_to_weights,
+    pair_error,
     real_weights,
     share_bounds,
 )
@@ -392,29 +392,6 @@ class UAVFleetAgentBatch(FleetAgentBatch):
 
 
 # -- uav_fleet_v1 -------------------------------------------------------------------------------
-def _v1_config(par_env: Any) -> dict[str, Any]:
-    """The keyword arguments of a bare ``uav_fleet_v1.parallel_env``'s configuration."""
-    p, sim = par_env.params, par_env.sim
-    return dict(
-        n_uavs=par_env.n_uavs,
-        scenario=par_env.scenario,
-        max_cycles=p.max_cycles,
-        repair_time=p.repair_time,
-        repair_cost=p.repair_cost,
-        maintenance_time=p.maintenance_time,
-        maintenance_cost=p.maintenance_cost,
-        hangar_slots=p.hangar_slots,
-        uav_range=p.uav_range,
-        observe_fleet=par_env.observe_fleet,
-        n_hover_motors=sim.layout.n_hover_motors,
-        degradation=sim.degradation,
-        mission=sim.mission_params,
-        agent_death=par_env.agent_death,
-        render_mode=par_env.render_mode,
-        action_encoding=par_env.action_encoding,
-    )
-
-
 _STATUS_WORDS = {UP: "up", REPAIR: "repair", MAINTENANCE: "maint", QUEUED: "queued", LOST: "lost"}
 
 
@@ -491,14 +468,14 @@ class MaintainedFleetAgentBatch(FleetAgentBatch):
         # the class is asked, not the instance: wrappers forward attribute reads (see v0's)
         cls_ = type(par_env)
         name = getattr(cls_, "metadata", {}).get("name")
-        if cls_.__name__ != "MaintainedFleetParallelEnv" or name != "uav_fleet_v1":
+        batch_config = getattr(cls_, "batch_config", None)
+        if batch_config is None or name != "uav_fleet_v1":
             raise TypeError(
                 "the native batch copies the configuration of a bare uav_fleet_v1.parallel_env(...)"
                 f"; got {cls_.__name__}. Wrappers are not applied by the native path: build the "
                 "vector env with uav_fleet_env.wrappers.make_sb3_vec_env / make_vec_env for a "
                 "wrapped env"
             )
-        batch_config = getattr(cls_, "batch_config", _v1_config)
         return cls(num_fleets, **batch_config(par_env))
 
     # -- actions -----------------------------------------------------------------------------
@@ -518,28 +495,11 @@ class MaintainedFleetAgentBatch(FleetAgentBatch):
         ok &= ~np.isnan(m)
         if np.count_nonzero(ok) != s:
             k = int(np.flatnonzero(~ok)[0])
-            error = self._pair_error(f"uav_{k % n}", float(w[k]), float(m[k]))
+            error = pair_error(f"uav_{k % n}", float(w[k]), float(m[k]), self.action_encoding)
             raise ValueError(f"{self._slot_name(k // n, k % n)}: {error}")
         weights = w if self.action_encoding == "weight" else logits_to_weights(w)
         b = self.num_fleets
         return weights.reshape(b, n), (m > 0.5).reshape(b, n)
-
-    def _pair_error(self, agent: str, w: float, m: float) -> str:
-        """The ParallelEnv's message (``action_pair``) for one agent's bad action."""
-        if self.action_encoding != "weight":
-            if not math.isfinite(w):
-                return (
-                    f"step(): invalid share logit for {agent}: {w!r} is "
-                    f"{'NaN' if math.isnan(w) else 'inf'}; with action_encoding='logit' the share "
-                    "logit must be finite (values beyond the Box's bounds are clipped to them)"
-                )
-        elif not (math.isfinite(w) and w >= 0):
-            what = "NaN" if math.isnan(w) else ("inf" if math.isinf(w) else "negative")
-            return (
-                f"step(): invalid share weight for {agent}: {w!r} is {what}; weights must be "
-                "finite and >= 0"
-            )
-        return f"step(): maintenance request of {agent} is NaN; expected a number (> 0.5: request)"
 
     # -- observations and infos --------------------------------------------------------------
     def _obs(self, fleets: np.ndarray | None = None) -> np.ndarray:

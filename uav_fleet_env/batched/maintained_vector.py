@@ -88,7 +88,6 @@ the single env's ``n_uavs``, ``max_cycles``, ``scenario``, ``params``, ``action_
 
 from __future__ import annotations
 
-import math
 from enum import Enum
 from typing import Any
 
@@ -96,7 +95,13 @@ import gymnasium
 import numpy as np
 from gymnasium.vector.utils import batch_space
 
-from ..allocation import check_action_encoding, logits_to_weights, real_weights, share_bounds
+from ..allocation import (
+    check_action_encoding,
+    logits_to_weights,
+    pair_error,
+    real_weights,
+    share_bounds,
+)
 from ..checks import check_kwargs
 from ..core import DegradationParams, MaintainedFleets, MaintenanceOutcome, MissionParams
 from ..core.maintenance import (
@@ -309,26 +314,9 @@ class MaintainedFleetAllocationVectorEnv(FleetBatchVectorEnv):
         n = self.n_uavs
         values = row.tolist()
         for i, agent in enumerate(self._agents):
-            w, m = values[i], values[n + i]
-            if self.action_encoding != "weight":
-                if not math.isfinite(w):
-                    return (
-                        f"step(): invalid share logit for {agent}: {w!r} is "
-                        f"{'NaN' if math.isnan(w) else 'inf'}; with action_encoding='logit' the "
-                        "share logit must be finite (values beyond the Box's bounds are clipped "
-                        "to them)"
-                    )
-            elif not (math.isfinite(w) and w >= 0):
-                what = "NaN" if math.isnan(w) else ("inf" if math.isinf(w) else "negative")
-                return (
-                    f"step(): invalid share weight for {agent}: {w!r} is {what}; weights must be "
-                    "finite and >= 0"
-                )
-            if math.isnan(m):
-                return (
-                    f"step(): maintenance request of {agent} is NaN; expected a number (> 0.5: "
-                    "request)"
-                )
+            error = pair_error(agent, values[i], values[n + i], self.action_encoding)
+            if error is not None:
+                return error
         return None
 
     # -- observations and infos --------------------------------------------------------------

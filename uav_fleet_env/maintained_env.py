@@ -18,10 +18,6 @@ from .core import DegradationParams, MissionParams
 from .core.maintenance import (
     DEFAULT_SCENARIO,
     FROM_SCENARIO,
-    LOST,
-    MAINTENANCE,
-    QUEUED,
-    REPAIR,
     UP,
     MaintenanceOutcome,
     build_maintained_fleets,
@@ -36,7 +32,7 @@ from .observation import (
     maintained_state,
     maintained_state_dim,
 )
-from .render import ansi_table, rgb_array
+from .render import maintained_frame
 from .uav_fleet import AGENT_BYTES, OBS_ENTRY_BYTES, FleetAgents
 
 AGENT_DEATH_MODES = ("remove", "mask")
@@ -420,31 +416,13 @@ class MaintainedFleetParallelEnv(FleetAgents):
             return None
         if not self._started:
             raise RuntimeError("render() called before reset()")
-        s = self.sim
-        health = s.health[0]
-        slots = "unlimited" if self.params.hangar_slots is None else str(s.hangar_capacity)
-        title = (
-            f"mission {self.num_moves}/{self.max_cycles}: next D={s.mission_distance[0]:.1f}, "
-            f"hangar {s.hangar_occupancy[0]}/{slots}, queued {s.queue_length[0]}"
-        )
-        words = {UP: "up", REPAIR: "repair", MAINTENANCE: "maint", QUEUED: "queued", LOST: "lost"}
-        status = [
-            words[st] + (f" {d}" if st in (REPAIR, MAINTENANCE, QUEUED) else "")
-            for st, d in zip(s.status[0].tolist(), self._down_for.tolist(), strict=True)
-        ]
-        if mode == "rgb_array":
-            # a UAV out of env.agents (agent_death="remove") has no info: it flew no share
-            shares = [self._infos.get(a, {}).get("share", 0.0) for a in self.possible_agents]
-            return rgb_array(health, self.component_names, title, status, shares)
-        lines = ansi_table(health, self.component_names, title).splitlines()
-        lines[1] += "  status"
-        for i, label in enumerate(status):
-            lines[2 + i] += f"  {label}"
-        text = "\n".join(lines) + "\n"
+        # a UAV out of env.agents (agent_death="remove") has no info: it flew no share
+        shares = [self._infos.get(a, {}).get("share", 0.0) for a in self.possible_agents]
+        frame = maintained_frame(self.sim, 0, self.num_moves, self._down_for.tolist(), shares, mode)
         if mode == "human":
-            print(text, end="")
+            print(frame, end="")
             return None
-        return text
+        return frame
 
     def close(self) -> None:
         pass

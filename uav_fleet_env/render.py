@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
+
+from .core.maintenance import LOST, MAINTENANCE, QUEUED, REPAIR, UP
 
 
 def ansi_table(health: np.ndarray, component_names: Sequence[str], mission: str = "") -> str:
@@ -109,3 +112,35 @@ def _status_column(ax, side, status: Sequence[str], shares, n_components: int) -
     side.set_xlim(0, 1)
     side.set_xticks([0.5], ["status" if shares is None else "status, share"], fontsize=6)
     side.tick_params(left=False, labelleft=False)
+
+
+_STATUS_WORDS = {UP: "up", REPAIR: "repair", MAINTENANCE: "maint", QUEUED: "queued", LOST: "lost"}
+
+
+def maintained_frame(
+    sim: Any, j: int, mission: int, down_for: Sequence[int], shares: Sequence[float],
+    mode: str | None,
+    prefix: str = "",
+) -> Any:  # fmt: skip
+    """Fleet ``j`` of a ``MaintainedFleets`` batch as every ``uav_fleet_v1`` view draws it: the
+    health table with each UAV's status (``"ansi"``/``"human"``: text; ``"rgb_array"``: a
+    picture with the shares), titled ``prefix`` + its mission count, next distance, hangar and
+    queue. ``mission``: the missions the view counts (the ParallelEnv's ``num_moves``)."""
+    p = sim.params
+    slots = "unlimited" if p.hangar_slots is None else str(sim.hangar_capacity)
+    title = (
+        f"{prefix}mission {mission}/{p.max_cycles}: next D={sim.mission_distance[j]:.1f}, "
+        f"hangar {int(sim.hangar_occupancy[j])}/{slots}, queued {int(sim.queue_length[j])}"
+    )
+    status = [
+        _STATUS_WORDS[st] + (f" {d}" if st in (REPAIR, MAINTENANCE, QUEUED) else "")
+        for st, d in zip(sim.status[j].tolist(), list(down_for), strict=True)
+    ]
+    health, names = sim.health[j], sim.layout.names
+    if mode == "rgb_array":
+        return rgb_array(health, names, title, status, list(shares))
+    lines = ansi_table(health, names, title).splitlines()
+    lines[1] += "  status"
+    for i, label in enumerate(status):
+        lines[2 + i] += f"  {label}"
+    return "\n".join(lines) + "\n"

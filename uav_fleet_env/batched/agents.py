@@ -119,11 +119,6 @@ from ..core import DegradationParams, MaintainedFleets, MaintenanceOutcome, Miss
 from ..core.maintenance import (
     DEFAULT_SCENARIO,
     FROM_SCENARIO,
-    LOST,
-    MAINTENANCE,
-    QUEUED,
-    REPAIR,
-    UP,
     build_maintained_fleets,
 )
 from ..core.params import check_choice, shown
@@ -136,7 +131,7 @@ from ..observation import (
     maintained_agent_observations,
     maintained_obs_dim,
 )
-from ..render import ansi_table, rgb_array
+from ..render import ansi_table, maintained_frame, rgb_array
 from .fleets import FleetBatch, SlotEpisodes, SlotSeeds, check_num_envs
 from .maintained_vector import MaintainedFleetBatch, batch_bytes_per_fleet
 from .vector_base import AutoresetMode
@@ -392,7 +387,6 @@ class UAVFleetAgentBatch(FleetAgentBatch):
 
 
 # -- uav_fleet_v1 -------------------------------------------------------------------------------
-_STATUS_WORDS = {UP: "up", REPAIR: "repair", MAINTENANCE: "maint", QUEUED: "queued", LOST: "lost"}
 
 
 class MaintainedFleetAgentBatch(FleetAgentBatch):
@@ -660,26 +654,13 @@ class MaintainedFleetAgentBatch(FleetAgentBatch):
         """The ParallelEnv's frame of each fleet, its title after ``fleet j, ``."""
         s = self.sim
         f = availability_features(s)
-        names = s.layout.names
-        slots = "unlimited" if self.params.hangar_slots is None else str(s.hangar_capacity)
         frames: list[Any] = []
         for j in range(self.num_fleets):
-            title = (
-                f"fleet {j}, mission {int(s.missions_elapsed[j])}/{self.max_cycles}: next "
-                f"D={s.mission_distance[j]:.1f}, hangar {f.hangar_occupancy[j]}/{slots}, "
-                f"queued {f.queued_repairs[j]}"
+            shares = [0.0] * self.n_uavs if self._shares is None else self._shares[j].tolist()
+            mission = int(s.missions_elapsed[j])
+            frames.append(
+                maintained_frame(
+                    s, j, mission, f.down_for[j].tolist(), shares, self.render_mode, f"fleet {j}, "
+                )
             )
-            status = [
-                _STATUS_WORDS[st] + (f" {d}" if st in (REPAIR, MAINTENANCE, QUEUED) else "")
-                for st, d in zip(s.status[j].tolist(), f.down_for[j].tolist(), strict=True)
-            ]
-            if self.render_mode == "rgb_array":
-                shares = [0.0] * self.n_uavs if self._shares is None else self._shares[j].tolist()
-                frames.append(rgb_array(s.health[j], names, title, status, shares))
-                continue
-            lines = ansi_table(s.health[j], names, title).splitlines()
-            lines[1] += "  status"
-            for i, label in enumerate(status):
-                lines[2 + i] += f"  {label}"
-            frames.append("\n".join(lines) + "\n")
         return frames

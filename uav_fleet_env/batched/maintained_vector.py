@@ -107,11 +107,6 @@ from ..core import DegradationParams, MaintainedFleets, MaintenanceOutcome, Miss
 from ..core.maintenance import (
     DEFAULT_SCENARIO,
     FROM_SCENARIO,
-    LOST,
-    MAINTENANCE,
-    QUEUED,
-    REPAIR,
-    UP,
     build_maintained_fleets,
 )
 from ..core.params import shown
@@ -122,7 +117,7 @@ from ..observation import (
     maintained_state,
     maintained_state_dim,
 )
-from ..render import ansi_table, rgb_array
+from ..render import maintained_frame
 from .fleets import SlotEpisodes, check_num_envs
 from .vector_base import AutoresetMode, FleetBatchVectorEnv
 
@@ -421,29 +416,13 @@ class MaintainedFleetAllocationVectorEnv(FleetBatchVectorEnv):
         return tuple(self._frame(j, f) for j in range(self.num_envs))
 
     def _frame(self, j: int, f: AvailabilityFeatures) -> Any:
-        # MaintainedFleetParallelEnv.render's frame of slot j (its title, after "slot j, ").
+        # MaintainedFleetParallelEnv.render's frame of slot j (its title after "slot j, ")
         s = self.sim
-        health = s.health[j]
-        names = s.layout.names
-        slots = "unlimited" if self.params.hangar_slots is None else str(s.hangar_capacity)
-        title = (
-            f"slot {j}, mission {int(s.missions_elapsed[j])}/{self.max_cycles}: next "
-            f"D={s.mission_distance[j]:.1f}, hangar {f.hangar_occupancy[j]}/{slots}, "
-            f"queued {f.queued_repairs[j]}"
+        shares = self._info["share"][j].tolist() if self._info else [0.0] * self.n_uavs
+        mission = int(s.missions_elapsed[j])
+        return maintained_frame(
+            s, j, mission, f.down_for[j].tolist(), shares, self.render_mode, f"slot {j}, "
         )
-        words = {UP: "up", REPAIR: "repair", MAINTENANCE: "maint", QUEUED: "queued", LOST: "lost"}
-        status = [
-            words[st] + (f" {d}" if st in (REPAIR, MAINTENANCE, QUEUED) else "")
-            for st, d in zip(s.status[j].tolist(), f.down_for[j].tolist(), strict=True)
-        ]
-        if self.render_mode == "rgb_array":
-            shares = self._info["share"][j].tolist() if self._info else [0.0] * self.n_uavs
-            return rgb_array(health, names, title, status, shares)
-        lines = ansi_table(health, names, title).splitlines()
-        lines[1] += "  status"
-        for i, label in enumerate(status):
-            lines[2 + i] += f"  {label}"
-        return "\n".join(lines) + "\n"
 
 
 def make_maintained_allocation_vec_env(

@@ -36,6 +36,7 @@ from typing import Any, cast
 
 import numpy as np
 
+from .demand import DemandParams, coerce_demand, draw_demand
 from .dynamics import integrate_mission
 from .params import (
     ComponentLayout,
@@ -145,7 +146,11 @@ class MaintenanceParams:
     hangar_slots: int | None
     """UAVs in the hangar (repair or maintenance) at once, >= 1; None: unlimited."""
     uav_range: float
-    """Distance one UAV flies at most per mission, > 0; ``inf``: no cap."""
+    """Distance one UAV flies at most per mission, > 0; ``inf``: no cap (with a demand process,
+    the cap is the smaller of this and ``demand.fleet_range / n_uavs``)."""
+    demand: DemandParams | None
+    """The demand process (:mod:`~.demand`: lulls and surges, a forecast), or None: every
+    mission's distance is the mission generator's, ``U(min_distance, max_distance)``."""
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__  # frozen: store the validated, normalised values
@@ -158,6 +163,12 @@ class MaintenanceParams:
         set_(self, "repair_cost", _check_cost("repair_cost", self.repair_cost))
         set_(self, "maintenance_cost", _check_cost("maintenance_cost", self.maintenance_cost))
         set_(self, "uav_range", _check_range(self.uav_range))
+        set_(self, "demand", coerce_demand(self.demand))
+        if self.demand is not None and self.demand.forecast > self.max_cycles:
+            raise ValueError(
+                f"demand forecast={self.demand.forecast} missions is beyond the horizon "
+                f"max_cycles={self.max_cycles}: a forecast sees at most the episode"
+            )
         m, r = self.maintenance_time, self.repair_time
         if m is not None and r is not None and m >= r:
             raise ValueError(
@@ -187,20 +198,28 @@ SCENARIOS: dict[str, MaintenanceParams] = {
     # candidates with the largest headroom (results/v1_calibration.json: none reaches the goal).
     "attrition": MaintenanceParams(
         max_cycles=1000, repair_time=None, repair_cost=0.0, maintenance_time=None,
-        maintenance_cost=0.0, hangar_slots=None, uav_range=math.inf,
+        maintenance_cost=0.0, hangar_slots=None, uav_range=math.inf, demand=None,
     ),
     "repair": MaintenanceParams(
         max_cycles=300, repair_time=10, repair_cost=400.0, maintenance_time=None,
-        maintenance_cost=0.0, hangar_slots=None, uav_range=math.inf,
+        maintenance_cost=0.0, hangar_slots=None, uav_range=math.inf, demand=None,
     ),
     "maintenance": MaintenanceParams(
         max_cycles=300, repair_time=10, repair_cost=2000.0, maintenance_time=3,
-        maintenance_cost=300.0, hangar_slots=1, uav_range=80.0,
+        maintenance_cost=300.0, hangar_slots=1, uav_range=80.0, demand=None,
+    ),
+    # The demand probe of issue 29 (docs/availability.md): `maintenance`'s costs and hangar,
+    # missions in lulls and surges seen 30 missions ahead, the range binding in surges.
+    "prescriptive": MaintenanceParams(
+        max_cycles=300, repair_time=10, repair_cost=2000.0, maintenance_time=3,
+        maintenance_cost=300.0, hangar_slots=1, uav_range=math.inf, demand=DemandParams(),
     ),
 }  # fmt: skip
 """The named scenarios: ``attrition`` (failed UAVs are lost; the episode ends when none is left),
 ``repair`` (corrective repair only, unlimited hangar), ``maintenance`` (repair and preventive
-maintenance sharing one hangar slot, a range cap per UAV)."""
+maintenance sharing one hangar slot, a range cap per UAV), ``prescriptive`` (``maintenance``'s
+costs and hangar with demand in lulls and surges, forecast 30 missions ahead, and a range of
+``200 / n_uavs`` per UAV: a surge needs every UAV up)."""
 
 DEFAULT_SCENARIO = "maintenance"
 
@@ -260,6 +279,7 @@ def build_maintained_fleets(
     maintenance_cost: float = FROM_SCENARIO,
     hangar_slots: int | None = FROM_SCENARIO,
     uav_range: float = FROM_SCENARIO,
+    demand: DemandParams | dict | None = FROM_SCENARIO,
     max_distance: float | None = None,
     n_hover_motors: int = 4,
     degradation: DegradationParams | dict | None = None,
@@ -277,6 +297,7 @@ def build_maintained_fleets(
         "maintenance_cost": maintenance_cost,
         "hangar_slots": hangar_slots,
         "uav_range": uav_range,
+        "demand": demand,
     }
     params = scenario_params(scenario, **{k: v for k, v in given.items() if v is not FROM_SCENARIO})
     mission_p = coerce(MissionParams, mission, "mission")
@@ -416,6 +437,20 @@ class MaintainedFleets:
         self._module = np.concatenate([np.arange(h), np.arange(h), [h, h]])
         self._same_module = _readonly(self._module[:, None] == self._module[None, :])  # (C, C)
         self._slots = n if params.hangar_slots is None else min(params.hangar_slots, n)
+        demand = params.demand
+        if demand is not None and demand.max_distance > self.mission_params.max_distance:
+            raise ValueError(
+                f"demand surge_distance={demand.surge_distance} reaches beyond max_distance="
+                f"{self.mission_params.max_distance}, the distance scale of the observations: "
+                "raise max_distance or shorten the surges"
+            )
+        self.uav_range: float = (
+            params.uav_range if demand is None else min(params.uav_range, demand.fleet_range / n)
+        )
+        """Distance one UAV flies at most per mission (``params.uav_range``, and with a demand
+        process at most ``demand.fleet_range / n_uavs``)."""
+        self._demand: np.ndarray | None = None
+        self._demand_noise: np.ndarray | None = None
         self._wear_full: tuple[np.ndarray, np.ndarray] = (self._wear_mean, self._wear_var)
         self._streams: MissionNoiseStreams | None = None
 
@@ -432,6 +467,36 @@ class MaintainedFleets:
     @property
     def batch_size(self) -> int:
         return 0 if self._streams is None else self.health.shape[0]
+
+    @property
+    def mean_distance(self) -> float:
+        """The long-run mean mission distance (the demand's, else the mission generator's)."""
+        if self.params.demand is not None:
+            return self.params.demand.mean_distance
+        m = self.mission_params
+        return 0.5 * (m.min_distance + m.max_distance)
+
+    @property
+    def forecast_length(self) -> int:
+        """Missions after the upcoming one a policy sees forecast (0 without a demand process)."""
+        return 0 if self.params.demand is None else self.params.demand.forecast
+
+    def forecast(self) -> np.ndarray:
+        """(B, ``forecast_length``) float64, a new array: the forecast distances of the missions
+        after the upcoming one (exact, or with the demand's ``forecast_noise``)."""
+        if self._streams is None:
+            raise RuntimeError("forecast() called before reset()")
+        demand = self.params.demand
+        b = self.batch_size
+        if demand is None or not demand.forecast:
+            return np.zeros((b, 0))
+        assert self._demand is not None
+        t = self.missions_elapsed[:, None] + np.arange(1, demand.forecast + 1)
+        out = np.take_along_axis(self._demand, t, axis=1)
+        if self._demand_noise is not None:
+            z = self._demand_noise[np.arange(b), self.missions_elapsed]  # (B, H) float32
+            out *= np.maximum(1.0 + demand.forecast_noise * z.astype(np.float64), 0.0)
+        return out
 
     # -- episodes ----------------------------------------------------------------------------
     def reset(self, seeds: Sequence[SeedLike]) -> None:
@@ -480,6 +545,8 @@ class MaintainedFleets:
         self._renewal_roots: list[np.random.SeedSequence] = roots
         self._renewal_gens: list[dict[int, np.random.Generator]] = [{} for _ in range(b)]
         self._streams = MissionNoiseStreams(gens, (n, c, 2), self.mission_params)
+        self._demand = fleet.get("demand")
+        self._demand_noise = fleet.get("demand_noise")
         self._draw_mission()
 
     def _draw_episodes(
@@ -487,13 +554,25 @@ class MaintainedFleets:
     ) -> tuple[dict[str, np.ndarray], list[_Generators], list[np.random.SeedSequence]]:
         """The initial fleets (stacked), the (mission, noise) generators and the renewal roots
         of new episodes, one per seed, each drawn from its own streams in the order given."""
-        fleet_rngs, gens, roots = [], [], []
+        fleet_rngs, gens, roots, demands = [], [], [], []
+        demand = self.params.demand
         for seed in seeds:
-            fleet_rng, mission_rng, noise_rng, renewal = spawn_maintained_streams(seed)
+            ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+            fleet_rng, mission_rng, noise_rng, renewal = spawn_maintained_streams(ss)
             fleet_rngs.append(fleet_rng)
             gens.append((mission_rng, noise_rng))
             roots.append(renewal)
+            if demand is not None:  # the seed's fifth child, as ss.spawn(5)[4] (no other changes)
+                child = np.random.SeedSequence(
+                    ss.entropy, spawn_key=(*ss.spawn_key, 4), pool_size=ss.pool_size
+                )
+                rng = np.random.Generator(np.random.PCG64(child))
+                demands.append(draw_demand(rng, demand, self.params.max_cycles + demand.forecast + 1))
         fleet = draw_fleets(fleet_rngs, self.n_uavs, self.layout, self.degradation)
+        if demands:
+            fleet["demand"] = np.stack([d for d, _ in demands])
+            if demands[0][1] is not None:
+                fleet["demand_noise"] = np.stack([z for _, z in demands])
         return fleet, gens, roots
 
     def reset_fleets(self, indices: Sequence[int] | np.ndarray, seeds: Sequence[SeedLike]) -> None:
@@ -581,6 +660,11 @@ class MaintainedFleets:
         # chunk too (MissionNoiseStreams.replace_many), as for v0's FleetSimulator.
         d, p, z = self._streams.replace_many(idx, gens)
         self.mission_distance[idx], self.cruise_fraction[idx], self._noise[idx] = d, p, z
+        if self._demand is not None:
+            self._demand[idx] = fleet["demand"]
+            if self._demand_noise is not None:
+                self._demand_noise[idx] = fleet["demand_noise"]
+            self._apply_demand()
         self._hover, self._cruise = (
             _readonly(x) for x in _legs(self.mission_distance, self.cruise_fraction)
         )
@@ -593,7 +677,20 @@ class MaintainedFleets:
     def _draw_mission(self) -> None:
         assert self._streams is not None
         self.mission_distance, self.cruise_fraction, self._noise = self._streams.next()
-        self._hover, self._cruise = self._streams.legs()
+        if self._demand is None:
+            self._hover, self._cruise = self._streams.legs()
+        else:
+            self._apply_demand()
+            self._hover, self._cruise = (
+                _readonly(x) for x in _legs(self.mission_distance, self.cruise_fraction)
+            )
+
+    def _apply_demand(self) -> None:
+        """The upcoming missions' distances from the demand (the streams' cruise fractions and
+        noise kept); a fleet whose episode is over stays at its last mission."""
+        assert self._demand is not None
+        rows = np.arange(len(self._demand))
+        self.mission_distance = self._demand[rows, self.missions_elapsed]
 
     def upcoming_legs(self) -> tuple[np.ndarray, np.ndarray]:
         """``(mission_hover, mission_cruise)`` of the upcoming mission, (B,) read-only."""
@@ -708,7 +805,16 @@ class MaintainedFleets:
                                  f"{self.health.shape}")  # fmt: skip
             setattr(self, name, np.array(value, dtype=float))
         self._log_severity = np.log(self.severity)
+        if self._demand is not None:
+            # The copies know what src's policy sees (the upcoming mission and the forecast,
+            # noisy or not), and draw the rest of their demand themselves.
+            assert src._demand is not None
+            t = self.missions_elapsed[:, None] + np.arange(1, self.forecast_length + 1)
+            np.put_along_axis(self._demand, t, src.forecast()[index], axis=1)
+            self._demand_noise = None  # (the copies' forecasts: exact, of their own demand)
         self.mission_distance = np.array(src.mission_distance[index])
+        if self._demand is not None:
+            self._demand[np.arange(len(index)), self.missions_elapsed] = self.mission_distance
         self.cruise_fraction = np.array(src.cruise_fraction[index])
         self._hover, self._cruise = (
             _readonly(x) for x in _legs(self.mission_distance, self.cruise_fraction)
@@ -797,17 +903,17 @@ class MaintainedFleets:
         hover = share * self._hover[:, None]
         cruise = share * self._cruise[:, None]
         capped = None
-        if p.uav_range != math.inf:
+        if self.uav_range != math.inf:
             wanted = share * d[:, None]
-            over = wanted > p.uav_range
+            over = wanted > self.uav_range
             if np.count_nonzero(over):
                 capped = over
-                eff = np.where(over, p.uav_range / np.where(over, d[:, None], 1.0), share)
+                eff = np.where(over, self.uav_range / np.where(over, d[:, None], 1.0), share)
                 hover = eff * self._hover[:, None]
                 cruise = eff * self._cruise[:, None]
         per_uav = share * d[:, None]
         if capped is not None:
-            per_uav = np.minimum(per_uav, p.uav_range)
+            per_uav = np.minimum(per_uav, self.uav_range)
         if quiet:
             failures = self._fly_all(hover, cruise)
             if failures is None and capped is None:
@@ -1126,6 +1232,9 @@ class MaintainedFleets:
         state["renewal_generators"] = [
             {i: g.bit_generator.state for i, g in gens.items()} for gens in self._renewal_gens
         ]
+        for name in ("_demand", "_demand_noise"):
+            value = getattr(self, name)
+            state[name.lstrip("_")] = None if value is None else value.copy()
         return state
 
     def load_state_dict(self, state: dict) -> None:
@@ -1140,6 +1249,14 @@ class MaintainedFleets:
         for k in self._STATE_ARRAYS:
             setattr(self, k, np.array(state[k.lstrip("_")]))
         self._log_severity = np.log(self.severity)
+        for name in ("_demand", "_demand_noise"):
+            value = state.get(name.lstrip("_"))
+            if (value is None) != (getattr(self, name) is None):
+                raise ValueError(
+                    f"state {'has' if value is not None else 'lacks'} a demand process and these "
+                    f"fleets' scenario {'lacks' if value is not None else 'has'} one"
+                )
+            setattr(self, name, None if value is None else np.array(value))
         assert self._streams is not None
         self._streams.load_state_dict(state["streams"])
         self._renewal_roots = [

@@ -51,11 +51,18 @@ from typing import Any
 import numpy as np
 
 from uav_fleet_env.allocation import masked_allocation, water_fill
-from uav_fleet_env.core.maintenance import MaintainedFleets
+from uav_fleet_env.core.demand import DemandParams
+from uav_fleet_env.core.maintenance import QUEUED, MaintainedFleets
 from uav_fleet_env.observation import FleetObservation
 
 from . import oracle
-from .fluid import uav_capacity
+from .fluid import new_uav_capacity, uav_capacity
+from .forecast import (
+    deadline_urgency,
+    demand_threshold,
+    forecast_deadlines,
+    lookahead_urgency,
+)
 from .wear_filter import WearAwarePolicy
 
 
@@ -77,6 +84,9 @@ class AvailabilityObservation:
     """(B, N) renewals of each UAV so far."""
     missions_elapsed: np.ndarray
     """(B,) missions of the episode so far."""
+    forecast: np.ndarray
+    """(B, H) forecast distances of the missions after the upcoming one (H = 0 without a
+    demand process)."""
     sim: MaintainedFleets
     """The simulator: its parameters are public; only privileged policies read its hidden state."""
 
@@ -92,6 +102,7 @@ class AvailabilityObservation:
             free_slots=np.maximum(sim.hangar_capacity - occupied, 0),
             renewals=np.array(sim.renewals),
             missions_elapsed=sim.missions_elapsed,
+            forecast=sim.forecast(),
             sim=sim,
         )
 
@@ -220,7 +231,7 @@ def flown_distance(
     UAVs ``flying`` fly: the simulator's normalisation over them, then its range cap
     ``min(a_i D, uav_range)``. What every wear filter must be told each UAV flew."""
     distance = (obs.hover + obs.cruise)[:, None]
-    return np.minimum(masked_allocation(weights, flying) * distance, obs.sim.params.uav_range)
+    return np.minimum(masked_allocation(weights, flying) * distance, obs.sim.uav_range)
 
 
 LIFE_MARGIN = 0.5
@@ -244,7 +255,7 @@ def range_filled(
     and with a (B, N, C) remaining-distance estimate ``remaining`` also :data:`LIFE_MARGIN` of
     the share of this mission each UAV can fly before it fails by that estimate; where the
     caps cannot carry the mission, every UAV flies its cap and the rest is lost."""
-    uav_range = obs.sim.params.uav_range
+    uav_range = obs.sim.uav_range
     if math.isinf(uav_range):
         return weights
     distance = obs.hover + obs.cruise
@@ -286,9 +297,8 @@ def missions_left(remaining: np.ndarray, obs: AvailabilityObservation) -> np.nda
     """(B, N) missions each UAV can still fly at an average mission's equal share among the
     UAVs that are up (the binding one of hover and cruise; the published mission means)."""
     hover_cap, cruise_cap = uav_capacity(remaining, obs.sim.layout)
-    m = obs.sim.mission_params
-    mean_d = 0.5 * (m.min_distance + m.max_distance)
-    p = float(np.mean(m.cruise_fraction_range))
+    mean_d = obs.sim.mean_distance
+    p = float(np.mean(obs.sim.mission_params.cruise_fraction_range))
     n_up = np.maximum(obs.up.sum(axis=1), 1)
     h = (mean_d * (1 - p) / n_up)[:, None]
     c = (mean_d * p / n_up)[:, None]
@@ -299,9 +309,24 @@ def missions_left(remaining: np.ndarray, obs: AvailabilityObservation) -> np.nda
 
 
 # -- the composed policy --------------------------------------------------------------------------
-ALLOCATIONS = ("equal", "proportional", "wear_aware", "stagger", "oracle", "oracle_stagger")
+PARKING_RULES = ("deadline", "lull", "margin")
+"""The rules whose allocation parks a UAV (share 0) that cannot fly the upcoming mission at an
+equal share by the estimate and is not going to the hangar now (no slot). Flying on at the
+range-fill's life margin, such UAVs failed while they waited through a surge (at 12 UAVs on
+``prescriptive``: 0.6 failures per episode for the planner, 0.5 for ``deadline30``, each within
+0.3 missions of the truth, nearly all with the hangar busy). The older rules (``life``, ...)
+do not park, so their committed results stand bit for bit; ``deadline<k>`` with one UAV due
+is ``life<k>`` with parking."""
+ALLOCATIONS = (
+    "equal", "proportional", "wear_aware", "stagger", "oracle", "oracle_stagger",
+    "lookahead", "oracle_lookahead",
+)  # fmt: skip
+"""``lookahead`` (a planner: it allocates as ``wear_aware``, ``oracle_lookahead`` as
+``oracle``) goes with the rule ``margin<k>`` only, and that rule with it."""
 _KNOB = r"([0-9]+(?:\.[0-9]+)?)"
-_RULE = re.compile(rf"^(rtf|health|life|periodic){_KNOB}?$")
+_RULE = re.compile(rf"^(rtf|health|life|periodic|deadline|margin|lull){_KNOB}?(?:/surge{_KNOB})?$")
+FORECAST_RULES = ("lull", "margin")
+"""Rules that read the demand: only scenarios with a demand process take them."""
 
 
 @dataclass
@@ -311,6 +336,8 @@ class ComposedPolicy(FleetPolicy):
     allocation: str
     rule: str
     knob: float = 0.0
+    knob2: float = 0.0
+    """The second knob of ``lull<a>/surge<b>`` (``b``)."""
     name: str = ""
     privileged: bool = False
     _filter: RenewingWearFilter = field(default_factory=RenewingWearFilter, repr=False)
@@ -321,8 +348,15 @@ class ComposedPolicy(FleetPolicy):
     def __post_init__(self) -> None:
         if self.allocation not in ALLOCATIONS:
             raise ValueError(f"unknown allocation {self.allocation!r}; one of {ALLOCATIONS}")
+        if (self.rule == "margin") != self.allocation.endswith("lookahead"):
+            raise ValueError(
+                f"{self.allocation}+{self.rule}: the lookahead planner's rule is margin<k>, and "
+                "margin<k> is the lookahead planner's (lookahead+margin<k>)"
+            )
         self.privileged = self.allocation.startswith("oracle")
         knob = "" if self.rule == "rtf" else f"{self.knob:g}"
+        if self.rule == "lull":
+            knob += f"/surge{self.knob2:g}"
         self.name = self.name or f"{self.allocation}+{self.rule}{knob}"
 
     def reset(self, batch: int, n_uavs: int) -> None:
@@ -337,7 +371,8 @@ class ComposedPolicy(FleetPolicy):
     @property
     def _needs_filter(self) -> bool:
         return not self.privileged and (
-            self.allocation in ("wear_aware", "stagger") or self.rule == "life"
+            self.allocation in ("wear_aware", "stagger", "lookahead")
+            or self.rule in ("life", "deadline", "lull")
         )
 
     def act(self, obs: AvailabilityObservation) -> tuple[np.ndarray, np.ndarray]:
@@ -353,7 +388,31 @@ class ComposedPolicy(FleetPolicy):
         else:
             remaining = self._filter.remaining(obs) if self._needs_filter else None
         self._remaining = remaining
-        return self._weights(obs, remaining), self.maintenance(obs, remaining)
+        weights, requests = self._weights(obs, remaining), self.maintenance(obs, remaining)
+        if self.rule in PARKING_RULES and remaining is not None:
+            weights = self._park(weights, requests, obs, remaining)
+        return weights, requests
+
+    def _park(
+        self,
+        weights: np.ndarray,
+        requests: np.ndarray,
+        obs: AvailabilityObservation,
+        remaining: np.ndarray,
+    ) -> np.ndarray:
+        """``weights`` with every UAV that cannot fly the upcoming mission at an equal share
+        (by the estimate) and is not going to the hangar now parked: share 0, it waits for a
+        slot without wearing, where another UAV of its fleet flies."""
+        sim = obs.sim
+        p = float(np.mean(sim.mission_params.cruise_fraction_range))
+        upcoming = (obs.hover + obs.cruise)[:, None]
+        dead = forecast_deadlines(
+            remaining, sim.layout, obs.up, upcoming, p, sim.uav_range, sim.mean_distance
+        )
+        park = flying_uavs(requests, obs) & (dead < 1)
+        kept = np.where(park, 0.0, weights)
+        flies = (np.where(obs.up, kept, 0.0) > 0).any(axis=1, keepdims=True)
+        return np.where(flies, kept, weights)
 
     def commit(
         self, weights: np.ndarray, maintain: np.ndarray, obs: AvailabilityObservation
@@ -386,8 +445,18 @@ class ComposedPolicy(FleetPolicy):
             return np.ones(obs.up.shape)
         if self.allocation == "proportional":
             return np.maximum(obs.health.min(axis=2), 0.0) + 1e-12
+        # (lookahead, oracle_lookahead: wear_aware's and oracle's shares)
         left = np.clip(missions_left(remaining, obs), 1e-3, 1e6)
         return 1.0 / left if self.allocation.endswith("stagger") else left
+
+    def _demand(self, obs: AvailabilityObservation) -> DemandParams:
+        demand = obs.sim.params.demand
+        if demand is None:
+            raise ValueError(
+                f"{self.name} reads the demand forecast; this scenario has no demand process "
+                "(use scenario='prescriptive')"
+            )
+        return demand
 
     def _urgency(self, obs: AvailabilityObservation, remaining: Any) -> np.ndarray:
         if self._renewals is not None and self._since is not None:
@@ -403,12 +472,46 @@ class ComposedPolicy(FleetPolicy):
         elif self.rule == "life":
             left = missions_left(remaining, obs)
             urgency = np.where(left < self.knob, left, np.inf)
+        elif self.rule == "deadline":
+            p = obs.sim.params
+            visit = p.maintenance_time or 1
+            left = missions_left(remaining, obs)
+            urgency = deadline_urgency(left, obs.up, obs.sim.hangar_capacity, visit, self.knob)
+        elif self.rule == "lull":
+            distance = obs.hover + obs.cruise
+            left = missions_left(remaining, obs)
+            urgency = demand_threshold(left, distance, self._demand(obs), self.knob, self.knob2)
+        elif self.rule == "margin":
+            urgency = self._lookahead(obs, remaining)
         else:  # periodic
             assert self._since is not None
             urgency = np.where(self._since >= self.knob, -self._since.astype(float), np.inf)
         if self._since is not None:
             self._since += obs.up
         return urgency
+
+    def _lookahead(self, obs: AvailabilityObservation, remaining: np.ndarray) -> np.ndarray:
+        self._demand(obs)  # (refuses a scenario without a demand process)
+        sim = obs.sim
+        distances = np.concatenate([(obs.hover + obs.cruise)[:, None], obs.forecast], axis=1)
+        # no mission after the episode's end (its horizon is public)
+        left = sim.params.max_cycles - obs.missions_elapsed
+        distances = np.where(np.arange(distances.shape[1]) < left[:, None], distances, 0.0)
+        p = float(np.mean(sim.mission_params.cruise_fraction_range))
+        dead = forecast_deadlines(
+            remaining, sim.layout, obs.up, distances, p, sim.uav_range, sim.mean_distance
+        )
+        visit = sim.params.maintenance_time or 1
+        # a new UAV's life, in missions at an average mission's equal share: what a mission of
+        # life cut short by an early visit is worth is the visit's cost over it
+        new_h, new_c = new_uav_capacity(sim.layout, sim.degradation)
+        per = sim.mean_distance / sim.n_uavs
+        life = min(new_h / (per * (1 - p)), new_c / (per * p))
+        return lookahead_urgency(
+            dead, distances, obs.up, obs.down_for, sim.status == QUEUED,
+            sim.params.repair_time or 1, sim.uav_range,
+            sim.hangar_capacity, visit, self.knob, sim.params.maintenance_cost / life,
+        )  # fmt: skip
 
 
 def _most_urgent(urgency: np.ndarray, obs: AvailabilityObservation) -> np.ndarray:

@@ -42,7 +42,10 @@ import numpy as np
 import uav_fleet_env
 from uav_fleet_env.core.maintenance import scenario_params
 from uav_fleet_env.core.params import MissionParams
+from uav_fleet_env.core.streams import episode_seeds
 
+from .availability import FORECAST_RULES
+from .bound import BOUND, renewal_bound
 from .harness import (
     DEFAULT_MAX_CYCLES,
     AvailabilityMetrics,
@@ -110,7 +113,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--scenario",
         default=None,
-        help="uav_fleet_v1 only: attrition, repair or maintenance (default: maintenance)",
+        help="uav_fleet_v1 only: attrition, repair, maintenance or prescriptive (default: "
+        "maintenance)",
     )
     p.add_argument("--n-uavs-list", type=_positive_int, nargs="+", default=[4, 8, 12],
                    help="UAVs per fleet, one evaluation each (default: 4 8 12)")  # fmt: skip
@@ -171,7 +175,14 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
             params = scenario_params(args.scenario)
             args.policies = args.policies or default_policies(args.scenario, params.preventive)
             for name in args.policies:
-                make_fleet_policy(name)
+                if name == BOUND:
+                    continue
+                rule = make_fleet_policy(name)
+                if getattr(rule, "rule", None) in FORECAST_RULES and params.demand is None:
+                    raise ValueError(
+                        f"{name} reads the demand forecast; scenario {args.scenario!r} has none "
+                        "(use --scenario prescriptive)"
+                    )
         except (ValueError, TypeError) as err:
             parser.error(str(err))
         args.max_distances = args.max_distances or [200.0]
@@ -327,8 +338,14 @@ def availability_records(
     rows = []
     for row in summary_records(results):
         name = row.pop("policy")
+        privileged = name == BOUND or make_fleet_policy(name).privileged
         rows.append({**key, "policy": name, "family": family(name),
-                     "privileged": make_fleet_policy(name).privileged, **row})  # fmt: skip
+                     "privileged": privileged, **row})  # fmt: skip
+    if BOUND in results and "equal+rtf" in results:
+        # normalised on the bound: run-to-failure 0, the bound 1
+        floor, top = results["equal+rtf"].ret.mean(), results[BOUND].ret.mean()
+        for row in rows:
+            row["score"] = (row["ret_mean"] - floor) / (top - floor)
     pairs = []
     for a, ma in results.items():
         for b, mb in results.items():
@@ -350,15 +367,21 @@ def availability_document(args: Any, command: str) -> dict[str, Any]:
     out: dict[str, list[dict[str, Any]]] = {"results": [], "paired": []}
     for n in args.n_uavs_list:
         for d in args.max_distances:
+            mission = MissionParams(max_distance=d)
+            rules = [name for name in args.policies if name != BOUND]
             res = evaluate_availability(
-                args.policies,
+                rules,
                 n,
                 params,
                 args.episodes,
                 args.seed,
-                mission=MissionParams(max_distance=d),
+                mission=mission,
                 progress=None if args.no_progress else partial(_done, n, d, time.perf_counter()),
             )
+            if BOUND in args.policies:
+                seeds = np.asarray(episode_seeds(args.seed, args.episodes), dtype=np.uint32)
+                res[BOUND] = renewal_bound(n, params, seeds, mission=mission)
+                res = {name: res[name] for name in args.policies}  # in the order asked
             recs = availability_records(res, n, args.scenario, d)
             out["results"] += recs["results"]
             out["paired"] += recs["paired"]

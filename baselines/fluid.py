@@ -10,12 +10,16 @@ from those capacities.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from uav_fleet_env.core import (
     ComponentLayout,
+    DegradationParams,
     inverse_growth_integral,
 )
+from uav_fleet_env.core.streams import draw_fleets
 
 from .policy import normalise_shares
 
@@ -52,6 +56,34 @@ def uav_capacity(remaining: np.ndarray, layout: ComponentLayout) -> tuple[np.nda
     """
     hover = layout.is_hover
     return remaining[..., hover].min(axis=-1), remaining[..., ~hover].min(axis=-1)
+
+
+NEW_UAV_DRAWS = 20_000
+"""New UAVs averaged for the expected capacity of a renewal (a fixed seed: the same number on
+every run; its standard error is about 0.02 % of the mean)."""
+
+
+@functools.lru_cache(maxsize=16)
+def new_uav_capacity(
+    layout: ComponentLayout, degradation: DegradationParams
+) -> tuple[float, float]:
+    """(hover, cruise) expected distance a new UAV flies before its first part fails, distance
+    units: the mean over :data:`NEW_UAV_DRAWS` new UAVs (health 1, the published priors)."""
+    rng = np.random.default_rng(20261224)
+    fleet = draw_fleets([rng], NEW_UAV_DRAWS, layout, degradation)
+    d = degradation
+    bearing = layout.is_bearing
+    wear_mean = d.wear_scale * np.where(bearing, d.bearing_wear_moments[0], d.coil_wear_moments[0])
+    remaining = remaining_distance(
+        np.ones_like(fleet["threshold"]),
+        np.full_like(fleet["threshold"], d.initial_factor),
+        fleet["threshold"],
+        np.log(fleet["severity"]),
+        wear_mean,
+        float(np.log(d.pre_onset_growth)),
+    )
+    hover, cruise = uav_capacity(remaining, layout)
+    return float(hover.mean()), float(cruise.mean())
 
 
 def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:

@@ -465,12 +465,22 @@ class AvailabilityMetrics:
     availability: np.ndarray
     """Mean share of the fleet up over the episode's missions."""
     missions: np.ndarray
+    demand: np.ndarray
+    """The distance of the episode's missions (the same for every policy: common random
+    numbers)."""
     seconds: float = 0.0
     decisions: int = 0
 
     @property
     def seconds_per_decision(self) -> float:
         return self.seconds / max(self.decisions, 1)
+
+    @property
+    def controllable_cost(self) -> np.ndarray:
+        """(episodes,) what the policy's decisions cost: the distance of the missions not
+        flown (lost to failures, downtime and the range cap) plus the repair and maintenance
+        costs, ``demand - ret``."""
+        return self.demand - self.ret
 
 
 def run_fleet_policy(
@@ -486,7 +496,7 @@ def run_fleet_policy(
     b = len(seeds)
     sim.reset([int(s) for s in seeds])
     policy.reset(b, n_uavs)
-    totals = {k: np.zeros(b) for k in ("ret", "mission", "repair", "maint", "up")}
+    totals = {k: np.zeros(b) for k in ("ret", "mission", "repair", "maint", "up", "demand")}
     failures = np.zeros(b, dtype=np.int64)
     maint = np.zeros(b, dtype=np.int64)
     missions = np.zeros(b, dtype=np.int64)
@@ -502,6 +512,7 @@ def run_fleet_policy(
         out = sim.step(np.asarray(weights, dtype=float), np.asarray(requests, dtype=bool))
         act = out.active
         totals["ret"] += np.where(act, out.reward, 0.0)
+        totals["demand"] += np.where(act, out.distance, 0.0)
         totals["mission"] += np.where(act, out.mission_reward, 0.0)
         totals["repair"] += np.where(act, out.repair_costs, 0.0)
         totals["maint"] += np.where(act, out.maintenance_costs, 0.0)
@@ -517,6 +528,7 @@ def run_fleet_policy(
         maintenance=maint,
         availability=totals["up"] / np.maximum(missions, 1),
         missions=missions,
+        demand=totals["demand"],
         seconds=spent,
         decisions=decisions * b,
     )
@@ -563,6 +575,7 @@ _ARRAYS = (
     "maintenance",
     "availability",
     "missions",
+    "demand",
 )
 
 
@@ -571,7 +584,7 @@ def summary_records(results: Mapping[str, AvailabilityMetrics]) -> list[dict[str
     rows = []
     for name, m in results.items():
         row: dict[str, Any] = {"policy": name, "episodes": len(m.ret)}
-        for f in _ARRAYS:
+        for f in (*_ARRAYS, "controllable_cost"):
             s = mean_ci(getattr(m, f))
             row[f"{f}_mean"], row[f"{f}_ci95"] = s.mean, list(s.ci95)
         row["seconds_per_decision"] = m.seconds_per_decision

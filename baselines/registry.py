@@ -127,13 +127,17 @@ def make_fleet_policy(name: str) -> FleetPolicy:
     if m is None or allocation not in ALLOCATIONS:
         raise ValueError(
             f"unknown v1 policy {name!r}: expected <allocation>+<rule><knob> with allocation in "
-            f"{ALLOCATIONS} and rule rtf, health<h>, life<k> or periodic<T> (e.g. "
-            "'wear_aware+life10')"
+            f"{ALLOCATIONS} and rule rtf, health<h>, life<k>, periodic<T>, deadline<k>, "
+            "lull<a>/surge<b> or (for lookahead) margin<k> (e.g. 'wear_aware+life10')"
         )
-    kind, knob = m.group(1), m.group(2) or ""
+    kind, knob, knob2 = m.group(1), m.group(2) or "", m.group(3)
     if (kind == "rtf") != (knob == ""):
         raise ValueError(f"{name!r}: rtf takes no knob, every other rule needs one")
-    return ComposedPolicy(allocation, kind, float(knob) if knob else 0.0, name=name)
+    if (kind == "lull") != (knob2 is not None):
+        raise ValueError(f"{name!r}: lull<a>/surge<b> takes two knobs, every other rule one")
+    return ComposedPolicy(
+        allocation, kind, float(knob) if knob else 0.0, float(knob2 or 0.0), name=name
+    )
 
 
 FAMILIES: dict[str, tuple[str, tuple[float, ...]]] = {
@@ -171,9 +175,28 @@ per family for every fleet size, tuned on held-out seed-1 episodes; ``results/v1
 holds the search). Scenarios without preventive maintenance have no knob to tune."""
 
 
+TUNED_POLICIES: dict[str, tuple[str, ...]] = {
+    "prescriptive": (
+        "wear_aware+life30",
+        "stagger+life30",
+        "wear_aware+deadline10",
+        "wear_aware+lull30/surge10",
+        "lookahead+margin2",
+        "oracle+life15",
+        "oracle_lookahead+margin0.5",
+    ),
+}
+"""Scenarios whose tuned set is a list of names (``scripts/calibrate_prescriptive.py`` picks
+them, ``results/prescriptive_calibration.json`` holds the search): families with two knobs
+and the planner, where :data:`FAMILIES`' one grid per family does not fit. Their defaults end
+with the upper bound's row, ``bound``."""
+
+
 def default_policies(scenario: str, preventive: bool) -> list[str]:
     """The policies ``baselines.evaluate --env uav_fleet_v1`` runs for ``scenario``."""
     names = list(UNTUNED)
+    if scenario in TUNED_POLICIES:
+        return [*names, *TUNED_POLICIES[scenario], "bound"]
     if preventive:
         knobs = TUNED_KNOBS.get(scenario)
         if knobs is None:

@@ -19,6 +19,7 @@ path already is decides what happens:
 
 from __future__ import annotations
 
+import argparse
 import os
 import secrets
 import stat
@@ -186,3 +187,18 @@ def _committed_result(path: Path) -> bool:
         return path.resolve().is_relative_to(COMMITTED_RESULTS.resolve())
     except OSError:
         return False
+
+
+def at_least(low: int) -> Callable[[str], int]:
+    """An ``argparse`` type: an integer >= ``low`` (the scripts' episode counts and seeds)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"{value} must be >= {low}")
+        return value
+
+    return parse

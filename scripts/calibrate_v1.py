@@ -38,7 +38,7 @@ from typing import Any
 
 from baselines.harness import evaluate_availability, paired
 from baselines.registry import FAMILIES, UNTUNED, make_fleet_policy
-from baselines.results_io import output_problem, write_file
+from baselines.results_io import at_least, output_problem, write_file
 from uav_fleet_env.core.maintenance import SCENARIOS, MaintenanceParams
 
 FLEET_SIZES = (4, 8, 12)
@@ -57,6 +57,8 @@ CANDIDATES: dict[str, dict[str, Any]] = {
 }
 """Settings of ``maintenance`` tried (overrides of ``SCENARIOS["maintenance"]``)."""
 GOAL = 0.10
+CALIBRATED = ("attrition", "repair", "maintenance")
+"""The scenarios this script calibrates (``prescriptive``: scripts/calibrate_prescriptive.py)."""
 
 
 def tune(params: MaintenanceParams, episodes: int, seed: int) -> tuple[dict, dict]:
@@ -137,19 +139,6 @@ def candidate(params: MaintenanceParams, tune_episodes: int, tune_seed: int) -> 
             "screening": screened, "policies": names}  # fmt: skip
 
 
-def _at_least(low: int) -> Any:
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"{value} must be >= {low}")
-        return value
-
-    return parse
-
-
 def headroom_table(doc: dict[str, Any]) -> str:
     """Markdown: per scenario, setting and fleet size, equal+rtf, the best non-privileged policy,
     the ceiling, and the paired headroom and gain (means, the headroom's 95 % CI)."""
@@ -183,9 +172,9 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--table", action="store_true", help="print the table of --out and exit")
-    parser.add_argument("--episodes", type=_at_least(1), default=1000)
-    parser.add_argument("--tune-episodes", type=_at_least(1), default=100)
-    parser.add_argument("--tune-seed", type=_at_least(0), default=1)
+    parser.add_argument("--episodes", type=at_least(1), default=1000)
+    parser.add_argument("--tune-episodes", type=at_least(1), default=100)
+    parser.add_argument("--tune-seed", type=at_least(0), default=1)
     parser.add_argument("--overwrite", action="store_true")
     args = parser.parse_args(argv)
     if args.table:
@@ -214,7 +203,8 @@ def main(argv: list[str] | None = None) -> None:
         "goal": f"maintenance at 8 UAVs: headroom >= {GOAL:.0%} (CI above 0), gain >= {GOAL:.0%}",
         "scenarios": {},
     }
-    for name, base in SCENARIOS.items():
+    for name in CALIBRATED:
+        base = SCENARIOS[name]
         settings = CANDIDATES if name == "maintenance" else {"as defined": {}}
         tried = doc["scenarios"][name] = {}
         for label, overrides in settings.items():

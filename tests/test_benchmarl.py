@@ -91,6 +91,19 @@ def test_training_copies_are_seeded_apart():
     assert torch.equal(again().reset()["uav", "observation"], first)  # reproducible
 
 
+def test_prescriptive_scenario_is_a_v1_task():
+    """The v1 task takes any scenario: ``prescriptive``'s forecast reaches the observations."""
+    m = benchmarl_task()
+    task = m.UAVFleetTask.V1.get_task({"scenario": "prescriptive", "n_uavs": 4,
+                                       "agent_death": "mask"})  # fmt: skip
+    env = task.get_env_fun(num_envs=1, continuous_actions=True, seed=3, device="cpu")()
+    td = env.reset()
+    assert td["uav", "observation"].shape == (4, 10 + 7 + 30)  # own entries, then the forecast
+    assert td["state"].shape[-1] == 4 * 12 + 5 + 30
+    out = env.rand_step(td)
+    assert out["next", "uav", "reward"].shape[0] == 4
+
+
 def run_experiment(task_name: str, algorithm: str, save_folder: Path):
     m = benchmarl_task()
     from benchmarl.algorithms import IppoConfig, MappoConfig

@@ -52,6 +52,7 @@ READS = {
     "allocator_comparison.ipynb": allocator_comparison_files,
     "baseline_comparison.ipynb": list,  # computes everything it shows
     "availability_comparison.ipynb": list,  # computes everything it shows
+    "prescriptive_comparison.ipynb": list,  # computes everything it shows
 }
 """The committed files each notebook reads."""
 

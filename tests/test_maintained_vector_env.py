@@ -34,10 +34,20 @@ MODES = [AutoresetMode.SAME_STEP, AutoresetMode.NEXT_STEP, AutoresetMode.DISABLE
 GYM_VERSION = tuple(int(x) for x in gym.__version__.split(".")[:2])
 # Long missions: failures within a few missions (queues, refused requests, renewals, the whole
 # fleet down); attrition's episodes end at their last UAV's loss, each slot at its own mission.
+# prescriptive: its lulls and surges scaled to max_distance 600, a noisy forecast within the
+# horizon (the noise of each mission is drawn per slot: indexed by the slot's own mission count).
+BUSY_DEMAND = {
+    "lull_distance": (90.0, 210.0),
+    "surge_distance": (570.0, 600.0),
+    "fleet_range": 600.0,
+    "forecast": 5,
+    "forecast_noise": 0.2,
+}
 SCENARIO_KW = {
     "maintenance": {"n_uavs": 3, "max_distance": 600.0, "uav_range": 250.0, "max_cycles": 7},
     "repair": {"n_uavs": 3, "max_distance": 600.0, "max_cycles": 6},
     "attrition": {"n_uavs": 2, "max_distance": 600.0, "max_cycles": 9},
+    "prescriptive": {"n_uavs": 3, "max_distance": 600.0, "max_cycles": 7, "demand": BUSY_DEMAND},
 }
 STEPS = 36
 
@@ -424,13 +434,14 @@ CORE_KW = {
     "maintenance": dict(mission={"max_distance": 600.0}),
     "repair": dict(mission={"max_distance": 600.0}),
     "attrition": dict(mission={"max_distance": 300.0}),
+    "prescriptive": dict(mission={"max_distance": 600.0}),
 }
 
 
 def _fleets(scenario: str, n: int = 3) -> MaintainedFleets:
-    return MaintainedFleets(
-        n, scenario_params(scenario, max_cycles=40, uav_range=250.0), **CORE_KW[scenario]
-    )
+    demand = {"demand": BUSY_DEMAND} if scenario == "prescriptive" else {}
+    params = scenario_params(scenario, max_cycles=40, uav_range=250.0, **demand)
+    return MaintainedFleets(n, params, **CORE_KW[scenario])
 
 
 def _moves(steps: int, b: int, n: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -443,6 +454,10 @@ def _fleet_state(sim: MaintainedFleets, j: int, streams: bool = True) -> dict:
     mission and noise generators and their buffered draws, which depend on the position in
     the batch's chunk: a fresh batch's are compared by flying the missions instead)."""
     s = {name: np.array(getattr(sim, name)[j]) for name in MaintainedFleets._STATE_ARRAYS}
+    for name in ("_demand", "_demand_noise"):  # (the episode's whole demand: drawn at reset)
+        if getattr(sim, name) is not None:
+            s[name] = getattr(sim, name)[j].copy()
+    s["forecast"] = sim.forecast()[j]
     s["log_severity"] = sim._log_severity[j].copy()
     s["legs"] = [x[j] for x in sim.upcoming_legs()]
     root = sim._renewal_roots[j]
@@ -477,7 +492,7 @@ def _assert_same_outcome(out_a, ja, out_b, jb, where=""):
         assert np.asarray(x).tobytes() == np.asarray(y).tobytes(), f"{where} {field}"
 
 
-@pytest.mark.parametrize("scenario", ["maintenance", "repair", "attrition"])
+@pytest.mark.parametrize("scenario", ["maintenance", "repair", "attrition", "prescriptive"])
 @pytest.mark.parametrize("steps_before", [0, 5, 15, 16, 23])
 def test_reset_fleets_is_a_fresh_reset_and_leaves_the_others_alone(scenario, steps_before):
     """Slots reset mid-batch (anywhere in the noise buffer's chunk, with queues, renewals and
@@ -572,7 +587,7 @@ def test_reset_is_unchanged_by_the_shared_initialiser():
 
 # -- the observation layouts -----------------------------------------------------------------------
 @pytest.mark.parametrize("observe_fleet", [False, True])
-@pytest.mark.parametrize("scenario", ["maintenance", "attrition"])
+@pytest.mark.parametrize("scenario", ["maintenance", "attrition", "prescriptive"])
 def test_batched_layouts_are_the_parallel_envs_bit_for_bit(scenario, observe_fleet):
     """maintained_agent_observations / maintained_state of a batch are, row by row, the v1
     ParallelEnv's observations and state() (its own fleet in a batch of one)."""
@@ -581,9 +596,11 @@ def test_batched_layouts_are_the_parallel_envs_bit_for_bit(scenario, observe_fle
     batch = MaintainedFleets(envs[0].n_uavs, envs[0].params, mission=envs[0].sim.mission_params)
     obs = [e.reset(seed=j) for j, e in enumerate(envs)]
     batch.reset([0, 1, 2])
-    n, c = envs[0].n_uavs, batch.n_components
-    assert maintained_obs_dim(n, c, observe_fleet) == envs[0].observation_spaces["uav_0"].shape[0]
-    assert maintained_state_dim(n, c) == envs[0].state_space.shape[0]
+    n, c, h = envs[0].n_uavs, batch.n_components, batch.forecast_length
+    assert h == (5 if scenario == "prescriptive" else 0)
+    dim = maintained_obs_dim(n, c, observe_fleet, h)
+    assert dim == envs[0].observation_spaces["uav_0"].shape[0]
+    assert maintained_state_dim(n, c, h) == envs[0].state_space.shape[0]
     assert AVAILABILITY_FEATURES == ("up", "missions_until_back", "hangar_occupancy",
                                      "queued_repairs", "missions_elapsed")  # fmt: skip
     rng = np.random.default_rng(0)

@@ -15,9 +15,19 @@ from uav_fleet_env.batched import FleetAgentBatch, MaintainedFleetAgentBatch, UA
 
 # Long missions: failures within a few missions (repairs, queues, refused requests, renewals,
 # the whole fleet down); attrition's fleets end at their last UAV's loss, each at its own mission.
+# prescriptive: its lulls and surges scaled to max_distance 600, a noisy forecast within the
+# horizon.
+BUSY_DEMAND = {
+    "lull_distance": (90.0, 210.0),
+    "surge_distance": (570.0, 600.0),
+    "fleet_range": 600.0,
+    "forecast": 5,
+    "forecast_noise": 0.2,
+}
 SCENARIO_KW = {
     "maintenance": {"n_uavs": 3, "max_distance": 600.0, "uav_range": 250.0, "max_cycles": 7},
     "attrition": {"n_uavs": 2, "max_distance": 600.0, "max_cycles": 9},
+    "prescriptive": {"n_uavs": 3, "max_distance": 600.0, "max_cycles": 7, "demand": BUSY_DEMAND},
 }
 STEPS = 36
 
@@ -133,11 +143,13 @@ def test_later_resets_continue_each_fleets_stream():
 def test_agent_batch_copies_a_parallel_envs_config():
     env = uav_fleet_v1.parallel_env(
         n_uavs=2, scenario="repair", max_cycles=9, repair_cost=3.0, hangar_slots=1,
-        observe_fleet=True, n_hover_motors=2, action_encoding="logit",
+        demand={"forecast": 4, "forecast_noise": 0.1}, observe_fleet=True, n_hover_motors=2,
+        action_encoding="logit",
     )  # fmt: skip
     batch = MaintainedFleetAgentBatch.from_parallel_env(env, num_fleets=3)
     assert (batch.n_uavs, batch.max_cycles, batch.observe_fleet) == (2, 9, True)
     assert batch.params == env.params and batch.action_encoding == "logit"
+    assert batch.params.demand is not None and batch.sim.forecast_length == 4
     assert batch.sim.mission_params == env.sim.mission_params
     assert batch.sim.degradation == env.sim.degradation
     assert batch.observation_space == env.observation_space("uav_0")

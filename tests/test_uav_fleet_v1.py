@@ -39,6 +39,19 @@ SCENARIO_NAMES = sorted(SCENARIOS)
 # Small fleets flying long missions: failures within a few missions, so repairs, queues and
 # returns all happen in short episodes.
 BUSY = {"n_uavs": 3, "max_distance": 600.0}
+BUSY_DEMAND = {
+    "lull_distance": (90.0, 210.0),
+    "surge_distance": (570.0, 600.0),
+    "fleet_range": 600.0,
+}
+"""The ``prescriptive`` demand with BUSY's long missions: its distances (and fleet range) scaled
+as BUSY scales ``max_distance``, from 200 to 600."""
+
+
+def busy(scenario: str) -> dict:
+    """BUSY in ``scenario``, with BUSY_DEMAND where the scenario has a demand process."""
+    demand = {"demand": BUSY_DEMAND} if SCENARIOS[scenario].demand is not None else {}
+    return {**BUSY, "scenario": scenario, **demand}
 
 
 def _act(rng, agents, p_request=0.2):
@@ -84,8 +97,10 @@ def test_parallel_api_test_remove(scenario):
     kwargs = {**NO_RETURN, "n_uavs": 3, "scenario": scenario, "agent_death": "remove"}
     if scenario == "attrition":
         kwargs.pop("repair_time")
-    if scenario == "maintenance":
+    if SCENARIOS[scenario].preventive:
         kwargs["maintenance_time"] = 30
+    if SCENARIOS[scenario].demand is not None:  # a forecast within the short horizon
+        kwargs["demand"] = {"forecast": 5}
     env = uav_fleet_v1.parallel_env(**kwargs)
     left = []
     step = env.step
@@ -106,7 +121,7 @@ def test_parallel_api_test_remove(scenario):
 
 @pytest.mark.parametrize("scenario", SCENARIO_NAMES)
 def test_parallel_api_test_mask(scenario):
-    kwargs = {**BUSY, "max_cycles": 40, "scenario": scenario, "agent_death": "mask"}
+    kwargs = {**busy(scenario), "max_cycles": 40, "agent_death": "mask"}
     parallel_api_test(uav_fleet_v1.parallel_env(**kwargs), num_cycles=100)
     api_test(uav_fleet_v1.env(**kwargs), num_cycles=50)
 
@@ -173,7 +188,7 @@ def test_mask_mode_keeps_every_agent():
 @pytest.mark.parametrize("agent_death", ["remove", "mask"])
 @pytest.mark.parametrize("scenario", SCENARIO_NAMES)
 def test_full_episode_determinism(agent_death, scenario):
-    kwargs = {**BUSY, "max_cycles": 60, "scenario": scenario, "agent_death": agent_death}
+    kwargs = {**busy(scenario), "max_cycles": 60, "agent_death": agent_death}
     a = _rollout(uav_fleet_v1.parallel_env(**kwargs), seed=7)
     b = _rollout(uav_fleet_v1.parallel_env(**kwargs), seed=7)
     _assert_same(a, b)
@@ -460,7 +475,7 @@ def test_range_cap_loses_the_uncovered_distance():
 
 @pytest.mark.parametrize("scenario", SCENARIO_NAMES)
 def test_reward_is_the_sum_of_the_info_terms(scenario):
-    env = uav_fleet_v1.parallel_env(**BUSY, max_cycles=100, scenario=scenario, agent_death="mask")
+    env = uav_fleet_v1.parallel_env(**busy(scenario), max_cycles=100, agent_death="mask")
     p = env.params
     failures = maint = 0
     for step in _rollout(env, seed=5, p_request=0.2)[1:]:
@@ -615,7 +630,8 @@ def test_only_the_uavs_that_fly_are_integrated_with_the_very_same_bits(
     those of the whole batch's integration at every mission (failures, waits with healths below
     0, repairs, maintenance, done fleets), whichever way the batch's size picks."""
     monkeypatch.setattr(maintenance, "SMALL_BATCH", small_batch)
-    params = scenario_params(scenario, max_cycles=150, uav_range=90.0)
+    demand = {"demand": BUSY_DEMAND} if SCENARIOS[scenario].demand is not None else {}
+    params = scenario_params(scenario, max_cycles=150, uav_range=90.0, **demand)
     cores = [MaintainedFleets(3, params, mission={"max_distance": 600.0}) for _ in range(2)]
     for core in cores:
         core.reset(episode_seeds(5, 6))
@@ -875,14 +891,19 @@ def test_parameters_are_normalised_and_scenarios_valid():
 # -- spaces, rendering, registration, docs ---------------------------------------------------
 
 
+@pytest.mark.parametrize("scenario", ["maintenance", "prescriptive"])
 @pytest.mark.parametrize("observe_fleet", [False, True])
-def test_observation_and_state_layout(observe_fleet):
-    env = uav_fleet_v1.parallel_env(**BUSY, max_cycles=60, observe_fleet=observe_fleet)
-    n, c = 3, env.sim.n_components
+def test_observation_and_state_layout(observe_fleet, scenario):
+    env = uav_fleet_v1.parallel_env(**busy(scenario), max_cycles=60, observe_fleet=observe_fleet)
+    n, c, h = 3, env.sim.n_components, env.sim.forecast_length
+    assert h == (30 if scenario == "prescriptive" else 0)
     for step in _rollout(env, seed=3):
         obs, infos, state = step[0], step[1 if len(step) == 4 else 4], step[-2]
-        assert env.state_space.contains(state) and state.shape == (n * (c + 2) + 5,)
+        assert env.state_space.contains(state) and state.shape == (n * (c + 2) + 5 + h,)
         for a, o in obs.items():
+            assert o.shape == (c + 7 + (n * (c + 2) if observe_fleet else 0) + h,)
+            # the forecast: the last h entries of both, every other entry where it was
+            assert o[len(o) - h :].tobytes() == state[len(state) - h :].tobytes()
             assert env.observation_space(a).contains(o)
             i = env.possible_agents.index(a)
             info = infos[a]
@@ -891,7 +912,7 @@ def test_observation_and_state_layout(observe_fleet):
             np.testing.assert_array_equal(o[:c], np.clip(info["health"], 0, 1).astype(np.float32))
             assert o[c + 6] == np.float32(info["missions_elapsed"] / env.max_cycles)
             if observe_fleet:
-                np.testing.assert_array_equal(o[c + 7 :], state[: n * (c + 2)])
+                np.testing.assert_array_equal(o[c + 7 : len(o) - h], state[: n * (c + 2)])
 
 
 def test_render_ansi_shows_the_status():

@@ -23,8 +23,10 @@ from test_env_properties import ANY_VALUE, FAST, _raises_naming
 from uav_fleet_env import uav_fleet_v1
 from uav_fleet_env.allocation import ACTION_ENCODINGS
 from uav_fleet_env.checks import RENDER_MODES
+from uav_fleet_env.core.demand import MAX_FORECAST, DemandParams
 from uav_fleet_env.core.maintenance import MAX_COST, MAX_MISSIONS, SCENARIOS
 from uav_fleet_env.core.params import MAX_DISTANCE
+from uav_fleet_env.core.simulator import MAX_FLEET_BYTES
 from uav_fleet_env.maintained_env import AGENT_DEATH_MODES
 
 # -- numbers of every type ---------------------------------------------------------------------
@@ -74,6 +76,37 @@ def _valid_real(low, high, *edges):
     return st.one_of(x, x.map(np.float64), x.map(np.float32), st.sampled_from(edges))
 
 
+DEMAND_FIELDS = frozenset(DemandParams.__dataclass_fields__)
+VALID_DEMANDS = (
+    {"forecast": 0},
+    {"forecast": 3, "forecast_noise": 0.5},
+    {"forecast": 12, "mean_lull": 1, "mean_surge": 1.0},
+    {"lull_distance": (0, 10), "surge_distance": (20.0, 40.0), "fleet_range": 40.0},
+    {"surge_distance": (500.0, 700.0), "fleet_range": np.float32(700)},  # beyond max_distance 200
+    {},
+)
+"""Dicts of ``DemandParams`` fields the spec allows (on their own: with ``max_cycles`` and
+``max_distance`` they may not fit)."""
+BAD_DEMANDS = (
+    {"forecast": -1},
+    {"forecast": 2.5},
+    {"forecast": MAX_FORECAST + 1},
+    {"forecast": True},
+    {"nope": 1},
+    {"lull_distance": (70.0, 30.0)},
+    {"lull_distance": (-1.0, 30.0)},
+    {"surge_distance": (50.0, 60.0)},
+    {"surge_distance": (190.0, math.inf)},
+    {"mean_lull": 0.5},
+    {"mean_surge": math.nan},
+    {"forecast_noise": -0.1},
+    {"forecast_noise": math.inf},
+    {"fleet_range": 0.0},
+    "prescriptive",
+)
+"""Demands the spec refuses on their own."""
+
+
 VALID = {
     "n_uavs": _valid_int(1, 6),
     "n_hover_motors": _valid_int(1, 4),
@@ -86,6 +119,7 @@ VALID = {
     "uav_range": _valid_real(1e-3, 1e3, math.inf, np.float16("inf"), 1e308, 2**1000),
     "max_distance": _valid_real(1e-3, MAX_DISTANCE, None, MAX_DISTANCE, 10**6),
     "scenario": st.sampled_from(sorted(SCENARIOS)),
+    "demand": st.sampled_from([None, DemandParams(forecast=2), *VALID_DEMANDS]),
     "observe_fleet": st.sampled_from([False, True, np.bool_(True)]),
     "agent_death": st.sampled_from(AGENT_DEATH_MODES),
     "action_encoding": st.sampled_from(ACTION_ENCODINGS),
@@ -101,9 +135,15 @@ EDGES = {
     "maintenance_cost": st.sampled_from([np.nextafter(MAX_COST, math.inf), 1e308, math.inf]),
     "uav_range": st.sampled_from([0, -math.inf, -1e-300, math.nan]),
     "max_distance": st.sampled_from([0.0, 2 * MAX_DISTANCE, math.inf]),
+    "demand": st.sampled_from(BAD_DEMANDS),
 }
 """Values just beyond what the spec allows."""
 BAD = {name: st.one_of(EDGES.get(name, st.nothing()), ANYTHING) for name in VALID}
+# (None and {} are demands the spec allows: drawn as valid ones only)
+BAD["demand"] = st.one_of(
+    EDGES["demand"],
+    ANYTHING.filter(lambda v: v is not None and not (isinstance(v, dict) and not v)),
+)
 
 
 @st.composite
@@ -179,10 +219,33 @@ _CHOICES = {
 }
 
 
+def _expected_demand(v):
+    """The ``DemandParams`` the env stores for ``demand=v`` (None: none), or ``_BAD``."""
+    if v is None or isinstance(v, DemandParams):
+        return v
+    if isinstance(v, dict) and any(_same_dict(v, d) for d in VALID_DEMANDS):
+        return DemandParams(**v)
+    return _BAD
+
+
+def _same_dict(a: dict, b: dict) -> bool:
+    # (ANYTHING's dicts hold arrays: their values are compared only under the same keys)
+    return a.keys() == b.keys() and all(a[k] is b[k] or a[k] == b[k] for k in a)
+
+
+def _demand_names(v) -> list[str]:
+    """What an error about ``demand=v`` may name: the argument, or a field of the dict."""
+    return ["demand", *(k for k in v if k in DEMAND_FIELDS)] if isinstance(v, dict) else ["demand"]
+
+
 def _refused_fields(kwargs) -> list[str]:
     """The arguments the spec refuses on their own (an error must name one of them)."""
     bad = []
     for name, v in kwargs.items():
+        if name == "demand":
+            if _expected_demand(v) is _BAD:
+                bad += _demand_names(v)
+            continue
         if name in _CHOICES:
             ok = (v is None or isinstance(v, str)) and v in _CHOICES[name]
         elif name == "observe_fleet":
@@ -199,7 +262,8 @@ def _refused_fields(kwargs) -> list[str]:
 def _config_test(kwargs):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no silent overflow or conversion warning either
-        env, err = _raises_naming(lambda: uav_fleet_v1.parallel_env(**kwargs), list(kwargs))
+        names = [*kwargs, *_demand_names(kwargs.get("demand"))]
+        env, err = _raises_naming(lambda: uav_fleet_v1.parallel_env(**kwargs), names)
     bad = _refused_fields(kwargs)
     name = kwargs.get("scenario", "maintenance")
     scenario = SCENARIOS.get(name) if isinstance(name, str) else None  # (None: refused)
@@ -208,8 +272,21 @@ def _config_test(kwargs):
         for name in (*MISSION_FIELDS, *COST_FIELDS, "hangar_slots", "uav_range")
     }
     m, r = value["maintenance_time"], value["repair_time"]
-    if isinstance(m, int) and isinstance(r, int) and m >= r:  # the one rule across fields
+    if isinstance(m, int) and isinstance(r, int) and m >= r:  # the rules across fields
         bad += ["must be < repair_time"]
+    if "demand" in kwargs:
+        demand = _expected_demand(kwargs["demand"])
+    else:  # (the scenario's; a refused scenario has none)
+        demand = getattr(scenario, "demand", None)
+    if isinstance(demand, DemandParams):
+        cycles = value["max_cycles"]
+        if isinstance(cycles, int) and demand.forecast > cycles:  # a forecast within the episode
+            bad += ["max_cycles"]
+        elif isinstance(cycles, int) and demand.episode_bytes(cycles) > MAX_FLEET_BYTES:
+            bad += ["max_cycles"]  # an episode's demand is drawn whole: within the memory guard
+        md = _expected("max_distance", kwargs.get("max_distance"))
+        if md is not _BAD and demand.max_distance > (200.0 if md is None else md):
+            bad += ["max_distance"]  # the surges within the observations' distance scale
     event("refused" if bad else "valid")
     if bad:
         assert err is not None, f"{bad} accepted: {kwargs!r:.300}"
@@ -219,6 +296,9 @@ def _config_test(kwargs):
     for name, v in value.items():
         stored = getattr(env.params, name)
         assert stored == v and type(stored) is type(v), (name, stored, v)
+    assert env.params.demand == demand
+    if demand is not None and value["max_cycles"] > 10**6:
+        return  # (its demand, drawn whole at reset, takes seconds: the env is built all right)
     _fly_a_few_missions(env)
 
 
@@ -330,10 +410,16 @@ UNKNOWN_AGENTS = st.sampled_from(["uav_9", "uav_-1", "UAV_0", "agent_0", 3, None
 def v1_envs(draw):
     scenario = draw(st.sampled_from(sorted(SCENARIOS)))
     repair = draw(st.sampled_from([None, 2, 4])) if scenario == "attrition" else 4
+    max_cycles = draw(st.integers(1, 12))
+    # (a scenario's demand, forecast within the short horizon, exact or not; or none)
+    forecast = {"forecast": draw(st.integers(0, max_cycles))}
+    noise = draw(st.sampled_from([{}, {"forecast_noise": 0.3}, {"forecast_noise": 5.0}]))
+    demand = None if SCENARIOS[scenario].demand is None else {**forecast, **noise}
     return {
         "n_uavs": draw(st.integers(1, 4)),
         "scenario": scenario,
-        "max_cycles": draw(st.integers(1, 12)),
+        "demand": demand,
+        "max_cycles": max_cycles,
         "repair_time": repair,
         "maintenance_time": draw(st.sampled_from([None, 1, repair - 1])) if repair else None,
         "repair_cost": draw(st.sampled_from([0.0, 400.0, MAX_COST])),

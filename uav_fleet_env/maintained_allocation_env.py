@@ -6,8 +6,9 @@ request.
 Property                    Value
 ==========================  ====================================================================
 ID                          ``uav_fleet/MaintainedFleetAllocation-v0``
-Observation                 the v1 ParallelEnv's ``state()``: ``Box(0, 1, (N (C + 2) + 5,),
-                            float32)``
+Observation                 the v1 ParallelEnv's ``state()``: ``Box(0, 1, (N (C + 2) + 5 + H,),
+                            float32)``, ``H`` the forecast's length (``prescriptive``: 30; 0
+                            in the scenarios without a demand process)
 Action                      ``Box(0, 1, (2N,), float32)``: ``[w_0 .. w_{N-1}, m_0 .. m_{N-1}]``,
                             share weights then maintenance requests (UAV ``i`` requests iff
                             ``m_i > 0.5``); ``action_encoding="logit"``: the first ``N`` are
@@ -64,6 +65,7 @@ import numpy as np
 from .allocation import real_weights, share_bounds
 from .checks import RENDER_MODES, check_kwargs, check_seed
 from .core import DegradationParams, MissionParams
+from .core.demand import DemandParams
 from .core.maintenance import DEFAULT_SCENARIO, FROM_SCENARIO
 from .maintained_env import MaintainedFleetParallelEnv, action_pair
 
@@ -109,6 +111,7 @@ class MaintainedFleetAllocationEnv(gymnasium.Env):
         maintenance_cost: float = FROM_SCENARIO,
         hangar_slots: int | None = FROM_SCENARIO,
         uav_range: float = FROM_SCENARIO,
+        demand: DemandParams | dict | None = FROM_SCENARIO,
         max_distance: float | None = None,
         n_hover_motors: int = 4,
         degradation: DegradationParams | dict | None = None,
@@ -127,6 +130,7 @@ class MaintainedFleetAllocationEnv(gymnasium.Env):
             maintenance_cost=maintenance_cost,
             hangar_slots=hangar_slots,
             uav_range=uav_range,
+            demand=demand,
             max_distance=max_distance,
             n_hover_motors=n_hover_motors,
             degradation=degradation,

@@ -15,6 +15,7 @@ import numpy as np
 from .allocation import check_action_encoding, logits_to_weights, pair_error, share_bounds
 from .checks import RENDER_MODES, check_bool, check_render_mode
 from .core import DegradationParams, MissionParams
+from .core.demand import DemandParams
 from .core.maintenance import (
     DEFAULT_SCENARIO,
     FROM_SCENARIO,
@@ -116,6 +117,7 @@ class MaintainedFleetParallelEnv(FleetAgents):
             maintenance_cost=p.maintenance_cost,
             hangar_slots=p.hangar_slots,
             uav_range=p.uav_range,
+            demand=p.demand,
             observe_fleet=self.observe_fleet,
             n_hover_motors=sim.layout.n_hover_motors,
             degradation=sim.degradation,
@@ -137,6 +139,7 @@ class MaintainedFleetParallelEnv(FleetAgents):
         maintenance_cost: float = FROM_SCENARIO,
         hangar_slots: int | None = FROM_SCENARIO,
         uav_range: float = FROM_SCENARIO,
+        demand: DemandParams | dict | None = FROM_SCENARIO,
         max_distance: float | None = None,
         observe_fleet: bool = False,
         n_hover_motors: int = 4,
@@ -152,8 +155,8 @@ class MaintainedFleetParallelEnv(FleetAgents):
             n_uavs, scenario=scenario, max_cycles=max_cycles, repair_time=repair_time,
             repair_cost=repair_cost, maintenance_time=maintenance_time,
             maintenance_cost=maintenance_cost, hangar_slots=hangar_slots, uav_range=uav_range,
-            max_distance=max_distance, n_hover_motors=n_hover_motors, degradation=degradation,
-            mission=mission,
+            demand=demand, max_distance=max_distance, n_hover_motors=n_hover_motors,
+            degradation=degradation, mission=mission,
         )  # fmt: skip
         self.params = self.sim.params
         self.observe_fleet = check_bool("observe_fleet", observe_fleet)
@@ -161,7 +164,8 @@ class MaintainedFleetParallelEnv(FleetAgents):
         self.render_mode = check_render_mode(render_mode)
         self.n_uavs = n = self.sim.n_uavs
         c = self.sim.n_components
-        dim = maintained_obs_dim(n, c, self.observe_fleet)
+        h = self.sim.forecast_length
+        dim = maintained_obs_dim(n, c, self.observe_fleet, h)
         why = f" with {n} agents observing {dim} entries each"
         if self.observe_fleet:
             why += " (observe_fleet=True: every UAV's healths, so memory grows as n_uavs**2)"
@@ -187,7 +191,9 @@ class MaintainedFleetParallelEnv(FleetAgents):
         self.action_spaces = {
             a: gymnasium.spaces.Box(low, high, (2,), np.float32) for a in self.possible_agents
         }
-        self.state_space = gymnasium.spaces.Box(0.0, 1.0, (maintained_state_dim(n, c),), np.float32)
+        self.state_space = gymnasium.spaces.Box(
+            0.0, 1.0, (maintained_state_dim(n, c, h),), np.float32
+        )
         self._seed_seq: np.random.SeedSequence | None = None
         self._started = False
         self.num_moves = 0

@@ -1,7 +1,8 @@
 """Observation and state layouts, built in one place so no API computes an index by hand.
 
 Healths are clipped to [0, 1] (a failed component reads 0; the raw, possibly negative, value is in
-the info); mission distances are divided by ``max_distance`` so every entry lies in [0, 1].
+the info); mission distances are divided by ``max_distance`` so every entry lies in [0, 1] (a
+forecast distance, which noise can push beyond ``max_distance``, is clipped to it).
 """
 
 from __future__ import annotations
@@ -137,17 +138,22 @@ AVAILABILITY_FEATURES = (
 """The entries after v0's ``C + 2`` in a ``uav_fleet_v1`` agent's observation."""
 
 
-def maintained_obs_dim(n_uavs: int, n_components: int, observe_fleet: bool = False) -> int:
+def maintained_obs_dim(
+    n_uavs: int, n_components: int, observe_fleet: bool = False, forecast: int = 0
+) -> int:
     """Entries of a ``uav_fleet_v1`` agent's observation: its own ``C + 7`` (v0's ``C + 2``,
     then :data:`AVAILABILITY_FEATURES`), then with ``observe_fleet`` every UAV's healths,
-    availability and missions until back (``N (C + 2)``)."""
+    availability and missions until back (``N (C + 2)``), then the ``forecast`` distances of
+    the missions after the upcoming one (``MaintainedFleets.forecast_length``; 0 without a
+    demand process)."""
     own = n_components + len(MISSION_FEATURES) + len(AVAILABILITY_FEATURES)
-    return own + n_uavs * (n_components + 2) if observe_fleet else own
+    return own + (n_uavs * (n_components + 2) if observe_fleet else 0) + forecast
 
 
-def maintained_state_dim(n_uavs: int, n_components: int) -> int:
-    """Entries of a ``uav_fleet_v1`` ``state()``: ``N (C + 2) + 5``."""
-    return n_uavs * (n_components + 2) + 5
+def maintained_state_dim(n_uavs: int, n_components: int, forecast: int = 0) -> int:
+    """Entries of a ``uav_fleet_v1`` ``state()``: ``N (C + 2) + 5``, then the ``forecast``
+    distances (as in :func:`maintained_obs_dim`)."""
+    return n_uavs * (n_components + 2) + 5 + forecast
 
 
 class AvailabilityFeatures(NamedTuple):
@@ -171,6 +177,10 @@ class AvailabilityFeatures(NamedTuple):
     """(B, 5) float64: the upcoming hover and cruise distances ``/ max_distance``, the hangar
     occupancy ``/ hangar_capacity``, the queued repairs ``/ N`` and the missions elapsed
     ``/ max_cycles``."""
+    forecast: np.ndarray
+    """(B, H) float64, ``H = forecast_length`` (0 without a demand process): the forecast
+    distances of the missions after the upcoming one (:meth:`MaintainedFleets.forecast`)
+    ``/ max_distance``, clipped to [0, 1] (only a noisy forecast can pass ``max_distance``)."""
 
 
 _STATUSES = np.arange(len(STATUS_NAMES), dtype=np.int8)
@@ -189,6 +199,12 @@ def availability_features(sim: MaintainedFleets) -> AvailabilityFeatures:
     team[:, :2] /= sim.mission_params.max_distance  # (hover / max_distance, cruise / ...)
     team[:, 4] = sim.missions_elapsed
     team[:, 4] /= params.max_cycles  # (the int64 count as float64, divided: as int / int)
+    if sim.forecast_length:
+        forecast = sim.forecast()
+        forecast /= sim.mission_params.max_distance
+        np.clip(forecast, 0.0, 1.0, out=forecast)
+    else:  # (no call: the hot path of the scenarios without demand stays as it was)
+        forecast = np.empty((b, 0))
     if not np.count_nonzero(status):  # everyone up: the general branch's numbers, quicker
         zeros = np.zeros(b, dtype=np.int64)
         team[:, 2:4] = 0.0
@@ -202,6 +218,7 @@ def availability_features(sim: MaintainedFleets) -> AvailabilityFeatures:
             hangar_occupancy=zeros,
             queued_repairs=zeros.copy(),
             team=team,
+            forecast=forecast,
         )
     # the counts of each status per fleet in one pass (the same integers as the core's scans)
     if b == 1:  # the single envs' batch of one: one bincount, no (B, N, statuses) temporary
@@ -226,6 +243,7 @@ def availability_features(sim: MaintainedFleets) -> AvailabilityFeatures:
         hangar_occupancy=occupancy,
         queued_repairs=queued,
         team=team,
+        forecast=forecast,
     )
 
 
@@ -238,12 +256,14 @@ def maintained_agent_observations(
     bit for bit what ``MaintainedFleetParallelEnv`` gives each agent (its batch of one): its
     healths clipped to [0, 1], the upcoming hover and cruise ``/ max_distance``, then
     :data:`AVAILABILITY_FEATURES`; with ``observe_fleet`` every UAV's clipped healths (UAV by
-    UAV), availability and missions until back. ``features``: :func:`availability_features`
-    of ``sim`` if already at hand."""
+    UAV), availability and missions until back; last the ``H`` forecast distances
+    (:attr:`AvailabilityFeatures.forecast`; none without a demand process), the same for every
+    UAV. ``features``: :func:`availability_features` of ``sim`` if already at hand."""
     f = availability_features(sim) if features is None else features
     b, n = f.up.shape
     c = sim.n_components
-    out = np.empty((b, n, maintained_obs_dim(n, c, observe_fleet)), np.float32)
+    h = f.forecast.shape[1]
+    out = np.empty((b, n, maintained_obs_dim(n, c, observe_fleet, h)), np.float32)
     own = out[:, :, :c]
     np.clip(sim.health, 0.0, 1.0, out=own)  # float64 clipped, then stored
     out[:, :, c : c + 2] = f.team[:, None, :2]
@@ -254,7 +274,9 @@ def maintained_agent_observations(
         k = c + 7 + n * c
         out[:, :, c + 7 : k] = own.reshape(b, 1, n * c)
         out[:, :, k : k + n] = out[:, None, :, c + 2]
-        out[:, :, k + n :] = out[:, None, :, c + 3]
+        out[:, :, k + n : k + 2 * n] = out[:, None, :, c + 3]
+    if h:
+        out[:, :, out.shape[2] - h :] = f.forecast[:, None, :]
     return out
 
 
@@ -270,13 +292,18 @@ def maintained_state(
     (the observation of ``uav_fleet/MaintainedFleetAllocation-v0``), bit for bit: all healths
     clipped to [0, 1] UAV by UAV, every UAV's availability, its missions until back, then the
     hangar occupancy, the queued repairs, the upcoming hover and cruise and the missions
-    elapsed (normalised as in :class:`AvailabilityFeatures`)."""
+    elapsed (normalised as in :class:`AvailabilityFeatures`), last the ``H`` forecast
+    distances (none without a demand process)."""
     f = availability_features(sim) if features is None else features
     b, n = f.up.shape
     c = sim.n_components
-    out = np.empty((b, maintained_state_dim(n, c)), dtype=np.float32)
+    h = f.forecast.shape[1]
+    out = np.empty((b, maintained_state_dim(n, c, h)), dtype=np.float32)
     out[:, : n * c] = np.clip(sim.health, 0.0, 1.0).reshape(b, n * c)  # clipped in float64
     out[:, n * c : n * (c + 1)] = f.up
     out[:, n * (c + 1) : n * (c + 2)] = f.back
-    out[:, n * (c + 2) :] = f.team[:, _STATE_TEAM]
+    k = n * (c + 2) + 5
+    out[:, n * (c + 2) : k] = f.team[:, _STATE_TEAM]
+    if h:
+        out[:, k:] = f.forecast
     return out

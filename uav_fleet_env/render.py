@@ -62,7 +62,7 @@ def rgb_array(
         ax = fig.add_subplot()
     else:  # placed by hand: tight_layout would squeeze the map for the colour bar
         height = fig.get_figheight()  # margins in inches: the names below, the title above
-        bottom, top = 0.85 / height, 1 - 0.3 / height
+        bottom, top = 0.85 / height, 1 - (0.3 + 0.15 * title.count("\n")) / height
         ax = fig.add_axes((0.1, bottom, 0.56, top - bottom))
         side = fig.add_axes((0.77, bottom, 0.21, top - bottom), sharey=ax)
     im = ax.imshow(np.clip(health, 0, 1), vmin=0, vmax=1, cmap="RdYlGn", aspect="auto")
@@ -117,6 +117,25 @@ def _status_column(ax, side, status: Sequence[str], shares, n_components: int) -
 _STATUS_WORDS = {UP: "up", REPAIR: "repair", MAINTENANCE: "maint", QUEUED: "queued", LOST: "lost"}
 
 
+def demand_line(sim: Any, j: int) -> str:
+    """Fleet ``j``'s demand in one line: whether the upcoming mission is a surge's (its distance
+    above ``demand.surge_threshold``) and how many missions until the next surge the forecast
+    shows (as the policy sees it: noisy, if the forecast is); ``""`` without a demand process."""
+    demand = sim.params.demand
+    if demand is None:
+        return ""
+    threshold = demand.surge_threshold
+    now = "surge" if sim.mission_distance[j] > threshold else "lull"
+    line = f"demand: upcoming {now} (surge: D > {threshold:g}); "
+    if not demand.forecast:
+        return line + "no forecast"
+    ahead = np.flatnonzero(sim.forecast()[j] > threshold)
+    if not ahead.size:
+        return line + f"no surge in the {demand.forecast}-mission forecast"
+    k = int(ahead[0]) + 1  # forecast entry i is the mission i + 1 after the upcoming one
+    return line + f"next forecast surge {k} mission{'s' if k > 1 else ''} later"
+
+
 def maintained_frame(
     sim: Any, j: int, mission: int, down_for: Sequence[int], shares: Sequence[float],
     mode: str | None,
@@ -125,13 +144,17 @@ def maintained_frame(
     """Fleet ``j`` of a ``MaintainedFleets`` batch as every ``uav_fleet_v1`` view draws it: the
     health table with each UAV's status (``"ansi"``/``"human"``: text; ``"rgb_array"``: a
     picture with the shares), titled ``prefix`` + its mission count, next distance, hangar and
-    queue. ``mission``: the missions the view counts (the ParallelEnv's ``num_moves``)."""
+    queue, and with a demand process a second title line, :func:`demand_line`. ``mission``:
+    the missions the view counts (the ParallelEnv's ``num_moves``)."""
     p = sim.params
     slots = "unlimited" if p.hangar_slots is None else str(sim.hangar_capacity)
     title = (
         f"{prefix}mission {mission}/{p.max_cycles}: next D={sim.mission_distance[j]:.1f}, "
         f"hangar {int(sim.hangar_occupancy[j])}/{slots}, queued {int(sim.queue_length[j])}"
     )
+    demand = demand_line(sim, j)
+    if demand:
+        title += "\n" + demand
     status = [
         _STATUS_WORDS[st] + (f" {d}" if st in (REPAIR, MAINTENANCE, QUEUED) else "")
         for st, d in zip(sim.status[j].tolist(), list(down_for), strict=True)
@@ -140,7 +163,8 @@ def maintained_frame(
     if mode == "rgb_array":
         return rgb_array(health, names, title, status, list(shares))
     lines = ansi_table(health, names, title).splitlines()
-    lines[1] += "  status"
+    header = title.count("\n") + 1  # the table's header follows the title's lines
+    lines[header] += "  status"
     for i, label in enumerate(status):
-        lines[2 + i] += f"  {label}"
+        lines[header + 1 + i] += f"  {label}"
     return "\n".join(lines) + "\n"

@@ -18,9 +18,10 @@ Agents                      ``uav_0 ... uav_{N-1}``, ``N = n_uavs >= 1``, all of
 Action space (each agent)   ``Box(0, 1, (2,), float32)``: [share weight, maintenance request];
                             ``action_encoding="logit"``: ``Box([-5, 0], [5, 1], (2,), float32)``,
                             [share logit, maintenance request]
-Observation space           ``Box(0, 1, (C + 7,), float32)``; ``(C + 7 + N (C + 2),)`` with
-                            ``observe_fleet=True``
-State space                 ``Box(0, 1, (N (C + 2) + 5,), float32)``
+Observation space           ``Box(0, 1, (C + 7 + H,), float32)``; ``(C + 7 + N (C + 2) + H,)``
+                            with ``observe_fleet=True``; ``H`` is the demand's forecast length
+                            (``prescriptive``: 30; 0 in the other scenarios)
+State space                 ``Box(0, 1, (N (C + 2) + 5 + H,), float32)``
 Reward                      cooperative, the same for every agent: covered distance of the
                             mission if no UAV failed in it (else 0), minus repair and
                             maintenance costs
@@ -35,11 +36,13 @@ the candidate of ``scripts/calibrate_v1.py`` with the largest headroom, ``docs/a
 ``attrition`` (a failed UAV is lost for good, no preventive maintenance, no range
 cap: v0 that goes on after the first failure; the episode terminates when no UAV is left),
 ``repair`` (corrective repair only, unlimited hangar, no range cap), ``maintenance`` (repair and
-preventive maintenance sharing a small hangar, a range cap per UAV). Every field can be overridden
-by the argument of the same name.
+preventive maintenance sharing a small hangar, a range cap per UAV), ``prescriptive``
+(``maintenance``'s hangar and repairs, visits at 100, with demand in lulls and surges seen 30
+missions ahead and a range of ``200 / N`` per UAV: **Demand** below). Every field can be
+overridden by the argument of the same name.
 
 **One step is one mission** of distance ``D`` and cruise fraction ``p`` from v0's mission
-generator. Its events, in order:
+generator (with a demand process, ``D`` is the demand's). Its events, in order:
 
 1. UAVs whose time in the hangar is up come back, renewed, and queued repairs take the free
    slots (first failed first, ties by lowest index). This happens at the end of the previous
@@ -63,7 +66,23 @@ UAVs starting maintenance this step) are ignored and the others normalised, ``a_
 sum(w)``; all weights zero among them is an equal split among them; with no UAV up nothing flies
 (reward 0). UAV ``i`` flies ``min(a_i D, uav_range)``, hovering the fraction ``1 - p`` of it and
 cruising the fraction ``p`` (v0's split); the part of ``D`` no UAV flies is lost (not covered).
-``uav_range=inf`` is no cap: every mission's distance is covered, as in v0.
+``uav_range=inf`` is no cap: every mission's distance is covered, as in v0. With a demand process
+the range is at most ``demand.fleet_range / N`` (``env.sim.uav_range``: the smaller of the two).
+
+**Demand** (``demand``: a :class:`uav_fleet_env.core.demand.DemandParams`, a dict of its fields,
+or None; ``prescriptive``'s is ``DemandParams()``, the other scenarios have none). Missions come
+in *lulls* and *surges* that alternate, each regime's length geometric (means ``mean_lull``,
+``mean_surge`` missions), each mission's distance uniform over its regime's range
+(``lull_distance``, ``surge_distance``; a distance above ``demand.surge_threshold`` is a surge's);
+the cruise fractions stay the mission generator's. The fleet sees the upcoming mission (as in
+every scenario) and a forecast of the ``forecast`` missions after it, exact, or with
+``forecast_noise > 0`` each entry multiplied by ``max(0, 1 + forecast_noise * z)``, ``z``
+standard normal, drawn anew at every mission. With ``fleet_range`` 200 and ``N`` UAVs, a surge
+needs every UAV up, while in a lull a UAV in the hangar costs nothing: a policy that reads the
+forecast can send UAVs to maintenance before a surge. The demand comes from a stream of its own
+(the episode seed's fifth child), drawn whole at reset: it never depends on the actions, and the
+fleet, cruise fractions, wear noise and new parts are those of the same episode seed without a
+demand process.
 
 **Failure and repair.** The whole distance reward of a mission in which any UAV fails is lost
 (as in v0: the mission did not complete). A repaired UAV comes back with every *motor module*
@@ -157,17 +176,26 @@ C+6             missions elapsed                                horizon         
 [C+7, C+7+NC)   all UAVs' healths (only ``observe_fleet``)      health          [0, 1]
 next N          all UAVs' availability (idem)                   flag            {0, 1}
 next N          all UAVs' missions until back (idem)            ``back_scale``  [0, 1]
+last H          forecast distances of the ``H`` missions after  max_distance    [0, 1]
+                the upcoming one, nearest first (only with a
+                demand process; clipped)
 ==============  ==============================================  ==============  ======
 
 Healths are clipped to [0, 1] (raw values in the infos). ``back_scale`` is ``repair_time`` (else
 ``maintenance_time``, else 1); ``slots`` is ``hangar_slots``, or ``N`` when unlimited. The
 missions until back of a queued UAV are exact (its wait plus ``repair_time``), and above
-``repair_time`` they read 1.
+``repair_time`` they read 1. The forecast is the last ``H = demand.forecast`` entries, so every
+other entry keeps its index (without a demand process ``H = 0``: the observation is the one
+before demand existed, bit for bit); it is ``env.sim.forecast()[0] / max_distance`` in float32,
+clipped to [0, 1] (a distance never exceeds ``max_distance``; a noisy forecast may), the same in
+every agent's observation.
 
-**State** (``N (C + 2) + 5`` entries): ``[0, NC)`` every UAV's clipped healths in agent order,
+**State** (``N (C + 2) + 5 + H`` entries): ``[0, NC)`` every UAV's clipped healths in agent order,
 ``[NC, NC+N)`` every UAV's availability, ``[NC+N, NC+2N)`` every UAV's missions until back (as in
 the observation), then hangar occupancy (/ ``slots``), queued repairs (/ N), the upcoming hover
-and cruise distance (/ ``max_distance``) and missions elapsed (/ ``max_cycles``).
+and cruise distance (/ ``max_distance``) and missions elapsed (/ ``max_cycles``); then
+``[N (C + 2) + 5, N (C + 2) + 5 + H)``: the forecast, as the observation's last ``H``
+entries.
 
 **Infos** (the same keys at reset and at every step). Per agent: ``health`` (raw healths, float64
 array), ``share`` (allocation used, 0 if it did not fly), ``hover_distance``,
@@ -183,8 +211,8 @@ fields describe the moment of the observation; the others the mission flown in t
 
 **Arguments.**
 
-- ``scenario`` (str, ``"maintenance"``): ``"attrition"``, ``"repair"`` or ``"maintenance"``; an
-  unknown name is a ``ValueError`` with a did-you-mean hint.
+- ``scenario`` (str, ``"maintenance"``): ``"attrition"``, ``"repair"``, ``"maintenance"`` or
+  ``"prescriptive"``; an unknown name is a ``ValueError`` with a did-you-mean hint.
 - ``max_cycles`` (int in ``[1, MAX_MISSIONS]``), ``repair_time`` (int in ``[1, MAX_MISSIONS]``,
   or None: failed UAVs are lost), ``repair_cost`` (in ``[0, MAX_COST]``), ``maintenance_time``
   (int in ``[1, MAX_MISSIONS]`` and < ``repair_time``, or None: no preventive maintenance),
@@ -198,11 +226,18 @@ fields describe the moment of the observation; the others the mission flown in t
   failing in one mission costs at most about 1.1e18, an episode at most about 1.1e30);
   ``MAX_MISSIONS = 10**12`` keeps every count of missions (the hangar clocks, a queued UAV's
   missions until back, the queue's order) within the core's int64.
+- ``demand`` (a ``DemandParams``, a dict of its fields, or None: no demand process; default the
+  scenario's): an unknown field is a ``TypeError`` listing the valid ones; a bad value a
+  ``ValueError`` or ``TypeError`` naming the field (a range inverted or negative, a surge not
+  above the lull, ``mean_lull``/``mean_surge`` below 1, a negative ``forecast_noise``,
+  ``fleet_range <= 0``); a ``forecast`` beyond ``max_cycles`` and surges beyond
+  ``max_distance`` (the observations' scale) are ``ValueError`` naming both.
 - ``n_uavs`` (int, 4), ``max_distance`` (float, 200), ``n_hover_motors`` (int, 4),
   ``degradation``, ``mission``, ``observe_fleet`` (bool, False), ``render_mode`` (None,
   ``"human"``, ``"ansi"``: the health table with each UAV's status, ``"rgb_array"``: v0's heat
-  map with a status column, each UAV's status and last share, and hatched rows for UAVs not up):
-  as in v0 otherwise.
+  map with a status column, each UAV's status and last share, and hatched rows for UAVs not up;
+  with a demand process the title's second line says whether the upcoming mission is a surge and
+  how many missions later the forecast's next surge is): as in v0 otherwise.
   The memory guard is v0's (``MAX_FLEET_BYTES``, 2 GiB per fleet): about 233 000 UAVs, or about
   3000 with ``observe_fleet=True``.
 - ``agent_death`` (str, ``"mask"``): ``"mask"`` or ``"remove"`` (above).
@@ -238,6 +273,9 @@ runs episode ``s`` of ``MaintainedFleets.reset([..., s, ...])``.
   ``max_cycles``-long episodes, scenarios, ``agent_death``; the batched core ``MaintainedFleets``.
   The default ``agent_death`` was ``"remove"`` until issue 28 and is ``"mask"`` since (the mode
   that passes PettingZoo's API tests); pass ``agent_death="remove"`` for the former behaviour.
+  Issue 29 added the ``prescriptive`` scenario and the ``demand`` argument, and the forecast as
+  the last entries of the observation and the state (the other scenarios unchanged, bit for
+  bit).
 - v0: initial release (closed-form wear integration, per-episode hidden parameters per UAV and
   component, action-independent random streams).
 """

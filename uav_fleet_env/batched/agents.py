@@ -68,8 +68,9 @@ table above:
 Property                    Value
 ==========================  ====================================================================
 Observation (each slot)     the ParallelEnv's (``maintained_agent_observations``): ``Box(0, 1,
-                            (C + 7,), float32)``, ``(C + 7 + N (C + 2),)`` with
-                            ``observe_fleet=True``
+                            (C + 7 + H,), float32)``, ``(C + 7 + N (C + 2) + H,)`` with
+                            ``observe_fleet=True`` (``H``: the demand's forecast length, 0
+                            without one)
 Action (each slot)          the ParallelEnv's: ``Box(0, 1, (2,), float32)``, [share weight,
                             maintenance request (``> 0.5``)]; ``action_encoding="logit"``:
                             ``Box([-5, 0], [5, 1])``; ``step`` takes ``(N B, 2)``. Every UAV acts
@@ -116,6 +117,7 @@ from ..allocation import (
 )
 from ..checks import RENDER_MODES, check_bool, check_render_mode
 from ..core import DegradationParams, MaintainedFleets, MaintenanceOutcome, MissionParams
+from ..core.demand import DemandParams
 from ..core.maintenance import (
     DEFAULT_SCENARIO,
     FROM_SCENARIO,
@@ -406,6 +408,7 @@ class MaintainedFleetAgentBatch(FleetAgentBatch):
         maintenance_cost: float = FROM_SCENARIO,
         hangar_slots: int | None = FROM_SCENARIO,
         uav_range: float = FROM_SCENARIO,
+        demand: DemandParams | dict | None = FROM_SCENARIO,
         max_distance: float | None = None,
         observe_fleet: bool = False,
         n_hover_motors: int = 4,
@@ -423,8 +426,8 @@ class MaintainedFleetAgentBatch(FleetAgentBatch):
             n_uavs, scenario=scenario, max_cycles=max_cycles, repair_time=repair_time,
             repair_cost=repair_cost, maintenance_time=maintenance_time,
             maintenance_cost=maintenance_cost, hangar_slots=hangar_slots, uav_range=uav_range,
-            max_distance=max_distance, n_hover_motors=n_hover_motors, degradation=degradation,
-            mission=mission,
+            demand=demand, max_distance=max_distance, n_hover_motors=n_hover_motors,
+            degradation=degradation, mission=mission,
         )  # fmt: skip
         self.params = sim.params
         self.observe_fleet = check_bool("observe_fleet", observe_fleet)
@@ -438,7 +441,7 @@ class MaintainedFleetAgentBatch(FleetAgentBatch):
         self.agent_death = death
         self.render_mode = check_render_mode(render_mode)
         n, c = sim.n_uavs, sim.n_components
-        dim = maintained_obs_dim(n, c, self.observe_fleet)
+        dim = maintained_obs_dim(n, c, self.observe_fleet, sim.forecast_length)
         per_fleet = batch_bytes_per_fleet(sim) + n * dim * 4
         if b * per_fleet > MAX_BATCH_BYTES:
             raise ValueError(

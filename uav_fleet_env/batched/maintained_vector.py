@@ -14,9 +14,10 @@ Property                    Value
 Make                        ``gym.make_vec("uav_fleet/MaintainedFleetAllocation-v0",
                             num_envs=B, ...)`` (``vectorization_mode="sync"``: B single envs)
 Slots                       ``num_envs = B >= 1`` fleets of ``N = n_uavs`` UAVs
-single_observation_space    the single env's: ``Box(0, 1, (N (C + 2) + 5,), float32)``, v1's
-                            ``state()``
-observation_space           ``Box(0, 1, (B, N (C + 2) + 5), float32)`` (``batch_space``)
+single_observation_space    the single env's: ``Box(0, 1, (N (C + 2) + 5 + H,), float32)``,
+                            v1's ``state()`` (``H``: the demand's forecast length, 0 without
+                            one)
+observation_space           ``Box(0, 1, (B, N (C + 2) + 5 + H), float32)`` (``batch_space``)
 single_action_space         the single env's: ``Box(0, 1, (2N,), float32)``, ``[w_0 .. w_{N-1},
                             m_0 .. m_{N-1}]`` (share weights, then maintenance requests:
                             ``m_i > 0.5``); ``action_encoding="logit"``: the first ``N`` in
@@ -34,12 +35,12 @@ Render modes                ``"ansi"``, ``"rgb_array"``: a tuple of B frames
 
 **Arguments**: those of ``MaintainedFleetAllocationEnv`` (``n_uavs``, ``scenario``,
 ``max_cycles``, ``repair_time``, ``repair_cost``, ``maintenance_time``, ``maintenance_cost``,
-``hangar_slots``, ``uav_range``, ``max_distance``, ``n_hover_motors``, ``degradation``,
-``mission``, ``render_mode``, ``action_encoding``), validated as it validates them, ``num_envs``,
-and ``autoreset_mode`` (an ``AutoresetMode`` or its value ``"SameStep"``, ``"NextStep"``,
-``"Disabled"``). Unknown keyword arguments raise ``TypeError`` with a did-you-mean hint; a
-``num_envs`` whose fleets do not fit in ``MAX_BATCH_BYTES`` a ``ValueError`` naming it, before
-anything of that size is allocated.
+``hangar_slots``, ``uav_range``, ``demand``, ``max_distance``, ``n_hover_motors``,
+``degradation``, ``mission``, ``render_mode``, ``action_encoding``), validated as it validates
+them, ``num_envs``, and ``autoreset_mode`` (an ``AutoresetMode`` or its value ``"SameStep"``,
+``"NextStep"``, ``"Disabled"``). Unknown keyword arguments raise ``TypeError`` with a
+did-you-mean hint; a ``num_envs`` whose fleets do not fit in ``MAX_BATCH_BYTES`` a
+``ValueError`` naming it, before anything of that size is allocated.
 
 **Seeding, autoreset modes, options** are those of ``uav_fleet/UAVFleetAllocation-v0``'s native
 vector env (:mod:`uav_fleet_env.batched.allocation_vector`): ``reset(seed=s)`` gives slot ``j``
@@ -104,6 +105,7 @@ from ..allocation import (
 )
 from ..checks import check_kwargs
 from ..core import DegradationParams, MaintainedFleets, MaintenanceOutcome, MissionParams
+from ..core.demand import DemandParams
 from ..core.maintenance import (
     DEFAULT_SCENARIO,
     FROM_SCENARIO,
@@ -219,6 +221,7 @@ class MaintainedFleetAllocationVectorEnv(FleetBatchVectorEnv):
         maintenance_cost: float = FROM_SCENARIO,
         hangar_slots: int | None = FROM_SCENARIO,
         uav_range: float = FROM_SCENARIO,
+        demand: DemandParams | dict | None = FROM_SCENARIO,
         max_distance: float | None = None,
         n_hover_motors: int = 4,
         degradation: DegradationParams | dict | None = None,
@@ -240,6 +243,7 @@ class MaintainedFleetAllocationVectorEnv(FleetBatchVectorEnv):
             maintenance_cost=maintenance_cost,
             hangar_slots=hangar_slots,
             uav_range=uav_range,
+            demand=demand,
             max_distance=max_distance,
             n_hover_motors=n_hover_motors,
             degradation=degradation,
@@ -260,7 +264,7 @@ class MaintainedFleetAllocationVectorEnv(FleetBatchVectorEnv):
         self.scenario, self.params = scenario, self.sim.params
         self.max_cycles = self.params.max_cycles
         # The single env's spaces: v1's state(), and [share actions, maintenance requests].
-        dim = maintained_state_dim(n, self.sim.n_components)
+        dim = maintained_state_dim(n, self.sim.n_components, self.sim.forecast_length)
         self.single_observation_space = gymnasium.spaces.Box(0.0, 1.0, (dim,), np.float32)
         w_low, w_high = share_bounds(self.action_encoding)
         low = np.concatenate([np.full(n, w_low), np.zeros(n)]).astype(np.float32)

@@ -85,7 +85,9 @@ class DemandParams:
     def mean_distance(self) -> float:
         """The long-run mean mission distance."""
         lull, surge = (0.5 * (lo + hi) for lo, hi in (self.lull_distance, self.surge_distance))
-        return (self.mean_lull * lull + self.mean_surge * surge) / (self.mean_lull + self.mean_surge)
+        return (self.mean_lull * lull + self.mean_surge * surge) / (
+            self.mean_lull + self.mean_surge
+        )
 
     @property
     def surge_threshold(self) -> float:
@@ -94,7 +96,14 @@ class DemandParams:
 
     @property
     def max_distance(self) -> float:
+        """The longest mission distance (the surges' upper end)."""
         return self.surge_distance[1]
+
+    def episode_bytes(self, max_cycles: int) -> int:
+        """Memory one episode's demand takes (its distances and the forecast noise), bytes."""
+        length = int(max_cycles) + self.forecast + 1
+        noisy = self.forecast_noise > 0 and self.forecast > 0
+        return 8 * length + (4 * length * self.forecast if noisy else 0)
 
 
 def coerce_demand(value: Any) -> DemandParams | None:
@@ -111,24 +120,39 @@ def coerce_demand(value: Any) -> DemandParams | None:
     raise TypeError(f"demand must be a DemandParams, a dict or None, got {type(value).__name__}")
 
 
+def _geometric(v: np.ndarray, mean: float, cap: int) -> np.ndarray:
+    """Geometric lengths on ``{1, 2, ...}`` with mean ``mean`` from uniforms ``v`` in [0, 1), by
+    inversion (one uniform each: ``P(X > k) = (1 - 1/mean)**k``), capped at ``cap`` (a regime
+    longer than the episode is cut anyway; the cap keeps the lengths' sum, and the memory of
+    :func:`draw_demand`, bounded whatever ``mean``)."""
+    # (mean 1: log1p(-1) = -inf, every length 1; a mean near float64's largest: lengths beyond
+    # it, inf, cut to the cap; -v > -1: finite logs, -0.0 or 0 where v is 0, lengths 1)
+    with np.errstate(divide="ignore", over="ignore"):
+        x = np.ceil(np.log1p(-v) / np.log1p(-1.0 / mean))
+    return np.clip(x, 1, cap).astype(np.int64)
+
+
 def draw_demand(
     rng: np.random.Generator, params: DemandParams, n_missions: int
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """One episode's demand: ``(distances (n_missions,), forecast noise (n_missions,
     forecast) float32 or None)``, with a fixed number of draws from ``rng`` whatever the
-    regimes' lengths (so the draws after them do not depend on them)."""
+    regimes' lengths (so the draws after them do not depend on them): ``1 + 3 n`` uniforms (the
+    first regime, n lengths of each regime by inversion, the n distances' positions in their
+    ranges), then the noise. (``rng.geometric`` would not do: numpy draws its values by two
+    methods, by the mean, with different numbers of draws.)"""
     n = int(n_missions)
     start_lull = rng.random() < params.mean_lull / (params.mean_lull + params.mean_surge)
     # n lengths of each regime always cover n missions (every length is >= 1)
-    lull_len = rng.geometric(1.0 / params.mean_lull, size=n)
-    surge_len = rng.geometric(1.0 / params.mean_surge, size=n)
+    lull_len = _geometric(rng.random(n), params.mean_lull, n)
+    surge_len = _geometric(rng.random(n), params.mean_surge, n)
     u = rng.random(n)
     first, second = (lull_len, surge_len) if start_lull else (surge_len, lull_len)
     lengths = np.empty(2 * n, dtype=np.int64)
     lengths[0::2], lengths[1::2] = first, second
-    is_lull = np.zeros(2 * n, dtype=bool)
-    is_lull[(0 if start_lull else 1) :: 2] = True
-    lull = np.repeat(is_lull, lengths)[:n]
+    # mission t is in the regime whose end is the first beyond t (O(n), whatever the lengths)
+    ends = np.cumsum(lengths)
+    lull = (np.searchsorted(ends, np.arange(n), side="right") % 2 == 0) == start_lull
     lo = np.where(lull, params.lull_distance[0], params.surge_distance[0])
     hi = np.where(lull, params.lull_distance[1], params.surge_distance[1])
     distance = lo + (hi - lo) * u

@@ -208,18 +208,20 @@ SCENARIOS: dict[str, MaintenanceParams] = {
         max_cycles=300, repair_time=10, repair_cost=2000.0, maintenance_time=3,
         maintenance_cost=300.0, hangar_slots=1, uav_range=80.0, demand=None,
     ),
-    # The demand probe of issue 29 (docs/availability.md): `maintenance`'s costs and hangar,
-    # missions in lulls and surges seen 30 missions ahead, the range binding in surges.
+    # The demand probe of issue 29 (docs/availability.md): `maintenance`'s hangar and repairs,
+    # missions in lulls and surges seen 30 missions ahead, the range binding in surges; a visit
+    # costs about what its downtime loses in a surge (scripts/calibrate_prescriptive.py's pick
+    # of its two settings, results/prescriptive_calibration.json).
     "prescriptive": MaintenanceParams(
         max_cycles=300, repair_time=10, repair_cost=2000.0, maintenance_time=3,
-        maintenance_cost=300.0, hangar_slots=1, uav_range=math.inf, demand=DemandParams(),
+        maintenance_cost=100.0, hangar_slots=1, uav_range=math.inf, demand=DemandParams(),
     ),
 }  # fmt: skip
 """The named scenarios: ``attrition`` (failed UAVs are lost; the episode ends when none is left),
 ``repair`` (corrective repair only, unlimited hangar), ``maintenance`` (repair and preventive
 maintenance sharing one hangar slot, a range cap per UAV), ``prescriptive`` (``maintenance``'s
-costs and hangar with demand in lulls and surges, forecast 30 missions ahead, and a range of
-``200 / n_uavs`` per UAV: a surge needs every UAV up)."""
+hangar and repairs, visits at 100, demand in lulls and surges forecast 30 missions ahead, and a
+range of ``200 / n_uavs`` per UAV: a surge needs every UAV up)."""
 
 DEFAULT_SCENARIO = "maintenance"
 
@@ -423,7 +425,16 @@ class MaintainedFleets:
         self.mission_params: MissionParams = coerce(MissionParams, mission, "mission")
         self.layout: ComponentLayout = coerce(ComponentLayout, layout, "layout")
         n, c = self.n_uavs, self.layout.n_components
-        check_fleet_memory(n, c, extra=self._extra_bytes(n, c))
+        demand = params.demand
+        self._demand_bytes = 0 if demand is None else demand.episode_bytes(params.max_cycles)
+        if demand is not None and self._demand_bytes > MAX_FLEET_BYTES:
+            raise ValueError(
+                f"the demand of one episode of max_cycles={params.max_cycles} missions (forecast "
+                f"{demand.forecast}) needs {self._demand_bytes / 1024**3:.4g} GiB, above "
+                f"MAX_FLEET_BYTES = {MAX_FLEET_BYTES / 1024**3:.4g} GiB (it is drawn whole at "
+                "the episode's start): shorten the episode or the forecast"
+            )
+        check_fleet_memory(n, c, extra=self._extra_bytes(n, c) + self._demand_bytes)
         d = self.degradation
         bearing = self.layout.is_bearing
         b_mu, b_var = d.bearing_wear_moments
@@ -437,7 +448,6 @@ class MaintainedFleets:
         self._module = np.concatenate([np.arange(h), np.arange(h), [h, h]])
         self._same_module = _readonly(self._module[:, None] == self._module[None, :])  # (C, C)
         self._slots = n if params.hangar_slots is None else min(params.hangar_slots, n)
-        demand = params.demand
         if demand is not None and demand.max_distance > self.mission_params.max_distance:
             raise ValueError(
                 f"demand surge_distance={demand.surge_distance} reaches beyond max_distance="
@@ -504,7 +514,7 @@ class MaintainedFleets:
         if len(seeds) < 1:
             raise ValueError("reset needs at least one episode seed")
         n, c = self.n_uavs, self.n_components
-        per_fleet = n * c * BYTES_PER_COMPONENT + self._extra_bytes(n, c)
+        per_fleet = n * c * BYTES_PER_COMPONENT + self._extra_bytes(n, c) + self._demand_bytes
         if len(seeds) * per_fleet > MAX_BATCH_BYTES:
             raise ValueError(
                 f"a batch of {len(seeds)} fleets of {n} UAVs needs about "
@@ -567,12 +577,13 @@ class MaintainedFleets:
                     ss.entropy, spawn_key=(*ss.spawn_key, 4), pool_size=ss.pool_size
                 )
                 rng = np.random.Generator(np.random.PCG64(child))
-                demands.append(draw_demand(rng, demand, self.params.max_cycles + demand.forecast + 1))
+                length = self.params.max_cycles + demand.forecast + 1
+                demands.append(draw_demand(rng, demand, length))
         fleet = draw_fleets(fleet_rngs, self.n_uavs, self.layout, self.degradation)
         if demands:
             fleet["demand"] = np.stack([d for d, _ in demands])
             if demands[0][1] is not None:
-                fleet["demand_noise"] = np.stack([z for _, z in demands])
+                fleet["demand_noise"] = np.stack([cast(np.ndarray, z) for _, z in demands])
         return fleet, gens, roots
 
     def reset_fleets(self, indices: Sequence[int] | np.ndarray, seeds: Sequence[SeedLike]) -> None:
@@ -807,11 +818,13 @@ class MaintainedFleets:
         self._log_severity = np.log(self.severity)
         if self._demand is not None:
             # The copies know what src's policy sees (the upcoming mission and the forecast,
-            # noisy or not), and draw the rest of their demand themselves.
+            # noisy or not), and draw the rest of their demand themselves (their own paths:
+            # the regime at the window's end need not go on after it).
             assert src._demand is not None
             t = self.missions_elapsed[:, None] + np.arange(1, self.forecast_length + 1)
             np.put_along_axis(self._demand, t, src.forecast()[index], axis=1)
-            self._demand_noise = None  # (the copies' forecasts: exact, of their own demand)
+            if self._demand_noise is not None:  # the copies' forecasts: exact, of their demand
+                self._demand_noise = np.zeros_like(self._demand_noise)
         self.mission_distance = np.array(src.mission_distance[index])
         if self._demand is not None:
             self._demand[np.arange(len(index)), self.missions_elapsed] = self.mission_distance
@@ -1237,6 +1250,27 @@ class MaintainedFleets:
             state[name.lstrip("_")] = None if value is None else value.copy()
         return state
 
+    def _check_demand_state(self, state: dict, b: int) -> None:
+        """Refuse, before anything changes, a state whose demand arrays are not these fleets'
+        (another scenario, forecast, horizon or forecast noise)."""
+        demand = self.params.demand
+        want: dict[str, tuple[int, ...] | None] = {"demand": None, "demand_noise": None}
+        if demand is not None:
+            length = self.params.max_cycles + demand.forecast + 1
+            want["demand"] = (b, length)
+            if demand.forecast_noise > 0 and demand.forecast > 0:
+                want["demand_noise"] = (b, length, demand.forecast)
+        for name, shape in want.items():
+            value = state.get(name)
+            got = None if value is None else tuple(np.shape(value))
+            if got != shape:
+                have = "none" if got is None else f"shape {got}"
+                need = "none" if shape is None else f"shape {shape}"
+                raise ValueError(
+                    f"state's {name} arrays ({have}) are not these fleets' ({need}): it was "
+                    "saved with another scenario, demand forecast, horizon or forecast noise"
+                )
+
     def load_state_dict(self, state: dict) -> None:
         """Restore :meth:`state_dict` output into fleets of the same configuration."""
         shape = np.shape(state["health"])
@@ -1245,18 +1279,14 @@ class MaintainedFleets:
                 f"state is for fleets of shape {shape[1:]}, these fleets have "
                 f"({self.n_uavs}, {self.n_components})"
             )
+        self._check_demand_state(state, shape[0])
         self.reset([0] * shape[0])  # buffers and generators of the right shape
         for k in self._STATE_ARRAYS:
             setattr(self, k, np.array(state[k.lstrip("_")]))
         self._log_severity = np.log(self.severity)
-        for name in ("_demand", "_demand_noise"):
-            value = state.get(name.lstrip("_"))
-            if (value is None) != (getattr(self, name) is None):
-                raise ValueError(
-                    f"state {'has' if value is not None else 'lacks'} a demand process and these "
-                    f"fleets' scenario {'lacks' if value is not None else 'has'} one"
-                )
-            setattr(self, name, None if value is None else np.array(value))
+        for name in ("demand", "demand_noise"):
+            value = state.get(name)
+            setattr(self, f"_{name}", None if value is None else np.array(value))
         assert self._streams is not None
         self._streams.load_state_dict(state["streams"])
         self._renewal_roots = [

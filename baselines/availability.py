@@ -61,6 +61,7 @@ from .forecast import (
     deadline_urgency,
     demand_threshold,
     forecast_deadlines,
+    group_urgency,
     lookahead_urgency,
 )
 from .wear_filter import WearAwarePolicy
@@ -109,7 +110,8 @@ class AvailabilityObservation:
     @property
     def down_for(self) -> np.ndarray:
         """(B, N) missions until back (0 if up, -1 if lost); computed when asked (it walks the
-        hangar queue), no policy here needs it."""
+        hangar queue): the ``lookahead`` planner reads it (the observation shows it over
+        ``back_scale``)."""
         return self.sim.down_for()
 
     def v0_view(self) -> FleetObservation:
@@ -309,14 +311,12 @@ def missions_left(remaining: np.ndarray, obs: AvailabilityObservation) -> np.nda
 
 
 # -- the composed policy --------------------------------------------------------------------------
-PARKING_RULES = ("deadline", "lull", "margin")
+PARKING_RULES = ("deadline", "lull", "group", "margin")
 """The rules whose allocation parks a UAV (share 0) that cannot fly the upcoming mission at an
 equal share by the estimate and is not going to the hangar now (no slot). Flying on at the
-range-fill's life margin, such UAVs failed while they waited through a surge (at 12 UAVs on
-``prescriptive``: 0.6 failures per episode for the planner, 0.5 for ``deadline30``, each within
-0.3 missions of the truth, nearly all with the hangar busy). The older rules (``life``, ...)
-do not park, so their committed results stand bit for bit; ``deadline<k>`` with one UAV due
-is ``life<k>`` with parking."""
+range-fill's life margin, such UAVs failed while they waited through a surge, their estimates
+right. The older rules (``life``, ...) do not park, so their committed results stand bit for
+bit; ``deadline<k>`` with one slot and one UAV due is ``life<k>`` with parking."""
 ALLOCATIONS = (
     "equal", "proportional", "wear_aware", "stagger", "oracle", "oracle_stagger",
     "lookahead", "oracle_lookahead",
@@ -324,7 +324,9 @@ ALLOCATIONS = (
 """``lookahead`` (a planner: it allocates as ``wear_aware``, ``oracle_lookahead`` as
 ``oracle``) goes with the rule ``margin<k>`` only, and that rule with it."""
 _KNOB = r"([0-9]+(?:\.[0-9]+)?)"
-_RULE = re.compile(rf"^(rtf|health|life|periodic|deadline|margin|lull){_KNOB}?(?:/surge{_KNOB})?$")
+_RULE = re.compile(
+    rf"^(rtf|health|life|periodic|deadline|margin|lull|group){_KNOB}?(?:/(surge)?{_KNOB})?$"
+)
 FORECAST_RULES = ("lull", "margin")
 """Rules that read the demand: only scenarios with a demand process take them."""
 
@@ -337,7 +339,7 @@ class ComposedPolicy(FleetPolicy):
     rule: str
     knob: float = 0.0
     knob2: float = 0.0
-    """The second knob of ``lull<a>/surge<b>`` (``b``)."""
+    """The second knob of ``lull<a>/surge<b>`` and ``group<a>/<b>`` (``b``)."""
     name: str = ""
     privileged: bool = False
     _filter: RenewingWearFilter = field(default_factory=RenewingWearFilter, repr=False)
@@ -357,6 +359,8 @@ class ComposedPolicy(FleetPolicy):
         knob = "" if self.rule == "rtf" else f"{self.knob:g}"
         if self.rule == "lull":
             knob += f"/surge{self.knob2:g}"
+        elif self.rule == "group":
+            knob += f"/{self.knob2:g}"
         self.name = self.name or f"{self.allocation}+{self.rule}{knob}"
 
     def reset(self, batch: int, n_uavs: int) -> None:
@@ -372,7 +376,7 @@ class ComposedPolicy(FleetPolicy):
     def _needs_filter(self) -> bool:
         return not self.privileged and (
             self.allocation in ("wear_aware", "stagger", "lookahead")
-            or self.rule in ("life", "deadline", "lull")
+            or self.rule in ("life", "deadline", "lull", "group")
         )
 
     def act(self, obs: AvailabilityObservation) -> tuple[np.ndarray, np.ndarray]:
@@ -406,12 +410,13 @@ class ComposedPolicy(FleetPolicy):
         sim = obs.sim
         p = float(np.mean(sim.mission_params.cruise_fraction_range))
         upcoming = (obs.hover + obs.cruise)[:, None]
+        flying = flying_uavs(requests, obs)
         dead = forecast_deadlines(
-            remaining, sim.layout, obs.up, upcoming, p, sim.uav_range, sim.mean_distance
+            remaining, sim.layout, flying, upcoming, p, sim.uav_range, sim.mean_distance
         )
-        park = flying_uavs(requests, obs) & (dead < 1)
+        park = flying & (dead < 1)
         kept = np.where(park, 0.0, weights)
-        flies = (np.where(obs.up, kept, 0.0) > 0).any(axis=1, keepdims=True)
+        flies = (np.where(flying, kept, 0.0) > 0).any(axis=1, keepdims=True)
         return np.where(flies, kept, weights)
 
     def commit(
@@ -477,6 +482,9 @@ class ComposedPolicy(FleetPolicy):
             visit = p.maintenance_time or 1
             left = missions_left(remaining, obs)
             urgency = deadline_urgency(left, obs.up, obs.sim.hangar_capacity, visit, self.knob)
+        elif self.rule == "group":
+            left = missions_left(remaining, obs)
+            urgency = group_urgency(left, obs.up, self.knob, self.knob2)
         elif self.rule == "lull":
             distance = obs.hover + obs.cruise
             left = missions_left(remaining, obs)
@@ -493,6 +501,13 @@ class ComposedPolicy(FleetPolicy):
     def _lookahead(self, obs: AvailabilityObservation, remaining: np.ndarray) -> np.ndarray:
         self._demand(obs)  # (refuses a scenario without a demand process)
         sim = obs.sim
+        visit = sim.params.maintenance_time or 1
+        if sim.forecast_length < 2 * visit + self.knob:
+            raise ValueError(
+                f"{self.name} plans visits over the forecast: it needs a forecast of at least "
+                f"2 maintenance_time + margin = {2 * visit + self.knob:g} missions, this "
+                f"scenario's is {sim.forecast_length} (demand forecast)"
+            )
         distances = np.concatenate([(obs.hover + obs.cruise)[:, None], obs.forecast], axis=1)
         # no mission after the episode's end (its horizon is public)
         left = sim.params.max_cycles - obs.missions_elapsed
@@ -501,12 +516,14 @@ class ComposedPolicy(FleetPolicy):
         dead = forecast_deadlines(
             remaining, sim.layout, obs.up, distances, p, sim.uav_range, sim.mean_distance
         )
-        visit = sim.params.maintenance_time or 1
         # a new UAV's life, in missions at an average mission's equal share: what a mission of
         # life cut short by an early visit is worth is the visit's cost over it
         new_h, new_c = new_uav_capacity(sim.layout, sim.degradation)
         per = sim.mean_distance / sim.n_uavs
-        life = min(new_h / (per * (1 - p)), new_c / (per * p))
+        life = min(
+            new_h / (per * (1 - p)) if p < 1 else math.inf,
+            new_c / (per * p) if p > 0 else math.inf,
+        )
         return lookahead_urgency(
             dead, distances, obs.up, obs.down_for, sim.status == QUEUED,
             sim.params.repair_time or 1, sim.uav_range,

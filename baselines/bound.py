@@ -12,10 +12,12 @@ A fluid relaxation of the episode, read from its hidden state and its whole futu
 
 Its return is the episode's mission distance less the cost of the fewest renewals whose
 capacity covers the episode's hover and cruise demand (a fractional number of renewals: the
-relaxation's optimum); that cost is its controllable cost. No policy flies more than the
-missions' distance, and none renews less than that while covering them, so no policy's mean
-return exceeds the bound's but by the wear noise's spread around the expected lives
-(tested on the named policies and the oracles).
+relaxation's optimum); that cost is its controllable cost. A policy may also fly less than the
+demand (the range cap lets it): each renewal it saves so costs it at least the distance a
+renewal buys (``min`` of a new UAV's hover and cruise distance), so a renewal is priced at the
+smaller of its cost and that distance. No policy flies more than the missions' distance, so no
+policy's mean return exceeds the bound's but by the wear noise's spread around the expected
+lives (tested on the named policies and the oracles).
 
 The score that normalises a policy on the bound is ``(policy - equal+rtf) / (bound -
 equal+rtf)``.
@@ -72,7 +74,9 @@ def renewal_bound(
         [np.zeros(b), (need_h - have_h) / new_h, (need_c - have_c) / new_c]
     )
     visit = params.maintenance_cost if params.preventive else params.repair_cost
-    cost = renewals * min(visit, params.repair_cost)
+    # A renewal buys at least min(new_h, new_c) of distance: where it costs more, flying less
+    # pays, and each renewal saved is worth that distance lost, not its cost.
+    cost = renewals * min(visit, params.repair_cost, new_h, new_c)
     return AvailabilityMetrics(
         ret=demand - cost,
         mission_reward=demand.copy(),

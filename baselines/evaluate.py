@@ -176,6 +176,8 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
             args.policies = args.policies or default_policies(args.scenario, params.preventive)
             for name in args.policies:
                 if name == BOUND:
+                    if not params.repairable:
+                        raise ValueError(f"{BOUND}: scenario {args.scenario!r} renews no UAV")
                     continue
                 rule = make_fleet_policy(name)
                 if getattr(rule, "rule", None) in FORECAST_RULES and params.demand is None:
@@ -327,7 +329,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 # -- the command line's document (``python -m baselines.evaluate --env uav_fleet_v1``) ----------
 def family(name: str) -> str:
     """A policy name without its knob (``wear_aware+life10`` -> ``wear_aware+life``)."""
-    return re.sub(r"[0-9.]+$", "", name)
+    return re.sub(r"[0-9.]+(?:/(?:surge)?[0-9.]+)?$", "", name)
 
 
 def availability_records(

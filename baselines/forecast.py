@@ -10,10 +10,14 @@ caller requests the most urgent up UAVs, as many as the hangar has free slots.
 
 - ``lull<a>/surge<b>``: :func:`demand_threshold` — ``life<a>`` while the upcoming mission is a
   lull's, ``life<b>`` while it is a surge's (the regimes are told apart by the distance).
+- ``group<a>/<b>``: :func:`group_urgency` — the grouping rule: when any UAV is below ``a``
+  missions left, it and every UAV below ``b`` are sent (as the hangar's slots allow), so the
+  visits come in campaigns.
 - ``deadline<k>``: :func:`deadline_urgency` — earliest deadline first, aware of the hangar:
   the ``j``-th most worn up UAV can start its visit ``(j // slots) * maintenance_time``
-  missions from now at the earliest, so the rule starts the queue as soon as any UAV's
-  missions left less that wait fall below ``k``. With ``j = 0`` it is ``life<k>``; it starts
+  missions from now at the earliest (counted from now: the hangar's present visits and queue
+  are not read), so the rule sends the most worn UAVs, up to the last whose missions left less
+  that wait fall below ``k``. With one slot and one UAV due it is ``life<k>``; it starts
   earlier where several UAVs wear out together. No forecast.
 - ``lookahead+margin<k>`` (a planner): :func:`lookahead_urgency` — before every mission it
   plans the visits of the forecast window anew and requests the ones that start now. Each
@@ -44,6 +48,13 @@ def demand_threshold(
     return np.where(left < knob, left, np.inf)
 
 
+def group_urgency(left: np.ndarray, up: np.ndarray, trigger: float, below: float) -> np.ndarray:
+    """``group<a>/<b>``'s urgency (module docstring): once an up UAV has fewer than ``trigger``
+    missions left, every up UAV with fewer than ``below`` is a candidate."""
+    due = (up & (left < trigger)).any(axis=1, keepdims=True)
+    return np.where(due & up & (left < below), left, np.inf)
+
+
 def deadline_urgency(
     left: np.ndarray, up: np.ndarray, slots: int, visit: int, margin: float
 ) -> np.ndarray:
@@ -54,8 +65,13 @@ def deadline_urgency(
     ranked = np.take_along_axis(left, order, axis=1)
     wait = (np.arange(left.shape[1]) // max(slots, 1)) * visit
     slack = ranked - wait  # (B, N): missions to spare of the j-th most worn up UAV
-    start = (slack < margin).any(axis=1)  # some UAV's visit cannot wait any longer
-    return np.where(start[:, None] & up, left, np.inf)
+    late = slack < margin  # (B, N) by rank: its visit cannot wait any longer
+    # the UAVs up to the last one that cannot wait (with several slots, no healthy one)
+    last = np.where(late.any(axis=1), left.shape[1] - 1 - np.argmax(late[:, ::-1], axis=1), -1)
+    due_ranked = np.arange(left.shape[1]) <= last[:, None]
+    due = np.zeros_like(due_ranked)
+    np.put_along_axis(due, order, due_ranked, axis=1)
+    return np.where(due & up, left, np.inf)
 
 
 def forecast_deadlines(

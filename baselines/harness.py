@@ -466,8 +466,9 @@ class AvailabilityMetrics:
     """Mean share of the fleet up over the episode's missions."""
     missions: np.ndarray
     demand: np.ndarray
-    """The distance of the episode's missions (the same for every policy: common random
-    numbers)."""
+    """The distance of the episode's missions (the same for every policy, common random
+    numbers, where episodes last the horizon; under ``attrition`` an episode ends with its
+    fleet)."""
     seconds: float = 0.0
     decisions: int = 0
 

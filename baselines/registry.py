@@ -128,13 +128,21 @@ def make_fleet_policy(name: str) -> FleetPolicy:
         raise ValueError(
             f"unknown v1 policy {name!r}: expected <allocation>+<rule><knob> with allocation in "
             f"{ALLOCATIONS} and rule rtf, health<h>, life<k>, periodic<T>, deadline<k>, "
-            "lull<a>/surge<b> or (for lookahead) margin<k> (e.g. 'wear_aware+life10')"
+            "group<a>/<b>, lull<a>/surge<b> or (for lookahead) margin<k> (e.g. "
+            "'wear_aware+life10')"
         )
-    kind, knob, knob2 = m.group(1), m.group(2) or "", m.group(3)
+    kind, knob, word, knob2 = m.group(1), m.group(2) or "", m.group(3), m.group(4)
     if (kind == "rtf") != (knob == ""):
         raise ValueError(f"{name!r}: rtf takes no knob, every other rule needs one")
-    if (kind == "lull") != (knob2 is not None):
-        raise ValueError(f"{name!r}: lull<a>/surge<b> takes two knobs, every other rule one")
+    two = {"lull": "surge", "group": None}  # the rules of two knobs, and the second's word
+    if (kind in two) != (knob2 is not None) or (kind in two and word != two[kind]):
+        raise ValueError(
+            f"{name!r}: lull<a>/surge<b> and group<a>/<b> take two knobs, every other rule one"
+        )
+    if kind == "group" and not float(knob2) > float(knob):
+        raise ValueError(
+            f"{name!r}: group<a>/<b> sends the UAVs below b once one is below a: b > a"
+        )
     return ComposedPolicy(
         allocation, kind, float(knob) if knob else 0.0, float(knob2 or 0.0), name=name
     )
@@ -181,6 +189,7 @@ TUNED_POLICIES: dict[str, tuple[str, ...]] = {
         "stagger+life30",
         "wear_aware+deadline10",
         "wear_aware+lull30/surge10",
+        "wear_aware+group15/20",
         "lookahead+margin2",
         "oracle+life15",
         "oracle_lookahead+margin0.5",

@@ -55,6 +55,7 @@ FAMILIES: dict[str, tuple[str, ...]] = {
     "stagger+life": tuple(f"{k}" for k in (15, 20, 25, 30)),
     "wear_aware+deadline": tuple(f"{k}" for k in (2, 3, 5, 8, 10, 15, 20)),
     "wear_aware+lull": tuple(f"{a}/surge{b}" for a in (5, 10, 20, 30) for b in (5, 10, 20, 30)),
+    "wear_aware+group": tuple(f"{a}/{a + d}" for a in (5, 10, 15, 20) for d in (5, 10, 20)),
     "lookahead+margin": tuple(f"{k}" for k in (1, 2, 3, 4, 6)),
     "oracle+life": tuple(f"{k}" for k in (2, 4, 6, 10, 15)),
     "oracle_lookahead+margin": tuple(f"{k}" for k in (0.5, 1, 2, 3)),
@@ -190,7 +191,7 @@ def main(argv: list[str] | None = None) -> None:
     doc = {
         "command": shlex.join(["python", "scripts/calibrate_prescriptive.py", *sys.argv[1:]]),
         "scenario": SCENARIO,
-        "fleet_sizes": list(FLEET_SIZES),
+        "n_uavs_list": list(FLEET_SIZES),
         "tune_episodes": args.tune_episodes,
         "tune_seed": args.tune_seed,
         "metric": "mean controllable cost (distance not flown + repair + maintenance costs)",

@@ -542,3 +542,23 @@ def test_distances_keep_their_place_in_the_range():
     pos_a = np.where(lull_a, (a - 30.0) / 40.0, (a - 190.0) / 10.0)
     pos_b = np.where(lull_b, b, b - 2.0)
     np.testing.assert_allclose(pos_a, pos_b, atol=1e-12)
+
+
+def test_a_used_seed_sequence_gives_the_child_after_its_spawned_ones():
+    ss = np.random.SeedSequence(5)
+    ss.spawn(2)
+    f = fleets()
+    f.reset([ss])
+    child = np.random.SeedSequence(5, spawn_key=(6,))
+    want, _ = draw_demand(np.random.Generator(np.random.PCG64(child)), f.params.demand, 331)
+    assert np.array_equal(f._demand[0], want)
+    assert ss.n_children_spawned == 7  # the four streams and the demand's, counted
+
+
+def test_no_forecast_after_the_episodes_end():
+    f = fleets()
+    f.reset([3])
+    for _ in range(f.params.max_cycles - 5):
+        f.step(*policy(f))
+    fc = f.forecast()[0]
+    assert (fc[:4] > 0).all() and (fc[4:] == 0).all()  # missions 296..299 are the last

@@ -10,15 +10,17 @@ import pytest
 from script_modules import load_script
 
 from baselines.bound import renewal_bound
+from baselines.fluid import new_uav_capacity
 from baselines.forecast import (
     deadline_urgency,
     demand_threshold,
     forecast_deadlines,
+    group_urgency,
     lookahead_urgency,
 )
 from baselines.harness import evaluate_availability, summary_records
 from baselines.registry import TUNED_POLICIES, default_policies, make_fleet_policy
-from uav_fleet_env.core import ComponentLayout, episode_seeds
+from uav_fleet_env.core import ComponentLayout, DegradationParams, episode_seeds
 from uav_fleet_env.core.demand import DemandParams
 from uav_fleet_env.core.maintenance import MaintenanceParams, scenario_params
 
@@ -31,6 +33,15 @@ def test_demand_threshold_reads_the_regime_from_the_distance():
     distance = np.array([50.0, 195.0])  # a lull's mission, a surge's
     u = demand_threshold(left, distance, DEMAND, lull=15, surge=30)
     assert np.array_equal(u, [[12.0, INF, INF], [12.0, 25.0, INF]])
+
+
+def test_group_sends_the_campaign_once_one_uav_is_due():
+    up = np.ones((2, 3), dtype=bool)
+    left = np.array([[8.0, 18.0, 40.0], [12.0, 18.0, 40.0]])
+    u = group_urgency(left, up, trigger=10, below=20)
+    assert np.array_equal(u, [[8.0, 18.0, INF], [INF, INF, INF]])  # fleet 1: nobody below 10
+    up[0, 0] = False  # the trigger must be up
+    assert np.isinf(group_urgency(left, up, trigger=10, below=20)).all()
 
 
 def test_deadline_starts_the_queue_when_uavs_wear_out_together():
@@ -129,6 +140,9 @@ def test_lookahead_respects_the_hangar():
         ("wear_aware+lull10", "two knobs"),
         ("wear_aware+life10/surge3", "two knobs"),
         ("wear_aware+deadline", "needs one"),
+        ("wear_aware+group10", "two knobs"),
+        ("wear_aware+group10/surge20", "two knobs"),
+        ("wear_aware+lull10/20", "two knobs"),
     ],
 )
 def test_names_refused(name, error):
@@ -138,6 +152,7 @@ def test_names_refused(name, error):
 
 def test_names_round_trip():
     for name in ("wear_aware+lull15/surge30", "wear_aware+deadline12", "lookahead+margin3",
+                 "wear_aware+group10/20",
                  "oracle_lookahead+margin1"):  # fmt: skip
         assert make_fleet_policy(name).name == name
     assert make_fleet_policy("oracle_lookahead+margin1").privileged
@@ -273,3 +288,40 @@ def test_headroom_reads_the_paired_gain_and_the_bound(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "| 8 | `wear_aware+deadline5` | 6000 | `lookahead+margin2` | 5000 |" in printed
     assert "goal" in printed and "met" in printed
+
+
+# -- what a review found ------------------------------------------------------------------------
+def test_deadline_with_several_slots_sends_no_healthy_uav():
+    up = np.ones((1, 4), dtype=bool)
+    left = np.array([[5.0, 200.0, 250.0, 300.0]])
+    u = deadline_urgency(left, up, slots=2, visit=3, margin=10)
+    assert u[0, 0] == 5.0 and np.isinf(u[0, 1:]).all()
+    # several due: every one up to the last that cannot wait, in any index order
+    left = np.array([[300.0, 12.0, 9.0, 250.0]])
+    u = deadline_urgency(left, up, slots=1, visit=3, margin=10)
+    assert np.array_equal(np.isfinite(u), [[False, True, True, False]])
+
+
+def test_group_needs_its_second_knob_above_the_first():
+    with pytest.raises(ValueError, match="b > a"):
+        make_fleet_policy("wear_aware+group10/5")
+
+
+def test_lookahead_needs_a_forecast_long_enough_to_plan():
+    params = scenario_params("prescriptive", demand=DemandParams(forecast=4))
+    with pytest.raises(ValueError, match="forecast of at least"):
+        evaluate_availability(["lookahead+margin2"], 4, params, 2, 0)
+
+
+def test_bound_prices_a_renewal_at_most_at_the_distance_it_buys():
+    """A policy may fly less than the demand (the range cap lets it): where a renewal costs more
+    than the distance a new UAV flies, the bound prices each at that distance, not its cost."""
+    seeds = np.asarray(episode_seeds(1, 8), dtype=np.uint32)
+    layout, degradation = ComponentLayout(4), DegradationParams()
+    buys = min(new_uav_capacity(layout, degradation))
+    dear = renewal_bound(4, scenario_params("prescriptive", maintenance_cost=4000.0,
+                                            repair_cost=4000.0), seeds)  # fmt: skip
+    assert buys < 4000 and np.allclose(dear.maintenance_costs, dear.maintenance * buys)
+    cheap = renewal_bound(4, scenario_params("prescriptive"), seeds)
+    assert np.allclose(cheap.maintenance_costs, cheap.maintenance * 100.0)
+    assert np.array_equal(cheap.maintenance, dear.maintenance)  # the same renewals

@@ -493,7 +493,8 @@ class MaintainedFleets:
 
     def forecast(self) -> np.ndarray:
         """(B, ``forecast_length``) float64, a new array: the forecast distances of the missions
-        after the upcoming one (exact, or with the demand's ``forecast_noise``)."""
+        after the upcoming one (exact, or with the demand's ``forecast_noise``); 0 for the
+        missions after the episode's end (there are none)."""
         if self._streams is None:
             raise RuntimeError("forecast() called before reset()")
         demand = self.params.demand
@@ -506,6 +507,7 @@ class MaintainedFleets:
         if self._demand_noise is not None:
             z = self._demand_noise[np.arange(b), self.missions_elapsed]  # (B, H) float32
             out *= np.maximum(1.0 + demand.forecast_noise * z.astype(np.float64), 0.0)
+        out[t >= self.params.max_cycles] = 0.0  # no mission after the episode's end
         return out
 
     # -- episodes ----------------------------------------------------------------------------
@@ -568,14 +570,16 @@ class MaintainedFleets:
         demand = self.params.demand
         for seed in seeds:
             ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+            spawned = ss.n_children_spawned  # (a sequence used before spawns children after)
             fleet_rng, mission_rng, noise_rng, renewal = spawn_maintained_streams(ss)
             fleet_rngs.append(fleet_rng)
             gens.append((mission_rng, noise_rng))
             roots.append(renewal)
-            if demand is not None:  # the seed's fifth child, as ss.spawn(5)[4] (no other changes)
+            if demand is not None:  # the child after the four: what ss.spawn(5)[4] would be
                 child = np.random.SeedSequence(
-                    ss.entropy, spawn_key=(*ss.spawn_key, 4), pool_size=ss.pool_size
+                    ss.entropy, spawn_key=(*ss.spawn_key, spawned + 4), pool_size=ss.pool_size
                 )
+                ss.spawn(1)  # (counted, so that a later spawn of ss does not repeat it)
                 rng = np.random.Generator(np.random.PCG64(child))
                 length = self.params.max_cycles + demand.forecast + 1
                 demands.append(draw_demand(rng, demand, length))

@@ -45,8 +45,16 @@ from uav_fleet_env.observation import fleet_state
 
 SeedSource = Callable[[int], list[np.random.SeedSequence]]
 REFERENCE_POLICY = "wear_aware+life10"
-"""The baseline every evaluation is paired against: the best tuned non-privileged policy of the
-``maintenance`` scenario (docs/availability.md)."""
+"""The baseline an evaluation is paired against where :data:`REFERENCE_POLICIES` names none: the
+best tuned non-privileged policy of the ``maintenance`` scenario (docs/availability.md)."""
+REFERENCE_POLICIES = {"prescriptive": "wear_aware+deadline10"}
+"""Per scenario, the best tuned rule (``results/baselines-prescriptive.json``: the planner is
+not a rule to be paired against, it is the learner's witness)."""
+
+
+def reference_policy(scenario: str) -> str:
+    """The baseline a learner on ``scenario`` is paired against."""
+    return REFERENCE_POLICIES.get(scenario, REFERENCE_POLICY)
 
 
 def accepted_requests(requests: np.ndarray, obs: AvailabilityObservation) -> np.ndarray:
@@ -408,19 +416,20 @@ class MaintenanceHeadPolicy(FleetPolicy):
 def paired_v1_evaluation(
     agent: SetSACAgent, features: FeatureConfig, params: MaintenanceParams,
     n_uavs_list: Sequence[int], episodes: int, seed: int,
+    reference: str = REFERENCE_POLICY,
 ) -> dict[str, float]:  # fmt: skip
-    """The agent against :data:`REFERENCE_POLICY` on the same episodes at each fleet size:
-    ``allocator_return_mean`` (over sizes), and per size its mean return and the paired
-    difference with its 95 % CI."""
+    """The agent against ``reference`` (:func:`reference_policy` of its scenario) on the same
+    episodes at each fleet size: ``allocator_return_mean`` (over sizes), and per size its mean
+    return and the paired difference with its 95 % CI."""
     out: dict[str, float] = {}
     means = []
     for n in n_uavs_list:
         policy = MaintenanceHeadPolicy(agent, features.for_fleet(n))
         runs = evaluate_availability(
-            {"allocator": policy, REFERENCE_POLICY: make_fleet_policy(REFERENCE_POLICY)},
+            {"allocator": policy, "reference": make_fleet_policy(reference)},
             n, params, episodes, seed, batch=episodes,
         )  # fmt: skip
-        mine, ref = runs["allocator"], runs[REFERENCE_POLICY]
+        mine, ref = runs["allocator"], runs["reference"]
         diff = paired_ci(mine.ret, ref.ret)
         means.append(float(mine.ret.mean()))
         out[f"n{n}_return_mean"] = means[-1]

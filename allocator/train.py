@@ -75,10 +75,10 @@ from allocator.cli import (
 from allocator.env import AllocatorEnv, SetAllocatorEnv
 from allocator.features import MAINTENANCE_COLUMNS, FeatureConfig
 from allocator.maintained import (
-    REFERENCE_POLICY,
     MaintainedSetAllocatorEnv,
     act_on_up,
     paired_v1_evaluation,
+    reference_policy,
 )
 from allocator.plots import plot_run
 from allocator.policy import paired_evaluation
@@ -653,7 +653,7 @@ class Trainer:
         assert isinstance(self.agent, SetSACAgent) and cfg.n_uavs_list is not None
         result = paired_v1_evaluation(
             self.agent, cfg.feature_config(), cfg.v1_params(), cfg.n_uavs_list,
-            cfg.eval_episodes, cfg.eval_seed,
+            cfg.eval_episodes, cfg.eval_seed, reference_policy(cfg.scenario),
         )  # fmt: skip
         learned = self._keep(result)
         versus = ", ".join(
@@ -663,7 +663,8 @@ class Trainer:
         )
         tqdm_write(
             f"step {prog.step}: allocator return {result['allocator_return_mean']:.0f} vs "
-            f"{REFERENCE_POLICY} ({versus})" + ("" if learned else " [critic burn-in]")
+            f"{reference_policy(cfg.scenario)} ({versus})"
+            + ("" if learned else " [critic burn-in]")
         )
 
 

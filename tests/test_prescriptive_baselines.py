@@ -325,3 +325,14 @@ def test_bound_prices_a_renewal_at_most_at_the_distance_it_buys():
     cheap = renewal_bound(4, scenario_params("prescriptive"), seeds)
     assert np.allclose(cheap.maintenance_costs, cheap.maintenance * 100.0)
     assert np.array_equal(cheap.maintenance, dear.maintenance)  # the same renewals
+
+
+def test_the_learner_is_paired_against_the_best_tuned_rule():
+    from allocator.maintained import REFERENCE_POLICY, reference_policy
+
+    cal = load_script("calibrate_prescriptive")
+    doc = json.loads((RESULTS / "baselines-prescriptive.json").read_text())
+    rows = cal.headroom(doc)
+    assert {r["rule"] for r in rows.values()} == {reference_policy("prescriptive")}
+    assert reference_policy("prescriptive") in TUNED_POLICIES["prescriptive"]
+    assert reference_policy("maintenance") == REFERENCE_POLICY == "wear_aware+life10"

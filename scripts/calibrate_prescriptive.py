@@ -164,7 +164,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--overwrite", action="store_true")
     args = parser.parse_args(argv)
     if args.headroom is not None:
-        rows = headroom(json.loads(args.headroom.read_text()))
+        try:
+            rows = headroom(json.loads(args.headroom.read_text()))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            parser.error(f"--headroom {args.headroom}: not a readable JSON document ({err})")
+        except (KeyError, TypeError, ValueError) as err:
+            parser.error(f"--headroom {args.headroom}: not a baselines.evaluate document ({err})")
         print(headroom_table(rows))
         r8 = rows.get(GOAL_FLEET)
         if r8 is not None:

@@ -288,6 +288,14 @@ def test_headroom_reads_the_paired_gain_and_the_bound(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "| 8 | `wear_aware+deadline5` | 6000 | `lookahead+margin2` | 5000 |" in printed
     assert "goal" in printed and "met" in printed
+    for bad in (tmp_path / "missing.json", tmp_path / "damaged.json", tmp_path / "other.json"):
+        if bad.name == "damaged.json":
+            bad.write_bytes(b"\xff{not json")
+        elif bad.name == "other.json":
+            bad.write_text(json.dumps({"results": [{"n_uavs": 8}]}))
+        with pytest.raises(SystemExit):
+            cal.main(["--headroom", str(bad)])
+        assert bad.name in capsys.readouterr().err
 
 
 # -- what a review found ------------------------------------------------------------------------

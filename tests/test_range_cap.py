@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -39,8 +39,13 @@ def shares_and_cap(draw):
     return w / w.sum(axis=1, keepdims=True), cap
 
 
+_TINY = np.array([[5.0e-4, 1.1e-309, 0.49975, 0.49975]])
+
+
 @FAST
 @given(shares_and_cap())
+# a share so small that the room left for it rounds to 0 once the others are capped
+@example((_TINY / _TINY.sum(), np.array([[1 / 3]])))
 def test_water_filled_shares_keep_their_total_under_the_cap(case):
     s, cap = case
     out = water_fill(s, cap)

@@ -284,6 +284,9 @@ def water_fill(shares: Any, cap: Any) -> np.ndarray:
         free = np.where(capped, 0.0, sr).sum(axis=-1, keepdims=True)
         with np.errstate(over="ignore"):
             lam = np.divide(room, free, out=np.zeros_like(free), where=free > 0)
+        # the room is never less than the free shares (a capped share exceeds its cap), so
+        # lam >= 1 but for rounding, which could leave a tiny share with less than it had
+        lam = np.where(free > 0, np.maximum(lam, 1.0), lam)
         # lam overflows where the free shares are tiny (subnormal), and would cap them all:
         # there each UAV's part of the free total first, then of the room
         part = np.divide(sr, free, out=np.zeros_like(sr), where=(free > 0) & ~capped)

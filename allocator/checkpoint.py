@@ -25,7 +25,7 @@ import torch
 
 import uav_fleet_env
 from allocator.checkpoint_file import POLICY_FORMAT, TRAIN_FORMAT, atomic_save, read_checkpoint
-from allocator.features import MAINTENANCE_COLUMNS, FeatureConfig
+from allocator.features import FeatureConfig, scenario_columns
 from allocator.sac import CHECKPOINT_FORMAT as SAC_FORMAT
 from allocator.sac import SACAgent, SACConfig
 from allocator.scaling import Scaling
@@ -142,10 +142,12 @@ def _saved_agent(path: Path) -> tuple[dict, str, bool, FeatureConfig, dict]:
     return saved, kind, slim, feature_config, train_cfg
 
 
-def _check_sizes(saved: dict, kind: str, features: FeatureConfig) -> None:
+def _check_sizes(saved: dict, kind: str, features: FeatureConfig, train_cfg: dict) -> None:
     if kind == SET_FORMAT:
-        # a maintenance head reads uav_fleet_v1's columns besides the features' rows
-        expect = features.uav_dim + MAINTENANCE_COLUMNS * (saved["maintenance"] is not None)
+        # a maintenance head reads its uav_fleet_v1 scenario's columns besides the features'
+        expect = features.uav_dim
+        if saved["maintenance"] is not None:
+            expect += scenario_columns(train_cfg.get("scenario", "maintenance"))
         if saved["uav_dim"] != expect:
             raise ValueError(
                 f"its agent has {saved['uav_dim']} features per UAV, its features give {expect}"
@@ -169,7 +171,7 @@ def load_actor(path: str | os.PathLike) -> tuple[ShippedActor, FeatureConfig, di
     path = Path(path)
     saved, kind, _, features, train_cfg = _saved_agent(path)
     try:
-        _check_sizes(saved, kind, features)
+        _check_sizes(saved, kind, features, train_cfg)
         actor = ShippedActor(kind, saved)
     except KeyError as err:
         raise ValueError(f"checkpoint {path} is malformed: missing {err.args[0]!r}") from err
@@ -196,7 +198,7 @@ def load_policy(
     if not slim:
         _require(saved, _FULL_AGENT_KEYS, path, "agent")
     try:
-        _check_sizes(saved, kind, feature_config)
+        _check_sizes(saved, kind, feature_config, train_cfg)
         config = SACConfig.from_dict(saved["config"])
         agent: SACAgent | SetSACAgent
         if kind == SET_FORMAT:

@@ -46,6 +46,7 @@ from baselines.fluid import capacity_shares, uav_capacity
 from baselines.policy import normalise_shares
 from baselines.wear_filter import WEAR_AWARE_KNOBS, WearAwarePolicy, wear_aware_shares
 from uav_fleet_env.core import ComponentLayout, DegradationParams
+from uav_fleet_env.core.maintenance import scenario_params
 from uav_fleet_env.observation import FleetObservation, state_dim
 
 FEATURE_KINDS = ("state", "wear_rate", "prognostic")
@@ -346,18 +347,58 @@ MAINTENANCE_COLUMNS = 3
 """Entries a ``uav_fleet_v1`` row has besides :func:`uav_features`' (:func:`maintenance_rows`)."""
 
 
+FORECAST_WINDOWS = 6
+"""Windows the demand forecast is averaged over in a row (:func:`forecast_columns`): 30
+missions ahead in six of five, the regimes' lengths (tens of missions) still resolved."""
+FORECAST_COLUMNS = 1 + FORECAST_WINDOWS
+"""Entries a row of a scenario with a demand forecast has besides :data:`MAINTENANCE_COLUMNS`."""
+
+
+def v1_columns(forecast: bool) -> int:
+    """Entries a ``uav_fleet_v1`` row has besides :func:`uav_features`' (``forecast``: the
+    scenario has a demand forecast)."""
+    return MAINTENANCE_COLUMNS + FORECAST_COLUMNS * forecast
+
+
+def scenario_columns(scenario: str) -> int:
+    """:func:`v1_columns` of the ``uav_fleet_v1`` scenario ``scenario`` (a ``ValueError`` for
+    one this version does not have)."""
+    return v1_columns(scenario_params(scenario).demand is not None)
+
+
+def forecast_columns(deadlines: np.ndarray, forecast: np.ndarray, fleet_range: float) -> np.ndarray:
+    """(B, N, ``FORECAST_COLUMNS``) what the demand forecast tells a maintenance decision: the
+    UAV's own missions left along the forecast (``deadlines`` (B, N), as
+    ``baselines.forecast.forecast_deadlines`` counts them under the range cap; log-scaled as
+    the missions left), then the fleet's demand ahead, ``forecast`` (B, H) averaged over
+    ``FORECAST_WINDOWS`` consecutive windows, over ``fleet_range`` (about 1 in a surge; 0
+    after the episode's end or where a window is empty)."""
+    b, n = deadlines.shape
+    dead = np.log1p(np.clip(deadlines, 0.0, 1e6)) / LOG_SCALE
+    windows = np.zeros((b, FORECAST_WINDOWS))
+    for w, part in enumerate(np.array_split(np.asarray(forecast, float), FORECAST_WINDOWS, 1)):
+        if part.shape[1]:
+            windows[:, w] = part.mean(axis=1) / fleet_range
+    fleet = np.broadcast_to(windows[:, None], (b, n, FORECAST_WINDOWS))
+    return np.concatenate([dead[..., None], fleet], axis=-1)
+
+
 def maintenance_rows(
-    rows: np.ndarray, missions_left: np.ndarray, time_left: np.ndarray, free_slots: np.ndarray
-) -> np.ndarray:
-    """(B, N, ``uav_dim + MAINTENANCE_COLUMNS``) float32: set ``rows`` (B, N, uav_dim) of a
-    ``uav_fleet_v1`` fleet with, before the up flag, what a maintenance decision needs and no
-    v0 row has: the UAV's own missions left at an equal share (``missions_left`` (B, N), the
-    quantity ``wear_aware+life<k>`` thresholds; as log(1 + m) / ``LOG_SCALE``), the fraction of
-    the episode left (``time_left`` (B,): a visit late in the episode cannot pay for itself)
-    and the hangar's free fraction (``free_slots`` (B,): a request finds no slot otherwise)."""
+    rows: np.ndarray, missions_left: np.ndarray, time_left: np.ndarray, free_slots: np.ndarray,
+    forecast: np.ndarray | None = None,
+) -> np.ndarray:  # fmt: skip
+    """(B, N, ``uav_dim + v1_columns(forecast is not None)``) float32: set ``rows`` (B, N,
+    uav_dim) of a ``uav_fleet_v1`` fleet with, before the up flag, what a maintenance decision
+    needs and no v0 row has: the UAV's own missions left at an equal share (``missions_left``
+    (B, N), the quantity ``wear_aware+life<k>`` thresholds; as log(1 + m) / ``LOG_SCALE``),
+    the :func:`forecast_columns` where the scenario has a forecast, the fraction of the episode
+    left (``time_left`` (B,): a visit late in the episode cannot pay for itself) and, last, the
+    hangar's free slots (``free_slots`` (B,): a request finds no slot otherwise; the actor
+    masks its requests by it, ``allocator.set_policy.request_mask``)."""
     b, n, _ = rows.shape
     left = np.log1p(np.clip(missions_left, 0.0, 1e6)) / LOG_SCALE
     fleet = np.broadcast_to(np.stack([time_left, free_slots], axis=-1)[:, None], (b, n, 2))
-    return np.concatenate([rows[..., :-1], left[..., None], fleet, rows[..., -1:]], axis=-1).astype(
-        np.float32
-    )
+    ahead = [] if forecast is None else [forecast]
+    return np.concatenate(
+        [rows[..., :-1], left[..., None], *ahead, fleet, rows[..., -1:]], axis=-1
+    ).astype(np.float32)

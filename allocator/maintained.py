@@ -20,7 +20,13 @@ from typing import Any
 import numpy as np
 
 from allocator.env import AllocatorStep, slot_counts
-from allocator.features import FeatureConfig, maintenance_rows, prognostic_features, uav_features
+from allocator.features import (
+    FeatureConfig,
+    forecast_columns,
+    maintenance_rows,
+    prognostic_features,
+    uav_features,
+)
 from allocator.set_sac import SetSACAgent
 from allocator.shipped import ShippedActor
 from baselines.availability import (
@@ -32,6 +38,7 @@ from baselines.availability import (
     flying_uavs,
     missions_left,
 )
+from baselines.forecast import forecast_deadlines
 from baselines.harness import evaluate_availability
 from baselines.registry import make_fleet_policy
 from baselines.stats import paired_ci
@@ -68,13 +75,14 @@ def check_scenario(trained: str, flown: MaintenanceParams) -> None:
     """Refuse to fly a maintenance head trained on the v1 scenario ``trained`` on ``flown``
     settings that its rows (:class:`MaintainedRows`) read otherwise, and warn of the others.
 
-    The rows read the horizon (the fraction of the episode left), the hangar's slots (its free
-    fraction) and whether there is preventive maintenance (without it that fraction is 0 and
-    requests are ignored): other values change what the policy sees, a ``ValueError`` naming
-    each, the checkpoint's value and the env's. The costs, the repair and maintenance times
-    and the range reach it only through what happens (the filter reads the env's range to know
-    what each UAV flew): the policy flies, with a ``UserWarning`` naming each difference, as it
-    was learned for other ones."""
+    The rows read the horizon (the fraction of the episode left), the hangar's slots (how many
+    are free), whether there is preventive maintenance (without it no slot is free and
+    requests are ignored) and whether there is a demand forecast and how long
+    (:func:`~allocator.features.forecast_columns`): other values change what the policy sees,
+    a ``ValueError`` naming each, the checkpoint's value and the env's. The costs, the repair
+    and maintenance times and the range reach it only through what happens (the filter reads
+    the env's range to know what each UAV flew): the policy flies, with a ``UserWarning``
+    naming each difference, as it was learned for other ones."""
     try:
         params = scenario_params(trained)
     except ValueError as err:
@@ -88,16 +96,18 @@ def check_scenario(trained: str, flown: MaintenanceParams) -> None:
         mine, theirs = getattr(params, field.name), getattr(flown, field.name)
         if mine == theirs:
             continue
-        seen = field.name in ("max_cycles", "hangar_slots") or (
-            field.name == "maintenance_time" and (mine is None) != (theirs is None)
+        seen = (
+            field.name in ("max_cycles", "hangar_slots")
+            or (field.name == "maintenance_time" and (mine is None) != (theirs is None))
+            or (field.name == "demand" and _forecast(mine) != _forecast(theirs))
         )
         (read if seen else other).append(f"{field.name}: checkpoint {mine!r}, env {theirs!r}")
     if read:
         raise ValueError(
             f"the allocator was trained on uav_fleet_v1 scenario {trained!r}, and this env "
             f"changes what its rows read (the fraction of the horizon left, the hangar's free "
-            f"fraction, whether there is preventive maintenance): {'; '.join(read)}; fly it on "
-            "the checkpoint's values"
+            f"slots, whether there is preventive maintenance, the demand forecast): "
+            f"{'; '.join(read)}; fly it on the checkpoint's values"
         )
     if other:
         warnings.warn(
@@ -107,6 +117,11 @@ def check_scenario(trained: str, flown: MaintenanceParams) -> None:
             UserWarning,
             stacklevel=3,
         )
+
+
+def _forecast(demand: Any) -> int | None:
+    """The forecast length of a scenario's demand, None without a demand process."""
+    return None if demand is None else int(demand.forecast)
 
 
 class MaintainedRows:
@@ -127,7 +142,7 @@ class MaintainedRows:
         self._filter.reset()
 
     def rows(self, obs: AvailabilityObservation) -> np.ndarray:
-        """(B, N, uav_dim + MAINTENANCE_COLUMNS) raw rows for the upcoming decision (updates the
+        """(B, N, uav_dim + v1_columns(forecast)) raw rows for the upcoming decision (updates the
         filter with the last mission: call once per decision)."""
         self.remaining = remaining = self._filter.remaining(obs)
         view = obs.v0_view()
@@ -135,11 +150,21 @@ class MaintainedRows:
         state = fleet_state(view.health, view.hover, view.cruise, view.mission.max_distance)
         flat = np.concatenate([state, extra.astype(np.float32)], axis=1)
         rows = uav_features(flat, self.config, None, obs.up)
-        params = obs.sim.params
+        sim = obs.sim
+        params = sim.params
         time_left = 1.0 - obs.missions_elapsed / params.max_cycles
-        # no slot a request could take where the scenario has no preventive maintenance
-        free = obs.free_slots / max(obs.sim.hangar_capacity, 1) * params.preventive
-        return maintenance_rows(rows, missions_left(remaining, obs), time_left, free)
+        # no slot a request could take where the scenario has no preventive maintenance; with
+        # one slot (every scenario's) the count is the free fraction
+        free = obs.free_slots * float(params.preventive)
+        ahead = None
+        if params.demand is not None:
+            distances = np.concatenate([(obs.hover + obs.cruise)[:, None], obs.forecast], axis=1)
+            p = float(np.mean(sim.mission_params.cruise_fraction_range))
+            dead = forecast_deadlines(
+                remaining, sim.layout, obs.up, distances, p, sim.uav_range, sim.mean_distance
+            )
+            ahead = forecast_columns(dead, obs.forecast, params.demand.fleet_range)
+        return maintenance_rows(rows, missions_left(remaining, obs), time_left, free, ahead)
 
     def state_dict(self) -> dict[str, Any]:
         return {"filter": self._filter.state_dict()}
@@ -194,10 +219,13 @@ class MaintainedSetAllocatorEnv:
 
     A fleet whose UAVs are all down has no decision to make (nothing flies, nothing is paid):
     its transition runs from its last decision to its next (``ready``: the transitions
-    complete after a step, to store), so the networks never see a fleet without a UAV up. The
-    wait's rewards are all 0, but it is discounted as one step, not one per mission: while a
-    policy still fails often (early in training, with one hangar slot) such waits are common
-    and a failure then looks cheaper than it is (a per-transition discount is not built)."""
+    complete after a step, to store, with the missions each spans, so that the target
+    discounts a wait of k missions by ``gamma ** k``), and the networks never see a fleet
+    without a UAV up.
+
+    The requests stored are the ones the simulator accepted (:func:`accepted_requests`): with
+    one free slot and two requests the lower index goes, which an order-free critic could not
+    tell from the requests made."""
 
     def __init__(
         self, features: FeatureConfig, n_uavs_list: Sequence[int], num_envs: int,
@@ -242,6 +270,7 @@ class MaintainedSetAllocatorEnv:
         self._from = np.zeros_like(self._current)  # the held transitions' rows, action, reward
         self._action = np.zeros((self.num_envs, 2 * self.n_max), np.float32)
         self._reward = np.zeros(self.num_envs, np.float32)
+        self._missions = np.zeros(self.num_envs, np.int64)
 
     def observe(self) -> np.ndarray:
         if not self._obs:
@@ -251,7 +280,7 @@ class MaintainedSetAllocatorEnv:
     def step(self, action: np.ndarray) -> AllocatorStep:
         if not self._obs:
             raise RuntimeError("the fleets have no episode yet: reset() first")
-        action = np.asarray(action)
+        action = np.array(action, np.float32)  # its requests become the accepted ones
         if action.shape != (self.num_envs, 2 * self.n_max):
             raise ValueError(
                 f"actions must have shape {(self.num_envs, 2 * self.n_max)} (shares, then "
@@ -269,6 +298,7 @@ class MaintainedSetAllocatorEnv:
             n = sim.n_uavs
             shares, asks = part[:, :n], part[:, self.n_max : self.n_max + n] > 0.5
             rows.record(shares, asks, seen)
+            part[:, self.n_max : self.n_max + n] = accepted_requests(asks, seen)
             out: MaintenanceOutcome = sim.step(shares.astype(float), asks)
             rewards.append(out.reward)
         final = self._observe()
@@ -311,13 +341,16 @@ class MaintainedSetAllocatorEnv:
     def _gather(
         self, action: np.ndarray, reward: np.ndarray, final: np.ndarray, done: np.ndarray
     ) -> None:
-        """Fill ``ready`` (obs, action, reward, next obs, terminated) with the transitions that
-        end at this step's ``final`` rows: the fleets with a UAV up again, or at the horizon."""
+        """Fill ``ready`` (obs, action, reward, next obs, terminated, truncated, missions)
+        with the transitions that end at this step's ``final`` rows: the fleets with a UAV up
+        again, or at the horizon."""
         decided = self._current[..., -1].max(axis=1) > 0.5
         self._from[decided] = self._current[decided]
         self._action[decided] = action[decided]
         self._reward[decided] = 0.0
+        self._missions[decided] = 0
         self._reward += reward
+        self._missions += 1
         self._held |= decided
         some = final[..., -1].max(axis=1) > 0.5
         close = self._held & (some | done)
@@ -327,10 +360,11 @@ class MaintainedSetAllocatorEnv:
         self.ready = (
             self._from[close].copy(), self._action[close].copy(), self._reward[close].copy(),
             nxt[close].copy(), done[close].copy(), np.zeros(int(close.sum()), bool),
+            self._missions[close].copy(),
         )  # fmt: skip
         self._held &= ~close
 
-    _HELD = ("_current", "_from", "_action", "_reward", "_held")
+    _HELD = ("_current", "_from", "_action", "_reward", "_missions", "_held")
     """What a mid-episode state holds besides the fleets and the filters: the rows flown next
     and the transitions awaiting their next rows."""
 

@@ -21,10 +21,10 @@ from typing import Any
 import numpy as np
 
 from allocator.features import (
-    MAINTENANCE_COLUMNS,
     FeatureConfig,
     FleetFeatures,
     prognostic_features,
+    scenario_columns,
     uav_features,
 )
 from allocator.maintained import MaintenanceHeadPolicy, check_scenario
@@ -70,7 +70,9 @@ class AllocatorPolicy(Policy):
         self.any_size = agent.kind == "set"
         self.maintenance = agent.kind == "set" and agent.maintenance is not None
         if agent.kind == "set":
-            expect = features.uav_dim + MAINTENANCE_COLUMNS * self.maintenance
+            expect = features.uav_dim
+            if self.maintenance:
+                expect += scenario_columns(scenario if scenario is not None else "maintenance")
             if agent.uav_dim != expect:
                 raise ValueError(
                     f"set agent expects {agent.uav_dim} features per UAV, config gives {expect}"

@@ -5,6 +5,10 @@ episode was cut by a time limit; the state still has a future) but not through a
 UAV failed; nothing follows). ``next_obs`` must be the true next observation of the transition,
 i.e. the final observation of an episode, not the first observation after a reset.
 
+A transition may span several missions (``missions``, 1 unless said): a ``uav_fleet_v1`` fleet
+with every UAV down decides nothing until one is back, so its transition runs from one decision
+to the next and a target discounts it by ``gamma ** missions``.
+
 Sampling returns ``torch`` tensors that share memory with freshly gathered numpy arrays
 (``torch.from_numpy``, no second copy).
 """
@@ -19,7 +23,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-_FIELDS = ("obs", "action", "reward", "next_obs", "terminated", "truncated")
+_FIELDS = ("obs", "action", "reward", "next_obs", "terminated", "truncated", "missions")
 
 
 @dataclass(frozen=True)
@@ -32,13 +36,14 @@ class Batch:
     next_obs: Tensor
     terminated: Tensor
     truncated: Tensor
+    missions: Tensor
 
 
 def check_buffer_memory(capacity: int, obs_dim: int, act_dim: int) -> None:
     """Refuse a replay buffer larger than the machine's memory before anything is allocated:
     its arrays are zero pages until written, so it would otherwise fail (or swap) mid-run, or
     succeed or fail by the machine's overcommit setting."""
-    need = capacity * (2 * obs_dim + act_dim + 3) * 4  # float32 obs, next_obs, action, 3 scalars
+    need = capacity * (2 * obs_dim + act_dim + 4) * 4  # float32 obs, next_obs, action, 4 scalars
     try:
         have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
     except (ValueError, OSError, AttributeError):  # not on this platform: nothing to compare
@@ -80,6 +85,7 @@ class ReplayBuffer:
         self.next_obs = np.zeros((capacity, *shape), f32)
         self.terminated = np.zeros(capacity, f32)  # float: used directly as a mask
         self.truncated = np.zeros(capacity, f32)
+        self.missions = np.ones(capacity, f32)
         self.pos = 0  # next write index
         self.size = 0  # valid transitions
 
@@ -94,8 +100,10 @@ class ReplayBuffer:
         next_obs: np.ndarray,
         terminated: np.ndarray | bool,
         truncated: np.ndarray | bool,
+        missions: np.ndarray | int | None = None,
     ) -> None:
-        """Store one transition (obs ``(obs_dim,)``) or a batch of ``n`` (obs ``(n, obs_dim)``).
+        """Store one transition (obs ``(obs_dim,)``) or a batch of ``n`` (obs ``(n, obs_dim)``);
+        ``missions`` (>= 1 each, None: 1) are the missions each spans.
 
         Raises:
             ValueError: on shapes that do not match the buffer, or non-finite values.
@@ -110,12 +118,18 @@ class ReplayBuffer:
             "truncated": np.asarray(truncated, np.float32).reshape(-1),
         }
         n = columns["obs"].shape[0]
+        columns["missions"] = (
+            np.ones(n, np.float32) if missions is None
+            else np.asarray(missions, np.float32).reshape(-1)
+        )  # fmt: skip
         for name, value in columns.items():
             expected = (n, *getattr(self, name).shape[1:])
             if value.shape != expected:
                 raise ValueError(f"replay add: {name} has shape {value.shape}, expected {expected}")
             if not np.all(np.isfinite(value)):
                 raise ValueError(f"replay add: {name} contains NaN or inf")
+        if (columns["missions"] < 1).any():
+            raise ValueError(f"replay add: missions must be >= 1, got {columns['missions'].min()}")
         if n > self.capacity:  # only the newest `capacity` transitions survive anyway
             columns = {k: v[-self.capacity :] for k, v in columns.items()}
             n = self.capacity
@@ -151,6 +165,12 @@ class ReplayBuffer:
         if state["capacity"] != self.capacity:
             raise ValueError(
                 f"replay capacity mismatch: checkpoint {state['capacity']}, buffer {self.capacity}"
+            )
+        missing = [name for name in _FIELDS if name not in state]
+        if missing:
+            raise ValueError(
+                f"replay buffer state has no {missing} (written by an older version, before "
+                "transitions carried the missions they span): it cannot be resumed"
             )
         size = state["size"]
         for name in _FIELDS:

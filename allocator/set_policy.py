@@ -266,7 +266,7 @@ class SetActor(nn.Module):
         if not self.requests:
             raise ValueError("this set actor has no maintenance head (built without requests)")
         raw = self._raw(features, mask)
-        return self._shares(raw, mask), MaskedBernoulli(raw[..., -1], mask)
+        return self._shares(raw, mask), MaskedBernoulli(raw[..., -1], request_mask(features, mask))
 
     def _shares(self, raw: Tensor, mask: Tensor) -> SetDistribution:
         if self.policy == "gaussian-softmax":
@@ -325,17 +325,38 @@ class SetCritic(nn.Module):
         return q[0], q[1]
 
 
+def free_slots(features: Tensor) -> Tensor:
+    """(B,) the hangar's free slots of each fleet: the last feature of a ``uav_fleet_v1`` row
+    (``allocator.features.maintenance_rows``; 0 where the scenario has no preventive
+    maintenance), the same in every row of a fleet and 0 in padding."""
+    return features[..., -1].amax(dim=1)
+
+
+def request_mask(features: Tensor, mask: Tensor) -> Tensor:
+    """(B, N) the UAVs a request could send to the hangar: up, with a slot free. The others'
+    requests would be refused; they neither train the head nor count in its entropy."""
+    return mask & (free_slots(features) > 0)[:, None]
+
+
+def accepted(requests: Tensor, features: Tensor) -> Tensor:
+    """(B, N) the 0/1 ``requests`` the simulator accepts: in index order up to the free slots
+    (``allocator.maintained.accepted_requests``), what the critic is trained on."""
+    return requests * (requests.cumsum(dim=1) <= free_slots(features)[:, None])
+
+
 def request_advantages(
     critic: SetCritic, features: Tensor, shares: Tensor, mask: Tensor, requests: Tensor,
     uav: Tensor,
 ) -> Tensor:  # fmt: skip
     """(B,) for UAV ``uav[b]`` (up) of each row, the twin-minimum Q with its request on minus
-    with it off, the other UAVs' requests as given: the critic's advantage of sending that UAV
-    to the hangar now. Exact, two critic rows per row: a gradient of Q along a 0/1 input would
-    read the critic between the points it was trained on."""
+    with it off, the other UAVs' requests as given and both accepted as the simulator would
+    (:func:`accepted`): the critic's advantage of sending that UAV to the hangar now. Exact,
+    two critic rows per row: a gradient of Q along a 0/1 input would read the critic between
+    the points it was trained on."""
     rows = torch.arange(features.shape[0], device=features.device)
     on, off = requests.clone(), requests.clone()
     on[rows, uav], off[rows, uav] = 1.0, 0.0
+    on, off = accepted(on, features), accepted(off, features)
     twice = [torch.cat([x, x]) for x in (features, shares, mask)]
     q = torch.minimum(*critic(*twice, torch.cat([on, off])))
     return q[: len(rows)] - q[len(rows) :]

@@ -48,7 +48,7 @@ from torch.nn import functional as F
 from allocator.distributions import make_policy_family
 from allocator.entropy import TargetEntropySchedule
 from allocator.networks import mlp_parameters
-from allocator.replay import ReplayBuffer
+from allocator.replay import Batch, ReplayBuffer
 from allocator.sac import (
     MAX_PARAMETERS,
     SACConfig,
@@ -65,6 +65,7 @@ from allocator.set_policy import (
     SetActor,
     SetCritic,
     SetDistribution,
+    accepted,
     reference_entropy,
     request_advantages,
     set_target_entropy,
@@ -302,21 +303,14 @@ class SetSACAgent:
         return np.concatenate([shares, asks.astype(np.float32)], axis=1)
 
     # --------------------------------------------------------------------------------- learning
-    def update(self, update_actor: bool = True) -> dict[str, Tensor]:
-        """One SAC update from a replay minibatch (metrics as :meth:`SACAgent.update`'s)."""
+    def soft_target(self, batch: Batch, alpha: Tensor, alpha_r: Tensor) -> Tensor:
+        """(B,) the critic's target of ``batch``: its reward plus, unless it terminated, the
+        discounted soft value of its next rows, requests as the simulator accepts them
+        (:func:`~allocator.set_policy.accepted`) and a transition of k missions (a wait with
+        every UAV down) discounted by ``gamma ** k``."""
         cfg = self.config
-        if len(self.buffer) < cfg.batch_size:
-            raise RuntimeError(
-                f"replay buffer holds {len(self.buffer)} transitions, fewer than the batch size "
-                f"{cfg.batch_size}; add warm-up transitions first"
-            )
-        batch = self.buffer.sample(cfg.batch_size)
-        features, mask = split(batch.obs.to(self.device))
-        action, reward = batch.action.to(self.device), batch.reward.to(self.device)
+        reward = batch.reward.to(self.device)
         hybrid = self.maintenance is not None
-        n = features.shape[1]
-        action, asked = (action[:, :n], action[:, n:]) if hybrid else (action, None)
-        alpha, alpha_r = self.alpha, self.log_alpha_requests.detach().exp()
         with torch.no_grad():
             if cfg.gamma > 0.0:
                 next_features, next_mask = split(batch.next_obs.to(self.device))
@@ -328,15 +322,36 @@ class SetSACAgent:
                     next_dist = self.actor(next_features, next_mask)
                 next_action, next_logp = self._rsample(next_dist)
                 q1_next, q2_next = self.critic_target(
-                    next_features, next_action, next_mask, next_req
-                )
+                    next_features, next_action, next_mask,
+                    None if next_req is None else accepted(next_req, next_features),
+                )  # fmt: skip
                 soft_v = torch.minimum(q1_next, q2_next) - alpha * next_logp
                 if next_req is not None:
                     soft_v = soft_v - alpha_r * next_bern.log_prob(next_req)
                 not_done = 1.0 - batch.terminated.to(self.device)
-                target_q = reward + cfg.gamma * not_done * soft_v
+                # a transition over a wait with every UAV down spans several missions
+                discount = cfg.gamma ** batch.missions.to(self.device)
+                target_q = reward + discount * not_done * soft_v
             else:
                 target_q = reward
+        return target_q
+
+    def update(self, update_actor: bool = True) -> dict[str, Tensor]:
+        """One SAC update from a replay minibatch (metrics as :meth:`SACAgent.update`'s)."""
+        cfg = self.config
+        if len(self.buffer) < cfg.batch_size:
+            raise RuntimeError(
+                f"replay buffer holds {len(self.buffer)} transitions, fewer than the batch size "
+                f"{cfg.batch_size}; add warm-up transitions first"
+            )
+        batch = self.buffer.sample(cfg.batch_size)
+        features, mask = split(batch.obs.to(self.device))
+        action = batch.action.to(self.device)
+        hybrid = self.maintenance is not None
+        n = features.shape[1]
+        action, asked = (action[:, :n], action[:, n:]) if hybrid else (action, None)
+        alpha, alpha_r = self.alpha, self.log_alpha_requests.detach().exp()
+        target_q = self.soft_target(batch, alpha, alpha_r)
         q1, q2 = self.critic(features, action, mask, asked)
         critic_loss = F.mse_loss(q1, target_q) + F.mse_loss(q2, target_q)
         self.critic_opt.zero_grad(set_to_none=True)
@@ -354,20 +369,26 @@ class SetSACAgent:
                 dist = self.actor(features, mask)
             new_action, logp = self._rsample(dist)
             new_req = bern.sample(self._uniform(mask)) if bern is not None else None
-            q1_pi, q2_pi = self.critic(features, new_action, mask, new_req)
+            q1_pi, q2_pi = self.critic(
+                features, new_action, mask, None if new_req is None else accepted(new_req, features)
+            )
             actor_loss = (alpha * logp - torch.minimum(q1_pi, q2_pi)).mean()
             if bern is not None and new_req is not None:
                 req_entropy = bern.entropy()
                 with torch.no_grad():
-                    # one UAV up per row, uniformly (the generator's noise ranks them)
-                    uav = self._uniform(mask).masked_fill(~mask, -1.0).argmax(dim=1)
+                    # one UAV per row that a request could send, uniformly (the generator's
+                    # noise ranks them); rows with no slot free have none and do not fit
+                    uav = self._uniform(mask).masked_fill(~bern.mask, -1.0).argmax(dim=1)
                     delta = request_advantages(
                         self.critic, features, new_action.detach(), mask, new_req, uav
                     )
                     boltzmann = torch.sigmoid(delta / alpha_r)
+                    can = bern.mask.any(dim=1).to(q1.dtype)
                 rows = torch.arange(len(uav), device=uav.device)
-                fit = F.binary_cross_entropy_with_logits(bern.logits[rows, uav], boltzmann)
-                actor_loss = actor_loss + fit
+                fit = F.binary_cross_entropy_with_logits(
+                    bern.logits[rows, uav], boltzmann, reduction="none"
+                )
+                actor_loss = actor_loss + (fit * can).sum() / can.sum().clamp_min(1)
         logp_detached = logp.detach()
         if update_actor:
             grads = torch.autograd.grad(actor_loss, self._actor_params)
@@ -380,7 +401,7 @@ class SetSACAgent:
                 alpha_loss.backward()
                 self.alpha_opt.step()
                 if bern is not None and self.maintenance is not None:
-                    want = self.maintenance["target_entropy"] * k.to(q1.dtype)
+                    want = self.maintenance["target_entropy"] * bern.mask.sum(dim=1).to(q1.dtype)
                     gap_r = (req_entropy.detach() - want).mean()
                     alpha_r_loss = self.log_alpha_requests * gap_r
                     self.alpha_requests_opt.zero_grad(set_to_none=True)
@@ -404,7 +425,7 @@ class SetSACAgent:
             "q_mean": q1.detach().mean(),
         }
         if bern is not None:
-            up = mask.sum().clamp_min(1)
+            up = bern.mask.sum().clamp_min(1)
             metrics["alpha_requests"] = alpha_r
             metrics["request_entropy"] = bern.entropy().detach().sum() / up
             metrics["request_rate"] = bern.probs.detach().sum() / up

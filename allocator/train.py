@@ -73,7 +73,7 @@ from allocator.cli import (
     to_dict,
 )
 from allocator.env import AllocatorEnv, SetAllocatorEnv
-from allocator.features import MAINTENANCE_COLUMNS, FeatureConfig
+from allocator.features import FeatureConfig, scenario_columns
 from allocator.maintained import (
     MaintainedSetAllocatorEnv,
     act_on_up,
@@ -287,7 +287,7 @@ class TrainConfig:
 
     def uav_dim(self) -> int:
         """Entries of a set row (uav_fleet_v1's rows have its maintenance columns too)."""
-        extra = MAINTENANCE_COLUMNS if self.env == "uav_fleet_v1" else 0
+        extra = scenario_columns(self.scenario) if self.env == "uav_fleet_v1" else 0
         return self.feature_config().uav_dim + extra
 
     def _validate_v1(self) -> None:
@@ -507,9 +507,10 @@ class Trainer:
                 # fleets with every UAV down decide nothing; their transitions span the wait
                 action = act_on_up(act, obs, 2 * cfg.n_uavs)
                 t = envs.step(action)
-                o, a, r, nxt, term, trunc = envs.ready
+                o, a, r, nxt, term, trunc, k = envs.ready
                 if len(r):
-                    agent.buffer.add(scale.obs(o), a, scale.reward(r), scale.obs(nxt), term, trunc)
+                    o, nxt, r = scale.obs(o), scale.obs(nxt), scale.reward(r)
+                    agent.buffer.add(o, a, r, nxt, term, trunc, k)
             else:
                 action = act(obs)
                 t = envs.step(action)

@@ -82,6 +82,7 @@ def test_request_advantages_flip_one_uav_against_the_twin_minimum():
     g = torch.Generator().manual_seed(3)
     critic = SetCritic(7, (16, 16), g, requests=True)
     x, mask = torch.randn(4, 5, 7, generator=g), torch.ones(4, 5, dtype=torch.bool)
+    x[..., -1] = 5.0  # the free slots (a v1 row's last feature): every request accepted
     mask[2, 4] = False
     shares = torch.softmax(torch.randn(4, 5, generator=g).masked_fill(~mask, -torch.inf), 1)
     asks = ((torch.rand(4, 5, generator=g) > 0.6) & mask).float()
@@ -148,8 +149,8 @@ def fill(agent: SetSACAgent, n_steps: int = 3, root: int = 0) -> None:
     for _ in range(n_steps):
         action = act_on_up(agent.random_actions, obs, 2 * env.n_max)
         t = env.step(action)
-        o, a, r, nxt, term, trunc = env.ready
-        agent.buffer.add(o, a, r * 0.01, nxt, term, trunc)
+        o, a, r, nxt, term, trunc, k = env.ready
+        agent.buffer.add(o, a, r * 0.01, nxt, term, trunc, k)
         obs = t.obs
 
 
@@ -228,15 +229,16 @@ def test_the_env_never_stores_a_fleet_without_a_uav_up_and_ends_every_fleet_at_t
     env = v1_env(sizes=(2, 3), num_envs=6, max_cycles=100, uav_range=math.inf)
     env.reset()
     rng = np.random.default_rng(0)
-    stored, all_down, ends = 0, 0, 0
+    stored, all_down, ends, spanned = 0, 0, 0, []
     paid, kept = 0.0, 0.0
     for _ in range(300):
         action = np.zeros((6, 6), np.float32)
         action[:, :3] = rng.random((6, 3))
         t = env.step(action)
-        o, _, r, nxt, term, _ = env.ready
+        o, _, r, nxt, term, _, k = env.ready
         assert (o[..., -1].max(axis=1) > 0.5).all() and (nxt[..., -1].max(axis=1) > 0.5).all()
         stored += len(r)
+        spanned.extend(k.tolist())
         paid += float(t.reward.sum())
         kept += float(r.sum())
         all_down += int((t.final_obs[..., -1].max(axis=1) < 0.5).sum())
@@ -246,6 +248,9 @@ def test_the_env_never_stores_a_fleet_without_a_uav_up_and_ends_every_fleet_at_t
     assert ends == 3 and all_down > 0 and stored < 6 * 300
     # every reward lands in exactly one stored transition, the waits' too
     assert kept == pytest.approx(paid, rel=1e-5)
+    # and every mission in exactly one: a wait's transition spans its missions (discounted
+    # as many times by the target)
+    assert sum(spanned) == 6 * 300 and max(spanned) > 1 and min(spanned) == 1
 
 
 def v1_scenario_env(scenario, sizes=(2, 3), num_envs=4, root=0, **overrides):

@@ -1,0 +1,166 @@
+"""What the hybrid set SAC learns from on ``uav_fleet_v1`` (issue 30's three defects, and the
+forecast in the rows): the requests the simulator accepted, a head that only asks where a slot
+is free, a wait's transition discounted once per mission, and the demand forecast in the rows
+of ``prescriptive``."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from allocator.features import (
+    FORECAST_COLUMNS,
+    FORECAST_WINDOWS,
+    MAINTENANCE_COLUMNS,
+    FeatureConfig,
+    forecast_columns,
+    scenario_columns,
+)
+from allocator.maintained import MaintainedSetAllocatorEnv, check_scenario
+from allocator.replay import Batch
+from allocator.sac import SACConfig
+from allocator.set_policy import SetActor, accepted, request_mask
+from allocator.set_sac import SetSACAgent
+from uav_fleet_env.core.demand import DemandParams
+from uav_fleet_env.core.maintenance import scenario_params
+
+HYBRID = {"target_entropy": 0.05}
+
+
+def v1_env(scenario="maintenance", sizes=(3,), num_envs=2, **overrides):
+    params = scenario_params(scenario, **overrides)
+    seq = np.random.SeedSequence(0)
+    features = FeatureConfig(action="direct")
+    return MaintainedSetAllocatorEnv(features, sizes, num_envs, params, seq.spawn)
+
+
+# -- (1) the stored requests are the accepted ones ---------------------------------------------
+def test_the_env_stores_the_requests_the_simulator_accepted_not_the_ones_made():
+    env = v1_env()  # one hangar slot, free at the start
+    env.reset()
+    action = np.zeros((2, 6), np.float32)
+    action[:, :3] = 1 / 3
+    action[:, 3:] = [1, 1, 0]  # two requests for one slot: the lower index goes
+    env.step(action)
+    _, stored, *_ = env.ready
+    np.testing.assert_array_equal(stored[:, 3:], [[1, 0, 0], [1, 0, 0]])
+    np.testing.assert_array_equal(stored[:, :3], action[:, :3])
+    assert action[0, 4] == 1.0  # the caller's array is not changed
+
+
+def test_the_critic_scores_accepted_requests_in_index_order_up_to_the_free_slots():
+    features = torch.zeros(3, 4, 5)
+    features[0, :, -1], features[1, :, -1], features[2, :, -1] = 1.0, 2.0, 0.0
+    asks = torch.tensor([[0.0, 1, 1, 0], [1, 1, 1, 0], [1, 0, 0, 0]])
+    want = torch.tensor([[0.0, 1, 0, 0], [1, 1, 0, 0], [0, 0, 0, 0]])
+    torch.testing.assert_close(accepted(asks, features), want)
+
+
+# -- (2) the head asks only where a slot is free -----------------------------------------------
+def test_the_request_head_is_masked_to_uavs_up_with_a_slot_free():
+    g = torch.Generator().manual_seed(0)
+    actor = SetActor(6, (16, 16), g, "dirichlet", requests=True)
+    with torch.no_grad():
+        actor.head[-1].bias[-1] = 5.0  # would ask almost surely
+    x = torch.rand(2, 4, 6, generator=g)
+    x[0, :, -1], x[1, :, -1] = 1.0, 0.0  # one slot free; none
+    mask = torch.ones(2, 4, dtype=torch.bool)
+    mask[0, 3] = False
+    _, req = actor.with_requests(x, mask)
+    torch.testing.assert_close(req.mask, request_mask(x, mask))
+    assert req.mask[0].tolist() == [True, True, True, False] and not req.mask[1].any()
+    assert (req.probs[1] == 0).all() and req.entropy()[1] == 0 and (req.mode[1] == 0).all()
+    assert (req.mode[0, :3] == 1).all()
+
+
+def test_rows_with_no_slot_free_neither_train_the_head_nor_count_in_its_entropy():
+    agent = SetSACAgent(7, 3, SACConfig(hidden_sizes=(16, 16), batch_size=16), 0, HYBRID)
+    obs = np.random.default_rng(0).random((32, 3, 7)).astype(np.float32)
+    obs[..., -1] = 1.0  # all up
+    obs[..., -2] = 0.0  # no slot free anywhere
+    action = agent.random_actions(obs)
+    agent.buffer.add(obs, action, np.zeros(32), obs, np.zeros(32), np.zeros(32))
+    before = agent.log_alpha_requests.detach().clone()
+    m = agent.update()
+    assert m["request_entropy"] == 0 and m["request_rate"] == 0
+    # no UAV could ask: the temperature's gap is 0 (want and entropy both 0), it stays
+    torch.testing.assert_close(agent.log_alpha_requests.detach(), before)
+
+
+# -- (3) a wait's transition is discounted once per mission --------------------------------------
+def test_the_target_discounts_a_transition_of_k_missions_by_gamma_to_the_k():
+    gamma = 0.9
+    cfg = SACConfig(hidden_sizes=(16, 16), batch_size=4, gamma=gamma)
+    agent = SetSACAgent(7, 3, cfg, 0, HYBRID)
+    obs = torch.rand(4, 3, 7)
+    obs[..., -1] = 1.0
+    reward = torch.tensor([1.0, -2.0, 0.5, 0.0])
+
+    def target(missions):
+        batch = Batch(obs, torch.zeros(4, 6), reward, obs, torch.zeros(4), torch.zeros(4),
+                      missions)  # fmt: skip
+        state = agent.generator.get_state()
+        out = agent.soft_target(batch, agent.alpha, agent.alpha)
+        agent.generator.set_state(state)  # the same next actions for both
+        return out
+
+    one, k = target(torch.ones(4)), torch.tensor([1.0, 2.0, 3.0, 5.0])
+    torch.testing.assert_close(target(k), reward + gamma ** (k - 1) * (one - reward))
+
+
+def test_the_replay_buffer_keeps_the_missions_and_refuses_fewer_than_one():
+    agent = SetSACAgent(7, 3, SACConfig(hidden_sizes=(16,), batch_size=4), 0, HYBRID)
+    obs = np.ones((4, 3, 7), np.float32)
+    agent.buffer.add(
+        obs, np.zeros((4, 6)), np.zeros(4), obs, np.zeros(4), np.zeros(4), [1, 2, 3, 4]
+    )
+    assert sorted(agent.buffer.missions[:4].tolist()) == [1, 2, 3, 4]
+    with pytest.raises(ValueError, match="missions must be >= 1"):
+        agent.buffer.add(obs, np.zeros((4, 6)), np.zeros(4), obs, np.zeros(4), np.zeros(4), np.zeros(4))
+    state = agent.buffer.state_dict()
+    del state["missions"]
+    with pytest.raises(ValueError, match="older version"):
+        agent.buffer.load_state_dict(state)
+
+
+# -- the forecast in the rows ------------------------------------------------------------------
+def test_prescriptive_rows_carry_the_forecast_before_the_time_and_slot_columns():
+    env = v1_env("prescriptive", sizes=(4,), num_envs=3)
+    rows = env.reset()
+    f = FeatureConfig(action="direct").for_fleet(4).uav_dim
+    assert scenario_columns("prescriptive") == MAINTENANCE_COLUMNS + FORECAST_COLUMNS
+    assert scenario_columns("maintenance") == MAINTENANCE_COLUMNS
+    assert rows.shape == (3, 4, f + MAINTENANCE_COLUMNS + FORECAST_COLUMNS)
+    np.testing.assert_array_equal(rows[..., -2], 1.0)  # one slot, free: still the last feature
+    np.testing.assert_array_equal(rows[..., -3], 1.0)  # the whole episode left
+    windows = rows[..., -3 - FORECAST_WINDOWS : -3]
+    sim = env.sims[0]
+    fleet_range = sim.params.demand.fleet_range
+    want = np.stack([w.mean(axis=1) for w in np.array_split(sim.forecast(), 6, axis=1)], 1)
+    np.testing.assert_allclose(windows[:, 0], want / fleet_range, rtol=1e-6)
+    assert (windows == windows[:, :1]).all()  # the fleet's, in every row
+    dead = rows[..., -4 - FORECAST_WINDOWS]
+    assert (dead > 0).all()  # new UAVs outlast the upcoming mission
+
+
+def test_forecast_columns_of_a_short_forecast_leave_the_empty_windows_at_zero():
+    out = forecast_columns(np.array([[3.0, 0.0]]), np.array([[100.0, 200.0]]), 200.0)
+    assert out.shape == (1, 2, FORECAST_COLUMNS)
+    np.testing.assert_allclose(out[0, 0, 1:], [0.5, 1.0, 0, 0, 0, 0])
+    assert out[0, 1, 0] == 0.0 and out[0, 0, 0] == pytest.approx(np.log1p(3.0) / 2.0)
+
+
+def test_a_head_trained_with_a_forecast_is_refused_where_it_differs():
+    with pytest.raises(ValueError, match="demand"):
+        check_scenario("prescriptive", scenario_params("prescriptive", demand=None))
+    with pytest.raises(ValueError, match="demand"):
+        check_scenario(
+            "prescriptive", scenario_params("prescriptive", demand=DemandParams(forecast=10))
+        )
+    with pytest.raises(ValueError, match="demand"):
+        check_scenario("maintenance", scenario_params("maintenance", demand=DemandParams()))
+    with pytest.warns(UserWarning, match="demand"):  # the noise is not read: it flies
+        check_scenario(
+            "prescriptive", scenario_params("prescriptive", demand=DemandParams(forecast_noise=0.1))
+        )

@@ -240,6 +240,9 @@ class MaintainedSetAllocatorEnv:
         self._next_seeds = next_seeds
         self._starts = np.cumsum([0, *self.counts])
         self._obs: list[AvailabilityObservation] = []
+        self._rules: dict[int, FleetPolicy] = {}  # rule_actions' policies, per size
+        self._steps = 0  # steps since the episodes began, and at the rules' last decision
+        self._rule_step = -1
 
     @property
     def num_envs(self) -> int:
@@ -262,6 +265,7 @@ class MaintainedSetAllocatorEnv:
 
     def _start(self, seeds: list[list[np.random.SeedSequence]]) -> None:
         self._seeds = seeds
+        self._rules, self._steps, self._rule_step = {}, 0, -1
         self._held = np.zeros(sum(len(g) for g in seeds), bool)  # a transition awaits its next
         for sim, rows, group in zip(self.sims, self.rows, seeds, strict=True):
             sim.reset(group)
@@ -293,6 +297,7 @@ class MaintainedSetAllocatorEnv:
                 "negative shares: shares must be finite weights >= 0"
             )
         rewards = []
+        self._steps += 1
         for g, (sim, rows, seen) in enumerate(zip(self.sims, self.rows, self._obs, strict=True)):
             part = action[self._starts[g] : self._starts[g + 1]]
             n = sim.n_uavs
@@ -319,6 +324,43 @@ class MaintainedSetAllocatorEnv:
             obs=obs, reward=reward, terminated=done,
             truncated=np.zeros_like(done), final_obs=final, ended=ended, missions=missions,
         )  # fmt: skip
+
+    def rule_actions(self, name: str) -> np.ndarray:
+        """(num_envs, 2 n_max) the actions of the baseline ``name`` (``baselines.registry``,
+        e.g. the scenario's :func:`reference_policy`) for the upcoming decision: its shares and
+        the requests it makes, padded as :meth:`step` takes them (warm-up demonstrations).
+
+        Its policies, one per size, follow the fleets with their own wear filters, so they must
+        decide every step from the episodes' start: a ``RuntimeError`` otherwise. Not for
+        fleets that end each at its own mission (``attrition``: refused)."""
+        if not self._obs:
+            raise RuntimeError("the fleets have no episode yet: reset() first")
+        if self.params.repair_time is None:
+            raise ValueError(
+                "rule_actions needs fleets that end together (a scenario with repairs): a rule's "
+                "wear filter does not restart one fleet of its batch"
+            )
+        if self._rule_step != self._steps - 1:
+            raise RuntimeError(
+                f"rule_actions must decide every step from the episodes' start (its wear filter "
+                f"follows the fleets): this is step {self._steps}, its last was {self._rule_step}"
+            )
+        out = np.zeros((self.num_envs, 2 * self.n_max), np.float32)
+        for g, (sim, seen) in enumerate(zip(self.sims, self._obs, strict=True)):
+            if g not in self._rules:
+                self._rules[g] = make_fleet_policy(name)
+                self._rules[g].reset(sim.batch_size, sim.n_uavs)
+            weights, asks = self._rules[g].act(seen)
+            # as shares of the UAVs that fly (the simulator's normalisation): a clone fits them
+            flying = seen.up & ~accepted_requests(asks, seen)
+            w = np.where(flying, np.asarray(weights, float), 0.0)
+            total = w.sum(axis=1, keepdims=True)
+            shares = np.divide(w, total, out=np.zeros_like(w), where=total > 0)
+            part = out[self._starts[g] : self._starts[g + 1]]
+            part[:, : sim.n_uavs] = shares
+            part[:, self.n_max : self.n_max + sim.n_uavs] = asks
+        self._rule_step = self._steps
+        return out
 
     def _restart(self, final: np.ndarray) -> np.ndarray:
         """New episodes in the fleets that ended (their seeds drawn in slot order, as a whole
@@ -397,6 +439,7 @@ class MaintainedSetAllocatorEnv:
         self._obs = [AvailabilityObservation.of(sim) for sim in self.sims]
         for k in self._HELD:
             setattr(self, k, np.array(state[k.lstrip("_")]))
+        self._rule_step = -2  # mid-episode: no rule followed these fleets from their start
 
 
 class MaintenanceHeadPolicy(FleetPolicy):

@@ -336,6 +336,28 @@ class SetSACAgent:
                 target_q = reward
         return target_q
 
+    def clone_step(self) -> Tensor:
+        """One behaviour-cloning update of the actor on a replay minibatch (a demonstrator's
+        transitions): its deterministic shares regressed on the stored ones over the UAVs up,
+        and with maintenance its request logits fitted to the stored (accepted) requests by
+        cross-entropy over the UAVs a request could send. Returns the loss."""
+        batch = self.buffer.sample(self.config.batch_size)
+        features, mask = split(batch.obs.to(self.device))
+        action = batch.action.to(self.device)
+        n = features.shape[1]
+        if self.maintenance is None:
+            dist, bern = self.actor(features, mask), None
+        else:
+            dist, bern = self.actor.with_requests(features, mask)
+        loss = ((dist.mean - action[:, :n]).square() * mask).sum(dim=1).mean()
+        if bern is not None:
+            fit = F.binary_cross_entropy_with_logits(bern.logits, action[:, n:], reduction="none")
+            loss = loss + (fit * bern.mask).sum() / bern.mask.sum().clamp_min(1)
+        self.actor_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.actor_opt.step()
+        return loss.detach()
+
     def update(self, update_actor: bool = True) -> dict[str, Tensor]:
         """One SAC update from a replay minibatch (metrics as :meth:`SACAgent.update`'s)."""
         cfg = self.config

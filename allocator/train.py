@@ -98,7 +98,7 @@ from uav_fleet_env.core.maintenance import SCENARIOS, MaintenanceParams, scenari
 
 ENVS = ("uav_fleet_v0", "uav_fleet_v1")
 ARCHES = ("mlp", "set")
-WARMUP_POLICIES = ("random", "prognostic", "policy")
+WARMUP_POLICIES = ("random", "prognostic", "policy", "rule")
 PROGRESS_LINES = 20
 """Plain progress lines per run when stdout is not a terminal (one every 5 % of total_steps)."""
 ESTIMATE_AFTER = 10
@@ -155,13 +155,16 @@ class TrainConfig:
     the Dirichlet a symmetric Dirichlet around the prior at the initial target entropy),
     'random' (flat Dirichlet, the paper) or 'prognostic' (a Dirichlet with concentration
     warmup_concentration per UAV whose allocation is centred on the prognostic capacity shares
-    with direct actions, on the prior with residual ones)."""
+    with direct actions, on the prior with residual ones) or 'rule' (uav_fleet_v1: the
+    scenario's best tuned rule, allocator.maintained.reference_policy, its shares and requests:
+    demonstrations, which bc_updates clones)."""
     warmup_concentration: float = 50.0
     """Concentration per UAV of the prognostic warm-up Dirichlet (higher: closer to the shares)."""
     bc_updates: int = 0
     """Actor updates that regress its deterministic action on the warm-up actions before SAC
-    starts (behaviour cloning from the warm-up policy); 0 disables. An experiment: SAC drifts
-    away from the cloned start within a few thousand updates (docs/allocator.md)."""
+    starts (behaviour cloning from the warm-up policy); 0 disables. An experiment on
+    uav_fleet_v0: SAC drifts away from the cloned start within a few thousand updates
+    (docs/allocator.md). With arch set, only from warmup_policy 'rule' (shares and requests)."""
     actor_delay: int = 3000
     """Updates of the critics alone after the warm-up before the actor and the temperature
     learn (a critic burn-in, as in residual policy learning, Silver et al. 2018); 0: none."""
@@ -258,6 +261,8 @@ class TrainConfig:
             raise ValueError(
                 f"warmup_policy {self.warmup_policy!r} is not one of {WARMUP_POLICIES}"
             )
+        if self.warmup_policy == "rule" and self.env != "uav_fleet_v1":
+            raise ValueError("warmup_policy 'rule' flies a uav_fleet_v1 scenario's tuned rule")
         if self.warmup_policy == "prognostic" and self.features.kind != "prognostic":
             raise ValueError("warmup_policy 'prognostic' needs features.kind 'prognostic'")
         if not self.warmup_concentration > 0:
@@ -313,6 +318,18 @@ class TrainConfig:
             raise ValueError(
                 f"request_entropy must be in (0, log 2) nats per UAV, got {self.request_entropy}"
             )
+        if self.warmup_policy == "rule":
+            if scenario_params(self.scenario).repair_time is None:
+                raise ValueError(
+                    f"warmup_policy 'rule' needs fleets that end together; scenario "
+                    f"{self.scenario!r} loses its UAVs (each fleet ends at its own mission)"
+                )
+            if self.checkpoint_every < self.warmup_steps:
+                raise ValueError(
+                    f"warmup_policy 'rule' needs checkpoint_every >= warmup_steps (the rule's "
+                    f"wear filter is not in a checkpoint), got {self.checkpoint_every} < "
+                    f"{self.warmup_steps}"
+                )
 
     def v1_params(self) -> MaintenanceParams:
         """The uav_fleet_v1 scenario's parameters (its mission distances are v0's)."""
@@ -329,10 +346,12 @@ class TrainConfig:
                 f"arch 'set' has the policies {SET_POLICIES}, not {self.sac.policy!r} (the "
                 "logistic-normal pins one UAV's logit at 0, which breaks the permutation symmetry)"
             )
-        if self.warmup_policy == "prognostic" or self.bc_updates:
+        if self.warmup_policy == "prognostic":
+            raise ValueError("arch 'set' warms up with 'policy', 'random' or (v1) 'rule'")
+        if self.bc_updates and self.warmup_policy != "rule":
             raise ValueError(
-                "arch 'set' warms up with 'policy' or 'random' and has no behaviour cloning "
-                "(bc_updates 0)"
+                "arch 'set' clones only a rule's demonstrations: bc_updates needs "
+                "warmup_policy 'rule' (uav_fleet_v1)"
             )
 
     def sac_config(self) -> SACConfig:
@@ -505,7 +524,10 @@ class Trainer:
             act = self._warmup_actions if warm else agent.act
             if isinstance(envs, MaintainedSetAllocatorEnv):
                 # fleets with every UAV down decide nothing; their transitions span the wait
-                action = act_on_up(act, obs, 2 * cfg.n_uavs)
+                if warm and cfg.warmup_policy == "rule":  # the rule decides for every fleet
+                    action = envs.rule_actions(reference_policy(cfg.scenario))
+                else:
+                    action = act_on_up(act, obs, 2 * cfg.n_uavs)
                 t = envs.step(action)
                 o, a, r, nxt, term, trunc, k = envs.ready
                 if len(r):
@@ -565,7 +587,10 @@ class Trainer:
         agent = self.agent
         if not self.cfg.bc_updates:
             return
-        assert isinstance(agent, SACAgent), "validate() refuses bc_updates with arch set"
+        if isinstance(agent, SetSACAgent):  # a v1 rule's shares and requests
+            for _ in range(self.cfg.bc_updates):
+                agent.clone_step()
+            return
         for _ in range(self.cfg.bc_updates):
             batch = agent.buffer.sample(self.cfg.sac.batch_size)
             pred = agent.actor(batch.obs.to(agent.device)).deterministic

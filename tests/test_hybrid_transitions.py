@@ -117,7 +117,9 @@ def test_the_replay_buffer_keeps_the_missions_and_refuses_fewer_than_one():
     )
     assert sorted(agent.buffer.missions[:4].tolist()) == [1, 2, 3, 4]
     with pytest.raises(ValueError, match="missions must be >= 1"):
-        agent.buffer.add(obs, np.zeros((4, 6)), np.zeros(4), obs, np.zeros(4), np.zeros(4), np.zeros(4))
+        agent.buffer.add(
+            obs, np.zeros((4, 6)), np.zeros(4), obs, np.zeros(4), np.zeros(4), np.zeros(4)
+        )
     state = agent.buffer.state_dict()
     del state["missions"]
     with pytest.raises(ValueError, match="older version"):
@@ -164,3 +166,49 @@ def test_a_head_trained_with_a_forecast_is_refused_where_it_differs():
         check_scenario(
             "prescriptive", scenario_params("prescriptive", demand=DemandParams(forecast_noise=0.1))
         )
+
+
+# -- demonstrations: the tuned rule through the trainer's env ----------------------------------
+def test_the_rule_flown_through_the_trainer_env_earns_what_the_harness_measures():
+    from baselines.harness import run_fleet_policy
+    from baselines.registry import make_fleet_policy
+
+    params = scenario_params("prescriptive", max_cycles=60)
+    env = MaintainedSetAllocatorEnv(FeatureConfig(action="direct"), (4,), 3, params,
+                                    lambda n: list(range(n)))  # fmt: skip
+    env.reset()
+    total = np.zeros(3)
+    for _ in range(60):
+        t = env.step(env.rule_actions("wear_aware+deadline10"))
+        total += t.reward
+    want = run_fleet_policy(make_fleet_policy("wear_aware+deadline10"), 4, params, np.arange(3))
+    # the same but for the trainer's float32 actions
+    np.testing.assert_allclose(total, want.ret, rtol=1e-6)
+
+
+def test_the_rule_must_follow_the_fleets_from_the_episodes_start():
+    env = v1_env()
+    env.reset()
+    env.step(np.tile(np.r_[np.full(3, 1 / 3), np.zeros(3)], (2, 1)).astype(np.float32))
+    with pytest.raises(RuntimeError, match="every step from the episodes' start"):
+        env.rule_actions("wear_aware+life10")
+    with pytest.raises(ValueError, match="end together"):
+        env = v1_env("attrition", max_cycles=20)
+        env.reset()
+        env.rule_actions("wear_aware+rtf")
+
+
+def test_cloning_the_rule_brings_the_actor_to_its_shares_and_requests():
+    env = v1_env("prescriptive", sizes=(4,), num_envs=8, max_cycles=60)
+    cfg = SACConfig(hidden_sizes=(32, 32), batch_size=64, buffer_size=5000, actor_lr=3e-3)
+    rows = env.reset()
+    agent = SetSACAgent(rows.shape[-1], 4, cfg, 0, HYBRID)
+    for _ in range(60):
+        action = env.rule_actions("wear_aware+deadline10")
+        env.step(action)
+        o, a, r, nxt, term, trunc, k = env.ready
+        agent.buffer.add(o, a, r, nxt, term, trunc, k)
+    first = float(agent.clone_step())
+    for _ in range(300):
+        last = float(agent.clone_step())
+    assert last < 0.5 * first

@@ -303,7 +303,12 @@ def test_evaluate_cli_takes_a_n_uavs_for_a_set_checkpoint_only(trained, tmp_path
         (["--arch", "set", "--sac.policy", "logistic-normal"], "has the policies"),
         (["--arch", "set", "--features.kind", "wear_rate", "--features.action", "direct"],
          "features.kind must be 'prognostic'"),
-        (["--arch", "set", "--bc-updates", "5"], "no behaviour cloning"),
+        (["--arch", "set", "--bc-updates", "5"], "bc_updates needs warmup_policy 'rule'"),
+        (["--arch", "set", "--warmup-policy", "rule"], "flies a uav_fleet_v1 scenario's tuned rule"),
+        (["--env", "uav_fleet_v1", "--arch", "set", "--scenario", "attrition", "--features.action",
+          "direct", "--warmup-policy", "rule"], "fleets that end together"),
+        (["--env", "uav_fleet_v1", "--arch", "set", "--features.action", "direct",
+          "--warmup-policy", "rule", "--checkpoint-every", "500"], "checkpoint_every >= warmup_steps"),
         (["--arch", "transformer"], "arch 'transformer' is not one of"),
     ],
 )  # fmt: skip

@@ -147,7 +147,9 @@ def _check_sizes(saved: dict, kind: str, features: FeatureConfig, train_cfg: dic
         # a maintenance head reads its uav_fleet_v1 scenario's columns besides the features'
         expect = features.uav_dim
         if saved["maintenance"] is not None:
-            expect += scenario_columns(train_cfg.get("scenario", "maintenance"))
+            expect += scenario_columns(
+                train_cfg.get("scenario", "maintenance"), features.action == "residual"
+            )
         if saved["uav_dim"] != expect:
             raise ValueError(
                 f"its agent has {saved['uav_dim']} features per UAV, its features give {expect}"

@@ -28,6 +28,7 @@ from allocator.cli import console_prog
 from allocator.policy import AllocatorPolicy
 from allocator.pretrained import file_of
 from allocator.sac import set_torch_threads
+from baselines.availability import FleetPolicy
 from baselines.evaluate import markdown_table
 from baselines.harness import DEFAULT_BATCH_SIZE, EvaluationResult, evaluate
 from baselines.registry import DEFAULT_POLICIES, POLICIES, make_policies
@@ -151,11 +152,15 @@ def main(argv: list[str] | None = None) -> int:
             allocators[name] = AllocatorPolicy.from_checkpoint(file_of(path), args.n_uavs)
         except (FileNotFoundError, ValueError) as err:
             parser.error(str(err))
-        if allocators[name].maintenance:
+    heads = [n for n, p in allocators.items() if p.maintenance]
+    if heads:
+        if len(heads) != len(allocators):
             parser.error(
-                f"{path} was trained on uav_fleet_v1 (a maintenance head): this command flies "
-                "uav_fleet_v0; score it with python scripts/v1_allocator_table.py"
+                f"{', '.join(heads)} trained on uav_fleet_v1 and "
+                f"{', '.join(n for n in allocators if n not in heads)} on uav_fleet_v0: "
+                "evaluate them apart"
             )
+        return evaluate_v1(parser, args, argv, names)
     setups = {p.feature_config.fleet for p in allocators.values()}
     if len(setups) != 1:
         parser.error(
@@ -194,6 +199,62 @@ def main(argv: list[str] | None = None) -> int:
         lo, hi = row["diff_ci95"]
         print(f"{row['policy']} - {row['best_baseline']}: {row['diff_mean']:+.2f} "
               f"[{lo:+.2f}, {hi:+.2f}], gap to the oracle closed: {describe_gap(row)}")  # fmt: skip
+    print(f"wrote {args.out}")
+    return 0
+
+
+def evaluate_v1(
+    parser: argparse.ArgumentParser, args: argparse.Namespace, argv: list[str], names: list[str]
+) -> int:
+    """``uav_fleet_v1`` checkpoints (a maintenance head) on their own scenario, next to every
+    baseline of that scenario (its tuned rules, the planner, the privileged ones and the upper
+    bound) on the same episodes: ``baselines.evaluate --env uav_fleet_v1``'s document with the
+    checkpoints as policies, at ``--n-uavs`` or each size the first was trained on."""
+    from allocator.checkpoint import load_actor
+    from allocator.maintained import MaintenanceHeadPolicy, residual_prior
+    from baselines.bound import BOUND
+    from baselines.evaluate import availability_document, availability_table
+    from baselines.registry import default_policies
+    from uav_fleet_env.core.maintenance import scenario_params
+
+    loaded = []
+    for path in args.checkpoints:  # AllocatorPolicy.from_checkpoint read each already
+        actor, features, cfg = load_actor(file_of(path))
+        loaded.append((actor, features, cfg.get("scenario", "maintenance"), cfg))
+    scenarios = sorted({s for _, _, s, _ in loaded})
+    if len(scenarios) != 1:
+        parser.error(f"checkpoints trained on different uav_fleet_v1 scenarios: {scenarios}")
+    (scenario,) = scenarios
+    params = scenario_params(scenario)
+    trained = loaded[0][3].get("n_uavs_list") or [loaded[0][3]["n_uavs"]]
+    sizes = [args.n_uavs] if args.n_uavs is not None else list(trained)
+    baselines = default_policies(scenario, params.preventive)
+    if params.repairable and BOUND not in baselines:
+        baselines = [*baselines, BOUND]
+
+    def more(n: int) -> dict[str, FleetPolicy]:
+        return {
+            name: MaintenanceHeadPolicy(
+                actor, features.for_fleet(n), prior=residual_prior(features, s)
+            )
+            for name, (actor, features, s, _) in zip(names, loaded, strict=True)
+        }
+
+    doc_args = argparse.Namespace(
+        scenario=scenario, n_uavs_list=sizes, max_distances=[200.0], episodes=args.episodes,
+        seed=args.seed, policies=[*names, *baselines], no_progress=True,
+    )  # fmt: skip
+    command = shlex.join(["python", "-m", "allocator.evaluate", *argv])
+    doc = availability_document(doc_args, command, more)
+    doc["config"]["checkpoints"] = {n: str(p) for n, p in zip(names, args.checkpoints, strict=True)}
+    doc["config"]["features"] = {
+        n: f.to_dict() for n, (_, f, _, _) in zip(names, loaded, strict=True)
+    }
+    try:
+        write_file(args.out, json.dumps(doc, indent=1) + "\n")
+    except OSError as err:
+        parser.error(str(err))
+    print(availability_table(doc))
     print(f"wrote {args.out}")
     return 0
 

@@ -354,16 +354,16 @@ FORECAST_COLUMNS = 1 + FORECAST_WINDOWS
 """Entries a row of a scenario with a demand forecast has besides :data:`MAINTENANCE_COLUMNS`."""
 
 
-def v1_columns(forecast: bool) -> int:
+def v1_columns(forecast: bool, residual: bool = False) -> int:
     """Entries a ``uav_fleet_v1`` row has besides :func:`uav_features`' (``forecast``: the
-    scenario has a demand forecast)."""
-    return MAINTENANCE_COLUMNS + FORECAST_COLUMNS * forecast
+    scenario has a demand forecast; ``residual``: the rule's request is in the row)."""
+    return MAINTENANCE_COLUMNS + FORECAST_COLUMNS * forecast + residual
 
 
-def scenario_columns(scenario: str) -> int:
+def scenario_columns(scenario: str, residual: bool = False) -> int:
     """:func:`v1_columns` of the ``uav_fleet_v1`` scenario ``scenario`` (a ``ValueError`` for
     one this version does not have)."""
-    return v1_columns(scenario_params(scenario).demand is not None)
+    return v1_columns(scenario_params(scenario).demand is not None, residual)
 
 
 def forecast_columns(deadlines: np.ndarray, forecast: np.ndarray, fleet_range: float) -> np.ndarray:
@@ -385,12 +385,13 @@ def forecast_columns(deadlines: np.ndarray, forecast: np.ndarray, fleet_range: f
 
 def maintenance_rows(
     rows: np.ndarray, missions_left: np.ndarray, time_left: np.ndarray, free_slots: np.ndarray,
-    forecast: np.ndarray | None = None,
+    forecast: np.ndarray | None = None, rule_requests: np.ndarray | None = None,
 ) -> np.ndarray:  # fmt: skip
     """(B, N, ``uav_dim + v1_columns(forecast is not None)``) float32: set ``rows`` (B, N,
     uav_dim) of a ``uav_fleet_v1`` fleet with, before the up flag, what a maintenance decision
     needs and no v0 row has: the UAV's own missions left at an equal share (``missions_left``
     (B, N), the quantity ``wear_aware+life<k>`` thresholds; as log(1 + m) / ``LOG_SCALE``),
+    on residual actions the request of the rule they correct (``rule_requests`` (B, N), 0/1),
     the :func:`forecast_columns` where the scenario has a forecast, the fraction of the episode
     left (``time_left`` (B,): a visit late in the episode cannot pay for itself) and, last, the
     hangar's free slots (``free_slots`` (B,): a request finds no slot otherwise; the actor
@@ -399,6 +400,7 @@ def maintenance_rows(
     left = np.log1p(np.clip(missions_left, 0.0, 1e6)) / LOG_SCALE
     fleet = np.broadcast_to(np.stack([time_left, free_slots], axis=-1)[:, None], (b, n, 2))
     ahead = [] if forecast is None else [forecast]
+    rule = [] if rule_requests is None else [np.asarray(rule_requests, float)[..., None]]
     return np.concatenate(
-        [rows[..., :-1], left[..., None], *ahead, fleet, rows[..., -1:]], axis=-1
+        [rows[..., :-1], left[..., None], *rule, *ahead, fleet, rows[..., -1:]], axis=-1
     ).astype(np.float32)

@@ -64,6 +64,19 @@ def reference_policy(scenario: str) -> str:
     return REFERENCE_POLICIES.get(scenario, REFERENCE_POLICY)
 
 
+def residual_prior(features: FeatureConfig, scenario: str | None) -> str | None:
+    """The rule a v1 head's residual actions correct (its scenario's :func:`reference_policy`),
+    None for direct actions; a ``ValueError`` where residual actions have no known scenario."""
+    if features.action != "residual":
+        return None
+    if scenario is None:
+        raise ValueError(
+            "residual actions on uav_fleet_v1 correct their scenario's tuned rule: the "
+            "scenario they were trained on is not known"
+        )
+    return reference_policy(scenario)
+
+
 def accepted_requests(requests: np.ndarray, obs: AvailabilityObservation) -> np.ndarray:
     """(B, N) bool: the requests the simulator accepts, the up UAVs' in index order up to the
     hangar's free slots (``uav_fleet_env.uav_fleet_v1``, step 2); none where the scenario has
@@ -127,29 +140,53 @@ def _forecast(demand: Any) -> int | None:
 class MaintainedRows:
     """Set rows of a batch of ``uav_fleet_v1`` fleets, and the wear filter behind them."""
 
-    def __init__(self, features: FeatureConfig) -> None:
-        if features.action != "direct":
-            raise ValueError(
-                "the maintenance head flies direct actions (features.action 'direct'): the "
-                f"residual prior is a v0 policy, got {features.action!r}"
-            )
+    def __init__(self, features: FeatureConfig, rule: str | None = None) -> None:
         self.config = features
         self._filter = RenewingWearFilter()
+        self._rule: ComposedPolicy | None = None
+        self._fresh = True
+        if features.action == "residual":
+            if rule is None:
+                raise ValueError(
+                    "residual actions on uav_fleet_v1 correct the scenario's tuned rule "
+                    "(reference_policy): name it (rule=...)"
+                )
+            composed = make_fleet_policy(rule)
+            if not isinstance(composed, ComposedPolicy) or composed.wear_filter is None:
+                raise ValueError(
+                    f"the residual prior {rule!r} must be a non-privileged rule that reads the "
+                    "wear filter (wear_aware+<rule>)"
+                )
+            self._rule = composed.reading(self._filter)
+        self.prior: np.ndarray | None = None  # the rule's shares of the last rows (residual)
 
     def reset(self, n_uavs: int) -> None:
         if n_uavs != self.config.size:
             self.config = self.config.for_fleet(n_uavs)
         self._filter.reset()
+        self._fresh = True  # the rule learns the batch size from the first rows
 
     def rows(self, obs: AvailabilityObservation) -> np.ndarray:
-        """(B, N, uav_dim + v1_columns(forecast)) raw rows for the upcoming decision (updates the
-        filter with the last mission: call once per decision)."""
-        self.remaining = remaining = self._filter.remaining(obs)
+        """(B, N, uav_dim + v1_columns(forecast, residual)) raw rows for the upcoming decision
+        (updates the filter with the last mission: call once per decision)."""
+        asked = None
+        if self._rule is None:
+            self.remaining = remaining = self._filter.remaining(obs)
+        else:
+            if self._fresh:
+                self._rule.reset(*obs.up.shape)  # it resets the filter it shares: still fresh
+                self._fresh = False
+            weights, asks = self._rule.decide(obs)  # it reads the filter: once per decision
+            self.remaining = remaining = self._rule.estimate()
+            w = np.where(flying_uavs(asks, obs), self._rule.planned(weights, asks, obs), 0.0)
+            total = w.sum(axis=1, keepdims=True)
+            self.prior = np.divide(w, total, out=np.zeros_like(w), where=total > 0)
+            asked = asks & obs.up
         view = obs.v0_view()
         extra, _ = prognostic_features(remaining, view, self.config, obs.up)
         state = fleet_state(view.health, view.hover, view.cruise, view.mission.max_distance)
         flat = np.concatenate([state, extra.astype(np.float32)], axis=1)
-        rows = uav_features(flat, self.config, None, obs.up)
+        rows = uav_features(flat, self.config, self.prior, obs.up)
         sim = obs.sim
         params = sim.params
         time_left = 1.0 - obs.missions_elapsed / params.max_cycles
@@ -164,17 +201,37 @@ class MaintainedRows:
                 remaining, sim.layout, obs.up, distances, p, sim.uav_range, sim.mean_distance
             )
             ahead = forecast_columns(dead, obs.forecast, params.demand.fleet_range)
-        return maintenance_rows(rows, missions_left(remaining, obs), time_left, free, ahead)
+        return maintenance_rows(rows, missions_left(remaining, obs), time_left, free, ahead, asked)
+
+    def shares(self, action: np.ndarray) -> np.ndarray:
+        """(B, N) the share weights the policy's ``action`` (B, N) flies: itself (direct), or
+        on residual actions the rule's shares of the last rows times it, normalised (the
+        uniform action flies the rule; a UAV the rule gives nothing gets nothing)."""
+        if self._rule is None:
+            return action
+        assert self.prior is not None, "rows() first"
+        w = np.asarray(action, float) * self.prior
+        total = w.sum(axis=1, keepdims=True)
+        return np.where(total > 0, w / np.where(total > 0, total, 1.0), action)
 
     def state_dict(self) -> dict[str, Any]:
         return {"filter": self._filter.state_dict()}
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        last = state["filter"]["last"]
+        if self._rule is not None and last is not None:  # mid-episode: the rule is under way
+            self._rule.reset(*np.shape(last)[:2])
+            self._fresh = False
         self._filter.load_state_dict(state["filter"])
 
     def restart(self, obs: AvailabilityObservation, slots: np.ndarray) -> None:
         """The fleets ``slots`` began new episodes (``obs``: after their reset): their filter
         starts afresh, the others' stands (:meth:`RenewingWearFilter.restart`)."""
+        if self._rule is not None:
+            raise ValueError(
+                "residual actions on uav_fleet_v1 need fleets that end together: the rule they "
+                "correct does not restart one fleet of its batch"
+            )
         self._filter.restart(obs, slots)
 
     def record(self, shares: np.ndarray, requests: np.ndarray, obs: AvailabilityObservation):
@@ -229,14 +286,19 @@ class MaintainedSetAllocatorEnv:
 
     def __init__(
         self, features: FeatureConfig, n_uavs_list: Sequence[int], num_envs: int,
-        params: MaintenanceParams, next_seeds: SeedSource,
+        params: MaintenanceParams, next_seeds: SeedSource, rule: str | None = None,
     ) -> None:  # fmt: skip
+        if features.action == "residual" and params.repair_time is None:
+            raise ValueError(
+                "residual actions on uav_fleet_v1 need fleets that end together (a scenario "
+                "with repairs): the rule they correct does not restart one fleet of its batch"
+            )
         self.counts = slot_counts(list(n_uavs_list), num_envs)
         self.n_uavs_list = tuple(int(n) for n in n_uavs_list)
         self.n_max = max(self.n_uavs_list)
         self.params = params
         self.sims = [MaintainedFleets(n, params) for n in self.n_uavs_list]
-        self.rows = [MaintainedRows(features.for_fleet(n)) for n in self.n_uavs_list]
+        self.rows = [MaintainedRows(features.for_fleet(n), rule) for n in self.n_uavs_list]
         self._next_seeds = next_seeds
         self._starts = np.cumsum([0, *self.counts])
         self._obs: list[AvailabilityObservation] = []
@@ -301,7 +363,8 @@ class MaintainedSetAllocatorEnv:
         for g, (sim, rows, seen) in enumerate(zip(self.sims, self.rows, self._obs, strict=True)):
             part = action[self._starts[g] : self._starts[g + 1]]
             n = sim.n_uavs
-            shares, asks = part[:, :n], part[:, self.n_max : self.n_max + n] > 0.5
+            asks = part[:, self.n_max : self.n_max + n] > 0.5
+            shares = rows.shares(part[:, :n])  # residual: on the rule's
             rows.record(shares, asks, seen)
             part[:, self.n_max : self.n_max + n] = accepted_requests(asks, seen)
             out: MaintenanceOutcome = sim.step(shares.astype(float), asks)
@@ -346,7 +409,7 @@ class MaintainedSetAllocatorEnv:
                 f"follows the fleets): this is step {self._steps}, its last was {self._rule_step}"
             )
         out = np.zeros((self.num_envs, 2 * self.n_max), np.float32)
-        for g, (sim, seen) in enumerate(zip(self.sims, self._obs, strict=True)):
+        for g, (sim, seen, rows) in enumerate(zip(self.sims, self._obs, self.rows, strict=True)):
             if g not in self._rules:
                 self._rules[g] = make_fleet_policy(name)
                 self._rules[g].reset(sim.batch_size, sim.n_uavs)
@@ -356,6 +419,8 @@ class MaintainedSetAllocatorEnv:
             w = np.where(flying, np.asarray(weights, float), 0.0)
             total = w.sum(axis=1, keepdims=True)
             shares = np.divide(w, total, out=np.zeros_like(w), where=total > 0)
+            if rows.prior is not None:  # residual actions: the uniform one flies the rule
+                shares = seen.up / np.maximum(seen.up.sum(axis=1, keepdims=True), 1)
             part = out[self._starts[g] : self._starts[g + 1]]
             part[:, : sim.n_uavs] = shares
             part[:, self.n_max : self.n_max + sim.n_uavs] = asks
@@ -448,13 +513,14 @@ class MaintenanceHeadPolicy(FleetPolicy):
 
     ``rule`` (e.g. ``"life10"``), an ablation: its shares with the requests of
     ``wear_aware+<rule>`` on the same filter instead of its own (the paired difference with
-    that baseline is then the shares' alone)."""
+    that baseline is then the shares' alone). ``prior``: the rule residual actions correct
+    (``features.action`` 'residual'; the scenario's :func:`reference_policy`)."""
 
     privileged = False
 
     def __init__(
         self, agent: SetSACAgent | ShippedActor, features: FeatureConfig,
-        deterministic: bool = True, rule: str | None = None,
+        deterministic: bool = True, rule: str | None = None, prior: str | None = None,
     ) -> None:  # fmt: skip
         if agent.maintenance is None:
             raise ValueError(
@@ -463,7 +529,7 @@ class MaintenanceHeadPolicy(FleetPolicy):
             )
         self.agent, self.deterministic = agent, deterministic
         self.name = "set+learned" if rule is None else f"set+{rule}"
-        self._rows = MaintainedRows(features)
+        self._rows = MaintainedRows(features, prior)
         self._rule: ComposedPolicy | None = None
         if rule is not None:
             composed = make_fleet_policy(f"wear_aware+{rule}")
@@ -483,6 +549,7 @@ class MaintenanceHeadPolicy(FleetPolicy):
         if some.any():
             action = self.agent.act(self.agent.scaling.obs(rows[some]), self.deterministic)
             shares[some], asks[some] = split_action(action, n)
+        shares = self._rows.shares(shares)  # residual: on the prior rule's
         if self._rule is not None:
             asks = self._rule.maintenance(obs, self._rows.remaining)
         asks &= obs.up
@@ -500,8 +567,9 @@ def paired_v1_evaluation(
     return and the paired difference with its 95 % CI."""
     out: dict[str, float] = {}
     means = []
+    prior = reference if features.action == "residual" else None
     for n in n_uavs_list:
-        policy = MaintenanceHeadPolicy(agent, features.for_fleet(n))
+        policy = MaintenanceHeadPolicy(agent, features.for_fleet(n), prior=prior)
         runs = evaluate_availability(
             {"allocator": policy, "reference": make_fleet_policy(reference)},
             n, params, episodes, seed, batch=episodes,

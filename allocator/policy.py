@@ -27,7 +27,7 @@ from allocator.features import (
     scenario_columns,
     uav_features,
 )
-from allocator.maintained import MaintenanceHeadPolicy, check_scenario
+from allocator.maintained import MaintenanceHeadPolicy, check_scenario, residual_prior
 from allocator.sac import SACAgent
 from allocator.set_sac import SetSACAgent
 from baselines.availability import (
@@ -72,7 +72,10 @@ class AllocatorPolicy(Policy):
         if agent.kind == "set":
             expect = features.uav_dim
             if self.maintenance:
-                expect += scenario_columns(scenario if scenario is not None else "maintenance")
+                expect += scenario_columns(
+                    scenario if scenario is not None else "maintenance",
+                    features.action == "residual",
+                )
             if agent.uav_dim != expect:
                 raise ValueError(
                     f"set agent expects {agent.uav_dim} features per UAV, config gives {expect}"
@@ -300,7 +303,11 @@ class FleetController:
         self.fleet_policy: FleetPolicy | None = None
         if self.v1:
             self.fleet_policy = (
-                MaintenanceHeadPolicy(policy.agent, policy.feature_config)  # type: ignore[arg-type]
+                MaintenanceHeadPolicy(
+                    policy.agent,  # type: ignore[arg-type]
+                    policy.feature_config,
+                    prior=residual_prior(policy.feature_config, policy.scenario),
+                )
                 if policy.maintenance
                 else SetFleetPolicy(policy, rule)
             )

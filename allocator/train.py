@@ -79,6 +79,7 @@ from allocator.maintained import (
     act_on_up,
     paired_v1_evaluation,
     reference_policy,
+    residual_prior,
 )
 from allocator.plots import plot_run
 from allocator.policy import paired_evaluation
@@ -292,7 +293,8 @@ class TrainConfig:
 
     def uav_dim(self) -> int:
         """Entries of a set row (uav_fleet_v1's rows have its maintenance columns too)."""
-        extra = scenario_columns(self.scenario) if self.env == "uav_fleet_v1" else 0
+        residual = self.features.action == "residual"
+        extra = scenario_columns(self.scenario, residual) if self.env == "uav_fleet_v1" else 0
         return self.feature_config().uav_dim + extra
 
     def _validate_v1(self) -> None:
@@ -303,11 +305,18 @@ class TrainConfig:
             )
         if self.scenario not in SCENARIOS:
             raise ValueError(f"scenario {self.scenario!r} is not one of {tuple(SCENARIOS)}")
-        if self.features.action != "direct":
-            raise ValueError(
-                "env 'uav_fleet_v1' trains direct actions (features.action 'direct'): the "
-                "residual prior is a v0 policy"
-            )
+        if self.features.action == "residual":
+            if scenario_params(self.scenario).repair_time is None:
+                raise ValueError(
+                    f"residual actions on uav_fleet_v1 need fleets that end together; scenario "
+                    f"{self.scenario!r} loses its UAVs (each fleet ends at its own mission)"
+                )
+            if self.features.prior != FeatureConfig.prior:
+                raise ValueError(
+                    "on uav_fleet_v1 residual actions correct the scenario's tuned rule "
+                    f"({reference_policy(self.scenario)}), not features.prior "
+                    f"{self.features.prior!r}: leave it at its default"
+                )
         if self.max_distance != MissionParams().max_distance:
             raise ValueError(
                 f"env 'uav_fleet_v1' flies its scenario's missions (max_distance "
@@ -424,8 +433,9 @@ class Trainer:
         if self.v1:
             assert cfg.n_uavs_list is not None, "call TrainConfig.resolved() first"
             self.envs = MaintainedSetAllocatorEnv(
-                features, cfg.n_uavs_list, cfg.num_envs, cfg.v1_params(), self._next_seeds
-            )
+                features, cfg.n_uavs_list, cfg.num_envs, cfg.v1_params(), self._next_seeds,
+                residual_prior(features, cfg.scenario),
+            )  # fmt: skip
             self.agent = SetSACAgent(
                 cfg.uav_dim(), cfg.n_uavs, cfg.sac_config(), cfg.seed,
                 maintenance={"target_entropy": cfg.request_entropy},

@@ -45,7 +45,7 @@ import math
 import re
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -372,6 +372,12 @@ class ComposedPolicy(FleetPolicy):
     def wear_filter(self) -> RenewingWearFilter | None:
         return self._filter if self._needs_filter else None
 
+    def reading(self, wear_filter: RenewingWearFilter) -> ComposedPolicy:
+        """This rule with ``wear_filter`` for its own: a caller that flies something else
+        (a residual on the rule) keeps one filter, reads the rule's :meth:`decide` and
+        :meth:`planned` and records what flew in the filter itself."""
+        return replace(self, _filter=wear_filter)
+
     @property
     def _needs_filter(self) -> bool:
         return not self.privileged and (
@@ -422,15 +428,23 @@ class ComposedPolicy(FleetPolicy):
     def commit(
         self, weights: np.ndarray, maintain: np.ndarray, obs: AvailabilityObservation
     ) -> np.ndarray:
-        """The share weights to fly with requests ``maintain`` (:func:`range_filled`); the
-        filter is told what each UAV flies of them. Once per decision, after :meth:`decide`."""
+        """The share weights to fly with requests ``maintain`` (:meth:`planned`); the filter
+        is told what each UAV flies of them. Once per decision, after :meth:`decide`."""
+        weights = self.planned(weights, maintain, obs)
+        if self._needs_filter:
+            self._filter.record(flown_distance(weights, flying_uavs(maintain, obs), obs), obs)
+        return weights
+
+    def planned(
+        self, weights: np.ndarray, maintain: np.ndarray, obs: AvailabilityObservation
+    ) -> np.ndarray:
+        """The share weights :meth:`decide`'s ``weights`` fly with requests ``maintain``
+        (:func:`range_filled`), the filter not told: for a caller that flies something else
+        (a residual on this rule) and records that (:attr:`wear_filter`)."""
         flying = flying_uavs(maintain, obs)
         # the wear-aware allocations cap a UAV by its remaining life too (LIFE_MARGIN)
         life = None if self.allocation in ("equal", "proportional") else self._remaining
-        weights = range_filled(weights, flying, obs, life)
-        if self._needs_filter:
-            self._filter.record(flown_distance(weights, flying, obs), obs)
-        return weights
+        return range_filled(weights, flying, obs, life)
 
     def maintenance(self, obs: AvailabilityObservation, remaining: Any) -> np.ndarray:
         """(B, N) bool requests of this policy's rule, at most the hangar's free slots, most
@@ -438,6 +452,10 @@ class ComposedPolicy(FleetPolicy):
         allocation, e.g. a trained one, may pass its own filter's). Call once per decision:
         the ``periodic`` rule counts the calls."""
         return _most_urgent(self._urgency(obs, remaining), obs)
+
+    def estimate(self) -> np.ndarray:
+        """The remaining distance (B, N, C) the last :meth:`decide` used."""
+        return self._filter_estimate()
 
     def _filter_estimate(self) -> np.ndarray:
         """The remaining distance (B, N, C) the last ``act`` used."""

@@ -32,7 +32,7 @@ import re
 import shlex
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -44,7 +44,7 @@ from uav_fleet_env.core.maintenance import scenario_params
 from uav_fleet_env.core.params import MissionParams
 from uav_fleet_env.core.streams import episode_seeds
 
-from .availability import FORECAST_RULES
+from .availability import FORECAST_RULES, FleetPolicy
 from .bound import BOUND, renewal_bound
 from .harness import (
     DEFAULT_MAX_CYCLES,
@@ -333,14 +333,17 @@ def family(name: str) -> str:
 
 
 def availability_records(
-    results: Mapping[str, AvailabilityMetrics], n_uavs: int, scenario: str, max_distance: float
-) -> dict[str, list[dict[str, Any]]]:
-    """``{"results": [...], "paired": [...]}`` of one configuration (every ordered pair)."""
+    results: Mapping[str, AvailabilityMetrics], n_uavs: int, scenario: str, max_distance: float,
+    policies: Mapping[str, FleetPolicy] | None = None,
+) -> dict[str, list[dict[str, Any]]]:  # fmt: skip
+    """``{"results": [...], "paired": [...]}`` of one configuration (every ordered pair);
+    ``policies``: the ones flown, where a name is not the registry's (a trained allocator)."""
     key = {"n_uavs": n_uavs, "scenario": scenario, "max_distance": max_distance}
     rows = []
     for row in summary_records(results):
         name = row.pop("policy")
-        privileged = name == BOUND or make_fleet_policy(name).privileged
+        flown = policies.get(name) if policies is not None else None
+        privileged = name == BOUND or (flown or make_fleet_policy(name)).privileged
         rows.append({**key, "policy": name, "family": family(name),
                      "privileged": privileged, **row})  # fmt: skip
     if BOUND in results and "equal+rtf" in results:
@@ -362,15 +365,24 @@ def _done(n: int, d: float, t0: float, name: str) -> None:
     print(f"N={n} D<{d:g}: {name} done ({time.perf_counter() - t0:.0f} s)", flush=True)
 
 
-def availability_document(args: Any, command: str) -> dict[str, Any]:
-    """The JSON document of ``baselines.evaluate --env uav_fleet_v1`` (same shape as v0's)."""
+def availability_document(
+    args: Any, command: str, more: Callable[[int], dict[str, FleetPolicy]] | None = None
+) -> dict[str, Any]:
+    """The JSON document of ``baselines.evaluate --env uav_fleet_v1`` (same shape as v0's);
+    ``more(n)``: policies of fleet size ``n`` (trained allocators, ``allocator.evaluate``) on the
+    same episodes, each also named in ``args.policies`` (its place in the document)."""
     params = scenario_params(args.scenario)
     t0 = time.perf_counter()
     out: dict[str, list[dict[str, Any]]] = {"results": [], "paired": []}
     for n in args.n_uavs_list:
         for d in args.max_distances:
             mission = MissionParams(max_distance=d)
-            rules = [name for name in args.policies if name != BOUND]
+            extra = more(n) if more is not None else {}
+            rules = {
+                name: extra.get(name) or make_fleet_policy(name)
+                for name in args.policies
+                if name != BOUND
+            }
             res = evaluate_availability(
                 rules,
                 n,
@@ -384,7 +396,7 @@ def availability_document(args: Any, command: str) -> dict[str, Any]:
                 seeds = np.asarray(episode_seeds(args.seed, args.episodes), dtype=np.uint32)
                 res[BOUND] = renewal_bound(n, params, seeds, mission=mission)
                 res = {name: res[name] for name in args.policies}  # in the order asked
-            recs = availability_records(res, n, args.scenario, d)
+            recs = availability_records(res, n, args.scenario, d, rules)
             out["results"] += recs["results"]
             out["paired"] += recs["paired"]
     return {

@@ -212,3 +212,59 @@ def test_cloning_the_rule_brings_the_actor_to_its_shares_and_requests():
     for _ in range(300):
         last = float(agent.clone_step())
     assert last < 0.5 * first
+
+
+# -- residual actions on the scenario's tuned rule ---------------------------------------------
+RULE = "wear_aware+deadline10"
+
+
+def test_the_uniform_residual_action_flies_the_rule_and_its_request_is_in_the_row():
+    from baselines.harness import run_fleet_policy
+    from baselines.registry import make_fleet_policy
+
+    params = scenario_params("prescriptive", max_cycles=60)
+    features = FeatureConfig(action="residual")
+    env = MaintainedSetAllocatorEnv(features, (4,), 3, params, lambda n: list(range(n)), RULE)
+    rows = env.reset()
+    f = features.for_fleet(4).uav_dim
+    assert rows.shape[-1] == f + scenario_columns("prescriptive", residual=True)
+    total, asked = np.zeros(3), 0
+    for _ in range(60):
+        demo = env.rule_actions(RULE)  # the rule's requests; uniform residual shares
+        rule_asks = rows[..., -5 - FORECAST_COLUMNS + 1]  # after the missions left
+        np.testing.assert_array_equal(rule_asks, demo[:, 4:])
+        asked += int(demo[:, 4:].sum())
+        t = env.step(demo)
+        total += t.reward
+        rows = t.obs
+    want = run_fleet_policy(make_fleet_policy(RULE), 4, params, np.arange(3))
+    np.testing.assert_allclose(total, want.ret, rtol=1e-6)
+    assert asked == int(want.maintenance.sum())
+
+
+def test_residual_shares_multiply_the_rules_and_never_revive_a_uav_it_gives_nothing():
+    from allocator.maintained import MaintainedRows
+    from baselines.availability import AvailabilityObservation
+    from uav_fleet_env.core.maintenance import MaintainedFleets
+
+    sim = MaintainedFleets(4, scenario_params("prescriptive", max_cycles=40))
+    sim.reset([0, 1])
+    rows = MaintainedRows(FeatureConfig(action="residual").for_fleet(4), RULE)
+    rows.reset(4)
+    rows.rows(AvailabilityObservation.of(sim))
+    prior = rows.prior.copy()
+    np.testing.assert_allclose(rows.shares(np.full((2, 4), 0.25)), prior)
+    a = np.array([[0.7, 0.1, 0.1, 0.1], [0.25, 0.25, 0.25, 0.25]])
+    want = a * prior / (a * prior).sum(axis=1, keepdims=True)
+    np.testing.assert_allclose(rows.shares(a), want)
+    rows.prior[0, 1] = 0.0
+    assert rows.shares(a)[0, 1] == 0.0
+    with pytest.raises(ValueError, match="name it"):
+        MaintainedRows(FeatureConfig(action="residual"))
+    with pytest.raises(ValueError, match="non-privileged rule"):
+        MaintainedRows(FeatureConfig(action="residual"), "oracle+life10")
+    with pytest.raises(ValueError, match="end together"):
+        v1_env("attrition").__class__(
+            FeatureConfig(action="residual"), (3,), 2, scenario_params("attrition"),
+            np.random.SeedSequence(0).spawn, RULE,
+        )  # fmt: skip

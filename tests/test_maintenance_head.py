@@ -473,14 +473,29 @@ def test_a_v1_checkpoint_is_refused_on_v0_by_name(v1_trained):
     assert math.isclose(agent.maintenance["target_entropy"], 0.05)  # type: ignore[index]
 
 
-def test_evaluate_cli_refuses_a_v1_checkpoint_before_flying(v1_trained, tmp_path, capsys):
+def test_evaluate_cli_scores_a_v1_checkpoint_on_its_scenario_next_to_every_baseline(
+    v1_trained, tmp_path, capsys
+):
     from allocator import evaluate as evaluate_mod
+    from baselines.registry import default_policies
 
     out = tmp_path / "e.json"
-    with pytest.raises(SystemExit):
-        evaluate_mod.main([str(v1_trained / "best.pt"), "--n-uavs", "3", "--episodes", "2",
-                           "--out", str(out)])  # fmt: skip
-    assert "trained on uav_fleet_v1" in capsys.readouterr().err and not out.exists()
+    args = [str(v1_trained / "best.pt"), "--n-uavs", "3", "--episodes", "4", "--out", str(out)]
+    assert evaluate_mod.main(args) == 0
+    doc = json.loads(out.read_text())
+    assert doc["config"]["scenario"] == "maintenance" and doc["config"]["n_uavs_list"] == [3]
+    rows = {r["policy"]: r for r in doc["results"]}
+    assert {"allocator", "bound", *default_policies("maintenance", True)} == set(rows)
+    assert rows["allocator"]["privileged"] is False and rows["bound"]["privileged"] is True
+    pair = next(p for p in doc["paired"] if (p["policy"], p["vs"]) == ("allocator", "bound"))
+    assert pair["diff_mean"] == pytest.approx(
+        rows["allocator"]["ret_mean"] - rows["bound"]["ret_mean"]
+    )
+    assert "| fleet | max distance | allocator |" in capsys.readouterr().out
+    with pytest.raises(SystemExit):  # a v0 and a v1 checkpoint are not one comparison
+        evaluate_mod.main([str(v1_trained / "best.pt"), "uav_fleet_v0-n4", "--names", "a", "b",
+                           "--episodes", "2", "--out", str(tmp_path / "mixed.json")])  # fmt: skip
+    assert "evaluate them apart" in capsys.readouterr().err
 
 
 def policy_observation(env):

@@ -469,6 +469,7 @@ class MaintainedSetAllocatorEnv:
             nxt[close].copy(), done[close].copy(), np.zeros(int(close.sum()), bool),
             self._missions[close].copy(),
         )  # fmt: skip
+        self.ready_slots = np.flatnonzero(close)  # the fleet slot of each
         self._held &= ~close
 
     _HELD = ("_current", "_from", "_action", "_reward", "_missions", "_held")

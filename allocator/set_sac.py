@@ -18,11 +18,15 @@ With ``maintenance`` (``uav_fleet_v1``), the agent is a hybrid SAC (Delalleau et
 shared head also gives each UAV a maintenance request (a Bernoulli, :class:`~allocator.
 set_policy.MaskedBernoulli`), the critic scores (shares, requests), the joint log-probability is
 the sum of the two parts', and each part has its own temperature and target: the shares' as
-above, the requests' a fixed entropy per UAV up (``maintenance["target_entropy"]``, nats).
-The shares learn as above, through Q at the requests sampled. The requests learn by the
-discrete part's soft policy improvement, one UAV up drawn per row: the critic's exact
-advantage ``Delta_i`` of that UAV's request on over off (the others as sampled;
-:func:`~allocator.set_policy.request_advantages`) gives the Boltzmann target
+above, the requests' a fixed entropy per UAV that could ask (``maintenance["target_entropy"]``,
+nats). The head asks only for UAVs up with a hangar slot free
+(:func:`~allocator.set_policy.request_mask`), and the critic scores the requests the simulator
+accepts (:func:`~allocator.set_policy.accepted`: in index order up to the free slots), in the
+replay as in its targets. The shares learn as above, through Q at the requests sampled. The
+requests learn by the discrete part's soft policy improvement, one UAV that could ask drawn
+per row: the critic's exact advantage ``Delta_i`` of that UAV's request on over off, the
+others' as sampled (:func:`~allocator.set_policy.request_advantages`; rows where a lower index
+takes the slot, so that it changes nothing, do not fit) gives the Boltzmann target
 ``sigmoid(Delta_i / alpha_r)``, and its logit is fitted to it by cross-entropy (one UAV per
 row, not all N: two critic rows per row instead of 2 N). The reverse KL of SAC's actor loss
 has the same minimiser, but its gradient carries a factor ``p (1 - p)`` that all but
@@ -36,6 +40,7 @@ and checkpoints that resume exactly.
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -68,6 +73,7 @@ from allocator.set_policy import (
     accepted,
     reference_entropy,
     request_advantages,
+    request_matters,
     set_target_entropy,
 )
 from baselines.results_io import write_file
@@ -100,6 +106,18 @@ def check_maintenance(maintenance: Mapping[str, Any] | None) -> dict[str, float]
             f"entropy is at most log 2), got {h!r}"
         )
     return {"target_entropy": float(h)}
+
+
+def bernoulli_of_entropy(h: float) -> float:
+    """The probability ``p < 1/2`` whose Bernoulli has entropy ``h`` nats (0 < h < log 2)."""
+    lo, hi = 0.0, 0.5
+    for _ in range(60):  # the entropy rises on [0, 1/2]: bisection to float precision
+        mid = 0.5 * (lo + hi)
+        if -(mid * math.log(mid) + (1 - mid) * math.log1p(-mid)) < h:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
 
 
 def split(obs: Tensor) -> tuple[Tensor, Tensor]:
@@ -336,12 +354,20 @@ class SetSACAgent:
                 target_q = reward
         return target_q
 
-    def clone_step(self) -> Tensor:
+    def clone_step(self, demos: ReplayBuffer | None = None) -> Tensor:
         """One behaviour-cloning update of the actor on a replay minibatch (a demonstrator's
         transitions): its deterministic shares regressed on the stored ones over the UAVs up,
-        and with maintenance its request logits fitted to the stored (accepted) requests by
-        cross-entropy over the UAVs a request could send. Returns the loss."""
-        batch = self.buffer.sample(self.config.batch_size)
+        and with maintenance its request logits fitted by cross-entropy, over the UAVs a request
+        could send, to the stored (accepted) requests smoothed to the probability whose entropy
+        is the requests' target (``p`` where the demonstrator did not ask, ``1 - p`` where it
+        did). ``demos``: the demonstrations' own buffer (default: the replay's). Returns the
+        loss.
+
+        Not to 0 and 1: a head cloned to certainty never asks off the demonstrator's states
+        while the critic burns in, so the critic never sees what a request costs there, its
+        advantage reads 0, and the soft improvement ``sigmoid(0 / alpha)`` then drives every
+        request to a coin flip (measured: 0.7 % of UAVs asked, then 48 %)."""
+        batch = (demos if demos is not None else self.buffer).sample(self.config.batch_size)
         features, mask = split(batch.obs.to(self.device))
         action = batch.action.to(self.device)
         n = features.shape[1]
@@ -351,7 +377,10 @@ class SetSACAgent:
             dist, bern = self.actor.with_requests(features, mask)
         loss = ((dist.mean - action[:, :n]).square() * mask).sum(dim=1).mean()
         if bern is not None:
-            fit = F.binary_cross_entropy_with_logits(bern.logits, action[:, n:], reduction="none")
+            assert self.maintenance is not None
+            p = bernoulli_of_entropy(self.maintenance["target_entropy"])
+            target = p + (1.0 - 2.0 * p) * action[:, n:]
+            fit = F.binary_cross_entropy_with_logits(bern.logits, target, reduction="none")
             loss = loss + (fit * bern.mask).sum() / bern.mask.sum().clamp_min(1)
         self.actor_opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -399,13 +428,18 @@ class SetSACAgent:
                 req_entropy = bern.entropy()
                 with torch.no_grad():
                     # one UAV per row that a request could send, uniformly (the generator's
-                    # noise ranks them); rows with no slot free have none and do not fit
+                    # noise ranks them); rows with no slot free have none and do not fit.
+                    # Nor do rows where a lower index that asked takes the slot: there its
+                    # request changes nothing, the advantage reads 0 and its target
+                    # sigmoid(0) = 1/2, and requests that rise feed on themselves (measured:
+                    # 2 % of UAVs asking, then 48 % within 500 updates)
                     uav = self._uniform(mask).masked_fill(~bern.mask, -1.0).argmax(dim=1)
                     delta = request_advantages(
                         self.critic, features, new_action.detach(), mask, new_req, uav
                     )
                     boltzmann = torch.sigmoid(delta / alpha_r)
-                    can = bern.mask.any(dim=1).to(q1.dtype)
+                    matters = bern.mask.any(dim=1) & request_matters(new_req, uav, features)
+                    can = matters.to(q1.dtype)
                 rows = torch.arange(len(uav), device=uav.device)
                 fit = F.binary_cross_entropy_with_logits(
                     bern.logits[rows, uav], boltzmann, reduction="none"

@@ -83,7 +83,7 @@ from allocator.maintained import (
 )
 from allocator.plots import plot_run
 from allocator.policy import paired_evaluation
-from allocator.replay import check_buffer_memory
+from allocator.replay import ReplayBuffer, check_buffer_memory
 from allocator.run_directory import RunDirectory, actor_learned
 from allocator.sac import (
     SACAgent,
@@ -100,6 +100,12 @@ from uav_fleet_env.core.maintenance import SCENARIOS, MaintenanceParams, scenari
 ENVS = ("uav_fleet_v0", "uav_fleet_v1")
 ARCHES = ("mlp", "set")
 WARMUP_POLICIES = ("random", "prognostic", "policy", "rule")
+RULE_WARMUP_FAILURES = 0.25
+"""warmup_policy 'rule': the share of the fleet slots that fly the rule's shares without its
+maintenance through the warm-up (run to failure), so that the critic has seen what a failure
+costs before the actor learns. A rule that never fails teaches it nothing of the kind, and a
+head improved on that critic stops asking (measured: 17.6 visits per episode, then 0 and 25
+failures, 1000 updates after the critic burn-in)."""
 PROGRESS_LINES = 20
 """Plain progress lines per run when stdout is not a terminal (one every 5 % of total_steps)."""
 ESTIMATE_AFTER = 10
@@ -333,11 +339,11 @@ class TrainConfig:
                     f"warmup_policy 'rule' needs fleets that end together; scenario "
                     f"{self.scenario!r} loses its UAVs (each fleet ends at its own mission)"
                 )
-            if self.checkpoint_every < self.warmup_steps:
+            if self.checkpoint_every <= self.warmup_steps:
                 raise ValueError(
-                    f"warmup_policy 'rule' needs checkpoint_every >= warmup_steps (the rule's "
-                    f"wear filter is not in a checkpoint), got {self.checkpoint_every} < "
-                    f"{self.warmup_steps}"
+                    f"warmup_policy 'rule' needs checkpoint_every > warmup_steps (neither the "
+                    f"rule's wear filter nor the demonstrations to clone are in a checkpoint), "
+                    f"got {self.checkpoint_every} <= {self.warmup_steps}"
                 )
 
     def v1_params(self) -> MaintenanceParams:
@@ -453,6 +459,17 @@ class Trainer:
         self.agent.scaling = Scaling(reward_scale=cfg.reward_scale)
         self.progress = Progress()
         self.ep_return = np.zeros(cfg.num_envs)
+        # the warm-up's run-to-failure slots, spread over the sizes (slot order is size order)
+        failing = round(RULE_WARMUP_FAILURES * cfg.num_envs)
+        self._run_to_failure = np.zeros(cfg.num_envs, bool)
+        self._run_to_failure[np.linspace(0, cfg.num_envs - 1, failing).round().astype(int)] = True
+        # the warm-up's demonstrations, apart from the run-to-failure slots', to clone
+        self.demos: ReplayBuffer | None = None
+        if cfg.warmup_policy == "rule" and cfg.bc_updates and isinstance(self.agent, SetSACAgent):
+            shape = (cfg.n_uavs, cfg.uav_dim())
+            rng = np.random.default_rng(np.random.SeedSequence(cfg.seed, spawn_key=(8,)))
+            self.demos = ReplayBuffer(cfg.warmup_steps * cfg.num_envs, shape,
+                                      2 * cfg.n_uavs, rng)  # fmt: skip
 
     # -- episodes ----------------------------------------------------------------------------
     def _next_seeds(self, n: int) -> list[np.random.SeedSequence]:
@@ -536,6 +553,7 @@ class Trainer:
                 # fleets with every UAV down decide nothing; their transitions span the wait
                 if warm and cfg.warmup_policy == "rule":  # the rule decides for every fleet
                     action = envs.rule_actions(reference_policy(cfg.scenario))
+                    action[self._run_to_failure, cfg.n_uavs :] = 0.0
                 else:
                     action = act_on_up(act, obs, 2 * cfg.n_uavs)
                 t = envs.step(action)
@@ -543,6 +561,10 @@ class Trainer:
                 if len(r):
                     o, nxt, r = scale.obs(o), scale.obs(nxt), scale.reward(r)
                     agent.buffer.add(o, a, r, nxt, term, trunc, k)
+                    if self.demos is not None and warm:  # the rule's own decisions
+                        keep = ~self._run_to_failure[envs.ready_slots]
+                        self.demos.add(o[keep], a[keep], r[keep], nxt[keep], term[keep],
+                                       trunc[keep], k[keep])  # fmt: skip
             else:
                 action = act(obs)
                 t = envs.step(action)
@@ -599,7 +621,8 @@ class Trainer:
             return
         if isinstance(agent, SetSACAgent):  # a v1 rule's shares and requests
             for _ in range(self.cfg.bc_updates):
-                agent.clone_step()
+                agent.clone_step(self.demos)
+            self.demos = None  # cloned: its memory goes
             return
         for _ in range(self.cfg.bc_updates):
             batch = agent.buffer.sample(self.cfg.sac.batch_size)

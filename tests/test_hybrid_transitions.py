@@ -26,6 +26,7 @@ from uav_fleet_env.core.demand import DemandParams
 from uav_fleet_env.core.maintenance import scenario_params
 
 HYBRID = {"target_entropy": 0.05}
+RULE = "wear_aware+deadline10"
 
 
 def v1_env(scenario="maintenance", sizes=(3,), num_envs=2, **overrides):
@@ -198,24 +199,33 @@ def test_the_rule_must_follow_the_fleets_from_the_episodes_start():
         env.rule_actions("wear_aware+rtf")
 
 
-def test_cloning_the_rule_brings_the_actor_to_its_shares_and_requests():
-    env = v1_env("prescriptive", sizes=(4,), num_envs=8, max_cycles=60)
-    cfg = SACConfig(hidden_sizes=(32, 32), batch_size=64, buffer_size=5000, actor_lr=3e-3)
-    rows = env.reset()
-    agent = SetSACAgent(rows.shape[-1], 4, cfg, 0, HYBRID)
+def test_cloning_the_rule_brings_the_residual_head_to_its_requests_at_the_target_entropy():
+    from allocator.set_sac import bernoulli_of_entropy, split
+
+    params = scenario_params("prescriptive", max_cycles=60)
+    seeds = np.random.SeedSequence(0).spawn
+    env = MaintainedSetAllocatorEnv(FeatureConfig(action="residual"), (4,), 8, params, seeds, RULE)
+    cfg = SACConfig(hidden_sizes=(32, 32), batch_size=128, buffer_size=5000, actor_lr=3e-3)
+    agent = SetSACAgent(env.reset().shape[-1], 4, cfg, 0, HYBRID)
     for _ in range(60):
-        action = env.rule_actions("wear_aware+deadline10")
-        env.step(action)
+        env.step(env.rule_actions(RULE))
         o, a, r, nxt, term, trunc, k = env.ready
         agent.buffer.add(o, a, r, nxt, term, trunc, k)
-    first = float(agent.clone_step())
-    for _ in range(300):
-        last = float(agent.clone_step())
-    assert last < 0.5 * first
+    for _ in range(400):
+        agent.clone_step()
+    n = len(agent.buffer)
+    features, mask = split(torch.from_numpy(agent.buffer.obs[:n]))
+    with torch.no_grad():
+        _, bern = agent.actor.with_requests(features, mask)
+    asked = torch.from_numpy(agent.buffer.action[:n, 4:]) > 0.5
+    assert asked.any()
+    torch.testing.assert_close(bern.mode.bool(), asked & bern.mask, rtol=0, atol=0)
+    p = bernoulli_of_entropy(HYBRID["target_entropy"])  # not certainty: the critic must see
+    quiet = bern.probs[bern.mask & ~asked]
+    assert 0.3 * p < float(quiet.median()) < 3 * p
 
 
 # -- residual actions on the scenario's tuned rule ---------------------------------------------
-RULE = "wear_aware+deadline10"
 
 
 def test_the_uniform_residual_action_flies_the_rule_and_its_request_is_in_the_row():
@@ -268,3 +278,42 @@ def test_residual_shares_multiply_the_rules_and_never_revive_a_uav_it_gives_noth
             FeatureConfig(action="residual"), (3,), 2, scenario_params("attrition"),
             np.random.SeedSequence(0).spawn, RULE,
         )  # fmt: skip
+
+
+def test_a_request_a_lower_index_would_beat_to_the_slot_does_not_train_the_head():
+    """There its request changes nothing: the advantage reads 0 and its Boltzmann target 1/2,
+    which would feed rising requests on themselves; such rows are left out of the fit."""
+    from allocator.set_policy import request_matters
+
+    features = torch.zeros(4, 3, 5)
+    features[:3, :, -1] = 1.0  # one slot free; the last fleet two
+    features[3, :, -1] = 2.0
+    asks = torch.tensor([[1.0, 0, 0], [1.0, 0, 0], [0, 0, 0], [1.0, 0, 0]])
+    uav = torch.tensor([2, 0, 1, 2])
+    assert request_matters(asks, uav, features).tolist() == [False, True, True, True]
+
+
+def test_the_rule_warm_up_runs_some_slots_to_failure_and_clones_only_the_rules_decisions(tmp_path):
+    from allocator import train as train_mod
+    from allocator.run_directory import RunDirectory
+    from allocator.train import TrainConfig
+
+    cfg = TrainConfig(
+        env="uav_fleet_v1", scenario="prescriptive", arch="set", n_uavs_list=(3,), num_envs=8,
+        warmup_steps=40, bc_updates=5, warmup_policy="rule", total_steps=40, eval_episodes=2,
+        checkpoint_every=1000, features=FeatureConfig(action="residual"),
+        sac=SACConfig(batch_size=32, hidden_sizes=(16, 16), buffer_size=2000),
+    ).resolved()  # fmt: skip
+    trainer = train_mod.Trainer(cfg, RunDirectory.create(tmp_path / "r", cfg.to_dict(), "test"))
+    trainer.start()
+    trainer.run_loop()  # the warm-up only: 40 steps
+    failing = trainer._run_to_failure
+    assert failing.sum() == 2  # a quarter of the slots
+    buffer, demos = trainer.agent.buffer, trainer.demos
+    assert demos is not None and len(buffer) == 8 * 40 and len(demos) == 6 * 40
+    # the demonstrations hold the rule's requests; the failing slots' asked nothing
+    assert demos.action[: len(demos), 3:].sum() > 0
+    asked = buffer.action[: len(buffer), 3:].sum()
+    assert asked == demos.action[: len(demos), 3:].sum()
+    trainer._behaviour_cloning()
+    assert trainer.demos is None

@@ -360,6 +360,12 @@ def v1_columns(forecast: bool, residual: bool = False) -> int:
     return MAINTENANCE_COLUMNS + FORECAST_COLUMNS * forecast + residual
 
 
+def rule_request_column(forecast: bool) -> int:
+    """Where a residual v1 row holds the rule's request, counted from the end of its features
+    (the row without its up flag; :func:`maintenance_rows`)."""
+    return -(3 + FORECAST_COLUMNS * forecast)
+
+
 def scenario_columns(scenario: str, residual: bool = False) -> int:
     """:func:`v1_columns` of the ``uav_fleet_v1`` scenario ``scenario`` (a ``ValueError`` for
     one this version does not have)."""

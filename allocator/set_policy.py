@@ -344,16 +344,6 @@ def accepted(requests: Tensor, features: Tensor) -> Tensor:
     return requests * (requests.cumsum(dim=1) <= free_slots(features)[:, None])
 
 
-def request_matters(requests: Tensor, uav: Tensor, features: Tensor) -> Tensor:
-    """(B,) whether UAV ``uav[b]``'s request would be accepted with the other UAVs' 0/1
-    ``requests`` as they are (:func:`accepted`): where a lower index takes the last free slot
-    its request changes nothing, and its advantage (:func:`request_advantages`) is 0."""
-    rows = torch.arange(features.shape[0], device=features.device)
-    on = requests.clone()
-    on[rows, uav] = 1.0
-    return accepted(on, features)[rows, uav] > 0
-
-
 def request_advantages(
     critic: SetCritic, features: Tensor, shares: Tensor, mask: Tensor, requests: Tensor,
     uav: Tensor,

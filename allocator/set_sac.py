@@ -24,9 +24,10 @@ nats). The head asks only for UAVs up with a hangar slot free
 accepts (:func:`~allocator.set_policy.accepted`: in index order up to the free slots), in the
 replay as in its targets. The shares learn as above, through Q at the requests sampled. The
 requests learn by the discrete part's soft policy improvement, one UAV that could ask drawn
-per row: the critic's exact advantage ``Delta_i`` of that UAV's request on over off, the
-others' as sampled (:func:`~allocator.set_policy.request_advantages`; rows where a lower index
-takes the slot, so that it changes nothing, do not fit) gives the Boltzmann target
+per row: the critic's exact advantage ``Delta_i`` of that UAV's request alone over none (who
+goes to the hangar now; :func:`~allocator.set_policy.request_advantages`), on residual actions
+plus ``rule_margin`` where the rule asks and minus it where it does not, gives the Boltzmann
+target
 ``sigmoid(Delta_i / alpha_r)``, and its logit is fitted to it by cross-entropy (one UAV per
 row, not all N: two critic rows per row instead of 2 N). The reverse KL of SAC's actor loss
 has the same minimiser, but its gradient carries a factor ``p (1 - p)`` that all but
@@ -73,7 +74,6 @@ from allocator.set_policy import (
     accepted,
     reference_entropy,
     request_advantages,
-    request_matters,
     set_target_entropy,
 )
 from baselines.results_io import write_file
@@ -91,13 +91,18 @@ about 1 % where the policy is undecided; ``log 2`` would be a coin flip for ever
 
 
 def check_maintenance(maintenance: Mapping[str, Any] | None) -> dict[str, float] | None:
-    """The maintenance head's settings ``{"target_entropy": nats per UAV up}`` or None,
-    validated; a ``ValueError`` names what is wrong."""
+    """The maintenance head's settings or None, validated; a ``ValueError`` names what is
+    wrong. ``{"target_entropy": nats per UAV up}``, and for a head on residual actions
+    (``allocator.maintained``) also ``"rule_column"`` (the feature holding the rule's 0/1
+    request, counted from the end: negative) and ``"rule_margin"`` (>= 0, scaled reward: the
+    advantage the critic must give a request for the head to overrule the rule)."""
     if maintenance is None:
         return None
-    if not isinstance(maintenance, Mapping) or set(maintenance) != {"target_entropy"}:
+    keys = set(maintenance) if isinstance(maintenance, Mapping) else set()
+    if keys not in ({"target_entropy"}, {"target_entropy", "rule_column", "rule_margin"}):
         raise ValueError(
-            f"maintenance must be None or {{'target_entropy': float}}, got {maintenance!r}"
+            "maintenance must be None, {'target_entropy': float} or with 'rule_column' and "
+            f"'rule_margin' too, got {maintenance!r}"
         )
     h = maintenance["target_entropy"]
     if isinstance(h, bool) or not isinstance(h, int | float) or not 0.0 < h < float(np.log(2)):
@@ -105,7 +110,15 @@ def check_maintenance(maintenance: Mapping[str, Any] | None) -> dict[str, float]
             f"maintenance target_entropy must be in (0, log 2) nats per UAV (a Bernoulli's "
             f"entropy is at most log 2), got {h!r}"
         )
-    return {"target_entropy": float(h)}
+    out = {"target_entropy": float(h)}
+    if "rule_column" in keys:
+        col, margin = maintenance["rule_column"], maintenance["rule_margin"]
+        if isinstance(col, bool) or not isinstance(col, int | np.integer) or col >= 0:
+            raise ValueError(f"maintenance rule_column must be a negative integer, got {col!r}")
+        if isinstance(margin, bool) or not isinstance(margin, int | float) or not margin >= 0:
+            raise ValueError(f"maintenance rule_margin must be a number >= 0, got {margin!r}")
+        out.update(rule_column=int(col), rule_margin=float(margin))
+    return out
 
 
 def bernoulli_of_entropy(h: float) -> float:
@@ -429,18 +442,27 @@ class SetSACAgent:
                 with torch.no_grad():
                     # one UAV per row that a request could send, uniformly (the generator's
                     # noise ranks them); rows with no slot free have none and do not fit.
-                    # Nor do rows where a lower index that asked takes the slot: there its
-                    # request changes nothing, the advantage reads 0 and its target
-                    # sigmoid(0) = 1/2, and requests that rise feed on themselves (measured:
-                    # 2 % of UAVs asking, then 48 % within 500 updates)
+                    # Its request alone against none (who goes to the hangar now): with the
+                    # others' as sampled, a lower index that asked takes the slot, the advantage
+                    # reads 0 and its target sigmoid(0) = 1/2, and requests that rise feed on
+                    # themselves (measured: 2 % of UAVs asking, then 48 % within 500 updates);
+                    # leaving those rows out leaves the higher indices no signal at all
                     uav = self._uniform(mask).masked_fill(~bern.mask, -1.0).argmax(dim=1)
+                    rows = torch.arange(len(uav), device=uav.device)
+                    alone = torch.zeros_like(new_req)
                     delta = request_advantages(
-                        self.critic, features, new_action.detach(), mask, new_req, uav
+                        self.critic, features, new_action.detach(), mask, alone, uav
                     )
+                    settings = self.maintenance
+                    assert settings is not None, "a request head has its settings"
+                    if "rule_column" in settings:
+                        # the rule's request, overruled only where the critic says so by more
+                        # than the margin (a prior on the head: its critic is least sure where
+                        # the rule never went)
+                        rule = features[rows, uav, int(settings["rule_column"])]
+                        delta = delta + settings["rule_margin"] * (2.0 * rule - 1.0)
                     boltzmann = torch.sigmoid(delta / alpha_r)
-                    matters = bern.mask.any(dim=1) & request_matters(new_req, uav, features)
-                    can = matters.to(q1.dtype)
-                rows = torch.arange(len(uav), device=uav.device)
+                    can = bern.mask.any(dim=1).to(q1.dtype)
                 fit = F.binary_cross_entropy_with_logits(
                     bern.logits[rows, uav], boltzmann, reduction="none"
                 )

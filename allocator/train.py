@@ -73,7 +73,7 @@ from allocator.cli import (
     to_dict,
 )
 from allocator.env import AllocatorEnv, SetAllocatorEnv
-from allocator.features import FeatureConfig, scenario_columns
+from allocator.features import FeatureConfig, rule_request_column, scenario_columns
 from allocator.maintained import (
     MaintainedSetAllocatorEnv,
     act_on_up,
@@ -100,6 +100,11 @@ from uav_fleet_env.core.maintenance import SCENARIOS, MaintenanceParams, scenari
 ENVS = ("uav_fleet_v0", "uav_fleet_v1")
 ARCHES = ("mlp", "set")
 WARMUP_POLICIES = ("random", "prognostic", "policy", "rule")
+RULE_MARGIN = 2.0
+"""Residual actions on uav_fleet_v1: the advantage (scaled reward, 100 distance units per unit
+on prescriptive: about two visits' cost) the critic must give for the request head to overrule
+the rule it corrects (``allocator.set_sac.check_maintenance``'s ``rule_margin``; 0.5 let it
+drop needed visits, 7 failures per episode 500 updates after the critic burn-in, 2.0 0.3)."""
 RULE_WARMUP_FAILURES = 0.25
 """warmup_policy 'rule': the share of the fleet slots that fly the rule's shares without its
 maintenance through the warm-up (run to failure), so that the critic has seen what a failure
@@ -444,7 +449,7 @@ class Trainer:
             )  # fmt: skip
             self.agent = SetSACAgent(
                 cfg.uav_dim(), cfg.n_uavs, cfg.sac_config(), cfg.seed,
-                maintenance={"target_entropy": cfg.request_entropy},
+                maintenance=request_settings(cfg),
             )  # fmt: skip
         elif cfg.arch == "set":
             assert cfg.n_uavs_list is not None, "call TrainConfig.resolved() first"
@@ -725,6 +730,15 @@ class Trainer:
             f"{reference_policy(cfg.scenario)} ({versus})"
             + ("" if learned else " [critic burn-in]")
         )
+
+
+def request_settings(cfg: TrainConfig) -> dict[str, Any]:
+    """The v1 agent's maintenance head settings (``SetSACAgent(maintenance=...)``)."""
+    settings: dict[str, Any] = {"target_entropy": cfg.request_entropy}
+    if cfg.features.action == "residual":
+        forecast = cfg.v1_params().demand is not None
+        settings.update(rule_column=rule_request_column(forecast), rule_margin=RULE_MARGIN)
+    return settings
 
 
 def stdout_is_terminal() -> bool:

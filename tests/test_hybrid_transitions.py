@@ -280,17 +280,27 @@ def test_residual_shares_multiply_the_rules_and_never_revive_a_uav_it_gives_noth
         )  # fmt: skip
 
 
-def test_a_request_a_lower_index_would_beat_to_the_slot_does_not_train_the_head():
-    """There its request changes nothing: the advantage reads 0 and its Boltzmann target 1/2,
-    which would feed rising requests on themselves; such rows are left out of the fit."""
-    from allocator.set_policy import request_matters
+def test_the_request_head_fits_each_uavs_request_alone_against_none(monkeypatch):
+    """With the others' requests as sampled, a lower index that asked takes the one slot: the
+    advantage reads 0 and its Boltzmann target 1/2, which feeds rising requests on themselves.
+    The head is fitted to one UAV's request alone against none."""
+    import allocator.set_sac as set_sac_mod
 
-    features = torch.zeros(4, 3, 5)
-    features[:3, :, -1] = 1.0  # one slot free; the last fleet two
-    features[3, :, -1] = 2.0
-    asks = torch.tensor([[1.0, 0, 0], [1.0, 0, 0], [0, 0, 0], [1.0, 0, 0]])
-    uav = torch.tensor([2, 0, 1, 2])
-    assert request_matters(asks, uav, features).tolist() == [False, True, True, True]
+    seen = []
+
+    def advantage(critic, features, shares, mask, requests, uav):
+        seen.append(requests.clone())
+        return torch.zeros(features.shape[0])
+
+    monkeypatch.setattr(set_sac_mod, "request_advantages", advantage)
+    agent = SetSACAgent(7, 3, SACConfig(hidden_sizes=(16, 16), batch_size=16), 0, HYBRID)
+    with torch.no_grad():
+        agent.actor.head[-1].bias[-1] = 3.0  # most UAVs ask: the others' would take the slot
+    obs = np.random.default_rng(0).random((32, 3, 7)).astype(np.float32)
+    obs[..., -1], obs[..., -2] = 1.0, 1.0  # all up, one slot free
+    agent.buffer.add(obs, agent.random_actions(obs), np.zeros(32), obs, np.zeros(32), np.zeros(32))
+    agent.update()
+    assert seen and all((r == 0).all() for r in seen)
 
 
 def test_the_rule_warm_up_runs_some_slots_to_failure_and_clones_only_the_rules_decisions(tmp_path):
@@ -317,3 +327,31 @@ def test_the_rule_warm_up_runs_some_slots_to_failure_and_clones_only_the_rules_d
     assert asked == demos.action[: len(demos), 3:].sum()
     trainer._behaviour_cloning()
     assert trainer.demos is None
+
+
+def test_the_rule_margin_keeps_the_head_on_the_rule_where_the_critic_is_unsure(monkeypatch):
+    """A residual head overrules the rule's request only where the critic's advantage exceeds
+    the margin: with an advantage of 0 everywhere its requests go where the rule's do."""
+    import allocator.set_sac as set_sac_mod
+    from allocator.set_sac import check_maintenance, split
+
+    monkeypatch.setattr(set_sac_mod, "request_advantages",
+                        lambda critic, features, *_: torch.zeros(features.shape[0]))  # fmt: skip
+    settings = {**HYBRID, "rule_column": -3, "rule_margin": 1.0}
+    cfg = SACConfig(hidden_sizes=(16, 16), batch_size=64, lr=1e-2, actor_lr=1e-2)
+    agent = SetSACAgent(8, 3, cfg, 0, settings)
+    obs = np.random.default_rng(0).random((64, 3, 8)).astype(np.float32)
+    obs[..., -1], obs[..., -2] = 1.0, 1.0  # all up, one slot free
+    obs[..., -4] = 0.0
+    obs[:, 0, -4] = 1.0  # the rule asks for UAV 0 (the column 3 from the features' end)
+    agent.buffer.add(obs, agent.random_actions(obs), np.zeros(64), obs, np.zeros(64), np.zeros(64))
+    features, mask = split(torch.from_numpy(obs))
+    for _ in range(150):
+        agent.update()
+    with torch.no_grad():
+        probs = agent.actor.with_requests(features, mask)[1].probs
+    assert float(probs[:, 0].mean()) > 0.9 and float(probs[:, 1:].mean()) < 0.1
+    for bad in ({**settings, "rule_column": 2}, {**settings, "rule_margin": -1.0},
+                {**HYBRID, "rule_column": -3}):  # fmt: skip
+        with pytest.raises(ValueError, match="rule_"):
+            check_maintenance(bad)

@@ -214,8 +214,9 @@ def evaluate_v1(
     from allocator.maintained import MaintenanceHeadPolicy, residual_prior
     from baselines.bound import BOUND
     from baselines.evaluate import availability_document, availability_table
-    from baselines.registry import default_policies
+    from baselines.registry import default_policies, make_fleet_policy
     from uav_fleet_env.core.maintenance import scenario_params
+    from uav_fleet_env.core.params import MissionParams
 
     loaded = []
     for path in args.checkpoints:  # AllocatorPolicy.from_checkpoint read each already
@@ -231,6 +232,13 @@ def evaluate_v1(
     baselines = default_policies(scenario, params.preventive)
     if params.repairable and BOUND not in baselines:
         baselines = [*baselines, BOUND]
+    for name in names:  # one dict holds every policy: a baseline's name would replace it
+        try:
+            taken = name == BOUND or make_fleet_policy(name) is not None
+        except ValueError:
+            taken = False
+        if taken:
+            parser.error(f"--names {name}: the name of a uav_fleet_v1 baseline; choose another")
 
     def more(n: int) -> dict[str, FleetPolicy]:
         return {
@@ -241,7 +249,8 @@ def evaluate_v1(
         }
 
     doc_args = argparse.Namespace(
-        scenario=scenario, n_uavs_list=sizes, max_distances=[200.0], episodes=args.episodes,
+        scenario=scenario, n_uavs_list=sizes, max_distances=[MissionParams().max_distance],
+        episodes=args.episodes,
         seed=args.seed, policies=[*names, *baselines], no_progress=True,
     )  # fmt: skip
     command = shlex.join(["python", "-m", "allocator.evaluate", *argv])

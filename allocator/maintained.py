@@ -59,6 +59,13 @@ REFERENCE_POLICIES = {"prescriptive": "wear_aware+deadline10"}
 not a rule to be paired against, it is the learner's witness)."""
 
 
+RESIDUAL_SHARES = False
+"""Whether residual actions on ``uav_fleet_v1`` correct the rule's shares too, or only its
+requests (the shares fly as the rule's: ``prescriptive``'s headroom is the visits' timing, and
+learned residual shares made 8 to 13 failures per episode where the rule makes none, in two
+development runs 500 updates after the critic burn-in; docs/set_allocator.md)."""
+
+
 def reference_policy(scenario: str) -> str:
     """The baseline a learner on ``scenario`` is paired against."""
     return REFERENCE_POLICIES.get(scenario, REFERENCE_POLICY)
@@ -132,9 +139,10 @@ def check_scenario(trained: str, flown: MaintenanceParams) -> None:
         )
 
 
-def _forecast(demand: Any) -> int | None:
-    """The forecast length of a scenario's demand, None without a demand process."""
-    return None if demand is None else int(demand.forecast)
+def _forecast(demand: Any) -> tuple[int, float] | None:
+    """What the rows read of a scenario's demand (the forecast's length, and the fleet's range
+    its windows are over), None without a demand process."""
+    return None if demand is None else (int(demand.forecast), float(demand.fleet_range))
 
 
 class MaintainedRows:
@@ -159,6 +167,7 @@ class MaintainedRows:
                 )
             self._rule = composed.reading(self._filter)
         self.prior: np.ndarray | None = None  # the rule's shares of the last rows (residual)
+        self._weights: np.ndarray | None = None  # its weights before the requests (residual)
 
     def reset(self, n_uavs: int) -> None:
         if n_uavs != self.config.size:
@@ -177,6 +186,7 @@ class MaintainedRows:
                 self._rule.reset(*obs.up.shape)  # it resets the filter it shares: still fresh
                 self._fresh = False
             weights, asks = self._rule.decide(obs)  # it reads the filter: once per decision
+            self._weights = weights
             self.remaining = remaining = self._rule.estimate()
             w = np.where(flying_uavs(asks, obs), self._rule.planned(weights, asks, obs), 0.0)
             total = w.sum(axis=1, keepdims=True)
@@ -203,25 +213,34 @@ class MaintainedRows:
             ahead = forecast_columns(dead, obs.forecast, params.demand.fleet_range)
         return maintenance_rows(rows, missions_left(remaining, obs), time_left, free, ahead, asked)
 
-    def shares(self, action: np.ndarray) -> np.ndarray:
-        """(B, N) the share weights the policy's ``action`` (B, N) flies: itself (direct), or
-        on residual actions the rule's shares of the last rows times it, normalised (the
-        uniform action flies the rule; a UAV the rule gives nothing gets nothing)."""
+    def shares(
+        self, action: np.ndarray, requests: np.ndarray, obs: AvailabilityObservation
+    ) -> np.ndarray:
+        """(B, N) the share weights the policy's ``action`` (B, N) flies with its ``requests``
+        (B, N): the action itself (direct), or on residual actions the rule's weights of the
+        last rows as it would fly them with these requests (a UAV the rule sends to the hangar
+        but the policy does not flies its weight: deferring a visit keeps it flying), times
+        the action where :data:`RESIDUAL_SHARES` (the uniform action flies the rule)."""
         if self._rule is None:
             return action
-        assert self.prior is not None, "rows() first"
-        w = np.asarray(action, float) * self.prior
-        total = w.sum(axis=1, keepdims=True)
-        return np.where(total > 0, w / np.where(total > 0, total, 1.0), action)
+        assert self._weights is not None, "rows() first"
+        planned = self._rule.planned(self._weights, np.asarray(requests, bool), obs)
+        return planned * np.asarray(action, float) if RESIDUAL_SHARES else planned
 
     def state_dict(self) -> dict[str, Any]:
-        return {"filter": self._filter.state_dict()}
+        state: dict[str, Any] = {"filter": self._filter.state_dict()}
+        if self._rule is not None and self._weights is not None:  # the decision under way
+            state.update(prior=self.prior, weights=self._weights, remaining=self.remaining)
+        return state
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         last = state["filter"]["last"]
         if self._rule is not None and last is not None:  # mid-episode: the rule is under way
             self._rule.reset(*np.shape(last)[:2])
             self._fresh = False
+            self.prior, self._weights = np.array(state["prior"]), np.array(state["weights"])
+            self.remaining = np.array(state["remaining"])
+            self._rule.restore(self.remaining)
         self._filter.load_state_dict(state["filter"])
 
     def restart(self, obs: AvailabilityObservation, slots: np.ndarray) -> None:
@@ -302,7 +321,7 @@ class MaintainedSetAllocatorEnv:
         self._next_seeds = next_seeds
         self._starts = np.cumsum([0, *self.counts])
         self._obs: list[AvailabilityObservation] = []
-        self._rules: dict[int, FleetPolicy] = {}  # rule_actions' policies, per size
+        self._rules: dict[int, ComposedPolicy] = {}  # rule_actions' policies, per size
         self._steps = 0  # steps since the episodes began, and at the rules' last decision
         self._rule_step = -1
 
@@ -364,7 +383,7 @@ class MaintainedSetAllocatorEnv:
             part = action[self._starts[g] : self._starts[g + 1]]
             n = sim.n_uavs
             asks = part[:, self.n_max : self.n_max + n] > 0.5
-            shares = rows.shares(part[:, :n])  # residual: on the rule's
+            shares = rows.shares(part[:, :n], asks, seen)  # residual: on the rule's
             rows.record(shares, asks, seen)
             part[:, self.n_max : self.n_max + n] = accepted_requests(asks, seen)
             out: MaintenanceOutcome = sim.step(shares.astype(float), asks)
@@ -388,10 +407,12 @@ class MaintainedSetAllocatorEnv:
             truncated=np.zeros_like(done), final_obs=final, ended=ended, missions=missions,
         )  # fmt: skip
 
-    def rule_actions(self, name: str) -> np.ndarray:
+    def rule_actions(self, name: str, quiet: np.ndarray | None = None) -> np.ndarray:
         """(num_envs, 2 n_max) the actions of the baseline ``name`` (``baselines.registry``,
         e.g. the scenario's :func:`reference_policy`) for the upcoming decision: its shares and
-        the requests it makes, padded as :meth:`step` takes them (warm-up demonstrations).
+        the requests it makes, padded as :meth:`step` takes them (warm-up demonstrations); the
+        fleet slots ``quiet`` (num_envs,) bool make no request and fly the rule's shares
+        without (run to failure).
 
         Its policies, one per size, follow the fleets with their own wear filters, so they must
         decide every step from the episodes' start: a ``RuntimeError`` otherwise. Not for
@@ -403,6 +424,11 @@ class MaintainedSetAllocatorEnv:
                 "rule_actions needs fleets that end together (a scenario with repairs): a rule's "
                 "wear filter does not restart one fleet of its batch"
             )
+        if self._rule_step == -2:
+            raise RuntimeError(
+                "rule_actions must decide every step from the episodes' start (its wear filter "
+                "follows the fleets), and these fleets were restored mid-episode"
+            )
         if self._rule_step != self._steps - 1:
             raise RuntimeError(
                 f"rule_actions must decide every step from the episodes' start (its wear filter "
@@ -411,9 +437,17 @@ class MaintainedSetAllocatorEnv:
         out = np.zeros((self.num_envs, 2 * self.n_max), np.float32)
         for g, (sim, seen, rows) in enumerate(zip(self.sims, self._obs, self.rows, strict=True)):
             if g not in self._rules:
-                self._rules[g] = make_fleet_policy(name)
-                self._rules[g].reset(sim.batch_size, sim.n_uavs)
-            weights, asks = self._rules[g].act(seen)
+                made = make_fleet_policy(name)
+                if not isinstance(made, ComposedPolicy):
+                    raise ValueError(f"rule_actions flies a rule (<allocation>+<rule>): {name!r}")
+                self._rules[g] = made
+                made.reset(sim.batch_size, sim.n_uavs)
+            rule = self._rules[g]
+            assert isinstance(rule, ComposedPolicy), "a rule name gives a composed policy"
+            weights, asks = rule.decide(seen)
+            if quiet is not None:
+                asks = asks & ~quiet[self._starts[g] : self._starts[g + 1], None]
+            weights = rule.commit(weights, asks, seen)  # its filter told what flies
             # as shares of the UAVs that fly (the simulator's normalisation): a clone fits them
             flying = seen.up & ~accepted_requests(asks, seen)
             w = np.where(flying, np.asarray(weights, float), 0.0)
@@ -550,10 +584,10 @@ class MaintenanceHeadPolicy(FleetPolicy):
         if some.any():
             action = self.agent.act(self.agent.scaling.obs(rows[some]), self.deterministic)
             shares[some], asks[some] = split_action(action, n)
-        shares = self._rows.shares(shares)  # residual: on the prior rule's
         if self._rule is not None:
             asks = self._rule.maintenance(obs, self._rows.remaining)
         asks &= obs.up
+        shares = self._rows.shares(shares, asks, obs)  # residual: on the prior rule's
         self._rows.record(shares, asks, obs)
         return shares, asks
 
@@ -561,14 +595,13 @@ class MaintenanceHeadPolicy(FleetPolicy):
 def paired_v1_evaluation(
     agent: SetSACAgent, features: FeatureConfig, params: MaintenanceParams,
     n_uavs_list: Sequence[int], episodes: int, seed: int,
-    reference: str = REFERENCE_POLICY,
+    reference: str = REFERENCE_POLICY, prior: str | None = None,
 ) -> dict[str, float]:  # fmt: skip
     """The agent against ``reference`` (:func:`reference_policy` of its scenario) on the same
     episodes at each fleet size: ``allocator_return_mean`` (over sizes), and per size its mean
     return and the paired difference with its 95 % CI."""
     out: dict[str, float] = {}
     means = []
-    prior = reference if features.action == "residual" else None
     for n in n_uavs_list:
         policy = MaintenanceHeadPolicy(agent, features.for_fleet(n), prior=prior)
         runs = evaluate_availability(

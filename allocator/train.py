@@ -465,7 +465,7 @@ class Trainer:
         self.progress = Progress()
         self.ep_return = np.zeros(cfg.num_envs)
         # the warm-up's run-to-failure slots, spread over the sizes (slot order is size order)
-        failing = round(RULE_WARMUP_FAILURES * cfg.num_envs)
+        failing = math.ceil(RULE_WARMUP_FAILURES * cfg.num_envs)
         self._run_to_failure = np.zeros(cfg.num_envs, bool)
         self._run_to_failure[np.linspace(0, cfg.num_envs - 1, failing).round().astype(int)] = True
         # the warm-up's demonstrations, apart from the run-to-failure slots', to clone
@@ -557,8 +557,7 @@ class Trainer:
             if isinstance(envs, MaintainedSetAllocatorEnv):
                 # fleets with every UAV down decide nothing; their transitions span the wait
                 if warm and cfg.warmup_policy == "rule":  # the rule decides for every fleet
-                    action = envs.rule_actions(reference_policy(cfg.scenario))
-                    action[self._run_to_failure, cfg.n_uavs :] = 0.0
+                    action = envs.rule_actions(reference_policy(cfg.scenario), self._run_to_failure)
                 else:
                     action = act_on_up(act, obs, 2 * cfg.n_uavs)
                 t = envs.step(action)
@@ -718,6 +717,7 @@ class Trainer:
         result = paired_v1_evaluation(
             self.agent, cfg.feature_config(), cfg.v1_params(), cfg.n_uavs_list,
             cfg.eval_episodes, cfg.eval_seed, reference_policy(cfg.scenario),
+            residual_prior(cfg.feature_config(), cfg.scenario),
         )  # fmt: skip
         learned = self._keep(result)
         versus = ", ".join(

@@ -453,6 +453,11 @@ class ComposedPolicy(FleetPolicy):
         the ``periodic`` rule counts the calls."""
         return _most_urgent(self._urgency(obs, remaining), obs)
 
+    def restore(self, remaining: np.ndarray) -> None:
+        """Mid-episode (a checkpoint): the estimate its last :meth:`decide` read, so that
+        :meth:`planned` caps as it did."""
+        self._remaining = np.array(remaining)
+
     def estimate(self) -> np.ndarray:
         """The remaining distance (B, N, C) the last :meth:`decide` used."""
         return self._filter_estimate()

@@ -252,7 +252,8 @@ def test_the_uniform_residual_action_flies_the_rule_and_its_request_is_in_the_ro
     assert asked == int(want.maintenance.sum())
 
 
-def test_residual_shares_multiply_the_rules_and_never_revive_a_uav_it_gives_nothing():
+def test_residual_shares_fly_the_rules_weights_times_the_action_where_enabled(monkeypatch):
+    import allocator.maintained as maintained_mod
     from allocator.maintained import MaintainedRows
     from baselines.availability import AvailabilityObservation
     from uav_fleet_env.core.maintenance import MaintainedFleets
@@ -261,23 +262,23 @@ def test_residual_shares_multiply_the_rules_and_never_revive_a_uav_it_gives_noth
     sim.reset([0, 1])
     rows = MaintainedRows(FeatureConfig(action="residual").for_fleet(4), RULE)
     rows.reset(4)
-    rows.rows(AvailabilityObservation.of(sim))
-    prior = rows.prior.copy()
-    np.testing.assert_allclose(rows.shares(np.full((2, 4), 0.25)), prior)
+    obs = AvailabilityObservation.of(sim)
+    rows.rows(obs)
+    asks = np.zeros((2, 4), bool)
     a = np.array([[0.7, 0.1, 0.1, 0.1], [0.25, 0.25, 0.25, 0.25]])
-    want = a * prior / (a * prior).sum(axis=1, keepdims=True)
-    np.testing.assert_allclose(rows.shares(a), want)
-    rows.prior[0, 1] = 0.0
-    assert rows.shares(a)[0, 1] == 0.0
+    rule = rows.shares(np.full((2, 4), 0.25), asks, obs)
+    np.testing.assert_allclose(rule / rule.sum(1, keepdims=True), rows.prior)  # no visit due
+    np.testing.assert_array_equal(rows.shares(a, asks, obs), rule)  # the rule's shares fly
+    monkeypatch.setattr(maintained_mod, "RESIDUAL_SHARES", True)
+    np.testing.assert_allclose(rows.shares(a, asks, obs), rule * a)
     with pytest.raises(ValueError, match="name it"):
         MaintainedRows(FeatureConfig(action="residual"))
     with pytest.raises(ValueError, match="non-privileged rule"):
         MaintainedRows(FeatureConfig(action="residual"), "oracle+life10")
+    attrition = scenario_params("attrition")
     with pytest.raises(ValueError, match="end together"):
-        v1_env("attrition").__class__(
-            FeatureConfig(action="residual"), (3,), 2, scenario_params("attrition"),
-            np.random.SeedSequence(0).spawn, RULE,
-        )  # fmt: skip
+        MaintainedSetAllocatorEnv(FeatureConfig(action="residual"), (3,), 2, attrition,
+                                  np.random.SeedSequence(0).spawn, RULE)  # fmt: skip
 
 
 def test_the_request_head_fits_each_uavs_request_alone_against_none(monkeypatch):
@@ -355,3 +356,67 @@ def test_the_rule_margin_keeps_the_head_on_the_rule_where_the_critic_is_unsure(m
                 {**HYBRID, "rule_column": -3}):  # fmt: skip
         with pytest.raises(ValueError, match="rule_"):
             check_maintenance(bad)
+
+
+@pytest.mark.parametrize("scenario", ["maintenance", "prescriptive"])
+def test_a_residual_env_resumes_exactly_mid_episode(scenario):
+    """The rule's weights, shares and estimate of the decision under way are in the state: the
+    first step after a resume flies what the uninterrupted env flies."""
+    rule = "wear_aware+life10" if scenario == "maintenance" else RULE
+    params = scenario_params(scenario, max_cycles=40)
+
+    def make(root):
+        source = np.random.SeedSequence(root)
+        env = MaintainedSetAllocatorEnv(FeatureConfig(action="residual"), (3, 4), 4, params,
+                                        source.spawn, rule)  # fmt: skip
+        return env, source
+
+    a, source = make(0)
+    a.reset()
+    rng = np.random.default_rng(3)
+
+    def busy():
+        act = rng.random((4, 8)).astype(np.float32)
+        act[:, 4:] = (act[:, 4:] > 0.8).astype(np.float32)
+        return act
+
+    for _ in range(7):
+        a.step(busy())
+    state = a.state_dict()
+    b, _ = make(7)
+    b.reset()
+    b.load_state_dict(state)
+    b._next_seeds = np.random.SeedSequence(0, n_children_spawned=source.n_children_spawned).spawn
+    np.testing.assert_array_equal(b.observe(), a.observe())
+    for _ in range(45):  # across the episodes' end
+        act = busy()
+        ta, tb = a.step(act), b.step(act)
+        np.testing.assert_array_equal(ta.reward, tb.reward)
+        np.testing.assert_array_equal(ta.obs, tb.obs)
+    with pytest.raises(RuntimeError, match="restored mid-episode"):
+        c, _ = make(7)
+        c.reset()
+        c.load_state_dict(state)
+        c.rule_actions(rule)
+
+
+def test_deferring_the_rules_visit_keeps_the_uav_flying():
+    """On residual actions a UAV the rule sends to the hangar but the policy does not flies its
+    weight (the rule's shares given the requests made): deferring a visit is not parking."""
+    params = scenario_params("prescriptive", max_cycles=300)
+    env = MaintainedSetAllocatorEnv(FeatureConfig(action="residual"), (4,), 4, params,
+                                    lambda n: list(range(n)), RULE)  # fmt: skip
+    env.reset()
+    rows_of = env.rows[0]
+    for _ in range(300):
+        demo = env.rule_actions(RULE)
+        asked = demo[:, 4:] > 0.5
+        if asked.any():
+            break
+        env.step(demo)
+    assert asked.any(), "the rule sends a UAV within an episode"
+    seen = env._obs[0]
+    f, u = np.argwhere(asked)[0]
+    assert rows_of.prior[f, u] == 0  # the rule's own shares: it is in the hangar
+    deferred = rows_of.shares(demo[:, :4], np.zeros_like(asked), seen)
+    assert deferred[f, u] > 0  # the policy keeps it: it flies

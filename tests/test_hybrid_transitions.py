@@ -420,3 +420,42 @@ def test_deferring_the_rules_visit_keeps_the_uav_flying():
     assert rows_of.prior[f, u] == 0  # the rule's own shares: it is in the hangar
     deferred = rows_of.shares(demo[:, :4], np.zeros_like(asked), seen)
     assert deferred[f, u] > 0  # the policy keeps it: it flies
+
+
+def test_the_shipped_prescriptive_allocator_flies_its_scenario_and_refuses_another():
+    from allocator.policy import FleetController
+    from uav_fleet_env import uav_fleet_v1
+
+    env = uav_fleet_v1.parallel_env(n_uavs=5, scenario="prescriptive", max_cycles=300,
+                                    agent_death="remove")  # fmt: skip
+    env.reset(seed=0)
+    controller = FleetController.from_pretrained("uav_fleet_v1-prescriptive", env)
+    for _ in range(40):
+        actions = controller(env)
+        assert set(actions) == set(env.agents)
+        env.step(actions)
+    other = uav_fleet_v1.parallel_env(n_uavs=5, scenario="maintenance")
+    other.reset(seed=0)
+    with pytest.raises(ValueError, match="demand"):
+        FleetController.from_pretrained("uav_fleet_v1-prescriptive", other)
+
+
+def test_the_learner_table_reads_the_committed_evaluation(capsys):
+    import json
+    from pathlib import Path
+
+    from script_modules import load_script
+
+    table = load_script("prescriptive_learner_table")
+    path = Path(__file__).resolve().parents[1] / "results" / "prescriptive-learner-n8.json"
+    doc = json.loads(path.read_text())
+    rows = table.seed_rows(doc)
+    assert [r["policy"] for r in rows] == [f"learned{i}" for i in range(5)]
+    pair = {(p["policy"], p["vs"]): p["diff_mean"] for p in doc["paired"]}
+    for r in rows:
+        assert r["vs_rule"] == pair[r["policy"], "wear_aware+deadline10"]
+        assert r["vs_planner"] == pair[r["policy"], "lookahead+margin2"]
+    assert table.main([str(path)]) == 0
+    assert "**5 seeds**" in capsys.readouterr().out
+    with pytest.raises(SystemExit):  # a baselines document has no checkpoints
+        table.main([str(path.parent / "baselines-prescriptive.json")])

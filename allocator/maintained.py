@@ -4,10 +4,11 @@ it through the v1 paired harness.
 
 One :class:`MaintainedRows` builds the rows in training and in evaluation alike: the renewing
 wear filter of the v1 baselines (a renewed part starts afresh), the set rows of
-``allocator.features.uav_features`` over the UAVs that are up, and the three v1 columns of
-``allocator.features.maintenance_rows``. The policy's shares and requests go to the simulator
-as they are (it drops the weights of UAVs that do not fly and refuses requests beyond the free
-hangar slots, lowest index first); the filter is told what each UAV really flew.
+``allocator.features.uav_features`` over the UAVs that are up, and the v1 columns of
+``allocator.features.maintenance_rows``. The policy's shares (direct actions; residual ones
+fly the rule's, :meth:`MaintainedRows.shares`) and requests go to the simulator (it drops the
+weights of UAVs that do not fly and refuses requests beyond the free hangar slots, lowest index
+first); the filter is told what each UAV really flew.
 """
 
 from __future__ import annotations
@@ -443,7 +444,6 @@ class MaintainedSetAllocatorEnv:
                 self._rules[g] = made
                 made.reset(sim.batch_size, sim.n_uavs)
             rule = self._rules[g]
-            assert isinstance(rule, ComposedPolicy), "a rule name gives a composed policy"
             weights, asks = rule.decide(seen)
             if quiet is not None:
                 asks = asks & ~quiet[self._starts[g] : self._starts[g + 1], None]

@@ -3,6 +3,7 @@ side by side with the paper's public simulator; fleet-missions/s through the bat
 the routes they replace.
 
     python benchmarks/bench_env.py [--repeats 7] [--only core|batched] [--reference DIR]
+    python benchmarks/bench_env.py --against REV [--repeats 5]
 
 Medians over repeated runs (the machines are shared and noisy), single process, single thread,
 the repeats of the paths compared taken in turn so that load changes hit them all; every ratio
@@ -34,6 +35,13 @@ is up flies several missions (``missions_skipped``), and the rate counts mission
 Then the batched core ``MaintainedFleets`` per scenario against ``FleetSimulator`` (the same
 batch, equal split, the same timing protocol as the core rows above; the single fleet resets
 when its episode ends), as UAV-missions/s and the ratio of the times.
+
+``--against REV`` (a git revision of this repository, e.g. ``main`` or ``HEAD~3``): every public
+path (:data:`AGAINST_PATHS`: the v0 and v1 ParallelEnvs, the v0 and v1 ``gym.make_vec``) timed
+on this tree and on REV's (``git archive`` into a temporary directory), each measurement in a
+fresh process that imports the package of its tree, the two trees taken in turn for every repeat;
+the table gives both medians and this tree's time per mission over REV's (> 1: slower). What a
+refactor must show: no path slower than before.
 """
 
 from __future__ import annotations
@@ -43,7 +51,10 @@ import importlib.util
 import math
 import os
 import statistics
+import subprocess
 import sys
+import tarfile
+import tempfile
 import time
 import types
 from pathlib import Path
@@ -52,7 +63,6 @@ import gymnasium as gym
 import numpy as np
 
 from uav_fleet_env import uav_fleet_v0, uav_fleet_v1
-from uav_fleet_env.core import FleetSimulator, MaintainedFleets, episode_seeds
 
 V1_ALLOCATION_ID = "uav_fleet/MaintainedFleetAllocation-v0"
 ALLOCATION_ID = "uav_fleet/UAVFleetAllocation-v0"
@@ -105,6 +115,8 @@ def reference_rate(env_class, n_uavs: int, missions: int) -> float:
 
 
 def core_rate(n_uavs: int, batch: int, missions: int) -> float:
+    from uav_fleet_env.core import FleetSimulator, episode_seeds
+
     sim = FleetSimulator(n_uavs)
     sim.reset(episode_seeds(0, batch))
     alloc = np.full((batch, n_uavs), 1.0 / n_uavs)
@@ -190,6 +202,8 @@ def v1_parallel_env_rate(n_uavs: int, scenario: str, agent_death: str, missions:
 def fleet_core_rate(sim, n_uavs: int, batch: int, missions: int) -> float:
     """UAV-missions/s of a batched core (``FleetSimulator`` or ``MaintainedFleets``) with the
     equal split; a single fleet resets when its episode ends (as the envs), a batch does not."""
+    from uav_fleet_env.core import episode_seeds
+
     seeds = episode_seeds(0, batch) if batch > 1 else [0]
     sim.reset(seeds)
     alloc = np.full((batch, n_uavs), 1.0 / n_uavs)
@@ -205,6 +219,8 @@ def fleet_core_rate(sim, n_uavs: int, batch: int, missions: int) -> float:
 
 def v1_rows(repeats: int) -> None:
     """The uav_fleet_v1 table (see the module docstring)."""
+    from uav_fleet_env.core import FleetSimulator, MaintainedFleets
+
     print(f"load average before the v1 table: {load()}")
     print(f"| uav_fleet_v1 path | unit | median of {repeats} | vs | v1/v0 time per mission |")
     print("|---|---|---:|---|---:|")
@@ -327,9 +343,77 @@ def batched_rows(repeats: int) -> list[tuple[str, str, float, str, float, str]]:
     return rows
 
 
+AGAINST_PATHS: dict[str, str] = {
+    "v0 ParallelEnv, 4 UAVs": "1 / parallel_env_rate(4, 3000)",
+    "v0 ParallelEnv, 12 UAVs": "1 / parallel_env_rate(12, 2000)",
+    **{
+        f"v1 ParallelEnv, {s}, mask, 4 UAVs": f"1 / v1_parallel_env_rate(4, {s!r}, 'mask', 2000)"
+        for s in (*V1_SCENARIOS, "prescriptive")
+    },
+    "v0 gym.make_vec, 256 x 4": "1 / vector_rate(256, 4, 100)",
+    "v1 gym.make_vec, 64 x 4": f"1 / vector_rate(64, 4, 100, {V1_ALLOCATION_ID!r})",
+}
+"""Path name -> the expression (of this script's functions, public APIs only, so that it runs on
+an older tree too) giving its time per (fleet-)mission."""
+
+
+def export_tree(rev: str, into: str) -> Path:
+    """The files of ``rev`` of this repository under ``into`` (``git archive``); a revision git
+    does not know is a ``SystemExit`` naming it."""
+    repo = Path(__file__).resolve().parents[1]
+    done = subprocess.run(
+        ["git", "-C", str(repo), "archive", "--format=tar", rev], capture_output=True
+    )
+    if done.returncode != 0:
+        raise SystemExit(f"--against {rev!r}: {done.stderr.decode().strip()}")
+    tar = Path(into) / "tree.tar"
+    tar.write_bytes(done.stdout)
+    tree = Path(into) / "tree"
+    with tarfile.open(tar) as archive:
+        archive.extractall(tree, filter="data")
+    return tree
+
+
+def time_in(tree: Path, expression: str) -> float:
+    """``expression`` evaluated by this script's functions in a fresh process whose
+    ``uav_fleet_env`` is ``tree``'s."""
+    code = (
+        f"import sys; sys.path[:0] = [{str(tree)!r}, {str(Path(__file__).parent)!r}]; "
+        "import uav_fleet_env, bench_env; "
+        f"assert uav_fleet_env.__file__.startswith({str(tree)!r}), uav_fleet_env.__file__; "
+        f"print(repr(eval({expression!r}, vars(bench_env))))"
+    )
+    env = {**os.environ, "PYTHONPATH": "", "OMP_NUM_THREADS": "1"}
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=tree
+    )
+    if done.returncode != 0:
+        return math.nan  # a path that tree does not have (a scenario added since)
+    return float(done.stdout.strip().splitlines()[-1])
+
+
+def against(rev: str, repeats: int) -> None:
+    """The side-by-side table of ``--against`` (see the module docstring)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        base = export_tree(rev, tmp)
+        here = Path(__file__).resolve().parents[1]
+        print(f"load average before: {load()}")
+        print(f"| path | this tree, us per mission | {rev}, us per mission | this / {rev} |")
+        print("|---|---:|---:|---:|")
+        for name, expr in AGAINST_PATHS.items():
+            runs = [(time_in(here, expr), time_in(base, expr)) for _ in range(repeats)]
+            new, old = (statistics.median(r[i] for r in runs) * 1e6 for i in (0, 1))
+            ratio = "-" if math.isnan(old) else f"{new / old:.3f}"
+            print(f"| {name} | {new:,.1f} | {old:,.1f} | {ratio} |", flush=True)
+        print(f"load average after: {load()}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument(
+        "--against", metavar="REV", help="time every public path on this tree and on REV's"
+    )
     parser.add_argument(
         "--only", choices=("all", "core", "batched"), default="all", help="which table(s) to run"
     )
@@ -337,6 +421,9 @@ def main() -> None:
         "--reference", metavar="DIR", help="the paper's public simulator, to run side by side"
     )
     args = parser.parse_args()
+    if args.against:
+        against(args.against, args.repeats)
+        return
     if args.only != "core":
         print(f"load average before the batched table: {load()}")
         batched = batched_rows(args.repeats)

@@ -877,45 +877,102 @@ class MaintainedFleets:
         """
         if self._streams is None:
             raise RuntimeError("step() called before reset()")
-        status = self._status
-        b, n = status.shape
+        b, n = self._status.shape
         allocation = np.asarray(allocation, dtype=np.float64)
         if allocation.shape != (b, n):
             raise ValueError(f"allocation has shape {allocation.shape}; expected {(b, n)}")
-        p = self.params
         live = ~(self.terminated | self.truncated)
         all_live = np.count_nonzero(live) == b
-        started, refused, ignored = (np.zeros((b, n), dtype=bool) for _ in range(3))
-        any_started = False
-        if maintain is not None:
-            maintain = np.asarray(maintain, dtype=bool)
-            if maintain.shape != (b, n):
-                raise ValueError(f"maintain has shape {maintain.shape}; expected {(b, n)}")
-            if np.count_nonzero(maintain):
-                requests = maintain & (status == UP) & live[:, None]
-                if not p.preventive:
-                    ignored = requests
-                elif np.count_nonzero(requests):
-                    free = self._slots - self.hangar_occupancy
-                    rank = np.cumsum(requests, axis=1)  # lowest agent index served first
-                    started = requests & (rank <= free[:, None])
-                    refused = requests & ~started
-                    status[started] = MAINTENANCE
-                    assert p.maintenance_time is not None
-                    self._clock[started] = p.maintenance_time
-                    self._pending[started] = True  # the whole UAV is renewed
-                    any_started = bool(np.count_nonzero(started))
-        quiet = all_live and not np.count_nonzero(status)  # every UAV of every fleet flies
+        started, refused, ignored = self._requests(maintain, live)
+        quiet = all_live and not np.count_nonzero(self._status)  # every UAV of every fleet flies
         fly: np.ndarray | None = None
         if quiet:
             share = self._shares(allocation)
         else:
-            fly = status == UP
+            fly = self._status == UP
             if not all_live:
                 fly &= live[:, None]
-            n_fly = np.count_nonzero(fly)
             # (with nobody to fly, _normalise's zeros)
-            share = _masked_shares(allocation, fly) if n_fly else np.zeros((b, n))
+            share = _masked_shares(allocation, fly) if np.count_nonzero(fly) else np.zeros((b, n))
+        hover, cruise, per_uav, capped = self._flown(share)
+        if quiet:
+            failures = self._fly_all(hover, cruise)
+            if failures is None and capped is None:
+                # The usual mission: every UAV flew, none failed, no cap, nobody in the hangar.
+                return self._usual_outcome(share, hover, cruise, per_uav, started, refused, ignored)
+            flew = self._every_uav.copy()
+        else:
+            assert fly is not None
+            flew = fly
+            if np.count_nonzero(fly):
+                failures = self._fly_some(fly, hover, cruise)
+            else:
+                self._fly_none()
+                failures = None
+        pay = self._pay(flew, per_uav, capped, failures, started)
+        in_hangar = None if quiet else self._advance_clocks(live, all_live)
+        failed_component = self._fail(failures)
+        returned = self._return_and_queue(in_hangar, failures)
+        terminated, truncated = self._episode_ends(live, all_live, failures)
+        outcome = MaintenanceOutcome(
+            **pay,
+            distance=self.mission_distance,
+            cruise_fraction=self.cruise_fraction,
+            share=share,
+            hover=hover,
+            cruise=cruise,
+            flown=per_uav,
+            flew=flew,
+            failed=np.zeros((b, n), dtype=bool) if failures is None else failures[0],
+            failed_component=failed_component,
+            maintenance_started=started,
+            maintenance_refused=refused,
+            maintenance_ignored=ignored,
+            returned=returned,
+            terminated=terminated,
+            truncated=truncated,
+            active=live,
+        )
+        self._draw_mission()
+        return outcome
+
+    # The rules of a mission, in the order of events of step().
+    def _requests(
+        self, maintain: np.ndarray | None, live: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(2) Maintenance requests of up UAVs take the free hangar slots, lowest index first:
+        ``(started, refused, ignored)``, each (B, N); the started ones leave for the hangar."""
+        status = self._status
+        b, n = status.shape
+        started, refused, ignored = (np.zeros((b, n), dtype=bool) for _ in range(3))
+        if maintain is None:
+            return started, refused, ignored
+        maintain = np.asarray(maintain, dtype=bool)
+        if maintain.shape != (b, n):
+            raise ValueError(f"maintain has shape {maintain.shape}; expected {(b, n)}")
+        if not np.count_nonzero(maintain):
+            return started, refused, ignored
+        p = self.params
+        requests = maintain & (status == UP) & live[:, None]
+        if not p.preventive:
+            return started, refused, requests
+        if np.count_nonzero(requests):
+            free = self._slots - self.hangar_occupancy
+            rank = np.cumsum(requests, axis=1)  # lowest agent index served first
+            started = requests & (rank <= free[:, None])
+            refused = requests & ~started
+            status[started] = MAINTENANCE
+            assert p.maintenance_time is not None
+            self._clock[started] = p.maintenance_time
+            self._pending[started] = True  # the whole UAV is renewed
+        return started, refused, ignored
+
+    def _flown(
+        self, share: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """(3) The legs each UAV flies under the range cap: ``(hover, cruise, flown, capped)``,
+        ``flown = min(share D, uav_range)`` and ``capped`` (B, N) where the cap bit (None:
+        nowhere)."""
         d = self.mission_distance
         hover = share * self._hover[:, None]
         cruise = share * self._cruise[:, None]
@@ -931,64 +988,80 @@ class MaintainedFleets:
         per_uav = share * d[:, None]
         if capped is not None:
             per_uav = np.minimum(per_uav, self.uav_range)
-        if quiet:
-            failures = self._fly_all(hover, cruise)
-            if failures is None and capped is None:
-                # The usual mission: every UAV flew, none failed, no cap, nobody in the hangar.
-                return self._usual_outcome(share, hover, cruise, per_uav, started, refused, ignored)
-            flew = self._every_uav.copy()
-        else:
-            assert fly is not None
-            flew = fly
-            if n_fly:
-                failures = self._fly_some(fly, hover, cruise)
-            else:
-                self._fly_none()
-                failures = None
+        return hover, cruise, per_uav, capped
+
+    def _pay(
+        self,
+        flew: np.ndarray,
+        per_uav: np.ndarray,
+        capped: np.ndarray | None,
+        failures: Failures | None,
+        started: np.ndarray,
+    ) -> dict[str, np.ndarray]:
+        """The mission's reward and costs (the outcome's fields of that name); counts the
+        failures and the visits started."""
+        b = len(flew)
         # covered distance: D where nothing is capped (exactly v0's reward), else the sum
-        covered = np.where(flew.any(axis=1), d, 0.0)
+        covered = np.where(flew.any(axis=1), self.mission_distance, 0.0)
         if capped is not None:
             rows = capped.any(axis=1)
             sums = per_uav.sum(axis=1)
             covered = np.where(rows, sums, covered)
-        failed_component = self._no_component.copy()
         if failures is None:
-            failed = np.zeros((b, n), dtype=bool)
             n_fail = np.zeros(b, dtype=np.int64)
             mission_reward = covered.copy()
         else:
-            failed = failures[0]
-            n_fail = failed.sum(axis=1)
+            n_fail = failures[0].sum(axis=1)
             mission_reward = np.where(n_fail == 0, covered, 0.0)
             self.total_failures += n_fail
-        if any_started:
+        if np.count_nonzero(started):
             n_started = started.sum(axis=1)
             self.total_maintenance += n_started
         else:
             n_started = np.zeros(b, dtype=np.int64)
-        repair_costs = p.repair_cost * n_fail
-        maintenance_costs = p.maintenance_cost * n_started
-        reward = mission_reward - repair_costs - maintenance_costs
-        # end of the mission: clocks of the UAVs in the hangar advance
-        in_hangar = None
-        if not quiet:
-            in_hangar = (status == REPAIR) | (status == MAINTENANCE)
-            if not all_live:
-                in_hangar &= live[:, None]
-            if np.count_nonzero(in_hangar):
-                self._clock -= in_hangar
-            else:
-                in_hangar = None
-        # (4) failures: the failed modules are marked for renewal; the UAV queues or is lost
-        if failures is not None:
-            _, fb, fi, neg, progress_failed = failures  # rows (k, C): fleet, then agent index
-            # every component of a module with a component below 0
-            self._pending[fb, fi] = neg @ self._same_module
-            status[fb, fi] = QUEUED if p.repairable else LOST
-            if p.repairable:
-                self._ticket[fb, fi] = self.missions_elapsed[fb] * n + fi
-            failed_component[fb, fi] = self._first_crossing(progress_failed, fb)
-        # (1) for the next mission: returns, then the queue takes the free slots
+        repair_costs = self.params.repair_cost * n_fail
+        maintenance_costs = self.params.maintenance_cost * n_started
+        return {
+            "reward": mission_reward - repair_costs - maintenance_costs,
+            "mission_reward": mission_reward,
+            "repair_costs": repair_costs,
+            "maintenance_costs": maintenance_costs,
+            "covered": covered,
+        }
+
+    def _advance_clocks(self, live: np.ndarray, all_live: bool) -> np.ndarray | None:
+        """End of the mission: the clocks of the UAVs in the hangar advance; returns where they
+        are (None: nowhere)."""
+        status = self._status
+        in_hangar = (status == REPAIR) | (status == MAINTENANCE)
+        if not all_live:
+            in_hangar &= live[:, None]
+        if not np.count_nonzero(in_hangar):
+            return None
+        self._clock -= in_hangar
+        return in_hangar
+
+    def _fail(self, failures: Failures | None) -> np.ndarray:
+        """(4) Failed UAVs: their failed modules are marked for renewal, and they queue for the
+        hangar (or are lost); returns the outcome's ``failed_component``."""
+        failed_component = self._no_component.copy()
+        if failures is None:
+            return failed_component
+        _, fb, fi, neg, progress_failed = failures  # rows (k, C): fleet, then agent index
+        # every component of a module with a component below 0
+        self._pending[fb, fi] = neg @ self._same_module
+        repairable = self.params.repairable
+        self._status[fb, fi] = QUEUED if repairable else LOST
+        if repairable:
+            self._ticket[fb, fi] = self.missions_elapsed[fb] * self.n_uavs + fi
+        failed_component[fb, fi] = self._first_crossing(progress_failed, fb)
+        return failed_component
+
+    def _return_and_queue(
+        self, in_hangar: np.ndarray | None, failures: Failures | None
+    ) -> np.ndarray:
+        """(1) For the next mission: UAVs whose time is up come back renewed, then queued
+        repairs take the free slots; returns the outcome's ``returned``."""
         returned: np.ndarray | None = None
         if in_hangar is not None:
             back = in_hangar & (self._clock == 0)
@@ -998,48 +1071,30 @@ class MaintainedFleets:
         # A queue left by the previous mission found no free slot; only a return frees one, and
         # only a failure starts a queue where there was none.
         if failures is not None or returned is not None or self._fill_due:
-            queued = status == QUEUED
+            queued = self._status == QUEUED
             if np.count_nonzero(queued):
                 self._fill_hangar(queued)
             self._fill_due = False
-        if returned is None:
-            returned = np.zeros((b, n), dtype=bool)
+        return np.zeros(self._status.shape, dtype=bool) if returned is None else returned
+
+    def _episode_ends(
+        self, live: np.ndarray, all_live: bool, failures: Failures | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The episode's clock advances; ``(terminated, truncated)`` of this mission: every UAV
+        lost, or the horizon reached."""
+        p = self.params
         self.missions_elapsed += live
         if failures is not None and not p.repairable:
-            terminated = live & (status == LOST).all(axis=1)
+            terminated = live & (self._status == LOST).all(axis=1)
             truncated = live & ~terminated & (self.missions_elapsed >= p.max_cycles)
         else:  # nobody lost in this mission: a fleet all lost before is done already
-            terminated = np.zeros(b, dtype=bool)
+            terminated = np.zeros(len(live), dtype=bool)
             truncated = self.missions_elapsed >= p.max_cycles
             if not all_live:
                 truncated &= live
         self.terminated = self.terminated | terminated
         self.truncated = self.truncated | truncated
-        outcome = MaintenanceOutcome(
-            reward=reward,
-            mission_reward=mission_reward,
-            repair_costs=repair_costs,
-            maintenance_costs=maintenance_costs,
-            distance=d,
-            cruise_fraction=self.cruise_fraction,
-            covered=covered,
-            share=share,
-            hover=hover,
-            cruise=cruise,
-            flown=per_uav,
-            flew=flew,
-            failed=failed,
-            failed_component=failed_component,
-            maintenance_started=started,
-            maintenance_refused=refused,
-            maintenance_ignored=ignored,
-            returned=returned,
-            terminated=terminated,
-            truncated=truncated,
-            active=live,
-        )
-        self._draw_mission()
-        return outcome
+        return terminated, truncated
 
     def _fly_all(self, hover: np.ndarray, cruise: np.ndarray) -> Failures | None:
         """Integrate the mission of every UAV of the batch; return its failures (None: none)."""

@@ -127,10 +127,11 @@ def core_rate(n_uavs: int, batch: int, missions: int) -> float:
     return missions * batch * n_uavs / (time.perf_counter() - start)
 
 
-def single_gym_rate(n_uavs: int, missions: int) -> float:
+def single_gym_rate(n_uavs: int, missions: int, env_id: str = ALLOCATION_ID) -> float:
     """Missions/s of one ``gym.make`` allocation env (with its checker wrappers), auto-reset."""
-    env = gym.make(ALLOCATION_ID, n_uavs=n_uavs)
-    action = np.ones(n_uavs, np.float32)
+    env = gym.make(env_id, n_uavs=n_uavs)
+    action = np.ones(env.action_space.shape, np.float32)
+    action[n_uavs:] = 0.0  # v1: no maintenance requests
     env.reset(seed=0)
     start = time.perf_counter()
     for _ in range(missions):
@@ -350,6 +351,8 @@ AGAINST_PATHS: dict[str, str] = {
         f"v1 ParallelEnv, {s}, mask, 4 UAVs": f"1 / v1_parallel_env_rate(4, {s!r}, 'mask', 2000)"
         for s in (*V1_SCENARIOS, "prescriptive")
     },
+    "v0 gym.make, 4 UAVs": "1 / single_gym_rate(4, 2000)",
+    "v1 gym.make, 4 UAVs": f"1 / single_gym_rate(4, 2000, {V1_ALLOCATION_ID!r})",
     "v0 gym.make_vec, 256 x 4": "1 / vector_rate(256, 4, 100)",
     "v1 gym.make_vec, 64 x 4": f"1 / vector_rate(64, 4, 100, {V1_ALLOCATION_ID!r})",
 }

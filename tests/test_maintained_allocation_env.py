@@ -12,8 +12,10 @@ from gymnasium.utils.env_checker import check_env
 
 import uav_fleet_env  # noqa: F401  (registers the ids)
 from uav_fleet_env import MaintainedFleetAllocationEnv, uav_fleet_v1
+from uav_fleet_env.batched import MaintainedFleetAllocationVectorEnv
 from uav_fleet_env.maintained_allocation_env import TEAM_INFO_KEYS
 from uav_fleet_env.maintained_env import MaintainedFleetParallelEnv
+from uav_fleet_env.observation import maintained_state
 
 ID = "uav_fleet/MaintainedFleetAllocation-v0"
 # Long missions and no range cap: failures within a few missions, so the one hangar slot is
@@ -78,12 +80,18 @@ def test_spaces_are_the_parallel_envs():
 
 
 def test_arguments_are_v1s_without_observe_fleet_and_agent_death():
-    ours = inspect.signature(MaintainedFleetAllocationEnv.__init__).parameters
+    # The single env is the vector env's slot: its arguments are the vector env's, without
+    # the two it sets itself, and those are v1's without the two a flat action cannot mean.
+    ours = inspect.signature(MaintainedFleetAllocationVectorEnv.__init__).parameters
+    ours = {k: p for k, p in ours.items() if k not in ("num_envs", "autoreset_mode")}
     v1 = inspect.signature(MaintainedFleetParallelEnv.__init__).parameters
     expected = [p for name, p in v1.items() if name not in ("observe_fleet", "agent_death")]
-    assert [(p.name, p.kind, p.default) for p in ours.values()] == [
-        (p.name, p.kind, p.default) for p in expected
-    ]
+    assert sorted((p.name, p.default) for p in ours.values()) == sorted(
+        (p.name, p.default) for p in expected
+    )
+    for key in ("observe_fleet", "agent_death", "num_envs", "autoreset_mode"):
+        with pytest.raises(TypeError, match=f"unknown keyword argument '{key}'"):
+            MaintainedFleetAllocationEnv(n_uavs=3, **{key: None})
 
 
 @pytest.mark.parametrize("encoding", ["weight", "logit"])
@@ -155,7 +163,7 @@ def test_a_down_uavs_action_is_ignored():
     assert b["maintenance_requested"][1] and not b["maintenance_started"][1]
     for key in a.keys() - {"maintenance_requested"}:
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
-    np.testing.assert_array_equal(envs[0].fleet_env.state(), envs[1].fleet_env.state())
+    np.testing.assert_array_equal(maintained_state(envs[0].sim), maintained_state(envs[1].sim))
 
 
 def test_any_real_dtype_is_an_action():

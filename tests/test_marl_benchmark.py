@@ -153,7 +153,7 @@ def test_central_fleet_adapter_is_the_centralized_v1_env(encoding):
     while not done:
         x = rng.uniform(-1, 6, 8) if encoding == "logit" else rng.uniform(-0.2, 1.2, 8)
         x[4:] = rng.random(4) < 0.05  # rare requests, so that the fleet flies
-        sim = env.unwrapped.fleet_env.sim
+        sim = env.unwrapped.sim
         np.testing.assert_array_equal(maintained_state(sim)[0], obs)
         policy = common.CentralFleetPolicy(lambda s, x=x: x[None], "x", encoding)
         w, req = policy.act(AvailabilityObservation.of(sim))

@@ -34,12 +34,16 @@ def renamed_hint(key: str) -> str:
     return f"; it is now called {new!r} (renamed in 0.2)" if new else ""
 
 
-def check_kwargs(target: Callable[..., Any], kwargs: dict[str, Any]) -> None:
+def check_kwargs(
+    target: Callable[..., Any], kwargs: dict[str, Any], without: tuple[str, ...] = ()
+) -> None:
+    """Refuse a key of ``kwargs`` that is not an argument of ``target`` (or is one of
+    ``without``: a view over ``target`` that sets those itself)."""
     params = inspect.signature(target).parameters
     valid = [
         n
         for n, p in params.items()
-        if n != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+        if n != "self" and n not in without and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
     ]
     for key in kwargs:
         if key not in valid:

@@ -21,7 +21,9 @@ Termination / truncation    as ``uav_fleet_v1``: every UAV lost / ``max_cycles``
 It is ``uav_fleet_v1.parallel_env(..., agent_death="mask")`` seen by one agent: the arguments are
 v1's except ``observe_fleet`` and ``agent_death``, with the same defaults and validation (unknown
 ones: ``TypeError`` with a did-you-mean hint), and ``reset(seed=s)`` followed by the same actions
-gives exactly that env's episode ``s`` (its ``state()``, team reward, flags and infos). UAV ``i``'s
+gives exactly that env's episode ``s`` (its ``state()``, team reward, flags and infos). It is a
+batch of one: the native vector env's single slot (``autoreset_mode="Disabled"``), so the
+single env and the vector env are one code path. UAV ``i``'s
 pair ``[w_i, m_i]`` means what agent ``uav_i``'s action means in v1 (allocation over the UAVs that
 fly, logits, the hangar, refusals: its docstring); the pairs of UAVs that are down are validated,
 then ignored. As in ``"mask"``, every step is one mission, also when no UAV is up (nobody flies,
@@ -62,30 +64,11 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from .allocation import real_weights, share_bounds
-from .checks import RENDER_MODES, check_kwargs, check_seed
-from .core import DegradationParams, MissionParams
-from .core.demand import DemandParams
-from .core.maintenance import DEFAULT_SCENARIO, FROM_SCENARIO
-from .maintained_env import MaintainedFleetParallelEnv, action_pair
+from .batched.maintained_vector import TEAM_INFO_KEYS, MaintainedFleetAllocationVectorEnv
+from .checks import RENDER_MODES, check_kwargs, check_render_mode, check_seed
+from .render import maintained_frame
 
 ENV_ID = "uav_fleet/MaintainedFleetAllocation-v0"
-TEAM_INFO_KEYS = (
-    "mission_distance",
-    "covered_distance",
-    "mission_reward",
-    "repair_costs",
-    "maintenance_costs",
-    "reward",
-    "failures",
-    "maintenance_count",
-    "hangar_occupancy",
-    "queued_repairs",
-    "missions_elapsed",
-    "missions_skipped",
-)
-"""The entries of v1's infos that are the team's (the same in every agent's info): kept as they
-are; every other entry is one per UAV, stacked into an array."""
 
 
 class MaintainedFleetAllocationEnv(gymnasium.Env):
@@ -93,108 +76,77 @@ class MaintainedFleetAllocationEnv(gymnasium.Env):
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 4}
 
-    def __new__(cls, *args: Any, **kwargs: Any) -> MaintainedFleetAllocationEnv:
+    def __init__(self, n_uavs: int = 4, **kwargs: Any) -> None:
         # gym.make passes its kwargs straight to the class: a misspelt one (n_uav=8) gets v1's
         # did-you-mean, not Python's bare "unexpected keyword argument".
-        check_kwargs(cls.__init__, kwargs)
-        return super().__new__(cls)
-
-    def __init__(
-        self,
-        n_uavs: int = 4,
-        *,
-        scenario: str = DEFAULT_SCENARIO,
-        max_cycles: int = FROM_SCENARIO,
-        repair_time: int | None = FROM_SCENARIO,
-        repair_cost: float = FROM_SCENARIO,
-        maintenance_time: int | None = FROM_SCENARIO,
-        maintenance_cost: float = FROM_SCENARIO,
-        hangar_slots: int | None = FROM_SCENARIO,
-        uav_range: float = FROM_SCENARIO,
-        demand: DemandParams | dict | None = FROM_SCENARIO,
-        max_distance: float | None = None,
-        n_hover_motors: int = 4,
-        degradation: DegradationParams | dict | None = None,
-        mission: MissionParams | dict | None = None,
-        render_mode: str | None = None,
-        action_encoding: str = "weight",
-    ) -> None:
-        # "mask": a fixed set of agents, each acting every step, is one flat action per step.
-        self.fleet_env = MaintainedFleetParallelEnv(
-            n_uavs,
-            scenario=scenario,
-            max_cycles=max_cycles,
-            repair_time=repair_time,
-            repair_cost=repair_cost,
-            maintenance_time=maintenance_time,
-            maintenance_cost=maintenance_cost,
-            hangar_slots=hangar_slots,
-            uav_range=uav_range,
-            demand=demand,
-            max_distance=max_distance,
-            n_hover_motors=n_hover_motors,
-            degradation=degradation,
-            mission=mission,
-            agent_death="mask",
-            render_mode=render_mode,
-            action_encoding=action_encoding,
+        check_kwargs(
+            MaintainedFleetAllocationVectorEnv.__init__,
+            {"n_uavs": n_uavs, **kwargs},
+            without=("num_envs", "autoreset_mode"),
         )
-        fleet = self.fleet_env
-        self.sim, self.params, self.max_cycles = fleet.sim, fleet.params, fleet.max_cycles
-        self.scenario, self.action_encoding = fleet.scenario, fleet.action_encoding
-        self.render_mode = fleet.render_mode
-        self.n_uavs = n = fleet.n_uavs
-        self.observation_space = fleet.state_space
-        w_low, w_high = share_bounds(self.action_encoding)
-        low = np.concatenate([np.full(n, w_low), np.zeros(n)]).astype(np.float32)
-        high = np.concatenate([np.full(n, w_high), np.ones(n)]).astype(np.float32)
-        self.action_space = gymnasium.spaces.Box(low, high, (2 * n,), np.float32)
+        render_mode = kwargs.pop("render_mode", None)
+        self._batch = MaintainedFleetAllocationVectorEnv(
+            1, n_uavs, autoreset_mode="Disabled", **kwargs
+        )
+        self.render_mode = check_render_mode(render_mode)
+        batch = self._batch
+        self.sim, self.params, self.max_cycles = batch.sim, batch.params, batch.max_cycles
+        self.scenario, self.action_encoding = batch.scenario, batch.action_encoding
+        self.n_uavs = batch.n_uavs
+        self.observation_space = batch.single_observation_space
+        self.action_space = batch.single_action_space
+        self._started = self._done = False
+        self._info: dict[str, Any] = {}
 
     @property
     def num_moves(self) -> int:
-        return self.fleet_env.num_moves
+        return int(self._batch.num_moves[0])
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         seed = check_seed(seed)
         super().reset(seed=seed)
-        _, infos = self.fleet_env.reset(seed=seed)
-        return self.fleet_env.state(), self._info(infos)
-
-    def _pairs(self, action: Any) -> dict[str, np.ndarray]:
-        """``action`` as v1's actions ``{uav_i: [w_i, m_i]}`` (its shape and dtype checked)."""
-        n = self.n_uavs
-        what = f"{n} share {'logits' if self.action_encoding == 'logit' else 'weights'} then {n} "
-        a = real_weights(action, (2 * n,), what + "maintenance requests").astype(float, copy=False)
-        # float64 rows of two: v1's per-agent check reads them as it reads any other action
-        pairs = np.stack((a[:n], a[n:]), axis=1)
-        return dict(zip(self.fleet_env.possible_agents, pairs, strict=True))
+        obs, infos = self._batch.reset(seed=seed)
+        self._started, self._done = True, False
+        return obs[0], self._one(infos)
 
     def check_action(self, action: Any) -> None:
         """Raise the ``ValueError``/``TypeError`` that :meth:`step` would raise for ``action``,
         without stepping (whatever the episode's state)."""
-        for agent, pair in self._pairs(action).items():
-            action_pair(agent, pair, self.action_encoding)
+        self._batch.check_action(action)
 
     def step(self, action):
-        fleet = self.fleet_env
-        if not fleet._started:
+        if not self._started:
             raise RuntimeError("step() called before reset()")
-        if not fleet.agents:
+        if self._done:
             raise RuntimeError("step() called after the episode ended; call reset() first")
-        _, rewards, terms, truncs, infos = fleet.step(self._pairs(action))
-        first = fleet.possible_agents[0]
-        info = self._info(infos)
-        return fleet.state(), rewards[first], terms[first], truncs[first], info
+        self._batch.check_action(action)  # the single env's errors (no slot named)
+        obs, rewards, terms, truncs, infos = self._batch.step(np.asarray(action)[None])
+        self._done = bool(terms[0] or truncs[0])
+        return obs[0], float(rewards[0]), bool(terms[0]), bool(truncs[0]), self._one(infos)
 
-    def _info(self, infos: dict[str, dict[str, Any]]) -> dict[str, Any]:
-        rows = list(infos.values())
-        return {
-            k: v if k in TEAM_INFO_KEYS else np.array([row[k] for row in rows])
-            for k, v in rows[0].items()
-        }
+    def _one(self, infos: dict[str, Any]) -> dict[str, Any]:
+        """Slot 0's info, without the vector env's masks: team entries as Python numbers, as the
+        ParallelEnv's, per-UAV entries as arrays in UAV order."""
+        info = {k: v[0] for k, v in infos.items() if not k.startswith("_")}
+        for key in TEAM_INFO_KEYS:
+            info[key] = info[key].item()
+        self._info = info
+        return info
 
     def render(self):
-        return self.fleet_env.render()
+        mode = self.render_mode
+        if mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; nothing to render")
+            return None
+        if not self._started:
+            raise RuntimeError("render() called before reset()")
+        shares = self._info["share"].tolist()
+        down_for = self._info["down_for"].tolist()
+        frame = maintained_frame(self.sim, 0, self.num_moves, down_for, shares, mode)
+        if mode == "human":
+            print(frame, end="")
+            return None
+        return frame
 
     def close(self) -> None:
-        self.fleet_env.close()
+        self._batch.close()

@@ -44,8 +44,7 @@ from .allocation import (
     share_bounds,
     weights_to_allocation,
 )
-from .checks import RENDER_MODES, build_simulator, check_max_cycles, check_render_mode, check_seed
-from .core import DegradationParams, MissionParams
+from .checks import RENDER_MODES, build_simulator, check_kwargs, check_render_mode, check_seed
 from .observation import fleet_state, state_dim
 from .render import ansi_table, rgb_array
 
@@ -59,23 +58,16 @@ class UAVFleetAllocationEnv(gymnasium.Env):
         self,
         n_uavs: int = 4,
         *,
-        max_cycles: int = 1000,
-        max_distance: float | None = None,
-        n_hover_motors: int = 4,
-        degradation: DegradationParams | dict | None = None,
-        mission: MissionParams | dict | None = None,
         render_mode: str | None = None,
         action_encoding: str = "weight",
+        **fleet: Any,
     ) -> None:
+        """``fleet``: the arguments of :func:`~uav_fleet_env.checks.build_simulator`."""
+        # gym.make passes its kwargs straight to the class: a misspelt one gets a did-you-mean
+        check_kwargs((UAVFleetAllocationEnv.__init__, build_simulator), {"n_uavs": n_uavs, **fleet})
         self.action_encoding = check_action_encoding(action_encoding)
-        self.sim = build_simulator(
-            n_uavs,
-            max_distance=max_distance,
-            n_hover_motors=n_hover_motors,
-            degradation=degradation,
-            mission=mission,
-        )
-        self.max_cycles = check_max_cycles(max_cycles)
+        self.sim = build_simulator(n_uavs, **fleet)
+        self.max_cycles = self.sim.max_cycles
         self.render_mode = check_render_mode(render_mode)
         self.n_uavs = self.sim.n_uavs
         dim = state_dim(self.n_uavs, self.sim.n_components)

@@ -35,16 +35,19 @@ def renamed_hint(key: str) -> str:
 
 
 def check_kwargs(
-    target: Callable[..., Any], kwargs: dict[str, Any], without: tuple[str, ...] = ()
+    target: Callable[..., Any] | tuple[Callable[..., Any], ...],
+    kwargs: dict[str, Any],
+    without: tuple[str, ...] = (),
 ) -> None:
-    """Refuse a key of ``kwargs`` that is not an argument of ``target`` (or is one of
-    ``without``: a view over ``target`` that sets those itself)."""
-    params = inspect.signature(target).parameters
-    valid = [
-        n
-        for n, p in params.items()
-        if n != "self" and n not in without and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
-    ]
+    """Refuse a key of ``kwargs`` that is not a named argument of ``target`` (or of one of the
+    callables ``target`` holds: a view and the builder its ``**fleet`` goes to), or is one of
+    ``without`` (arguments a view over ``target`` sets itself)."""
+    valid: list[str] = []
+    for function in target if isinstance(target, tuple) else (target,):
+        for n, p in inspect.signature(function).parameters.items():
+            if n in ("self", *without, *valid) or p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
+                continue
+            valid.append(n)
     for key in kwargs:
         if key not in valid:
             hint = difflib.get_close_matches(key, valid, n=1)
@@ -55,23 +58,44 @@ def check_kwargs(
 def build_simulator(
     n_uavs: int,
     *,
-    max_distance: float | None,
-    n_hover_motors: int,
-    degradation: Any,
-    mission: Any,
+    max_cycles: int = 1000,
+    max_distance: float | None = None,
+    n_hover_motors: int = 4,
+    degradation: Any = None,
+    mission: Any = None,
 ) -> FleetSimulator:
-    """The simulator an env runs on, from the env's keyword arguments (validated)."""
+    """The simulator a ``uav_fleet_v0`` view runs on, from the view's keyword arguments
+    (validated in this order: ``n_uavs``, ``mission`` and ``max_distance`` (which replaces the
+    mission's), ``degradation``, ``n_hover_motors``, ``max_cycles``).
+
+    Its signature is the one definition of v0's fleet arguments: every view (the ParallelEnv,
+    the Gymnasium view and vector env, the agent batch) takes its own arguments and hands the
+    rest (``**fleet``) here; :func:`simulator_arguments` gives them back."""
     n_uavs = check_int("n_uavs", n_uavs)
     mission_p = coerce(MissionParams, mission, "mission")
     if max_distance is not None:
         fields_ = {**mission_p.__dict__, "max_distance": check_real("max_distance", max_distance)}
         mission_p = MissionParams(**fields_)
-    return FleetSimulator(
+    sim = FleetSimulator(
         n_uavs,
         degradation=coerce(DegradationParams, degradation, "degradation"),
         mission=mission_p,
         layout=ComponentLayout(n_hover_motors),
     )
+    sim.max_cycles = check_max_cycles(max_cycles)
+    return sim
+
+
+def simulator_arguments(sim: FleetSimulator) -> dict[str, Any]:
+    """The keyword arguments of :func:`build_simulator` that build ``sim`` again (validated
+    values, ``max_distance`` inside ``mission``)."""
+    return {
+        "n_uavs": sim.n_uavs,
+        "max_cycles": sim.max_cycles,
+        "n_hover_motors": sim.layout.n_hover_motors,
+        "degradation": sim.degradation,
+        "mission": sim.mission_params,
+    }
 
 
 def check_max_cycles(max_cycles: int) -> int:

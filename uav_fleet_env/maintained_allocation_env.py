@@ -66,6 +66,7 @@ import numpy as np
 
 from .batched.maintained_vector import TEAM_INFO_KEYS, MaintainedFleetAllocationVectorEnv
 from .checks import RENDER_MODES, check_kwargs, check_render_mode, check_seed
+from .core.maintenance import build_maintained_fleets
 from .render import maintained_frame
 
 ENV_ID = "uav_fleet/MaintainedFleetAllocation-v0"
@@ -80,7 +81,7 @@ class MaintainedFleetAllocationEnv(gymnasium.Env):
         # gym.make passes its kwargs straight to the class: a misspelt one (n_uav=8) gets v1's
         # did-you-mean, not Python's bare "unexpected keyword argument".
         check_kwargs(
-            MaintainedFleetAllocationVectorEnv.__init__,
+            (MaintainedFleetAllocationVectorEnv.__init__, build_maintained_fleets),
             {"n_uavs": n_uavs, **kwargs},
             without=("num_envs", "autoreset_mode"),
         )

@@ -14,15 +14,7 @@ import numpy as np
 
 from .allocation import check_action_encoding, logits_to_weights, pair_error, share_bounds
 from .checks import RENDER_MODES, check_bool, check_render_mode
-from .core import DegradationParams, MissionParams
-from .core.demand import DemandParams
-from .core.maintenance import (
-    DEFAULT_SCENARIO,
-    FROM_SCENARIO,
-    UP,
-    MaintenanceOutcome,
-    build_maintained_fleets,
-)
+from .core.maintenance import UP, MaintenanceOutcome, build_maintained_fleets, fleet_arguments
 from .core.params import check_choice
 from .core.simulator import check_fleet_memory
 from .observation import (
@@ -106,22 +98,9 @@ class MaintainedFleetParallelEnv(FleetAgents):
     def batch_config(self) -> dict[str, Any]:
         """The keyword arguments of this env's configuration, as the batched core takes them
         (``MaintainedFleetAgentBatch.from_parallel_env``)."""
-        p, sim = self.params, self.sim
         return dict(
-            n_uavs=self.n_uavs,
-            scenario=self.scenario,
-            max_cycles=p.max_cycles,
-            repair_time=p.repair_time,
-            repair_cost=p.repair_cost,
-            maintenance_time=p.maintenance_time,
-            maintenance_cost=p.maintenance_cost,
-            hangar_slots=p.hangar_slots,
-            uav_range=p.uav_range,
-            demand=p.demand,
+            **fleet_arguments(self.sim),
             observe_fleet=self.observe_fleet,
-            n_hover_motors=sim.layout.n_hover_motors,
-            degradation=sim.degradation,
-            mission=sim.mission_params,
             agent_death=self.agent_death,
             render_mode=self.render_mode,
             action_encoding=self.action_encoding,
@@ -131,33 +110,18 @@ class MaintainedFleetParallelEnv(FleetAgents):
         self,
         n_uavs: int = 4,
         *,
-        scenario: str = DEFAULT_SCENARIO,
-        max_cycles: int = FROM_SCENARIO,
-        repair_time: int | None = FROM_SCENARIO,
-        repair_cost: float = FROM_SCENARIO,
-        maintenance_time: int | None = FROM_SCENARIO,
-        maintenance_cost: float = FROM_SCENARIO,
-        hangar_slots: int | None = FROM_SCENARIO,
-        uav_range: float = FROM_SCENARIO,
-        demand: DemandParams | dict | None = FROM_SCENARIO,
-        max_distance: float | None = None,
         observe_fleet: bool = False,
-        n_hover_motors: int = 4,
-        degradation: DegradationParams | dict | None = None,
-        mission: MissionParams | dict | None = None,
         agent_death: str = "mask",
         render_mode: str | None = None,
         action_encoding: str = "weight",
+        **fleet: Any,
     ) -> None:
+        """``fleet``: the arguments of
+        :func:`~uav_fleet_env.core.maintenance.build_maintained_fleets` (``scenario``, its
+        fields, ``max_distance``, ``n_hover_motors``, ``degradation``, ``mission``)."""
         self.action_encoding = check_action_encoding(action_encoding)
-        self.scenario = scenario
-        self.sim = build_maintained_fleets(
-            n_uavs, scenario=scenario, max_cycles=max_cycles, repair_time=repair_time,
-            repair_cost=repair_cost, maintenance_time=maintenance_time,
-            maintenance_cost=maintenance_cost, hangar_slots=hangar_slots, uav_range=uav_range,
-            demand=demand, max_distance=max_distance, n_hover_motors=n_hover_motors,
-            degradation=degradation, mission=mission,
-        )  # fmt: skip
+        self.sim = build_maintained_fleets(n_uavs, **fleet)
+        self.scenario = self.sim.scenario
         self.params = self.sim.params
         self.observe_fleet = check_bool("observe_fleet", observe_fleet)
         self.agent_death = check_choice("agent_death", agent_death, AGENT_DEATH_MODES)

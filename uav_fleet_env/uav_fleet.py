@@ -21,11 +21,10 @@ from .checks import (
     RENDER_MODES,
     build_simulator,
     check_bool,
-    check_max_cycles,
     check_render_mode,
     check_seed,
+    simulator_arguments,
 )
-from .core import DegradationParams, MissionParams
 from .core.simulator import check_fleet_memory
 from .observation import agent_obs_dim, agent_observations, fleet_state, state_dim
 from .render import ansi_table, rgb_array
@@ -120,12 +119,8 @@ class UAVFleetParallelEnv(FleetAgents):
         """The keyword arguments of this env's configuration, as the batched core takes them
         (``UAVFleetAgentBatch.from_parallel_env``)."""
         return dict(
-            n_uavs=self.n_uavs,
-            max_cycles=self.max_cycles,
+            **simulator_arguments(self.sim),
             observe_fleet=self.observe_fleet,
-            n_hover_motors=self.sim.layout.n_hover_motors,
-            degradation=self.sim.degradation,
-            mission=self.sim.mission_params,
             render_mode=self.render_mode,
             action_encoding=self.action_encoding,
         )
@@ -134,24 +129,16 @@ class UAVFleetParallelEnv(FleetAgents):
         self,
         n_uavs: int = 4,
         *,
-        max_cycles: int = 1000,
-        max_distance: float | None = None,
         observe_fleet: bool = False,
-        n_hover_motors: int = 4,
-        degradation: DegradationParams | dict | None = None,
-        mission: MissionParams | dict | None = None,
         render_mode: str | None = None,
         action_encoding: str = "weight",
+        **fleet: Any,
     ) -> None:
+        """``fleet``: the arguments of :func:`~uav_fleet_env.checks.build_simulator`
+        (``max_cycles``, ``max_distance``, ``n_hover_motors``, ``degradation``, ``mission``)."""
         self.action_encoding = check_action_encoding(action_encoding)
-        self.sim = build_simulator(
-            n_uavs,
-            max_distance=max_distance,
-            n_hover_motors=n_hover_motors,
-            degradation=degradation,
-            mission=mission,
-        )
-        self.max_cycles = check_max_cycles(max_cycles)
+        self.sim = build_simulator(n_uavs, **fleet)
+        self.max_cycles = self.sim.max_cycles
         self.observe_fleet = check_bool("observe_fleet", observe_fleet)
         self.render_mode = check_render_mode(render_mode)
         self.n_uavs = self.sim.n_uavs

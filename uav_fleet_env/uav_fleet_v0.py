@@ -117,7 +117,7 @@ seed continue deterministically.
 
 from pettingzoo.utils.conversions import parallel_to_aec
 
-from .checks import check_kwargs
+from .checks import build_simulator, check_kwargs
 from .uav_fleet import UAVFleetParallelEnv
 
 __all__ = ["UAVFleetParallelEnv", "env", "parallel_env", "raw_env"]
@@ -125,7 +125,7 @@ __all__ = ["UAVFleetParallelEnv", "env", "parallel_env", "raw_env"]
 
 def parallel_env(**kwargs) -> UAVFleetParallelEnv:
     """The native ParallelEnv (see the module docstring for every argument)."""
-    check_kwargs(UAVFleetParallelEnv.__init__, kwargs)
+    check_kwargs((UAVFleetParallelEnv.__init__, build_simulator), kwargs)
     return UAVFleetParallelEnv(**kwargs)
 
 

@@ -283,7 +283,7 @@ runs episode ``s`` of ``MaintainedFleets.reset([..., s, ...])``.
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from .checks import check_kwargs
-from .core.maintenance import FROM_SCENARIO
+from .core.maintenance import FROM_SCENARIO, build_maintained_fleets
 from .maintained_env import MaintainedFleetParallelEnv
 
 __all__ = ["FROM_SCENARIO", "MaintainedFleetParallelEnv", "env", "parallel_env", "raw_env"]
@@ -291,7 +291,7 @@ __all__ = ["FROM_SCENARIO", "MaintainedFleetParallelEnv", "env", "parallel_env",
 
 def parallel_env(**kwargs) -> MaintainedFleetParallelEnv:
     """The native ParallelEnv (see the module docstring for every argument)."""
-    check_kwargs(MaintainedFleetParallelEnv.__init__, kwargs)
+    check_kwargs((MaintainedFleetParallelEnv.__init__, build_maintained_fleets), kwargs)
     return MaintainedFleetParallelEnv(**kwargs)
 
 

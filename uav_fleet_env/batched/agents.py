@@ -116,11 +116,8 @@ from ..allocation import (
     share_bounds,
 )
 from ..checks import RENDER_MODES, check_bool, check_render_mode
-from ..core import DegradationParams, MaintainedFleets, MaintenanceOutcome, MissionParams
-from ..core.demand import DemandParams
+from ..core import MaintainedFleets, MaintenanceOutcome
 from ..core.maintenance import (
-    DEFAULT_SCENARIO,
-    FROM_SCENARIO,
     build_maintained_fleets,
 )
 from ..core.params import check_choice, shown
@@ -277,25 +274,14 @@ class UAVFleetAgentBatch(FleetAgentBatch):
         num_fleets: int = 1,
         n_uavs: int = 4,
         *,
-        max_cycles: int = 1000,
-        max_distance: float | None = None,
         observe_fleet: bool = False,
-        n_hover_motors: int = 4,
-        degradation: DegradationParams | dict | None = None,
-        mission: MissionParams | dict | None = None,
         render_mode: str | None = None,
         action_encoding: str = "weight",
+        **fleet: Any,
     ) -> None:
+        """``fleet``: the arguments of :func:`~uav_fleet_env.checks.build_simulator`."""
         self.action_encoding = check_action_encoding(action_encoding)
-        self._fleets = FleetBatch(
-            check_num_envs(num_fleets, "num_fleets"),
-            n_uavs,
-            max_cycles=max_cycles,
-            max_distance=max_distance,
-            n_hover_motors=n_hover_motors,
-            degradation=degradation,
-            mission=mission,
-        )
+        self._fleets = FleetBatch(check_num_envs(num_fleets, "num_fleets"), n_uavs, **fleet)
         self.render_mode = check_render_mode(render_mode)
         if not isinstance(observe_fleet, bool | np.bool_):  # bool("no") is True
             raise TypeError(f"observe_fleet must be a bool, got {observe_fleet!r}")
@@ -400,35 +386,19 @@ class MaintainedFleetAgentBatch(FleetAgentBatch):
         num_fleets: int = 1,
         n_uavs: int = 4,
         *,
-        scenario: str = DEFAULT_SCENARIO,
-        max_cycles: int = FROM_SCENARIO,
-        repair_time: int | None = FROM_SCENARIO,
-        repair_cost: float = FROM_SCENARIO,
-        maintenance_time: int | None = FROM_SCENARIO,
-        maintenance_cost: float = FROM_SCENARIO,
-        hangar_slots: int | None = FROM_SCENARIO,
-        uav_range: float = FROM_SCENARIO,
-        demand: DemandParams | dict | None = FROM_SCENARIO,
-        max_distance: float | None = None,
         observe_fleet: bool = False,
-        n_hover_motors: int = 4,
-        degradation: DegradationParams | dict | None = None,
-        mission: MissionParams | dict | None = None,
         agent_death: str = "mask",
         render_mode: str | None = None,
         action_encoding: str = "weight",
+        **fleet: Any,
     ) -> None:
+        """``fleet``: the arguments of
+        :func:`~uav_fleet_env.core.maintenance.build_maintained_fleets`."""
         b = check_num_envs(num_fleets, "num_fleets")
         # the ParallelEnv's checks, in its order
         self.action_encoding = check_action_encoding(action_encoding)
-        self.scenario = scenario
-        sim: MaintainedFleets = build_maintained_fleets(
-            n_uavs, scenario=scenario, max_cycles=max_cycles, repair_time=repair_time,
-            repair_cost=repair_cost, maintenance_time=maintenance_time,
-            maintenance_cost=maintenance_cost, hangar_slots=hangar_slots, uav_range=uav_range,
-            demand=demand, max_distance=max_distance, n_hover_motors=n_hover_motors,
-            degradation=degradation, mission=mission,
-        )  # fmt: skip
+        sim: MaintainedFleets = build_maintained_fleets(n_uavs, **fleet)
+        self.scenario = sim.scenario
         self.params = sim.params
         self.observe_fleet = check_bool("observe_fleet", observe_fleet)
         death = check_choice("agent_death", agent_death, ("remove", "mask"))

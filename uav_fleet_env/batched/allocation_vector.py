@@ -116,8 +116,8 @@ import numpy as np
 from gymnasium.vector.utils import batch_space
 
 from ..allocation import batch_to_allocation, check_action_encoding, real_weights, share_bounds
-from ..checks import check_kwargs
-from ..core import DegradationParams, MissionOutcome, MissionParams
+from ..checks import build_simulator, check_kwargs
+from ..core import MissionOutcome
 from ..observation import fleet_state, state_dim
 from ..render import ansi_table, rgb_array
 from .fleets import FleetBatch
@@ -143,25 +143,14 @@ class UAVFleetAllocationVectorEnv(FleetBatchVectorEnv):
         num_envs: int = 1,
         n_uavs: int = 4,
         *,
-        max_cycles: int = 1000,
-        max_distance: float | None = None,
-        n_hover_motors: int = 4,
-        degradation: DegradationParams | dict | None = None,
-        mission: MissionParams | dict | None = None,
         render_mode: str | None = None,
         autoreset_mode: str | Enum = AutoresetMode.NEXT_STEP,
         action_encoding: str = "weight",
+        **fleet: Any,
     ) -> None:
+        """``fleet``: the arguments of :func:`~uav_fleet_env.checks.build_simulator`."""
         self.action_encoding = check_action_encoding(action_encoding)
-        self._fleets = FleetBatch(
-            num_envs,
-            n_uavs,
-            max_cycles=max_cycles,
-            max_distance=max_distance,
-            n_hover_motors=n_hover_motors,
-            degradation=degradation,
-            mission=mission,
-        )
+        self._fleets = FleetBatch(num_envs, n_uavs, **fleet)
         self._init_modes(render_mode, autoreset_mode)
         self.sim = self._fleets.sim
         self.num_envs = self._fleets.num_envs
@@ -245,5 +234,7 @@ class UAVFleetAllocationVectorEnv(FleetBatchVectorEnv):
 
 def make_allocation_vec_env(num_envs: int = 1, **kwargs: Any) -> UAVFleetAllocationVectorEnv:
     """The ``vector_entry_point`` of ``uav_fleet/UAVFleetAllocation-v0`` (see the module doc)."""
-    check_kwargs(UAVFleetAllocationVectorEnv.__init__, {"num_envs": num_envs, **kwargs})
+    check_kwargs(
+        (UAVFleetAllocationVectorEnv.__init__, build_simulator), {"num_envs": num_envs, **kwargs}
+    )
     return UAVFleetAllocationVectorEnv(num_envs, **kwargs)

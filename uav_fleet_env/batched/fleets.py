@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from ..checks import build_simulator, check_max_cycles
-from ..core import DegradationParams, FleetSimulator, MissionOutcome, MissionParams
+from ..checks import build_simulator
+from ..core import FleetSimulator, MissionOutcome
 from ..core.params import check_int
 from ..core.simulator import check_batch_memory
 from ..observation import FleetObservation, fleet_observation
@@ -111,26 +111,11 @@ class SlotEpisodes:
 class FleetBatch(SlotEpisodes):
     """Seeding, stepping and truncation of ``num_envs`` fleets (see the module docstring)."""
 
-    def __init__(
-        self,
-        num_envs: int,
-        n_uavs: int,
-        *,
-        max_cycles: int,
-        max_distance: float | None,
-        n_hover_motors: int,
-        degradation: DegradationParams | dict | None,
-        mission: MissionParams | dict | None,
-    ) -> None:
+    def __init__(self, num_envs: int, n_uavs: int, **fleet: Any) -> None:
+        """``fleet``: the arguments of :func:`~uav_fleet_env.checks.build_simulator`."""
         b = check_num_envs(num_envs)
-        self.sim: FleetSimulator = build_simulator(
-            n_uavs,
-            max_distance=max_distance,
-            n_hover_motors=n_hover_motors,
-            degradation=degradation,
-            mission=mission,
-        )
-        self.max_cycles = check_max_cycles(max_cycles)
+        self.sim: FleetSimulator = build_simulator(n_uavs, **fleet)
+        self.max_cycles: int = self.sim.max_cycles
         self.n_uavs = self.sim.n_uavs
         check_batch_memory(b, self.n_uavs, self.sim.n_components)
         self.num_moves = np.zeros(b, dtype=np.int64)

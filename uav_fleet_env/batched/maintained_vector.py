@@ -104,11 +104,8 @@ from ..allocation import (
     share_bounds,
 )
 from ..checks import check_kwargs
-from ..core import DegradationParams, MaintainedFleets, MaintenanceOutcome, MissionParams
-from ..core.demand import DemandParams
+from ..core import MaintainedFleets, MaintenanceOutcome
 from ..core.maintenance import (
-    DEFAULT_SCENARIO,
-    FROM_SCENARIO,
     build_maintained_fleets,
 )
 from ..core.params import shown
@@ -213,42 +210,17 @@ class MaintainedFleetAllocationVectorEnv(FleetBatchVectorEnv):
         num_envs: int = 1,
         n_uavs: int = 4,
         *,
-        scenario: str = DEFAULT_SCENARIO,
-        max_cycles: int = FROM_SCENARIO,
-        repair_time: int | None = FROM_SCENARIO,
-        repair_cost: float = FROM_SCENARIO,
-        maintenance_time: int | None = FROM_SCENARIO,
-        maintenance_cost: float = FROM_SCENARIO,
-        hangar_slots: int | None = FROM_SCENARIO,
-        uav_range: float = FROM_SCENARIO,
-        demand: DemandParams | dict | None = FROM_SCENARIO,
-        max_distance: float | None = None,
-        n_hover_motors: int = 4,
-        degradation: DegradationParams | dict | None = None,
-        mission: MissionParams | dict | None = None,
         render_mode: str | None = None,
         autoreset_mode: str | Enum = AutoresetMode.NEXT_STEP,
         action_encoding: str = "weight",
+        **fleet: Any,
     ) -> None:
+        """``fleet``: the arguments of
+        :func:`~uav_fleet_env.core.maintenance.build_maintained_fleets`."""
         b = check_num_envs(num_envs)
         # The single env's checks of its arguments, in its order (uav_fleet_v1.parallel_env's).
         self.action_encoding = check_action_encoding(action_encoding)
-        self.sim: MaintainedFleets = build_maintained_fleets(
-            n_uavs,
-            scenario=scenario,
-            max_cycles=max_cycles,
-            repair_time=repair_time,
-            repair_cost=repair_cost,
-            maintenance_time=maintenance_time,
-            maintenance_cost=maintenance_cost,
-            hangar_slots=hangar_slots,
-            uav_range=uav_range,
-            demand=demand,
-            max_distance=max_distance,
-            n_hover_motors=n_hover_motors,
-            degradation=degradation,
-            mission=mission,
-        )
+        self.sim: MaintainedFleets = build_maintained_fleets(n_uavs, **fleet)
         self._init_modes(render_mode, autoreset_mode)
         self.n_uavs = n = self.sim.n_uavs
         per_fleet = batch_bytes_per_fleet(self.sim)
@@ -261,7 +233,7 @@ class MaintainedFleetAllocationVectorEnv(FleetBatchVectorEnv):
             )
         self._fleets = MaintainedFleetBatch(b, self.sim)
         self.num_envs = b
-        self.scenario, self.params = scenario, self.sim.params
+        self.scenario, self.params = self.sim.scenario, self.sim.params
         self.max_cycles = self.params.max_cycles
         # The single env's spaces: v1's state(), and [share actions, maintenance requests].
         dim = maintained_state_dim(n, self.sim.n_components, self.sim.forecast_length)
@@ -434,5 +406,8 @@ def make_maintained_allocation_vec_env(
 ) -> MaintainedFleetAllocationVectorEnv:
     """The ``vector_entry_point`` of ``uav_fleet/MaintainedFleetAllocation-v0`` (see the module
     docstring)."""
-    check_kwargs(MaintainedFleetAllocationVectorEnv.__init__, {"num_envs": num_envs, **kwargs})
+    check_kwargs(
+        (MaintainedFleetAllocationVectorEnv.__init__, build_maintained_fleets),
+        {"num_envs": num_envs, **kwargs},
+    )
     return MaintainedFleetAllocationVectorEnv(num_envs, **kwargs)

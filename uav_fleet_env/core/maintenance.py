@@ -290,7 +290,11 @@ def build_maintained_fleets(
     """The core a ``uav_fleet_v1`` env runs on (not reset), from the env's keyword arguments,
     validated in the order and with the errors of ``uav_fleet_v1.parallel_env``: the scenario
     and its fields (:func:`scenario_params`), ``mission`` and ``max_distance`` (which replaces
-    the mission's), ``degradation``, ``n_uavs`` and ``n_hover_motors``."""
+    the mission's), ``degradation``, ``n_uavs`` and ``n_hover_motors``.
+
+    Its signature is the one definition of the fleet's arguments: every ``uav_fleet_v1`` view
+    (the ParallelEnv, the Gymnasium view and vector env, the agent batch) takes its own
+    arguments and hands the rest (``**fleet``) here; :func:`fleet_arguments` gives them back."""
     given = {
         "max_cycles": max_cycles,
         "repair_time": repair_time,
@@ -306,13 +310,29 @@ def build_maintained_fleets(
     if max_distance is not None:
         fields_ = {**mission_p.__dict__, "max_distance": check_real("max_distance", max_distance)}
         mission_p = MissionParams(**fields_)
-    return MaintainedFleets(
+    fleets = MaintainedFleets(
         n_uavs,
         params,
         degradation=coerce(DegradationParams, degradation, "degradation"),
         mission=mission_p,
         layout=ComponentLayout(n_hover_motors),
     )
+    fleets.scenario = scenario
+    return fleets
+
+
+def fleet_arguments(fleets: MaintainedFleets) -> dict[str, Any]:
+    """The keyword arguments of :func:`build_maintained_fleets` that build ``fleets`` again
+    (validated values: the scenario's fields spelt out, ``max_distance`` inside ``mission``)."""
+    p = fleets.params
+    return {
+        "n_uavs": fleets.n_uavs,
+        "scenario": fleets.scenario,
+        **{f.name: getattr(p, f.name) for f in dataclasses.fields(p)},
+        "n_hover_motors": fleets.layout.n_hover_motors,
+        "degradation": fleets.degradation,
+        "mission": fleets.mission_params,
+    }
 
 
 def spawn_maintained_streams(
@@ -413,14 +433,18 @@ class MaintainedFleets:
         layout: ComponentLayout | dict | None = None,
     ) -> None:
         self.n_uavs = check_int("n_uavs", n_uavs)
-        if params is None or isinstance(params, str):
-            params = scenario_params(DEFAULT_SCENARIO if params is None else params)
+        name = DEFAULT_SCENARIO if params is None else params
+        if isinstance(name, str):
+            params = scenario_params(name)
         if not isinstance(params, MaintenanceParams):
             raise TypeError(
                 f"params must be a MaintenanceParams, a scenario name or None, got "
                 f"{type(params).__name__}"
             )
         self.params: MaintenanceParams = params
+        self.scenario: str | None = name if isinstance(name, str) else None
+        """The named scenario the fleets were built from (:func:`build_maintained_fleets`), or
+        None (built from a ``MaintenanceParams``)."""
         self.degradation: DegradationParams = coerce(DegradationParams, degradation, "degradation")
         self.mission_params: MissionParams = coerce(MissionParams, mission, "mission")
         self.layout: ComponentLayout = coerce(ComponentLayout, layout, "layout")

@@ -121,6 +121,10 @@ class FleetSimulator:
         self.degradation: DegradationParams = coerce(DegradationParams, degradation, "degradation")
         self.mission_params: MissionParams = coerce(MissionParams, mission, "mission")
         self.layout: ComponentLayout = coerce(ComponentLayout, layout, "layout")
+        self.max_cycles: int = 1000
+        """The horizon the views truncate episodes at (v0's default 1000;
+        ``uav_fleet_env.checks.build_simulator`` sets it); the simulator itself runs an episode
+        until its first failure."""
         check_fleet_memory(self.n_uavs, self.layout.n_components)
         d = self.degradation
         bearing = self.layout.is_bearing

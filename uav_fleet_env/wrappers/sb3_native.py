@@ -56,17 +56,22 @@ import numpy as np
 
 from ..batched import FleetAgentBatch, MaintainedFleetAgentBatch, UAVFleetAgentBatch
 from ..batched.fleets import check_num_envs
-from ..checks import check_kwargs
+from ..checks import build_simulator, check_kwargs
+from ..core.maintenance import build_maintained_fleets
 from ..maintained_env import MaintainedFleetParallelEnv
 from ..uav_fleet import UAVFleetParallelEnv
 
 __all__ = ["NATIVE_ENVS", "make_native_sb3_vec_env"]  # and NativeSB3VecEnv, built on first access
 
-NATIVE_ENVS: dict[str, tuple[Any, Any]] = {
-    "uav_fleet_v0": (UAVFleetAgentBatch, UAVFleetParallelEnv),
-    "uav_fleet_v1": (MaintainedFleetAgentBatch, MaintainedFleetParallelEnv),
+NATIVE_ENVS: dict[str, tuple[Any, tuple[Any, ...]]] = {
+    "uav_fleet_v0": (UAVFleetAgentBatch, (UAVFleetParallelEnv.__init__, build_simulator)),
+    "uav_fleet_v1": (
+        MaintainedFleetAgentBatch,
+        (MaintainedFleetParallelEnv.__init__, build_maintained_fleets),
+    ),
 }
-"""The envs of ``make_native_sb3_vec_env(env=...)``: (agent batch, ParallelEnv it batches)."""
+"""The envs of ``make_native_sb3_vec_env(env=...)``: (agent batch, what defines the arguments of
+the ParallelEnv it batches: its ``__init__`` and the builder of its ``**fleet``)."""
 
 
 def __getattr__(name: str):
@@ -199,8 +204,8 @@ def make_native_sb3_vec_env(
         fleets = check_num_envs(1 if num_envs is None else num_envs, "num_envs")
     name = None if env is None else _env_name(env)
     if par_env is None:
-        batch_cls, par_cls = NATIVE_ENVS[name or "uav_fleet_v0"]
-        check_kwargs(par_cls.__init__, env_kwargs)
+        batch_cls, arguments = NATIVE_ENVS[name or "uav_fleet_v0"]
+        check_kwargs(arguments, env_kwargs)
         batch: FleetAgentBatch = batch_cls(fleets, **env_kwargs)
     else:
         if isinstance(par_env, int | np.integer) and not isinstance(par_env, bool):

@@ -17,7 +17,7 @@ import torch
 
 from baselines.results_io import write_file
 
-TRAIN_FORMAT = "uav-fleet-rl/train-state/6"
+TRAIN_FORMAT = "uav-fleet-rl/train-state/7"
 POLICY_FORMAT = "uav-fleet-rl/policy/4"
 OLD_FORMATS = {
     "uav-fleet-rl/train-state/1": TRAIN_FORMAT,
@@ -25,6 +25,7 @@ OLD_FORMATS = {
     "uav-fleet-rl/train-state/3": TRAIN_FORMAT,
     "uav-fleet-rl/train-state/4": TRAIN_FORMAT,
     "uav-fleet-rl/train-state/5": TRAIN_FORMAT,
+    "uav-fleet-rl/train-state/6": TRAIN_FORMAT,  # v0 fleets on FleetSimulator's old state
     "uav-fleet-rl/policy/1": POLICY_FORMAT,
     "uav-fleet-rl/policy/2": POLICY_FORMAT,
     "uav-fleet-rl/policy/3": POLICY_FORMAT,

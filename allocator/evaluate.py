@@ -33,8 +33,8 @@ from baselines.evaluate import markdown_table
 from baselines.harness import DEFAULT_BATCH_SIZE, EvaluationResult, evaluate
 from baselines.registry import DEFAULT_POLICIES, POLICIES, make_policies
 from baselines.results_io import output_problem, write_file
+from uav_fleet_env.core.memory import MAX_BATCH_BYTES, MAX_FLEET_BYTES, fleet_bytes
 from uav_fleet_env.core.params import ComponentLayout
-from uav_fleet_env.core.simulator import MAX_BATCH_BYTES, MAX_FLEET_BYTES, fleet_bytes
 
 NON_PRIVILEGED = tuple(p for p in DEFAULT_POLICIES if p != "oracle")
 

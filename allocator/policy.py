@@ -264,7 +264,7 @@ class FleetController:
         if not isinstance(policy, AllocatorPolicy):
             policy = AllocatorPolicy.from_checkpoint(policy)
         sim = env.unwrapped.sim
-        self.v1 = isinstance(sim, MaintainedFleets)
+        self.v1 = isinstance(sim, MaintainedFleets) and not sim.params.failure_ends
         if self.v1 and not policy.any_size:
             raise ValueError(
                 "a uav_fleet_v1 env needs an arch 'set' allocator (UAVs go down and come back); "

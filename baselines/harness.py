@@ -174,8 +174,8 @@ def run_policy(
                 on_mission(sim, alloc)
             out, _, _ = fleets.step(alloc)
             distance += out.reward
-            failed_at[out.failed] = out.first_failure[out.failed]
-        failed = sim.done.copy()
+            failed_at[out.terminated] = out.first_failure[out.terminated]
+        failed = sim.terminated.copy()
         parts.append(
             EpisodeMetrics(
                 missions=sim.missions_flown - failed,

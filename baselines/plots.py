@@ -129,7 +129,7 @@ def crossing_titles(trace: HealthTrace) -> tuple[str, list[str]]:
     ends with the first mission in which any component crosses 0, so all of them crossed in that
     one). Which crossing came first, the failure that ended the episode, is the env's own
     attribution, ``trace.failed_uav`` / ``trace.failed_component``
-    (``MissionOutcome.first_failure``: crossings ordered on the mission's timeline,
+    (``MaintenanceOutcome.first_failure``: crossings ordered on the mission's timeline,
     ``MissionParams.segment_order``); it need not be the lowest health at the mission's end.
     ``trace.failed_uav < 0``: truncated, nothing crossed.
     """

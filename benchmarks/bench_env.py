@@ -3,7 +3,7 @@ side by side with the paper's public simulator; fleet-missions/s through the bat
 the routes they replace.
 
     python benchmarks/bench_env.py [--repeats 7] [--only core|batched] [--reference DIR]
-    python benchmarks/bench_env.py --against REV [--repeats 5]
+    python benchmarks/bench_env.py --against REV [--repeats 5] [--instructions]
 
 Medians over repeated runs (the machines are shared and noisy), single process, single thread,
 the repeats of the paths compared taken in turn so that load changes hit them all; every ratio
@@ -41,7 +41,11 @@ path (:data:`AGAINST_PATHS`: the v0 and v1 ParallelEnvs, the v0 and v1 ``gym.mak
 on this tree and on REV's (``git archive`` into a temporary directory), each measurement in a
 fresh process that imports the package of its tree, the two trees taken in turn for every repeat;
 the table gives both medians and this tree's time per mission over REV's (> 1: slower). What a
-refactor must show: no path slower than before.
+refactor must show: no path slower than before. With ``--instructions`` each path of
+:data:`INSTRUCTION_PATHS` is counted instead under ``valgrind --tool=callgrind`` (instructions
+per mission: the difference of two runs of different lengths, so imports and set-up cancel; with
+``PYTHONHASHSEED=0`` and one BLAS thread the count repeats to a fraction of a percent whatever
+else the machine runs, where wall-clock medians on a shared machine move by 10 %).
 """
 
 from __future__ import annotations
@@ -50,6 +54,7 @@ import argparse
 import importlib.util
 import math
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -360,6 +365,20 @@ AGAINST_PATHS: dict[str, str] = {
 an older tree too) giving its time per (fleet-)mission."""
 
 
+INSTRUCTION_PATHS: dict[str, tuple[str, int, int]] = {
+    "v0 ParallelEnv, 4 UAVs": ("parallel_env_rate(4, {m})", 10, 1010),
+    "v0 gym.make, 4 UAVs": ("single_gym_rate(4, {m})", 10, 1010),
+    "v1 ParallelEnv, maintenance, mask, 4 UAVs": (
+        "v1_parallel_env_rate(4, 'maintenance', 'mask', {m})",
+        10,
+        610,
+    ),
+    "v0 gym.make_vec, 256 x 4": ("vector_rate(256, 4, {m})", 10, 110),
+    "v1 gym.make_vec, 64 x 4": (f"vector_rate(64, 4, {{m}}, {V1_ALLOCATION_ID!r})", 10, 110),
+}
+"""Path name -> (expression of the missions or steps ``m``, the two lengths counted)."""
+
+
 def export_tree(rev: str, into: str) -> Path:
     """The files of ``rev`` of this repository under ``into`` (``git archive``); a revision git
     does not know is a ``SystemExit`` naming it."""
@@ -395,6 +414,45 @@ def time_in(tree: Path, expression: str) -> float:
     return float(done.stdout.strip().splitlines()[-1])
 
 
+def instructions_in(tree: Path, expression: str) -> int:
+    """Instructions ``valgrind --tool=callgrind`` counts for ``expression`` (as :func:`time_in`
+    runs it) in a fresh process whose ``uav_fleet_env`` is ``tree``'s."""
+    code = (
+        f"import sys; sys.path[:0] = [{str(tree)!r}, {str(Path(__file__).parent)!r}]; "
+        f"import bench_env; eval({expression!r}, vars(bench_env))"
+    )
+    env = {**os.environ, "PYTHONPATH": "", "PYTHONHASHSEED": "0", "OMP_NUM_THREADS": "1",
+           "OPENBLAS_NUM_THREADS": "1"}  # fmt: skip
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "callgrind.out"
+        done = subprocess.run(
+            ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}",
+             os.path.realpath(sys.executable), "-c", code],
+            capture_output=True, text=True, env=env, cwd=tree,
+        )  # fmt: skip
+    counted = [ln for ln in done.stderr.splitlines() if "Collected :" in ln]
+    if done.returncode != 0 or not counted:
+        raise SystemExit(f"callgrind failed on {expression!r} in {tree}: {done.stderr[-500:]}")
+    return int(counted[-1].split(":")[-1].replace(",", "").strip())
+
+
+def against_instructions(rev: str) -> None:
+    """``--against REV --instructions``: instructions per mission of each path, both trees."""
+    if shutil.which("valgrind") is None:
+        raise SystemExit("--instructions needs valgrind (Debian's package valgrind)")
+    with tempfile.TemporaryDirectory() as tmp:
+        base = export_tree(rev, tmp)
+        here = Path(__file__).resolve().parents[1]
+        print(f"| path | this tree, instructions per step | {rev} | this / {rev} |")
+        print("|---|---:|---:|---:|")
+        for name, (expr, short, long) in INSTRUCTION_PATHS.items():
+            per = []
+            for tree in (here, base):
+                counts = [instructions_in(tree, expr.format(m=m)) for m in (short, long)]
+                per.append((counts[1] - counts[0]) / (long - short))
+            print(f"| {name} | {per[0]:,.0f} | {per[1]:,.0f} | {per[0] / per[1]:.3f} |", flush=True)
+
+
 def against(rev: str, repeats: int) -> None:
     """The side-by-side table of ``--against`` (see the module docstring)."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -418,6 +476,11 @@ def main() -> None:
         "--against", metavar="REV", help="time every public path on this tree and on REV's"
     )
     parser.add_argument(
+        "--instructions",
+        action="store_true",
+        help="with --against: count instructions per mission under callgrind, not time",
+    )
+    parser.add_argument(
         "--only", choices=("all", "core", "batched"), default="all", help="which table(s) to run"
     )
     parser.add_argument(
@@ -425,8 +488,13 @@ def main() -> None:
     )
     args = parser.parse_args()
     if args.against:
-        against(args.against, args.repeats)
+        if args.instructions:
+            against_instructions(args.against)
+        else:
+            against(args.against, args.repeats)
         return
+    if args.instructions:
+        parser.error("--instructions counts a path on two trees: give --against REV")
     if args.only != "core":
         print(f"load average before the batched table: {load()}")
         batched = batched_rows(args.repeats)

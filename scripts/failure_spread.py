@@ -24,7 +24,7 @@ def failure_spread(runs: int, seed: int, max_distance: float = 200.0) -> tuple[n
     first = []
     while not sim.done.all():
         out = sim.step(np.ones((runs, 1)))
-        first.extend(out.first_failure[out.failed, 1])
+        first.extend(out.first_failure[out.terminated, 1])
     share = np.bincount(first, minlength=sim.n_components) / runs
     return share, float(sim.missions_completed.mean())
 

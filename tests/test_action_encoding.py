@@ -59,7 +59,7 @@ def test_default_v0_episode_is_the_core_driven_by_weights_to_allocation():
         out = sim.step(alloc[None])
         assert _shares(infos, env.possible_agents).tolist() == alloc.tolist()
         assert rewards["uav_0"] == float(out.reward[0])
-        assert terms["uav_0"] == bool(out.failed[0])
+        assert terms["uav_0"] == bool(out.terminated[0])
         np.testing.assert_array_equal(infos["uav_0"]["health"], sim.health[0][0])
         mine = agent_observations(sim.health, *sim.upcoming_legs(), 200.0, False)[0]
         np.testing.assert_array_equal(np.stack(list(obs.values())), mine)

@@ -49,3 +49,12 @@ def test_every_path_names_a_function_of_the_script():
     for name, expression in bench.AGAINST_PATHS.items():
         function = expression.split("/ ", 1)[1].split("(", 1)[0]
         assert callable(getattr(bench, function)), name
+
+
+def test_every_counted_path_names_a_function_of_the_script():
+    bench = _bench()
+    for name, (expression, short, long) in bench.INSTRUCTION_PATHS.items():
+        function = expression.split("(", 1)[0]
+        assert callable(getattr(bench, function)), name
+        assert 0 < short < long, name
+        assert "{m}" in expression, name

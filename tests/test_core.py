@@ -22,7 +22,8 @@ from uav_fleet_env.core import (
     integrate_mission,
     inverse_growth_integral,
     lognormal_wear,
-    simulator,
+    maintenance,
+    memory,
     streams,
 )
 from uav_fleet_env.core.dynamics import MIN_LOG_GROWTH
@@ -139,7 +140,7 @@ def test_physical_properties(n_uavs, seed, data):
         np.testing.assert_array_equal(sim.health[0, idle], before_h[0, idle])
         # The allocation conserves the mission distance.
         np.testing.assert_allclose((out.hover + out.cruise).sum(), distance, rtol=1e-12)
-        assert out.reward[0] == (0.0 if out.failed[0] else distance)
+        assert out.reward[0] == (0.0 if out.terminated[0] else distance)
         if sim.done[0]:
             break
 
@@ -159,7 +160,7 @@ def test_batched_core_equals_single_fleets(n_uavs):
         for b, s in enumerate(singles):
             o = s.step(a[b : b + 1])
             np.testing.assert_allclose(s.health[0], batch.health[b], rtol=1e-13, atol=1e-15)
-            assert o.reward[0] == out.reward[b] and o.failed[0] == out.failed[b]
+            assert o.reward[0] == out.reward[b] and o.terminated[0] == out.terminated[b]
             assert s.mission_distance[0] == batch.mission_distance[b]
 
 
@@ -396,7 +397,7 @@ def test_cap_is_never_reached_in_normal_missions(monkeypatch, n_uavs, max_distan
 
     new = run()
     assert calls["wear_regime"] > 0 and calls["regime"] == calls["wear_regime"]
-    monkeypatch.setattr(simulator, "integrate_mission", _integrate_mission_before_cap)
+    monkeypatch.setattr(maintenance, "integrate_mission", _integrate_mission_before_cap)
     old = run()
     assert len(new) == len(old) > 10
     for x, y in zip(new, old, strict=True):
@@ -438,8 +439,8 @@ def test_missions_up_to_the_distance_bound_fail_with_finite_state(severity, pre_
     np.testing.assert_allclose(at[2e4], at[MAX_DISTANCE], rtol=1e-6)
     out = sim.step(np.ones((200, 1)))
     assert np.isfinite(sim.health).all() and np.isfinite(sim.factor).all()
-    assert out.failed[out.distance > 5e3].all()
-    assert (out.first_failure[out.failed] >= 0).all()
+    assert out.terminated[out.distance > 5e3].all()
+    assert (out.first_failure[out.terminated] >= 0).all()
 
 
 def test_wear_cap_decides_the_outcome():
@@ -560,14 +561,14 @@ def test_memory_estimate_covers_a_measured_fleet():
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
-    assert peak <= simulator.fleet_bytes(n, sim.n_components)
+    assert peak <= memory.fleet_bytes(n, sim.n_components)
     with pytest.raises(ValueError, match="n_uavs"):
-        FleetSimulator(simulator.MAX_FLEET_BYTES // (10 * simulator.BYTES_PER_COMPONENT) + 1)
+        FleetSimulator(memory.MAX_FLEET_BYTES // (10 * memory.BYTES_PER_COMPONENT) + 1)
 
 
 def test_a_batch_too_large_for_memory_is_refused_before_drawing_it():
     sim = FleetSimulator(1000)
-    too_many = simulator.MAX_BATCH_BYTES // simulator.fleet_bytes(1000, sim.n_components) + 1
+    too_many = memory.MAX_BATCH_BYTES // memory.fleet_bytes(1000, sim.n_components) + 1
     with pytest.raises(ValueError, match=rf"batch of {too_many} fleets .* MAX_BATCH_BYTES"):
         sim.reset([None] * too_many)
     with pytest.raises(ValueError, match="MAX_BATCH_BYTES"):
@@ -744,20 +745,9 @@ def test_other_dtypes_and_shapes_take_the_general_path_unchanged():
 
 
 def _old_reset_fleets(sim, indices, seeds):
-    """FleetSimulator.reset_fleets before issue 14 (slot by slot), on a simulator."""
+    """Slot by slot, in the order given: one ``reset_fleets`` call per pair."""
     for i, seed in zip(indices, seeds, strict=True):
-        fleet_rng, mission_rng, noise_rng = streams.spawn_streams(seed)
-        fleet = streams.draw_fleet(fleet_rng, sim.n_uavs, sim.layout, sim.degradation)
-        for name in ("health", "factor", "threshold", "severity"):
-            getattr(sim, name)[i] = fleet[name]
-        sim._log_severity[i] = np.log(fleet["severity"])
-        sim.initial_health[i] = fleet["health"]
-        sim.done[i] = False
-        sim.missions_flown[i] = 0
-        sim.missions_completed[i] = 0
-        d, p, z = sim._streams.replace(i, mission_rng, noise_rng)
-        sim.mission_distance[i], sim.cruise_fraction[i], sim._noise[i] = d, p, z
-    sim._set_legs()
+        sim.reset_fleets([i], [seed])
 
 
 RESETS = [([1, 6, 3], [11, 12, 13]), ([0], ["seq"]), ([7, 7, -1, 2], [1, 2, 3, 4]), ([5], [None])]
@@ -767,7 +757,7 @@ RESETS = [([1, 6, 3], [11, 12, 13]), ([0], ["seq"]), ([7, 7, -1, 2], [1, 2, 3, 4
 @pytest.mark.parametrize("steps_before", [0, 5, 15, 16])
 def test_batched_reset_fleets_equals_slot_by_slot(scheme, steps_before):
     """All slots of an auto-reset in one call (each from its own generators, one indexed write
-    per array) == the slots one by one, whatever the position in the noise chunk; repeated
+    per array) == the slots one call each, whatever the position in the noise chunk; repeated
     and negative slots too."""
     deg = {"initial_health_scheme": scheme, "wear_scale": 1e-3}
     sims = [FleetSimulator(3, degradation=deg) for _ in range(2)]
@@ -798,7 +788,7 @@ def test_batched_reset_fleets_equals_slot_by_slot(scheme, steps_before):
             np.testing.assert_array_equal(x, y)
         for a_t in alloc[steps_before + 10 * k : steps_before + 10 * k + 10]:
             oa, ob = sims[0].step(a_t), sims[1].step(a_t)
-            for f in ("reward", "failed", "failed_component", "first_failure", "hover"):
+            for f in ("reward", "terminated", "failed_component", "first_failure", "hover"):
                 np.testing.assert_array_equal(getattr(oa, f), getattr(ob, f))
             np.testing.assert_array_equal(sims[0].health, sims[1].health)
 
@@ -893,14 +883,21 @@ def _attribute_failures_before_fast_path(sim, progress):
     density=st.sampled_from([0.0, 0.002, 0.05, 0.5]),
 )
 def test_failures_attributed_fleet_by_fleet_as_over_the_whole_batch(seed, order, density):
+    """The one core's first crossings (of each failed UAV, and of each fleet) are v0's whole-batch
+    argmins, ties included."""
+    from uav_fleet_env.core.maintenance import fleet_first_crossings
+
     rng = np.random.default_rng(seed)
     sim = FleetSimulator(3, mission={"segment_order": order})
     sim.reset(list(range(40)))
     progress = np.where(rng.random((40, 3, 10)) < density, rng.random((40, 3, 10)), np.inf)
     progress[rng.random((40, 3, 10)) < density / 4] = 0.5  # ties
-    _assert_same_bits(
-        sim._attribute_failures(progress), _attribute_failures_before_fast_path(sim, progress)
-    )
+    per_uav, fleet = _attribute_failures_before_fast_path(sim, progress)
+    fb, fi = np.nonzero(np.isfinite(progress).any(axis=2))
+    when = sim._timeline(progress[fb, fi], fb)
+    out = np.full((40, 2), -1, dtype=np.int64)
+    first, out = fleet_first_crossings(when, fb, fi, out)
+    _assert_same_bits([first, out], [per_uav[fb, fi], fleet])
 
 
 def test_upcoming_legs_are_the_properties_read_only():

@@ -96,7 +96,7 @@ def test_failure_spread_over_1000_runs():
     first = []
     while not sim.done.all():
         out = sim.step(np.ones((1000, 1)))
-        first.extend(out.first_failure[out.failed, 1])
+        first.extend(out.first_failure[out.terminated, 1])
     share = np.bincount(first, minlength=sim.n_components) / 1000
     assert len(first) == 1000
     names = sim.layout.names

@@ -666,7 +666,8 @@ def test_state_dict_round_trip_continues_identically():
     clone.load_state_dict(state)
     b = [clone.step(*x) for x in actions]
     for x, y in zip(a, b, strict=True):
-        _assert_same(x.__dict__, y.__dict__)
+        fields = [f.name for f in dataclasses.fields(x)]
+        _assert_same({k: getattr(x, k) for k in fields}, {k: getattr(y, k) for k in fields})
     np.testing.assert_array_equal(core.health, clone.health)
     np.testing.assert_array_equal(core.down_for(), clone.down_for())
 

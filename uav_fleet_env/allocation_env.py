@@ -67,7 +67,7 @@ class UAVFleetAllocationEnv(gymnasium.Env):
         check_kwargs((UAVFleetAllocationEnv.__init__, build_simulator), {"n_uavs": n_uavs, **fleet})
         self.action_encoding = check_action_encoding(action_encoding)
         self.sim = build_simulator(n_uavs, **fleet)
-        self.max_cycles = self.sim.max_cycles
+        self.max_cycles = self.sim.params.max_cycles
         self.render_mode = check_render_mode(render_mode)
         self.n_uavs = self.sim.n_uavs
         dim = state_dim(self.n_uavs, self.sim.n_components)
@@ -100,7 +100,7 @@ class UAVFleetAllocationEnv(gymnasium.Env):
             "allocation": np.asarray(share, dtype=float),
             "hover_distance": np.asarray(hover, dtype=float),
             "cruise_distance": np.asarray(cruise, dtype=float),
-            "failed_component": np.asarray(failed, dtype=np.int64),
+            "failed_component": np.array(failed, dtype=np.int64),
             "mission_distance": float(distance),
         }
 
@@ -114,8 +114,7 @@ class UAVFleetAllocationEnv(gymnasium.Env):
         )
         out = self.sim.step(alloc[None])
         self.num_moves += 1
-        terminated = bool(out.failed[0])
-        truncated = not terminated and self.num_moves >= self.max_cycles
+        terminated, truncated = bool(out.terminated[0]), bool(out.truncated[0])
         self._done = terminated or truncated
         info = self._info(
             alloc, out.hover[0], out.cruise[0], out.failed_component[0], out.distance[0]

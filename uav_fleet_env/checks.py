@@ -76,14 +76,15 @@ def build_simulator(
     if max_distance is not None:
         fields_ = {**mission_p.__dict__, "max_distance": check_real("max_distance", max_distance)}
         mission_p = MissionParams(**fields_)
-    sim = FleetSimulator(
+    degradation_p = coerce(DegradationParams, degradation, "degradation")
+    layout = ComponentLayout(n_hover_motors)
+    return FleetSimulator(
         n_uavs,
-        degradation=coerce(DegradationParams, degradation, "degradation"),
+        degradation=degradation_p,
         mission=mission_p,
-        layout=ComponentLayout(n_hover_motors),
+        layout=layout,
+        max_cycles=check_max_cycles(max_cycles),
     )
-    sim.max_cycles = check_max_cycles(max_cycles)
-    return sim
 
 
 def simulator_arguments(sim: FleetSimulator) -> dict[str, Any]:
@@ -91,7 +92,7 @@ def simulator_arguments(sim: FleetSimulator) -> dict[str, Any]:
     values, ``max_distance`` inside ``mission``)."""
     return {
         "n_uavs": sim.n_uavs,
-        "max_cycles": sim.max_cycles,
+        "max_cycles": sim.params.max_cycles,
         "n_hover_motors": sim.layout.n_hover_motors,
         "degradation": sim.degradation,
         "mission": sim.mission_params,

@@ -15,8 +15,8 @@ import numpy as np
 from .allocation import check_action_encoding, logits_to_weights, pair_error, share_bounds
 from .checks import RENDER_MODES, check_bool, check_render_mode
 from .core.maintenance import UP, MaintenanceOutcome, build_maintained_fleets, fleet_arguments
+from .core.memory import check_fleet_memory
 from .core.params import check_choice
-from .core.simulator import check_fleet_memory
 from .observation import (
     AvailabilityFeatures,
     availability_features,

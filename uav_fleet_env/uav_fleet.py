@@ -25,7 +25,7 @@ from .checks import (
     check_seed,
     simulator_arguments,
 )
-from .core.simulator import check_fleet_memory
+from .core.memory import check_fleet_memory
 from .observation import agent_obs_dim, agent_observations, fleet_state, state_dim
 from .render import ansi_table, rgb_array
 
@@ -138,7 +138,7 @@ class UAVFleetParallelEnv(FleetAgents):
         (``max_cycles``, ``max_distance``, ``n_hover_motors``, ``degradation``, ``mission``)."""
         self.action_encoding = check_action_encoding(action_encoding)
         self.sim = build_simulator(n_uavs, **fleet)
-        self.max_cycles = self.sim.max_cycles
+        self.max_cycles = self.sim.params.max_cycles
         self.observe_fleet = check_bool("observe_fleet", observe_fleet)
         self.render_mode = check_render_mode(render_mode)
         self.n_uavs = self.sim.n_uavs
@@ -255,8 +255,7 @@ class UAVFleetParallelEnv(FleetAgents):
             alloc = weights_to_allocation(w, names)
         out = self.sim.step(alloc[None, :])
         self.num_moves += 1
-        failed = bool(out.failed[0])
-        truncated = not failed and self.num_moves >= self.max_cycles
+        failed, truncated = bool(out.terminated[0]), bool(out.truncated[0])
         reward = float(out.reward[0])
         obs = self._observations()
         self._infos = self._make_infos(

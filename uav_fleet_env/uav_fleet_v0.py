@@ -70,7 +70,7 @@ component that crossed 0 first, or -1), ``mission_distance``.
 **Arguments.**
 
 - ``n_uavs`` (int, 4): fleet size, >= 1. A fleet whose estimated memory exceeds
-  ``MAX_FLEET_BYTES`` (2 GiB, :mod:`uav_fleet_env.core.simulator`) is refused: about 400 bytes
+  ``MAX_FLEET_BYTES`` (2 GiB, :mod:`uav_fleet_env.core.memory`) is refused: about 400 bytes
   per component, and per agent 4 KiB plus 20 bytes per observation entry (its spaces and
   dicts). With ``observe_fleet=True`` every observation holds all ``N C`` healths, so memory
   grows as ``N**2``: the limit is then about 3200 UAVs, else about 250 000.

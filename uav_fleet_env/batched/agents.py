@@ -120,8 +120,8 @@ from ..core import MaintainedFleets, MaintenanceOutcome
 from ..core.maintenance import (
     build_maintained_fleets,
 )
+from ..core.memory import MAX_BATCH_BYTES
 from ..core.params import check_choice, shown
-from ..core.simulator import MAX_BATCH_BYTES
 from ..observation import (
     AvailabilityFeatures,
     agent_obs_dim,

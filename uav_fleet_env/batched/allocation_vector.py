@@ -117,7 +117,7 @@ from gymnasium.vector.utils import batch_space
 
 from ..allocation import batch_to_allocation, check_action_encoding, real_weights, share_bounds
 from ..checks import build_simulator, check_kwargs
-from ..core import MissionOutcome
+from ..core import MaintenanceOutcome
 from ..observation import fleet_state, state_dim
 from ..render import ansi_table, rgb_array
 from .fleets import FleetBatch
@@ -180,7 +180,7 @@ class UAVFleetAllocationVectorEnv(FleetBatchVectorEnv):
             return fleet_state(s.health, hover, cruise, s.mission_params.max_distance)
         return fleet_state(s.health[idx], hover[idx], cruise[idx], s.mission_params.max_distance)
 
-    def _step_info(self, alloc: np.ndarray, out: MissionOutcome) -> dict[str, Any]:
+    def _step_info(self, alloc: np.ndarray, out: MaintenanceOutcome) -> dict[str, Any]:
         # Copies: the infos are the caller's, and must not follow the simulator's buffers.
         return {
             "health": self.sim.health.copy(),

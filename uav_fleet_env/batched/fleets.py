@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 
 from ..checks import build_simulator
-from ..core import FleetSimulator, MissionOutcome
+from ..core import FleetSimulator, MaintenanceOutcome
+from ..core.memory import check_batch_memory
 from ..core.params import check_int
-from ..core.simulator import check_batch_memory
 from ..observation import FleetObservation, fleet_observation
 
 SlotSeeds = int | Sequence[int | np.random.SeedSequence | None] | None
@@ -115,7 +115,7 @@ class FleetBatch(SlotEpisodes):
         """``fleet``: the arguments of :func:`~uav_fleet_env.checks.build_simulator`."""
         b = check_num_envs(num_envs)
         self.sim: FleetSimulator = build_simulator(n_uavs, **fleet)
-        self.max_cycles: int = self.sim.max_cycles
+        self.max_cycles: int = self.sim.params.max_cycles
         self.n_uavs = self.sim.n_uavs
         check_batch_memory(b, self.n_uavs, self.sim.n_components)
         self.num_moves = np.zeros(b, dtype=np.int64)
@@ -142,10 +142,9 @@ class FleetBatch(SlotEpisodes):
         self.num_moves = np.array(state["num_moves"], dtype=np.int64)
         self.started = True
 
-    def step(self, allocation: np.ndarray) -> tuple[MissionOutcome, np.ndarray, np.ndarray]:
-        """Fly one mission in every slot: (outcome, terminated (B,), truncated (B,))."""
+    def step(self, allocation: np.ndarray) -> tuple[MaintenanceOutcome, np.ndarray, np.ndarray]:
+        """Fly one mission in every slot: (outcome, terminated (B,), truncated (B,)) of this
+        mission (a failure, or ``max_cycles`` missions)."""
         out = self.sim.step(allocation)
         self.num_moves += 1
-        terminated = np.array(out.failed, dtype=bool)
-        truncated = ~terminated & (self.num_moves >= self.max_cycles)
-        return out, terminated, truncated
+        return out, out.terminated.copy(), out.truncated.copy()

@@ -108,8 +108,8 @@ from ..core import MaintainedFleets, MaintenanceOutcome
 from ..core.maintenance import (
     build_maintained_fleets,
 )
+from ..core.memory import BYTES_PER_COMPONENT, MAX_BATCH_BYTES
 from ..core.params import shown
-from ..core.simulator import BYTES_PER_COMPONENT, MAX_BATCH_BYTES
 from ..observation import (
     AvailabilityFeatures,
     availability_features,

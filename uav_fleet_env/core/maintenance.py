@@ -1,23 +1,26 @@
-"""Fleets whose availability changes: failure, corrective repair, preventive maintenance.
+"""The one core: ``B`` fleets of ``N`` UAVs stepped in lockstep, one mission per call, under a rule
+set (:class:`MaintenanceParams`): every env, vector env, harness and trainer of the project runs
+on :class:`MaintainedFleets`; a single env is a batch of one. Arrays are ``(B, N, C)``.
 
-:class:`MaintainedFleets` steps ``B`` fleets of ``N`` UAVs in lockstep, one mission per call, with
-arrays shaped ``(B, N, C)`` like :class:`~uav_fleet_env.core.FleetSimulator`, whose model it reuses
-per component unchanged: the same wear integration (:func:`~.dynamics.integrate_mission`), the
-same :class:`~.params.DegradationParams`, :class:`~.params.MissionParams` and
-:class:`~.params.ComponentLayout`, the same missions and wear noise for a given episode seed. What
-it adds is a life for the fleet after a failure: UAVs are *up* or *down* (in repair, in
-maintenance, queued for the hangar, or lost for good), and the episode runs ``max_cycles`` missions.
-The environment ``uav_fleet_v1`` is a batch of one of it; its module docstring is the full
-specification of the rules (order of events in a step, costs, renewals, the hangar queue).
+**Rule sets.** ``uav_fleet_v0``, the paper's task, is :data:`V0_RULES` (:class:`FleetSimulator`):
+every UAV flies every mission and the first failure ends the episode. ``uav_fleet_v1``'s
+scenarios (:data:`SCENARIOS`) give the fleet a life after a failure: UAVs are *up* or *down* (in
+repair, in maintenance, queued for the hangar, or lost for good), and the episode runs
+``max_cycles`` missions. A step is the same mission function of arrays for every rule set (the
+shares, the range cap, :func:`~.dynamics.integrate_mission`) with the bookkeeping of each rule in
+one method of :meth:`MaintainedFleets.step` (requests, pay, clocks, failures, returns and the
+queue, the episode's end). The environment ``uav_fleet_v1``'s module docstring is the full
+specification of the scenarios (order of events in a step, costs, renewals, the hangar queue).
 
 **Status of a UAV** (:attr:`MaintainedFleets.status`, int8): ``UP`` (0) flies; ``REPAIR`` (1) and
 ``MAINTENANCE`` (2) hold a hangar slot, for ``clock`` more missions; ``QUEUED`` (3) failed and
 waits for a slot (FIFO); ``LOST`` (4) failed where failures are not repaired (``repair_time`` is
 None), never back.
 
-**Random streams.** An episode seed spawns four streams: the fleet, the missions and the noise (the
-very streams of ``FleetSimulator``: a v1 episode meets the fleet and the missions of the v0
-episode of the same seed) and the *renewal* stream, whose child ``i`` is UAV ``i``'s own: its
+**Random streams.** An episode seed spawns four streams: the fleet, the missions and the noise (a
+v1 episode meets the fleet and the missions of the v0 episode of the same seed) and the
+*renewal* stream (not under :data:`V0_RULES`, which renew nothing), whose child ``i`` is UAV
+``i``'s own: its
 ``k``-th renewal (of any kind) uses the ``k``-th draw of that stream, and every draw is a whole new
 UAV as :func:`~.streams.draw_fleets` draws one (initial healths, thresholds, severities, ``C``
 components), whatever part of it is used. None of the streams depends on the actions, so every
@@ -31,13 +34,14 @@ import difflib
 import heapq
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, cast
 
 import numpy as np
 
 from .demand import DemandParams, coerce_demand, draw_demand
 from .dynamics import integrate_mission
+from .memory import BYTES_PER_COMPONENT, MAX_BATCH_BYTES, MAX_FLEET_BYTES, check_fleet_memory
 from .params import (
     ComponentLayout,
     DegradationParams,
@@ -47,7 +51,6 @@ from .params import (
     coerce,
     shown,
 )
-from .simulator import BYTES_PER_COMPONENT, MAX_BATCH_BYTES, MAX_FLEET_BYTES, check_fleet_memory
 from .streams import MissionNoiseStreams, SeedLike, _legs, _readonly, draw_fleets
 
 UP, REPAIR, MAINTENANCE, QUEUED, LOST = 0, 1, 2, 3, 4
@@ -151,6 +154,9 @@ class MaintenanceParams:
     demand: DemandParams | None
     """The demand process (:mod:`~.demand`: lulls and surges, a forecast), or None: every
     mission's distance is the mission generator's, ``U(min_distance, max_distance)``."""
+    failure_ends: bool = False
+    """The first failure ends the episode (terminated): ``uav_fleet_v0``'s rule, the paper's
+    task (:data:`V0_RULES`); it needs ``repair_time=None``. No named scenario sets it."""
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__  # frozen: store the validated, normalised values
@@ -164,6 +170,13 @@ class MaintenanceParams:
         set_(self, "maintenance_cost", _check_cost("maintenance_cost", self.maintenance_cost))
         set_(self, "uav_range", _check_range(self.uav_range))
         set_(self, "demand", coerce_demand(self.demand))
+        if not isinstance(self.failure_ends, bool):
+            raise TypeError(f"failure_ends must be a bool, got {self.failure_ends!r}")
+        if self.failure_ends and self.repair_time is not None:
+            raise ValueError(
+                f"failure_ends=True with repair_time={self.repair_time}: an episode that ends at "
+                "the first failure repairs nothing (repair_time=None)"
+            )
         if self.demand is not None and self.demand.forecast > self.max_cycles:
             raise ValueError(
                 f"demand forecast={self.demand.forecast} missions is beyond the horizon "
@@ -224,6 +237,14 @@ hangar and repairs, visits at 100, demand in lulls and surges forecast 30 missio
 range of ``200 / n_uavs`` per UAV: a surge needs every UAV up)."""
 
 DEFAULT_SCENARIO = "maintenance"
+
+V0_RULES = MaintenanceParams(
+    max_cycles=MAX_MISSIONS, repair_time=None, repair_cost=0.0, maintenance_time=None,
+    maintenance_cost=0.0, hangar_slots=None, uav_range=math.inf, demand=None, failure_ends=True,
+)  # fmt: skip
+"""``uav_fleet_v0``'s rules (the paper's task) on this core: the first failure ends the
+episode, nothing is repaired, no maintenance, no range cap, no demand process and no horizon
+(the views set ``max_cycles``: :class:`FleetSimulator`)."""
 
 
 def scenario_params(name: str = DEFAULT_SCENARIO, **overrides: Any) -> MaintenanceParams:
@@ -328,7 +349,8 @@ def fleet_arguments(fleets: MaintainedFleets) -> dict[str, Any]:
     return {
         "n_uavs": fleets.n_uavs,
         "scenario": fleets.scenario,
-        **{f.name: getattr(p, f.name) for f in dataclasses.fields(p)},
+        # (failure_ends is v0's rule: no v1 scenario, and no v1 view's argument, sets it)
+        **{f.name: getattr(p, f.name) for f in dataclasses.fields(p) if f.name != "failure_ends"},
         "n_hover_motors": fleets.layout.n_hover_motors,
         "degradation": fleets.degradation,
         "mission": fleets.mission_params,
@@ -336,14 +358,18 @@ def fleet_arguments(fleets: MaintainedFleets) -> dict[str, Any]:
 
 
 def spawn_maintained_streams(
-    seed: SeedLike,
-) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator, np.random.SeedSequence]:
+    seed: SeedLike, renewals: bool = True
+) -> tuple[
+    np.random.Generator, np.random.Generator, np.random.Generator, np.random.SeedSequence | None
+]:
     """(fleet, mission, noise) generators of an episode, as :func:`~.streams.spawn_streams` makes
-    them, and the root of its renewal streams (child ``i``: UAV ``i``'s)."""
+    them, and the root of its renewal streams (child ``i``: UAV ``i``'s); without ``renewals``
+    (:data:`V0_RULES`: nothing is ever renewed) only the three, as v0 always spawned them, so
+    that a seed sequence used for several episodes spawns the same children as before."""
     ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
-    kids = ss.spawn(4)
+    kids = ss.spawn(4 if renewals else 3)
     fleet, mission, noise = (np.random.Generator(np.random.PCG64(s)) for s in kids[:3])
-    return fleet, mission, noise, kids[3]
+    return fleet, mission, noise, kids[3] if renewals else None
 
 
 def _uav_stream(root: np.random.SeedSequence, i: int) -> np.random.Generator:
@@ -354,7 +380,7 @@ def _uav_stream(root: np.random.SeedSequence, i: int) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(child))
 
 
-@dataclass
+@dataclass(slots=True)
 class MaintenanceOutcome:
     """What one mission did to each fleet of the batch (arrays ``(B,)`` or ``(B, N)``)."""
 
@@ -386,6 +412,9 @@ class MaintenanceOutcome:
     """(B, N) bool: the UAV failed in this mission."""
     failed_component: np.ndarray
     """(B, N) int: its component that crossed 0 first, or -1."""
+    first_failure: np.ndarray
+    """(B, 2) int: (uav, component) that crossed 0 first in the fleet this mission, on the
+    mission's timeline (``MissionParams.segment_order``), or (-1, -1)."""
     maintenance_started: np.ndarray
     """(B, N) bool: the UAV's preventive maintenance started (it did not fly)."""
     maintenance_refused: np.ndarray
@@ -486,6 +515,7 @@ class MaintainedFleets:
         self._demand: np.ndarray | None = None
         self._demand_noise: np.ndarray | None = None
         self._wear_full: tuple[np.ndarray, np.ndarray] = (self._wear_mean, self._wear_var)
+        self._every_uav = np.ones((0, 0), dtype=bool)  # the outcomes' constants: reset() makes them
         self._streams: MissionNoiseStreams | None = None
 
     @staticmethod
@@ -562,10 +592,16 @@ class MaintainedFleets:
             self._wear_full = mean, var
         self._status = np.zeros((b, n), dtype=np.int8)
         self._fill_due = True  # whether the queue must be looked at after the next mission
-        # Constant arrays of the outcomes, copied (a copy is quicker than np.full, np.ones).
-        self._no_component = _readonly(np.full((b, n), -1, dtype=np.int64))
-        self._every_uav = _readonly(np.ones((b, n), dtype=bool))
-        self._every_fleet = _readonly(np.ones(b, dtype=bool))
+        if self._every_uav.shape != (b, n):
+            # Constant arrays of the outcomes, read-only, so that outcomes may hold them and
+            # nobody can write into another's (kept over resets of the same batch shape).
+            self._no_component = _readonly(np.full((b, n), -1, dtype=np.int64))
+            self._no_pair = _readonly(np.full((b, 2), -1, dtype=np.int64))
+            self._no_uav = _readonly(np.zeros((b, n), dtype=bool))
+            self._no_fleet = _readonly(np.zeros(b, dtype=bool))
+            self._no_cost = _readonly(np.zeros(b))
+            self._every_uav = _readonly(np.ones((b, n), dtype=bool))
+            self._every_fleet = _readonly(np.ones(b, dtype=bool))
         self._clock = np.zeros((b, n), dtype=np.int64)
         self._ticket = np.full((b, n), -1, dtype=np.int64)
         self._renewals = np.zeros((b, n), dtype=np.int64)
@@ -578,7 +614,8 @@ class MaintainedFleets:
         """(B,) the episode reached ``max_cycles`` missions."""
         self.total_failures = np.zeros(b, dtype=np.int64)
         self.total_maintenance = np.zeros(b, dtype=np.int64)
-        self._renewal_roots: list[np.random.SeedSequence] = roots
+        self._calm = True  # every fleet running, every UAV up (_refresh_calm)
+        self._renewal_roots: list[np.random.SeedSequence | None] = roots
         self._renewal_gens: list[dict[int, np.random.Generator]] = [{} for _ in range(b)]
         self._streams = MissionNoiseStreams(gens, (n, c, 2), self.mission_params)
         self._demand = fleet.get("demand")
@@ -587,7 +624,7 @@ class MaintainedFleets:
 
     def _draw_episodes(
         self, seeds: Sequence[SeedLike]
-    ) -> tuple[dict[str, np.ndarray], list[_Generators], list[np.random.SeedSequence]]:
+    ) -> tuple[dict[str, np.ndarray], list[_Generators], list[np.random.SeedSequence | None]]:
         """The initial fleets (stacked), the (mission, noise) generators and the renewal roots
         of new episodes, one per seed, each drawn from its own streams in the order given."""
         fleet_rngs, gens, roots, demands = [], [], [], []
@@ -595,7 +632,9 @@ class MaintainedFleets:
         for seed in seeds:
             ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
             spawned = ss.n_children_spawned  # (a sequence used before spawns children after)
-            fleet_rng, mission_rng, noise_rng, renewal = spawn_maintained_streams(ss)
+            fleet_rng, mission_rng, noise_rng, renewal = spawn_maintained_streams(
+                ss, renewals=not self.params.failure_ends
+            )
             fleet_rngs.append(fleet_rng)
             gens.append((mission_rng, noise_rng))
             roots.append(renewal)
@@ -649,6 +688,12 @@ class MaintainedFleets:
     def _slot_indices(self, indices: Sequence[int] | np.ndarray) -> list[int]:
         """``indices`` as slot numbers in ``[0, B)`` (see :meth:`reset_fleets` for the errors)."""
         b = self.batch_size
+        if (
+            type(indices) is list
+            and all(type(i) is int for i in indices)
+            and (not indices or (-b <= min(indices) and max(indices) < b))
+        ):
+            return [i % b for i in indices]  # the vector envs' auto-resets: checked at once
         if isinstance(indices, np.ndarray):
             if indices.ndim != 1:
                 raise ValueError(
@@ -673,7 +718,7 @@ class MaintainedFleets:
         idx: np.ndarray,
         fleet: dict[str, np.ndarray],
         gens: list[_Generators],
-        roots: list[np.random.SeedSequence],
+        roots: list[np.random.SeedSequence | None],
     ) -> None:
         """New episodes in the distinct slots ``idx`` (drawn by :meth:`_draw_episodes`): what
         :meth:`reset` sets for a fleet, written with one indexed assignment per array."""
@@ -696,7 +741,7 @@ class MaintainedFleets:
             self._renewal_gens[i] = {}
         # (_fill_due stays: a new fleet has no queue, and the others' is as it was.)
         # The slots' upcoming missions come from their new streams, the rest of the buffered
-        # chunk too (MissionNoiseStreams.replace_many), as for v0's FleetSimulator.
+        # chunk too (MissionNoiseStreams.replace_many).
         d, p, z = self._streams.replace_many(idx, gens)
         self.mission_distance[idx], self.cruise_fraction[idx], self._noise[idx] = d, p, z
         if self._demand is not None:
@@ -706,6 +751,17 @@ class MaintainedFleets:
             self._apply_demand()
         self._hover, self._cruise = (
             _readonly(x) for x in _legs(self.mission_distance, self.cruise_fraction)
+        )
+        self._refresh_calm()
+
+    def _refresh_calm(self) -> None:
+        """Whether every fleet is running and every UAV is up: the usual mission's condition,
+        kept so that a step needs no look at the arrays to know it (set again wherever the
+        status or the episodes' flags change otherwise than by a usual mission)."""
+        self._calm = not (
+            np.count_nonzero(self._status)
+            or np.count_nonzero(self.terminated)
+            or np.count_nonzero(self.truncated)
         )
 
     @property
@@ -860,6 +916,7 @@ class MaintainedFleets:
         self._hover, self._cruise = (
             _readonly(x) for x in _legs(self.mission_distance, self.cruise_fraction)
         )
+        self._refresh_calm()
 
     def hidden_state(self) -> dict[str, np.ndarray]:
         """Privileged view (for an oracle and analysis only), each (B, N, C): the hidden
@@ -875,7 +932,11 @@ class MaintainedFleets:
 
     # -- one mission -------------------------------------------------------------------------
     def step(
-        self, allocation: np.ndarray, maintain: np.ndarray | None = None
+        self,
+        allocation: np.ndarray,
+        maintain: np.ndarray | None = None,
+        *,
+        on_simplex: bool = False,
     ) -> MaintenanceOutcome:
         """Fly the upcoming mission of every fleet.
 
@@ -886,6 +947,9 @@ class MaintainedFleets:
                 rest normalised; all zero among them is an equal split among them.
             maintain: (B, N) bool preventive maintenance requests (None: none); only up UAVs'
                 count.
+            on_simplex: ``allocation`` is on the simplex already (v0's views and harness
+                normalise it; with :data:`V0_RULES` every UAV of a running fleet flies): flown
+                as given, not normalised again, which would change its last bits.
 
         Order of events: (2) requests take the free hangar slots (lowest index first), (3) the
         mission is flown by the up UAVs, clocks of UAVs in the hangar advance, (4) failed UAVs
@@ -902,23 +966,39 @@ class MaintainedFleets:
         if self._streams is None:
             raise RuntimeError("step() called before reset()")
         b, n = self._status.shape
-        allocation = np.asarray(allocation, dtype=np.float64)
+        if type(allocation) is not np.ndarray or allocation.dtype != np.float64:
+            allocation = np.asarray(allocation, dtype=np.float64)
         if allocation.shape != (b, n):
             raise ValueError(f"allocation has shape {allocation.shape}; expected {(b, n)}")
-        live = ~(self.terminated | self.truncated)
-        all_live = np.count_nonzero(live) == b
-        started, refused, ignored = self._requests(maintain, live)
-        quiet = all_live and not np.count_nonzero(self._status)  # every UAV of every fleet flies
+        all_live = self._calm or not (
+            np.count_nonzero(self.terminated) or np.count_nonzero(self.truncated)
+        )
+        live = self._every_fleet if all_live else ~(self.terminated | self.truncated)
+        quiet = self._calm  # every UAV of every fleet flies, unless some start maintenance now
+        if maintain is None:
+            started = refused = ignored = self._no_uav
+        else:
+            started, refused, ignored = self._requests(maintain, live)
+            quiet = quiet and not np.count_nonzero(started)
         fly: np.ndarray | None = None
         if quiet:
-            share = self._shares(allocation)
+            share = allocation if on_simplex else self._shares(allocation)
         else:
             fly = self._status == UP
             if not all_live:
                 fly &= live[:, None]
-            # (with nobody to fly, _normalise's zeros)
-            share = _masked_shares(allocation, fly) if np.count_nonzero(fly) else np.zeros((b, n))
-        hover, cruise, per_uav, capped = self._flown(share)
+            if on_simplex:
+                share = allocation * fly
+            else:  # (with nobody to fly, _normalise's zeros)
+                share = (
+                    _masked_shares(allocation, fly) if np.count_nonzero(fly) else np.zeros((b, n))
+                )
+        if self.uav_range == math.inf:  # (no cap: the legs in line, the usual mission's)
+            d = self.mission_distance
+            hover, cruise = share * self._hover[:, None], share * self._cruise[:, None]
+            per_uav, capped = share * d[:, None], None
+        else:
+            hover, cruise, per_uav, capped = self._flown(share)
         if quiet:
             failures = self._fly_all(hover, cruise)
             if failures is None and capped is None:
@@ -935,9 +1015,10 @@ class MaintainedFleets:
                 failures = None
         pay = self._pay(flew, per_uav, capped, failures, started)
         in_hangar = None if quiet else self._advance_clocks(live, all_live)
-        failed_component = self._fail(failures)
+        failed_component, first_failure = self._fail(failures)
         returned = self._return_and_queue(in_hangar, failures)
         terminated, truncated = self._episode_ends(live, all_live, failures)
+        self._refresh_calm()
         outcome = MaintenanceOutcome(
             **pay,
             distance=self.mission_distance,
@@ -949,6 +1030,7 @@ class MaintainedFleets:
             flew=flew,
             failed=np.zeros((b, n), dtype=bool) if failures is None else failures[0],
             failed_component=failed_component,
+            first_failure=first_failure,
             maintenance_started=started,
             maintenance_refused=refused,
             maintenance_ignored=ignored,
@@ -968,7 +1050,7 @@ class MaintainedFleets:
         ``(started, refused, ignored)``, each (B, N); the started ones leave for the hangar."""
         status = self._status
         b, n = status.shape
-        started, refused, ignored = (np.zeros((b, n), dtype=bool) for _ in range(3))
+        started = refused = ignored = self._no_uav
         if maintain is None:
             return started, refused, ignored
         maintain = np.asarray(maintain, dtype=bool)
@@ -1035,7 +1117,7 @@ class MaintainedFleets:
             n_fail = np.zeros(b, dtype=np.int64)
             mission_reward = covered.copy()
         else:
-            n_fail = failures[0].sum(axis=1)
+            n_fail = np.bincount(failures[1], minlength=b)
             mission_reward = np.where(n_fail == 0, covered, 0.0)
             self.total_failures += n_fail
         if np.count_nonzero(started):
@@ -1065,21 +1147,25 @@ class MaintainedFleets:
         self._clock -= in_hangar
         return in_hangar
 
-    def _fail(self, failures: Failures | None) -> np.ndarray:
+    def _fail(self, failures: Failures | None) -> tuple[np.ndarray, np.ndarray]:
         """(4) Failed UAVs: their failed modules are marked for renewal, and they queue for the
-        hangar (or are lost); returns the outcome's ``failed_component``."""
+        hangar (or are lost); returns the outcome's ``failed_component`` and
+        ``first_failure``."""
         failed_component = self._no_component.copy()
+        first_failure = self._no_pair.copy()
         if failures is None:
-            return failed_component
+            return failed_component, first_failure
         _, fb, fi, neg, progress_failed = failures  # rows (k, C): fleet, then agent index
-        # every component of a module with a component below 0
-        self._pending[fb, fi] = neg @ self._same_module
+        if not self.params.failure_ends:  # (V0_RULES: the episode ends, nothing is renewed)
+            # every component of a module with a component below 0
+            self._pending[fb, fi] = neg @ self._same_module
         repairable = self.params.repairable
         self._status[fb, fi] = QUEUED if repairable else LOST
         if repairable:
             self._ticket[fb, fi] = self.missions_elapsed[fb] * self.n_uavs + fi
-        failed_component[fb, fi] = self._first_crossing(progress_failed, fb)
-        return failed_component
+        when = self._timeline(progress_failed, fb)
+        failed_component[fb, fi], first_failure = fleet_first_crossings(when, fb, fi, first_failure)
+        return failed_component, first_failure
 
     def _return_and_queue(
         self, in_hangar: np.ndarray | None, failures: Failures | None
@@ -1104,11 +1190,16 @@ class MaintainedFleets:
     def _episode_ends(
         self, live: np.ndarray, all_live: bool, failures: Failures | None
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The episode's clock advances; ``(terminated, truncated)`` of this mission: every UAV
-        lost, or the horizon reached."""
+        """The episode's clock advances; ``(terminated, truncated)`` of this mission: a failure
+        (:data:`V0_RULES`) or every UAV lost, or the horizon reached."""
         p = self.params
         self.missions_elapsed += live
-        if failures is not None and not p.repairable:
+        if failures is not None and p.failure_ends:
+            terminated = np.zeros(len(live), dtype=bool)
+            terminated[failures[1]] = True
+            terminated &= live
+            truncated = live & ~terminated & (self.missions_elapsed >= p.max_cycles)
+        elif failures is not None and not p.repairable:
             terminated = live & (self._status == LOST).all(axis=1)
             truncated = live & ~terminated & (self.missions_elapsed >= p.max_cycles)
         else:  # nobody lost in this mission: a fleet all lost before is done already
@@ -1184,35 +1275,24 @@ class MaintainedFleets:
         ignored: np.ndarray,
     ) -> MaintenanceOutcome:
         """The outcome (and the bookkeeping) of a mission every UAV of every fleet flew, none
-        failed and none was capped: the general path's numbers, without its work."""
-        b, n = share.shape
+        failed and none was capped: the general path's numbers, without its work (its
+        constant arrays are the batch's read-only ones)."""
         d = self.mission_distance
         self.missions_elapsed += 1
-        zeros = np.zeros(b)
-        outcome = MaintenanceOutcome(
-            reward=d.copy(),  # d - 0.0 - 0.0 (the general path's operations) is d, bit for bit
-            mission_reward=d.copy(),
-            repair_costs=zeros,
-            maintenance_costs=zeros.copy(),
-            distance=d,
-            cruise_fraction=self.cruise_fraction,
-            covered=d.copy(),
-            share=share,
-            hover=hover,
-            cruise=cruise,
-            flown=flown,
-            flew=self._every_uav.copy(),
-            failed=np.zeros((b, n), dtype=bool),
-            failed_component=self._no_component.copy(),
-            maintenance_started=started,
-            maintenance_refused=refused,
-            maintenance_ignored=ignored,
-            returned=np.zeros((b, n), dtype=bool),
-            terminated=np.zeros(b, dtype=bool),
-            truncated=self.missions_elapsed >= self.params.max_cycles,
-            active=self._every_fleet.copy(),
-        )
-        self.truncated = self.truncated | outcome.truncated
+        # d - 0.0 - 0.0 (the general path's operations) is d, bit for bit; one read-only copy
+        # for the three (the distances are the streams' buffer)
+        reward = d.copy()
+        reward.flags.writeable = False
+        no_uav, no_cost = self._no_uav, self._no_cost
+        outcome = MaintenanceOutcome(  # (positional, in the fields' order: the usual mission)
+            reward, reward, no_cost, no_cost, d, self.cruise_fraction, reward,
+            share, hover, cruise, flown, self._every_uav, no_uav, self._no_component,
+            self._no_pair, started, refused, ignored, no_uav, self._no_fleet,
+            self.missions_elapsed >= self.params.max_cycles, self._every_fleet,
+        )  # fmt: skip
+        if np.count_nonzero(outcome.truncated):
+            self.truncated = self.truncated | outcome.truncated
+            self._calm = False
         self._draw_mission()
         return outcome
 
@@ -1224,15 +1304,14 @@ class MaintainedFleets:
             return weights / total
         return _normalise(weights, np.ones(weights.shape, dtype=bool))
 
-    def _first_crossing(self, progress: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        """Index of the component crossing 0 first on the mission's timeline (``progress`` (k,
-        C) of failed UAVs in fleets ``rows``), as ``FleetSimulator`` reports it."""
+    def _timeline(self, progress: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """When on the mission's timeline each component of the failed UAVs crossed 0
+        (``progress`` (k, C) of failed UAVs in fleets ``rows``: the fraction of its own leg;
+        ``inf``: never): the order in which a mission's crossings happen."""
         if self.mission_params.segment_order == "hover_first":
             pf = self.cruise_fraction[rows][:, None]
-            when = np.where(self._is_hover, (1.0 - pf) * progress, (1.0 - pf) + pf * progress)
-        else:
-            when = progress
-        return when.argmin(axis=1)
+            return np.where(self._is_hover, (1.0 - pf) * progress, (1.0 - pf) + pf * progress)
+        return progress
 
     def _renew(self, back: np.ndarray) -> None:
         """UAVs ``back`` leave the hangar: their marked components are new (health 1, factor
@@ -1242,7 +1321,9 @@ class MaintainedFleets:
         for b, i in zip(fb.tolist(), fi.tolist(), strict=True):
             gen = self._renewal_gens[b].get(i)
             if gen is None:
-                gen = self._renewal_gens[b][i] = _uav_stream(self._renewal_roots[b], i)
+                root = self._renewal_roots[b]
+                assert root is not None, "a fleet under V0_RULES renews nothing"
+                gen = self._renewal_gens[b][i] = _uav_stream(root, i)
             gens.append(gen)
         threshold, severity = self._renewal_draws(gens)  # whole UAVs: streams aligned
         mask = self._pending[fb, fi]  # (k, C): their components to renew
@@ -1323,7 +1404,8 @@ class MaintainedFleets:
         state: dict = {k.lstrip("_"): np.array(getattr(self, k)) for k in self._STATE_ARRAYS}
         state["streams"] = self._streams.state_dict()
         state["renewal_roots"] = [
-            (r.entropy, tuple(r.spawn_key), r.pool_size) for r in self._renewal_roots
+            None if r is None else (r.entropy, tuple(r.spawn_key), r.pool_size)
+            for r in self._renewal_roots
         ]
         state["renewal_generators"] = [
             {i: g.bit_generator.state for i, g in gens.items()} for gens in self._renewal_gens
@@ -1373,20 +1455,88 @@ class MaintainedFleets:
         assert self._streams is not None
         self._streams.load_state_dict(state["streams"])
         self._renewal_roots = [
-            np.random.SeedSequence(e, spawn_key=k, pool_size=ps)
-            for e, k, ps in state["renewal_roots"]
+            None if r is None else np.random.SeedSequence(r[0], spawn_key=r[1], pool_size=r[2])
+            for r in state["renewal_roots"]
         ]
         self._renewal_gens = []
         for b, gens in enumerate(state["renewal_generators"]):
             restored = {}
+            root = self._renewal_roots[b]
             for i, s in gens.items():
-                g = _uav_stream(self._renewal_roots[b], int(i))
+                assert root is not None, "a fleet under V0_RULES renews nothing"
+                g = _uav_stream(root, int(i))
                 g.bit_generator.state = s
                 restored[int(i)] = g
             self._renewal_gens.append(restored)
         self._hover, self._cruise = (
             _readonly(x) for x in _legs(self.mission_distance, self.cruise_fraction)
         )
+        self._refresh_calm()
+
+
+class FleetSimulator(MaintainedFleets):
+    """``uav_fleet_v0``'s fleets, the paper's task: these fleets under :data:`V0_RULES`. Every
+    UAV flies every mission and the first failure ends the episode (``terminated``); the
+    allocation is on the simplex (the views and the harness normalise it) and flies as given.
+    ``max_cycles`` truncates episodes as the views do (None: no horizon)."""
+
+    def __init__(
+        self,
+        n_uavs: int,
+        degradation: DegradationParams | dict | None = None,
+        mission: MissionParams | dict | None = None,
+        layout: ComponentLayout | dict | None = None,
+        max_cycles: int | None = None,
+    ) -> None:
+        rules = V0_RULES if max_cycles is None else replace(V0_RULES, max_cycles=max_cycles)
+        super().__init__(n_uavs, rules, degradation, mission, layout)
+
+    def step(
+        self,
+        allocation: np.ndarray,
+        maintain: np.ndarray | None = None,
+        *,
+        on_simplex: bool = True,
+    ) -> MaintenanceOutcome:
+        return super().step(allocation, maintain, on_simplex=on_simplex)
+
+    @property
+    def mission_hover(self) -> np.ndarray:
+        """(B,) hover distance of the upcoming mission (a new array)."""
+        return _legs(self.mission_distance, self.cruise_fraction)[0]
+
+    @property
+    def mission_cruise(self) -> np.ndarray:
+        """(B,) cruise distance of the upcoming mission (a new array)."""
+        return _legs(self.mission_distance, self.cruise_fraction)[1]
+
+    @property
+    def missions_flown(self) -> np.ndarray:
+        """(B,) missions flown, the failing one included (the paper's count)."""
+        return self.missions_elapsed
+
+    @property
+    def missions_completed(self) -> np.ndarray:
+        """(B,) missions completed successfully."""
+        return self.missions_elapsed - self.terminated
+
+
+def fleet_first_crossings(
+    when: np.ndarray, fb: np.ndarray, fi: np.ndarray, out: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The first crossing of each failed UAV and of each fleet: ``when`` (k, C) the timeline
+    of the components of the failed UAVs ``(fb, fi)`` (row-major: fleet, then UAV), ``out``
+    (B, 2) the fleets' ``(uav, component)``, -1 where none failed (written in place). Returns
+    ``(component (k,), out)``: each UAV's earliest component, and each fleet's earliest crossing,
+    the lowest (UAV, component) on a tie (the order of v0's whole-fleet argmin)."""
+    first = when.argmin(axis=1)
+    earliest = when[np.arange(len(fb)), first]
+    order = np.lexsort((first, fi, earliest, fb))
+    keep = np.ones(len(order), dtype=bool)
+    keep[1:] = fb[order][1:] != fb[order][:-1]
+    rows = order[keep]
+    out[fb[rows], 0], out[fb[rows], 1] = fi[rows], first[rows]
+    return first, out
 
 
 def _failures(
@@ -1397,12 +1547,22 @@ def _failures(
     below = health < 0
     if not np.count_nonzero(below):
         return None
-    failed = cast(np.ndarray, below.any(axis=2))
+    # The UAVs with a component below 0, in row-major order, from the few components that are
+    # (a reduction over every component of the batch costs more where failures are rare).
+    b, n, c = below.shape
+    uav = np.flatnonzero(below) // c
+    first = np.empty(uav.size, dtype=bool)
+    first[0] = True
+    np.not_equal(uav[1:], uav[:-1], out=first[1:])
+    uav = uav[first]
+    fb, fi = uav // n, uav % n
     if fly is not None:
-        failed &= fly
-        if not np.count_nonzero(failed):
+        keep = fly[fb, fi]
+        if not np.count_nonzero(keep):
             return None
-    fb, fi = np.nonzero(failed)  # row-major: fleet, then agent index
+        fb, fi = fb[keep], fi[keep]
+    failed = np.zeros((b, n), dtype=bool)
+    failed[fb, fi] = True
     return failed, fb, fi, below[fb, fi], progress[fb, fi]
 
 

@@ -59,6 +59,8 @@ _HANGAR = frozenset((REPAIR, MAINTENANCE))
 _FAILED = np.array([False, True, False, True, True])
 """By status: the UAV failed and is not renewed yet (repair, queued, lost): healths below 0."""
 
+_F64 = np.dtype(np.float64)
+
 SMALL_BATCH = 4096
 """Components in a batch below which a call costs more than the arithmetic on its arrays."""
 
@@ -446,6 +448,10 @@ class MaintainedFleets:
     missions, wear noise and new parts never depend on the actions (see the module docstring).
     Fleets whose episode is over (``done``) stay frozen: further missions change nothing.
     """
+
+    ON_SIMPLEX = False
+    """What ``step(on_simplex=None)`` means: allocations are share weights, normalised over the
+    UAVs that fly."""
 
     _STATE_ARRAYS = (
         "health", "factor", "threshold", "severity", "_status", "_clock", "_ticket", "_renewals",
@@ -936,7 +942,7 @@ class MaintainedFleets:
         allocation: np.ndarray,
         maintain: np.ndarray | None = None,
         *,
-        on_simplex: bool = False,
+        on_simplex: bool | None = None,
     ) -> MaintenanceOutcome:
         """Fly the upcoming mission of every fleet.
 
@@ -949,7 +955,8 @@ class MaintainedFleets:
                 count.
             on_simplex: ``allocation`` is on the simplex already (v0's views and harness
                 normalise it; with :data:`V0_RULES` every UAV of a running fleet flies): flown
-                as given, not normalised again, which would change its last bits.
+                as given, not normalised again, which would change its last bits. None: the
+                class's :attr:`ON_SIMPLEX` (False; :class:`FleetSimulator`'s True).
 
         Order of events: (2) requests take the free hangar slots (lowest index first), (3) the
         mission is flown by the up UAVs, clocks of UAVs in the hangar advance, (4) failed UAVs
@@ -965,8 +972,10 @@ class MaintainedFleets:
         """
         if self._streams is None:
             raise RuntimeError("step() called before reset()")
+        if on_simplex is None:
+            on_simplex = self.ON_SIMPLEX
         b, n = self._status.shape
-        if type(allocation) is not np.ndarray or allocation.dtype != np.float64:
+        if type(allocation) is not np.ndarray or allocation.dtype is not _F64:
             allocation = np.asarray(allocation, dtype=np.float64)
         if allocation.shape != (b, n):
             raise ValueError(f"allocation has shape {allocation.shape}; expected {(b, n)}")
@@ -1491,14 +1500,8 @@ class FleetSimulator(MaintainedFleets):
         rules = V0_RULES if max_cycles is None else replace(V0_RULES, max_cycles=max_cycles)
         super().__init__(n_uavs, rules, degradation, mission, layout)
 
-    def step(
-        self,
-        allocation: np.ndarray,
-        maintain: np.ndarray | None = None,
-        *,
-        on_simplex: bool = True,
-    ) -> MaintenanceOutcome:
-        return super().step(allocation, maintain, on_simplex=on_simplex)
+    ON_SIMPLEX = True
+    """Allocations are on the simplex (the views and the harness normalise them)."""
 
     @property
     def mission_hover(self) -> np.ndarray:

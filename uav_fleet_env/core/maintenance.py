@@ -1002,12 +1002,10 @@ class MaintainedFleets:
                 share = (
                     _masked_shares(allocation, fly) if np.count_nonzero(fly) else np.zeros((b, n))
                 )
-        if self.uav_range == math.inf:  # (no cap: the legs in line, the usual mission's)
-            d = self.mission_distance
-            hover, cruise = share * self._hover[:, None], share * self._cruise[:, None]
-            per_uav, capped = share * d[:, None], None
-        else:
-            hover, cruise, per_uav, capped = self._flown(share)
+        hover, cruise = share * self._hover[:, None], share * self._cruise[:, None]
+        per_uav, capped = share * self.mission_distance[:, None], None
+        if self.uav_range != math.inf:
+            hover, cruise, per_uav, capped = self._cap(share, hover, cruise, per_uav)
         if quiet:
             failures = self._fly_all(hover, cruise)
             if failures is None and capped is None:
@@ -1053,15 +1051,13 @@ class MaintainedFleets:
 
     # The rules of a mission, in the order of events of step().
     def _requests(
-        self, maintain: np.ndarray | None, live: np.ndarray
+        self, maintain: np.ndarray, live: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(2) Maintenance requests of up UAVs take the free hangar slots, lowest index first:
         ``(started, refused, ignored)``, each (B, N); the started ones leave for the hangar."""
         status = self._status
         b, n = status.shape
         started = refused = ignored = self._no_uav
-        if maintain is None:
-            return started, refused, ignored
         maintain = np.asarray(maintain, dtype=bool)
         if maintain.shape != (b, n):
             raise ValueError(f"maintain has shape {maintain.shape}; expected {(b, n)}")
@@ -1082,28 +1078,19 @@ class MaintainedFleets:
             self._pending[started] = True  # the whole UAV is renewed
         return started, refused, ignored
 
-    def _flown(
-        self, share: np.ndarray
+    def _cap(
+        self, share: np.ndarray, hover: np.ndarray, cruise: np.ndarray, flown: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-        """(3) The legs each UAV flies under the range cap: ``(hover, cruise, flown, capped)``,
-        ``flown = min(share D, uav_range)`` and ``capped`` (B, N) where the cap bit (None:
-        nowhere)."""
-        d = self.mission_distance
-        hover = share * self._hover[:, None]
-        cruise = share * self._cruise[:, None]
-        capped = None
-        if self.uav_range != math.inf:
-            wanted = share * d[:, None]
-            over = wanted > self.uav_range
-            if np.count_nonzero(over):
-                capped = over
-                eff = np.where(over, self.uav_range / np.where(over, d[:, None], 1.0), share)
-                hover = eff * self._hover[:, None]
-                cruise = eff * self._cruise[:, None]
-        per_uav = share * d[:, None]
-        if capped is not None:
-            per_uav = np.minimum(per_uav, self.uav_range)
-        return hover, cruise, per_uav, capped
+        """(3) The range cap on the legs each UAV flies (``flown = share D``): ``(hover, cruise,
+        flown, capped)``, ``flown = min(share D, uav_range)`` and ``capped`` (B, N) where the cap
+        bit (None: nowhere, and the legs as given)."""
+        over = flown > self.uav_range
+        if not np.count_nonzero(over):
+            return hover, cruise, flown, None
+        d = self.mission_distance[:, None]
+        eff = np.where(over, self.uav_range / np.where(over, d, 1.0), share)
+        capped = np.minimum(flown, self.uav_range)
+        return eff * self._hover[:, None], eff * self._cruise[:, None], capped, over
 
     def _pay(
         self,

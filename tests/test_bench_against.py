@@ -58,3 +58,11 @@ def test_every_counted_path_names_a_function_of_the_script():
         assert callable(getattr(bench, function)), name
         assert 0 < short < long, name
         assert "{m}" in expression, name
+
+
+def test_instructions_without_a_revision_is_refused(monkeypatch, capsys):
+    bench = _bench()
+    monkeypatch.setattr("sys.argv", ["bench_env.py", "--instructions"])
+    with pytest.raises(SystemExit):
+        bench.main()
+    assert "give --against REV" in capsys.readouterr().err

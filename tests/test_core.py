@@ -11,6 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from uav_fleet_env import uav_fleet_v0
 from uav_fleet_env.core import (
     ComponentLayout,
     DegradationParams,
@@ -919,3 +920,39 @@ def test_upcoming_legs_are_the_properties_read_only():
         with pytest.raises(ValueError, match="read-only"):
             hover[0] = 1.0
         assert sim.mission_hover.flags.writeable
+
+
+# -- the one core: v0's rule set ------------------------------------------------------------------
+def test_v0_rules_are_checked_by_name():
+    from uav_fleet_env.core.maintenance import V0_RULES, MaintenanceParams
+
+    fields = {f.name: getattr(V0_RULES, f.name) for f in V0_RULES.__dataclass_fields__.values()}
+    with pytest.raises(ValueError, match="failure_ends=True with repair_time=10"):
+        MaintenanceParams(**{**fields, "repair_time": 10})
+    with pytest.raises(TypeError, match="failure_ends must be a bool"):
+        MaintenanceParams(**{**fields, "failure_ends": 1})
+    with pytest.raises(ValueError, match="max_cycles"):
+        FleetSimulator(2, max_cycles=10**13)
+    with pytest.raises(ValueError, match="max_cycles"):
+        uav_fleet_v0.parallel_env(n_uavs=2, max_cycles=2**63)
+
+
+def test_v0_flies_its_allocation_as_given_and_the_first_failure_ends_the_episode():
+    from uav_fleet_env.core import MaintainedFleets
+    from uav_fleet_env.core.maintenance import V0_RULES
+
+    v0, weights = FleetSimulator(2), MaintainedFleets(2, V0_RULES)
+    for s in (v0, weights):
+        s.reset([3])
+    a = np.array([[2.0, 2.0]])  # not on the simplex: v0 trusts it, share weights are normalised
+    np.testing.assert_array_equal(v0.step(a).share, a)
+    np.testing.assert_array_equal(weights.step(a).share, [[0.5, 0.5]])
+    sim = FleetSimulator(3, mission={"max_distance": 4000.0}, max_cycles=50)
+    sim.reset([1])
+    while not sim.done[0]:
+        out = sim.step(np.full((1, 3), 1 / 3))
+    assert out.terminated[0] and not out.truncated[0] and out.failed[0].any()
+    assert (out.first_failure[0] >= 0).all() and sim.missions_completed[0] == sim.missions_flown[
+        0
+    ] - 1
+    assert sim.status[0][out.failed[0]].tolist() == [4] * int(out.failed[0].sum())  # LOST

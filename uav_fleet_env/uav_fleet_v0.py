@@ -74,7 +74,7 @@ component that crossed 0 first, or -1), ``mission_distance``.
   per component, and per agent 4 KiB plus 20 bytes per observation entry (its spaces and
   dicts). With ``observe_fleet=True`` every observation holds all ``N C`` healths, so memory
   grows as ``N**2``: the limit is then about 3200 UAVs, else about 250 000.
-- ``max_cycles`` (int, 1000): missions before truncation, >= 1.
+- ``max_cycles`` (int, 1000): missions before truncation, in ``[1, 10**12]``.
 - ``max_distance`` (float, 200): shortcut for ``mission={"max_distance": ...}``; in
   ``(0, 1e6]`` (``MAX_DISTANCE``: no single mission is longer than a million minutes).
 - ``observe_fleet`` (bool, False): append all UAVs' healths to each observation.

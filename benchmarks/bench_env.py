@@ -368,6 +368,7 @@ an older tree too) giving its time per (fleet-)mission."""
 INSTRUCTION_PATHS: dict[str, tuple[str, int, int]] = {
     "v0 ParallelEnv, 4 UAVs": ("parallel_env_rate(4, {m})", 10, 1010),
     "v0 gym.make, 4 UAVs": ("single_gym_rate(4, {m})", 10, 1010),
+    "v1 gym.make, 4 UAVs": (f"single_gym_rate(4, {{m}}, {V1_ALLOCATION_ID!r})", 10, 610),
     "v1 ParallelEnv, maintenance, mask, 4 UAVs": (
         "v1_parallel_env_rate(4, 'maintenance', 'mask', {m})",
         10,

@@ -23,6 +23,10 @@ floating dtype (float32 as in the action space, float64, int64, ...). The info h
 healths ``(N, C)`` (negative once failed), the allocation, the hover/cruise flown, the
 per-UAV failed component (or -1) and the mission distance, with the same keys at reset and step.
 
+It is a batch of one: the native vector env's single slot (``autoreset_mode="Disabled"``,
+:mod:`uav_fleet_env.batched.allocation_vector`), so the single env and the vector env are one
+code path, as ``uav_fleet/MaintainedFleetAllocation-v0``'s are.
+
 >>> import gymnasium as gym, uav_fleet_env
 >>> env = gym.make("uav_fleet/UAVFleetAllocation-v0", n_uavs=3)
 >>> obs, info = env.reset(seed=0)
@@ -35,17 +39,9 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium
-import numpy as np
 
-from .allocation import (
-    actions_to_weights,
-    check_action_encoding,
-    real_weights,
-    share_bounds,
-    weights_to_allocation,
-)
+from .batched.allocation_vector import INFO_KEYS, UAVFleetAllocationVectorEnv
 from .checks import RENDER_MODES, build_simulator, check_kwargs, check_render_mode, check_seed
-from .observation import fleet_state, state_dim
 from .render import ansi_table, rgb_array
 
 
@@ -54,75 +50,58 @@ class UAVFleetAllocationEnv(gymnasium.Env):
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 4}
 
-    def __init__(
-        self,
-        n_uavs: int = 4,
-        *,
-        render_mode: str | None = None,
-        action_encoding: str = "weight",
-        **fleet: Any,
-    ) -> None:
-        """``fleet``: the arguments of :func:`~uav_fleet_env.checks.build_simulator`."""
+    def __init__(self, n_uavs: int = 4, **kwargs: Any) -> None:
+        """``kwargs``: ``render_mode``, ``action_encoding`` and the arguments of
+        :func:`~uav_fleet_env.checks.build_simulator`."""
         # gym.make passes its kwargs straight to the class: a misspelt one gets a did-you-mean
-        check_kwargs((UAVFleetAllocationEnv.__init__, build_simulator), {"n_uavs": n_uavs, **fleet})
-        self.action_encoding = check_action_encoding(action_encoding)
-        self.sim = build_simulator(n_uavs, **fleet)
-        self.max_cycles = self.sim.params.max_cycles
+        check_kwargs(
+            (UAVFleetAllocationVectorEnv.__init__, build_simulator),
+            {"n_uavs": n_uavs, **kwargs},
+            without=("num_envs", "autoreset_mode"),
+        )
+        render_mode = kwargs.pop("render_mode", None)
+        self._batch = UAVFleetAllocationVectorEnv(1, n_uavs, autoreset_mode="Disabled", **kwargs)
         self.render_mode = check_render_mode(render_mode)
-        self.n_uavs = self.sim.n_uavs
-        dim = state_dim(self.n_uavs, self.sim.n_components)
-        self.observation_space = gymnasium.spaces.Box(0.0, 1.0, (dim,), np.float32)
-        low, high = share_bounds(self.action_encoding)
-        self.action_space = gymnasium.spaces.Box(low, high, (self.n_uavs,), np.float32)
-        self._seed_seq: np.random.SeedSequence | None = None
-        self._started = False
-        self._done = False
+        batch = self._batch
+        self.sim, self.max_cycles, self.n_uavs = batch.sim, batch.max_cycles, batch.n_uavs
+        self.action_encoding = batch.action_encoding
+        self.observation_space = batch.single_observation_space
+        self.action_space = batch.single_action_space
+        self._started = self._done = False
+
+    @property
+    def num_moves(self) -> int:
+        return int(self._batch.num_moves[0])
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         seed = check_seed(seed)
         super().reset(seed=seed)
-        if seed is not None or self._seed_seq is None:
-            self._seed_seq = np.random.SeedSequence(seed)
-        ss = self._seed_seq
-        episode = ss if ss.n_children_spawned == 0 else ss.spawn(1)[0]
-        self.sim.reset([episode])
-        self._started, self._done, self.num_moves = True, False, 0
-        zeros = np.zeros(self.n_uavs)
-        return self._obs(), self._info(zeros, zeros, zeros, np.full(self.n_uavs, -1), 0.0)
+        obs, infos = self._batch.reset(seed=seed)
+        self._started, self._done = True, False
+        return obs[0], self._one(infos)
 
-    def _obs(self) -> np.ndarray:
-        s = self.sim
-        return fleet_state(s.health, *s.upcoming_legs(), s.mission_params.max_distance)[0]
-
-    def _info(self, share, hover, cruise, failed, distance) -> dict[str, Any]:
-        return {
-            "health": self.sim.health[0].copy(),
-            "allocation": np.asarray(share, dtype=float),
-            "hover_distance": np.asarray(hover, dtype=float),
-            "cruise_distance": np.asarray(cruise, dtype=float),
-            "failed_component": np.array(failed, dtype=np.int64),
-            "mission_distance": float(distance),
-        }
+    def check_action(self, action: Any) -> None:
+        """Raise the ``ValueError``/``TypeError`` that :meth:`step` would raise for ``action``,
+        without stepping (whatever the episode's state)."""
+        self._batch.check_action(action)
 
     def step(self, action):
         if not self._started:
             raise RuntimeError("step() called before reset()")
         if self._done:
             raise RuntimeError("step() called after the episode ended; call reset() first")
-        alloc = weights_to_allocation(
-            actions_to_weights(self._weights(action), self.action_encoding)
-        )
-        out = self.sim.step(alloc[None])
-        self.num_moves += 1
-        terminated, truncated = bool(out.terminated[0]), bool(out.truncated[0])
-        self._done = terminated or truncated
-        info = self._info(
-            alloc, out.hover[0], out.cruise[0], out.failed_component[0], out.distance[0]
-        )
-        return self._obs(), float(out.reward[0]), terminated, truncated, info
+        batch = self._batch
+        # checked once, with the single env's errors (no slot named)
+        obs, rewards, terms, truncs, info, _ = batch.advance(batch.slot_action(action))
+        self._done = bool(terms[0] or truncs[0])
+        return obs[0], float(rewards[0]), bool(terms[0]), bool(truncs[0]), self._one(info)
 
-    def _weights(self, action: Any) -> np.ndarray:
-        return real_weights(action, (self.n_uavs,), "share weights")
+    @staticmethod
+    def _one(infos: dict[str, Any]) -> dict[str, Any]:
+        """Slot 0's info, without the vector env's masks (the distance a Python float)."""
+        info = {k: infos[k][0] for k in INFO_KEYS}
+        info["mission_distance"] = info["mission_distance"].item()
+        return info
 
     def render(self):
         if self.render_mode is None:
@@ -136,3 +115,6 @@ class UAVFleetAllocationEnv(gymnasium.Env):
             print(text, end="")
             return None
         return text
+
+    def close(self) -> None:
+        self._batch.close()

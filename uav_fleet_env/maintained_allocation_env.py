@@ -62,7 +62,6 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium
-import numpy as np
 
 from .batched.maintained_vector import TEAM_INFO_KEYS, MaintainedFleetAllocationVectorEnv
 from .checks import RENDER_MODES, check_kwargs, check_render_mode, check_seed
@@ -120,10 +119,11 @@ class MaintainedFleetAllocationEnv(gymnasium.Env):
             raise RuntimeError("step() called before reset()")
         if self._done:
             raise RuntimeError("step() called after the episode ended; call reset() first")
-        self._batch.check_action(action)  # the single env's errors (no slot named)
-        obs, rewards, terms, truncs, infos = self._batch.step(np.asarray(action)[None])
+        batch = self._batch
+        # checked once, with the single env's errors (no slot named)
+        obs, rewards, terms, truncs, info, _ = batch.advance(batch.slot_action(action))
         self._done = bool(terms[0] or truncs[0])
-        return obs[0], float(rewards[0]), bool(terms[0]), bool(truncs[0]), self._one(infos)
+        return obs[0], float(rewards[0]), bool(terms[0]), bool(truncs[0]), self._one(info)
 
     def _one(self, infos: dict[str, Any]) -> dict[str, Any]:
         """Slot 0's info, without the vector env's masks: team entries as Python numbers, as the

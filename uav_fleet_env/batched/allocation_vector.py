@@ -115,7 +115,14 @@ import gymnasium
 import numpy as np
 from gymnasium.vector.utils import batch_space
 
-from ..allocation import batch_to_allocation, check_action_encoding, real_weights, share_bounds
+from ..allocation import (
+    actions_to_weights,
+    batch_to_allocation,
+    check_action_encoding,
+    real_weights,
+    share_bounds,
+    weights_to_allocation,
+)
 from ..checks import build_simulator, check_kwargs
 from ..core import MaintenanceOutcome
 from ..observation import fleet_state, state_dim
@@ -171,6 +178,10 @@ class UAVFleetAllocationVectorEnv(FleetBatchVectorEnv):
         b, n = self.num_envs, self.n_uavs
         w = real_weights(actions, (b, n), "one row of share weights per slot")
         return batch_to_allocation(w, self._names, lambda j, _: f"slot {j}", self.action_encoding)
+
+    def slot_action(self, action: Any) -> np.ndarray:
+        w = real_weights(action, (self.n_uavs,), "share weights")
+        return weights_to_allocation(actions_to_weights(w, self.action_encoding))[None]
 
     # -- observations and infos --------------------------------------------------------------
     def _obs(self, idx: np.ndarray | None = None) -> np.ndarray:

@@ -254,6 +254,18 @@ class MaintainedFleetAllocationVectorEnv(FleetBatchVectorEnv):
         each slot's (the first bad slot named); the core drops those of UAVs that do not fly."""
         b, n = self.num_envs, self.n_uavs
         rows = real_weights(actions, (b, 2 * n), f"one row of {2 * n} numbers per slot")
+        return self._pairs(rows, "slot {}: ")
+
+    def slot_action(self, action: Any) -> tuple[np.ndarray, np.ndarray]:
+        n = self.n_uavs
+        share = "logits" if self.action_encoding == "logit" else "weights"
+        what = f"{n} share {share} then {n} maintenance requests"
+        return self._pairs(real_weights(action, (2 * n,), what)[None], "")
+
+    def _pairs(self, rows: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray]:
+        """``(weights, requests)`` of (B, 2N) rows; the first bad row's single env message,
+        after ``where`` with its slot, where one is bad."""
+        n = self.n_uavs
         rows = rows.astype(float, copy=False)
         w, m = rows[:, :n], rows[:, n:]
         ok = np.isfinite(w)
@@ -264,20 +276,9 @@ class MaintainedFleetAllocationVectorEnv(FleetBatchVectorEnv):
             j = int(np.flatnonzero(~ok.all(axis=1))[0])
             error = self._row_error(rows[j])
             assert error is not None, rows[j]
-            raise ValueError(f"slot {j}: {error}")
+            raise ValueError(where.format(j) + error)
         weights = w if self.action_encoding == "weight" else logits_to_weights(w)
         return weights, m > 0.5
-
-    def check_action(self, action: Any) -> None:
-        """Raise the ``ValueError``/``TypeError`` the single env's ``step`` (and its
-        ``check_action``) raises for one slot's ``action``, without stepping."""
-        n = self.n_uavs
-        share = "logits" if self.action_encoding == "logit" else "weights"
-        what = f"{n} share {share} then {n} maintenance requests"
-        row = real_weights(action, (2 * n,), what).astype(float, copy=False)
-        error = self._row_error(row)
-        if error is not None:
-            raise ValueError(error)
 
     def _row_error(self, row: np.ndarray) -> str | None:
         """The single env's message for the first bad entry of one slot's float64 action (UAV

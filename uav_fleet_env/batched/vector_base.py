@@ -75,8 +75,8 @@ class FleetBatchVectorEnv(gymnasium.vector.VectorEnv):
     ``step(action) -> (outcome, terminated, truncated)``, ``started``, ``num_moves``) and
     ``num_envs``, calls :meth:`_init_modes` (where it checks those arguments) and
     :meth:`_init_bookkeeping` (last), and implements the hooks: ``_allocation`` (the batch
-    action, checked), ``_obs``, ``_step_info``, ``_reset_info``, ``_write_reset_rows``,
-    ``_shared_attrs`` and ``_frames``.
+    action, checked), ``slot_action`` (one slot's), ``_obs``, ``_step_info``, ``_reset_info``,
+    ``_write_reset_rows``, ``_shared_attrs`` and ``_frames``.
     """
 
     metadata = {"render_modes": list(VECTOR_RENDER_MODES), "render_fps": 4}
@@ -104,7 +104,18 @@ class FleetBatchVectorEnv(gymnasium.vector.VectorEnv):
 
     # -- hooks -------------------------------------------------------------------------------
     def _allocation(self, actions: Any) -> Any:
+        """The batch action, checked (the first bad slot named), as the core steps it."""
         raise NotImplementedError
+
+    def slot_action(self, action: Any) -> Any:
+        """One slot's action as the batch action of a batch of one, checked with the single
+        env's messages (no slot named)."""
+        raise NotImplementedError
+
+    def check_action(self, action: Any) -> None:
+        """Raise the ``ValueError``/``TypeError`` the single env's ``step`` (and its
+        ``check_action``) raises for one slot's ``action``, without stepping."""
+        self.slot_action(action)
 
     def _obs(self) -> np.ndarray:
         """(B, ...) the observation of every slot now."""
@@ -175,11 +186,23 @@ class FleetBatchVectorEnv(gymnasium.vector.VectorEnv):
         return mask
 
     def step(self, actions):
+        self._check_steppable()
+        obs, rewards, terminated, truncated, info, final = self.advance(self._allocation(actions))
+        return obs, rewards, terminated, truncated, {**self._masked(info), **final}
+
+    def _check_steppable(self) -> None:
         if self.closed:
             raise RuntimeError("step() called after close()")
         if not self._fleets.started:
             raise RuntimeError("step() called before reset()")
-        action = self._allocation(actions)
+
+    def advance(self, action: Any):
+        """One step with a batch action already checked (as :meth:`_allocation` or
+        :meth:`slot_action` gives it): ``(obs, rewards, terminated, truncated, info, final)``,
+        ``info`` without its masks, ``final`` SameStep's ``final_obs`` / ``final_info`` entries
+        (empty where no slot ended, and in the other modes). The single envs step through it:
+        their batch of one checks its action once, with their messages."""
+        self._check_steppable()
         mode = self.autoreset_mode
         if mode == AutoresetMode.DISABLED and self._ended.any():
             raise RuntimeError(
@@ -194,14 +217,14 @@ class FleetBatchVectorEnv(gymnasium.vector.VectorEnv):
         if self._same_step:
             if not ended.any():
                 self._info = info
-                return obs, rewards, terminated, truncated, self._masked(info)
+                return obs, rewards, terminated, truncated, info, {}
             idx = np.flatnonzero(ended)
             final = self._final(obs, info, idx)
             info = {k: v.copy() for k, v in info.items()}
             self._fleets.reset_slots(idx)
             self._write_reset_rows(obs, info, idx)
             self._info = info
-            return obs, rewards, terminated, truncated, {**self._masked(info), **final}
+            return obs, rewards, terminated, truncated, info, final
         if mode == AutoresetMode.NEXT_STEP and self._ended.any():
             # These slots were flown too (their old episode is over: the core keeps them
             # frozen, or nothing else sees them); the reset overwrites them with their next
@@ -214,7 +237,7 @@ class FleetBatchVectorEnv(gymnasium.vector.VectorEnv):
             ended[idx] = False
         self._ended = ended
         self._info = info
-        return obs, rewards, terminated, truncated, self._masked(info)
+        return obs, rewards, terminated, truncated, info, {}
 
     def _masked(self, info: dict[str, Any], mask: np.ndarray | None = None) -> dict[str, Any]:
         """``info`` with ``SyncVectorEnv``'s mask ``_key`` beside each key: True where ``mask``

@@ -17,8 +17,8 @@ import torch
 
 from baselines.results_io import write_file
 
-TRAIN_FORMAT = "uav-fleet-rl/train-state/7"
-POLICY_FORMAT = "uav-fleet-rl/policy/4"
+TRAIN_FORMAT = "uav-fleet-rl/train-state/8"
+POLICY_FORMAT = "uav-fleet-rl/policy/5"
 OLD_FORMATS = {
     "uav-fleet-rl/train-state/1": TRAIN_FORMAT,
     "uav-fleet-rl/train-state/2": TRAIN_FORMAT,
@@ -26,9 +26,11 @@ OLD_FORMATS = {
     "uav-fleet-rl/train-state/4": TRAIN_FORMAT,
     "uav-fleet-rl/train-state/5": TRAIN_FORMAT,
     "uav-fleet-rl/train-state/6": TRAIN_FORMAT,  # v0 fleets on FleetSimulator's old state
+    "uav-fleet-rl/train-state/7": TRAIN_FORMAT,  # features without v1_prior
     "uav-fleet-rl/policy/1": POLICY_FORMAT,
     "uav-fleet-rl/policy/2": POLICY_FORMAT,
     "uav-fleet-rl/policy/3": POLICY_FORMAT,
+    "uav-fleet-rl/policy/4": POLICY_FORMAT,  # features without v1_prior
 }
 """Formats of earlier versions (their configs lack settings of this one, e.g. arch): refused by
 name."""

@@ -52,6 +52,7 @@ from uav_fleet_env.observation import FleetObservation, state_dim
 FEATURE_KINDS = ("state", "wear_rate", "prognostic")
 ACTION_KINDS = ("direct", "residual")
 PRIORS = WEAR_AWARE_KNOBS
+V1_PRIORS = ("rule", "planner")
 """Residual priors: baseline name -> (lookahead weight, sharpness) of its allocation."""
 
 LOG_SCALE = 2.0
@@ -85,6 +86,11 @@ class FeatureConfig:
     prior: str = "wear_aware_tuned"
     """The baseline residual actions correct: wear_aware_tuned (the best non-privileged one) or
     wear_aware (allocator.features.PRIORS); unused with direct actions."""
+    v1_prior: str = "rule"
+    """What residual actions on uav_fleet_v1 correct: 'rule', the scenario's best tuned rule
+    (allocator.maintained.reference_policy), or 'planner', its non-privileged forecast planner
+    (allocator.maintained.PLANNERS: prescriptive's lookahead+margin2); unused on uav_fleet_v0
+    and with direct actions."""
 
     @property
     def size(self) -> int:
@@ -115,6 +121,8 @@ class FeatureConfig:
             )
         if self.prior not in PRIORS:
             raise ValueError(f"prior {self.prior!r} is not one of {tuple(PRIORS)}")
+        if self.v1_prior not in V1_PRIORS:
+            raise ValueError(f"v1_prior {self.v1_prior!r} is not one of {V1_PRIORS}")
         if self.n_uavs is not None and (isinstance(self.n_uavs, bool) or self.n_uavs < 1):
             raise ValueError(f"n_uavs must be an integer >= 1, got {self.n_uavs!r}")
         if not (self.memory > 0 and self.prior_distance > 0):

@@ -67,22 +67,35 @@ learned residual shares made 8 to 13 failures per episode where the rule makes n
 development runs 500 updates after the critic burn-in; docs/set_allocator.md)."""
 
 
+PLANNERS = {"prescriptive": "lookahead+margin2"}
+"""Per scenario, the non-privileged planner (``results/baselines-prescriptive.json``): the witness
+of its headroom, and what residual actions with ``features.v1_prior`` 'planner' correct."""
+
+
 def reference_policy(scenario: str) -> str:
     """The baseline a learner on ``scenario`` is paired against."""
     return REFERENCE_POLICIES.get(scenario, REFERENCE_POLICY)
 
 
 def residual_prior(features: FeatureConfig, scenario: str | None) -> str | None:
-    """The rule a v1 head's residual actions correct (its scenario's :func:`reference_policy`),
-    None for direct actions; a ``ValueError`` where residual actions have no known scenario."""
+    """The policy a v1 head's residual actions correct (``features.v1_prior``: its scenario's
+    :func:`reference_policy`, or its planner of :data:`PLANNERS`), None for direct actions; a
+    ``ValueError`` where residual actions have no known scenario, or it has no planner."""
     if features.action != "residual":
         return None
     if scenario is None:
         raise ValueError(
-            "residual actions on uav_fleet_v1 correct their scenario's tuned rule: the "
+            "residual actions on uav_fleet_v1 correct their scenario's tuned rule or planner: the "
             "scenario they were trained on is not known"
         )
-    return reference_policy(scenario)
+    if features.v1_prior == "rule":
+        return reference_policy(scenario)
+    if scenario not in PLANNERS:
+        raise ValueError(
+            f"features.v1_prior 'planner': scenario {scenario!r} has no planner (those with one: "
+            f"{', '.join(PLANNERS)})"
+        )
+    return PLANNERS[scenario]
 
 
 def accepted_requests(requests: np.ndarray, obs: AvailabilityObservation) -> np.ndarray:

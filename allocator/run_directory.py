@@ -25,7 +25,7 @@ import numpy as np
 import uav_fleet_env
 from baselines.results_io import write_file
 
-RUN_FORMAT = "uav-fleet-rl/run/5"
+RUN_FORMAT = "uav-fleet-rl/run/6"
 """``config.json``'s format: the resolved ``TrainConfig`` as a nested dict, every field."""
 
 

@@ -168,8 +168,9 @@ class TrainConfig:
     'random' (flat Dirichlet, the paper) or 'prognostic' (a Dirichlet with concentration
     warmup_concentration per UAV whose allocation is centred on the prognostic capacity shares
     with direct actions, on the prior with residual ones) or 'rule' (uav_fleet_v1: the
-    scenario's best tuned rule, allocator.maintained.reference_policy, its shares and requests:
-    demonstrations, which bc_updates clones)."""
+    scenario's best tuned rule, allocator.maintained.reference_policy, or with residual actions
+    the policy they correct, features.v1_prior: its shares and requests, demonstrations, which
+    bc_updates clones)."""
     warmup_concentration: float = 50.0
     """Concentration per UAV of the prognostic warm-up Dirichlet (higher: closer to the shares)."""
     bc_updates: int = 0
@@ -273,6 +274,13 @@ class TrainConfig:
             raise ValueError(
                 f"warmup_policy {self.warmup_policy!r} is not one of {WARMUP_POLICIES}"
             )
+        if self.features.v1_prior != FeatureConfig.v1_prior and (
+            self.env != "uav_fleet_v1" or self.features.action != "residual"
+        ):
+            raise ValueError(
+                f"features.v1_prior {self.features.v1_prior!r} is what residual actions on "
+                "uav_fleet_v1 correct: it needs --env uav_fleet_v1 and --features.action residual"
+            )
         if self.warmup_policy == "rule" and self.env != "uav_fleet_v1":
             raise ValueError("warmup_policy 'rule' flies a uav_fleet_v1 scenario's tuned rule")
         if self.warmup_policy == "prognostic" and self.features.kind != "prognostic":
@@ -325,9 +333,10 @@ class TrainConfig:
             if self.features.prior != FeatureConfig.prior:
                 raise ValueError(
                     "on uav_fleet_v1 residual actions correct the scenario's tuned rule "
-                    f"({reference_policy(self.scenario)}), not features.prior "
-                    f"{self.features.prior!r}: leave it at its default"
+                    f"({reference_policy(self.scenario)}) or its planner (features.v1_prior), "
+                    f"not features.prior {self.features.prior!r}: leave it at its default"
                 )
+            residual_prior(self.features, self.scenario)  # a planner the scenario has
         if self.max_distance != MissionParams().max_distance:
             raise ValueError(
                 f"env 'uav_fleet_v1' flies its scenario's missions (max_distance "
@@ -464,6 +473,12 @@ class Trainer:
         self.agent.scaling = Scaling(reward_scale=cfg.reward_scale)
         self.progress = Progress()
         self.ep_return = np.zeros(cfg.num_envs)
+        # warmup_policy 'rule': the policy that flies (what residual actions correct, if they do)
+        self._warmup_rule = (
+            residual_prior(cfg.feature_config(), cfg.scenario) or reference_policy(cfg.scenario)
+            if cfg.env == "uav_fleet_v1"
+            else None
+        )
         # the warm-up's run-to-failure slots, spread over the sizes (slot order is size order)
         failing = math.ceil(RULE_WARMUP_FAILURES * cfg.num_envs)
         self._run_to_failure = np.zeros(cfg.num_envs, bool)
@@ -557,7 +572,7 @@ class Trainer:
             if isinstance(envs, MaintainedSetAllocatorEnv):
                 # fleets with every UAV down decide nothing; their transitions span the wait
                 if warm and cfg.warmup_policy == "rule":  # the rule decides for every fleet
-                    action = envs.rule_actions(reference_policy(cfg.scenario), self._run_to_failure)
+                    action = envs.rule_actions(self._warmup_rule, self._run_to_failure)
                 else:
                     action = act_on_up(act, obs, 2 * cfg.n_uavs)
                 t = envs.step(action)

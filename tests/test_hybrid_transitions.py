@@ -252,6 +252,61 @@ def test_the_uniform_residual_action_flies_the_rule_and_its_request_is_in_the_ro
     assert asked == int(want.maintenance.sum())
 
 
+def test_residual_actions_on_the_planner_fly_the_planner_with_the_uniform_action():
+    from allocator.maintained import PLANNERS, residual_prior
+    from baselines.harness import run_fleet_policy
+    from baselines.registry import make_fleet_policy
+
+    features = FeatureConfig(action="residual", v1_prior="planner")
+    planner = residual_prior(features, "prescriptive")
+    assert planner == PLANNERS["prescriptive"] == "lookahead+margin2"
+    params = scenario_params("prescriptive", max_cycles=60)
+    env = MaintainedSetAllocatorEnv(features, (4,), 3, params, lambda n: list(range(n)), planner)
+    env.reset()
+    total = np.zeros(3)
+    for _ in range(60):
+        total += env.step(env.rule_actions(planner)).reward
+    want = run_fleet_policy(make_fleet_policy(planner), 4, params, np.arange(3))
+    np.testing.assert_allclose(total, want.ret, rtol=1e-6)
+    rule = run_fleet_policy(make_fleet_policy(RULE), 4, params, np.arange(3))
+    assert not np.allclose(want.ret, rule.ret)  # the planner is not the rule on these episodes
+
+
+def test_a_checkpoint_whose_features_lack_v1_prior_is_refused_by_name(tmp_path):
+    from allocator.checkpoint import load_policy
+    from allocator.pretrained import checkpoint
+
+    with checkpoint("uav_fleet_v1-prescriptive") as path:
+        state = torch.load(path, weights_only=True)
+    assert state["features"]["v1_prior"] == "rule"  # the shipped one corrects the rule
+    old = dict(state, format="uav-fleet-rl/policy/4")
+    for features in (old["features"], old["train_config"]["features"]):
+        del features["v1_prior"]
+    torch.save(old, tmp_path / "old.pt")
+    with pytest.raises(ValueError, match="'uav-fleet-rl/policy/4' checkpoint of an earlier"):
+        load_policy(tmp_path / "old.pt")
+
+
+def test_a_planner_prior_is_refused_where_there_is_none_or_nothing_reads_it():
+    from allocator.maintained import residual_prior
+    from allocator.train import TrainConfig
+
+    with pytest.raises(ValueError, match="v1_prior 'plan' is not one of"):
+        FeatureConfig(v1_prior="plan")
+    with pytest.raises(ValueError, match="scenario 'maintenance' has no planner"):
+        residual_prior(FeatureConfig(action="residual", v1_prior="planner"), "maintenance")
+    planner = FeatureConfig(v1_prior="planner")
+    with pytest.raises(ValueError, match="needs --env uav_fleet_v1 and --features.action residual"):
+        TrainConfig(features=planner).validate()  # v0 reads features.prior
+    direct = FeatureConfig(action="direct", v1_prior="planner")
+    with pytest.raises(ValueError, match="needs --env uav_fleet_v1 and --features.action residual"):
+        TrainConfig(env="uav_fleet_v1", scenario="prescriptive", arch="set", n_uavs_list=[4],
+                    features=direct).validate()  # fmt: skip
+    with pytest.raises(ValueError, match="scenario 'maintenance' has no planner"):
+        TrainConfig(env="uav_fleet_v1", scenario="maintenance", arch="set", n_uavs_list=[4],
+                    features=planner).validate()  # fmt: skip
+
+
 def test_residual_shares_fly_the_rules_weights_times_the_action_where_enabled(monkeypatch):
     import allocator.maintained as maintained_mod
     from allocator.maintained import MaintainedRows

@@ -296,10 +296,11 @@ def test_a_planner_prior_is_refused_where_there_is_none_or_nothing_reads_it():
     with pytest.raises(ValueError, match="scenario 'maintenance' has no planner"):
         residual_prior(FeatureConfig(action="residual", v1_prior="planner"), "maintenance")
     planner = FeatureConfig(v1_prior="planner")
-    with pytest.raises(ValueError, match="needs --env uav_fleet_v1 and --features.action residual"):
+    unread = "needs --env uav_fleet_v1 and --features.action residual"
+    with pytest.raises(ValueError, match=unread):
         TrainConfig(features=planner).validate()  # v0 reads features.prior
     direct = FeatureConfig(action="direct", v1_prior="planner")
-    with pytest.raises(ValueError, match="needs --env uav_fleet_v1 and --features.action residual"):
+    with pytest.raises(ValueError, match=unread):
         TrainConfig(env="uav_fleet_v1", scenario="prescriptive", arch="set", n_uavs_list=[4],
                     features=direct).validate()  # fmt: skip
     with pytest.raises(ValueError, match="scenario 'maintenance' has no planner"):

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from allocator.features import FeatureConfig, FleetFeatures, uav_features
-from uav_fleet_env.batched import FleetBatch
+from uav_fleet_env.batched import v0_fleets
+from uav_fleet_env.observation import FleetObservation, fleet_observation
 
 SeedSource = Callable[[int], list[np.random.SeedSequence]]
 """``next_seeds(n)``: seeds of the next ``n`` episodes to start."""
@@ -50,7 +51,7 @@ class AllocatorEnv:
         self, features: FeatureConfig, num_envs: int, max_cycles: int, next_seeds: SeedSource
     ) -> None:
         n_uavs, max_distance = features.fleet
-        self.fleets = FleetBatch(
+        self.fleets = v0_fleets(
             num_envs,
             n_uavs,
             max_cycles=max_cycles,
@@ -64,6 +65,9 @@ class AllocatorEnv:
         self._residual = features.action == "residual"
         self.final_prior: np.ndarray | None = None
 
+    def _observation(self) -> FleetObservation:
+        return fleet_observation(self.fleets.sim)
+
     @property
     def num_envs(self) -> int:
         return self.fleets.num_envs
@@ -71,12 +75,12 @@ class AllocatorEnv:
     def reset(self) -> np.ndarray:
         """Start an episode in every slot; return its (B, obs_dim) features."""
         self.fleets.reset(seed=self._next_seeds(self.num_envs))
-        self.features.reset(self.fleets.observation())
-        return self.features.observe(self.fleets.observation())
+        self.features.reset(self._observation())
+        return self.features.observe(self._observation())
 
     def observe(self) -> np.ndarray:
         """(B, obs_dim) features of the fleets as they are (a second call gives the same)."""
-        return self.features.observe(self.fleets.observation())
+        return self.features.observe(self._observation())
 
     def step(self, action: np.ndarray) -> AllocatorStep:
         fleets, sim = self.fleets, self.fleets.sim
@@ -84,7 +88,7 @@ class AllocatorEnv:
         hover, cruise = sim.mission_hover.copy(), sim.mission_cruise.copy()
         out, terminated, truncated = fleets.step(alloc)
         self.features.record(alloc, hover, cruise)
-        final_obs = self.features.observe(fleets.observation())
+        final_obs = self.features.observe(self._observation())
         # the residual prior on final_obs (a reset below replaces it): the set view reads it
         self.final_prior = self.features.prior_shares.copy() if self._residual else None
         ended = np.flatnonzero(terminated | truncated)
@@ -92,10 +96,10 @@ class AllocatorEnv:
         obs = final_obs
         if ended.size:
             fleets.reset_slots(ended, self._next_seeds(ended.size))
-            self.features.reset(fleets.observation(), ended)
+            self.features.reset(self._observation(), ended)
             # Features of every slot again (as a fresh observe would give): the memory of the
             # slots that go on has already folded this mission in, so theirs do not change.
-            obs = self.features.observe(fleets.observation())
+            obs = self.features.observe(self._observation())
         return AllocatorStep(obs, out.reward, terminated, truncated, final_obs, ended, missions)
 
     def state_dict(self) -> dict:

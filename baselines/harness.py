@@ -38,10 +38,10 @@ from typing import Any
 import numpy as np
 
 from uav_fleet_env.allocation import check_allocation
-from uav_fleet_env.batched import FleetBatch
+from uav_fleet_env.batched import FleetBatch, v0_fleets
 from uav_fleet_env.core import DegradationParams, FleetSimulator, MissionParams, episode_seeds
 from uav_fleet_env.core.maintenance import MaintainedFleets, MaintenanceParams
-from uav_fleet_env.observation import FleetObservation
+from uav_fleet_env.observation import FleetObservation, fleet_observation
 
 from .availability import AvailabilityObservation, FleetPolicy
 from .policy import Policy
@@ -136,8 +136,8 @@ def fleet_factory(
         degradation=degradation,
         mission=mission,
     )
-    FleetBatch(1, **kwargs)
-    return lambda k: FleetBatch(k, **kwargs)
+    v0_fleets(1, **kwargs)
+    return lambda k: v0_fleets(k, **kwargs)
 
 
 def run_policy(
@@ -169,7 +169,7 @@ def run_policy(
         for _ in range(fleets.max_cycles):
             if sim.done.all():
                 break
-            alloc = checked_act(policy, fleets.observation(policy.privileged), who)
+            alloc = checked_act(policy, fleet_observation(sim, policy.privileged), who)
             if on_mission is not None:
                 on_mission(sim, alloc)
             out, _, _ = fleets.step(alloc)

@@ -27,8 +27,7 @@ from allocator.sac import SACAgent
 from uav_fleet_env.batched import FleetBatch
 
 PARTS: tuple[tuple[str, Any, str], ...] = (
-    *(("env: fleets (step, auto-reset, observation)", FleetBatch, m)
-      for m in ("step", "reset_slots", "observation")),
+    *(("env: fleets (step, auto-reset)", FleetBatch, m) for m in ("step", "reset_slots")),
     *(("allocator features (wear filter, action mapping)", FleetFeatures, m)
       for m in ("observe", "record", "reset", "allocation")),
     ("act", SACAgent, "act"),

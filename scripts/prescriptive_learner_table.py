@@ -9,10 +9,13 @@ training seeds (issue 30; docs/set_allocator.md#prescriptive).
 Reads the paired evaluation ``allocator.evaluate`` writes (every learned policy and every
 baseline of the scenario on the same episodes). Per training seed and fleet size: its return,
 controllable cost, visits and failures, and its paired difference with the best tuned rule
-(:func:`allocator.maintained.reference_policy`) and with the non-privileged planner, with the
-95 % CI over the episodes; the share of the rule-to-planner gap it closes. Over the seeds: the
-mean difference with the rule with its 95 % t interval (the seeds are the replicates) and the
-mean share of the gap. Prints the markdown table; nothing is written.
+(:func:`allocator.maintained.reference_policy`) and with the non-privileged planner
+(:data:`allocator.maintained.PLANNERS`), each with the 95 % CI over the episodes; the share of
+the rule-to-planner gap it closes. Over the seeds: the mean differences with the rule and with
+the planner, each with its 95 % t interval (the seeds are the replicates), and the mean share
+of the gap. A learner whose residual actions correct the planner (``features.v1_prior``) closes
+the gap by its prior: its own gain is its difference with the planner. Prints the markdown
+table; nothing is written.
 """
 
 from __future__ import annotations
@@ -28,17 +31,14 @@ if __package__ in (None, ""):
 
 import numpy as np
 
-from allocator.maintained import reference_policy
+from allocator.maintained import PLANNERS, reference_policy
 from baselines.stats import mean_ci
-
-PLANNER = "lookahead+margin2"
-"""The non-privileged planner of ``prescriptive`` (docs/availability.md): the learner's witness."""
 
 
 def seed_rows(doc: dict[str, Any]) -> list[dict[str, Any]]:
     """One row per learned policy and fleet size (the policies not of the registry)."""
     scenario = doc["config"]["scenario"]
-    rule = reference_policy(scenario)
+    rule, planner = reference_policy(scenario), PLANNERS.get(scenario)
     learned = list(doc["config"].get("checkpoints", {}))
     if not learned:
         raise ValueError("not an allocator.evaluate document of uav_fleet_v1 checkpoints")
@@ -47,7 +47,7 @@ def seed_rows(doc: dict[str, Any]) -> list[dict[str, Any]]:
     rows = []
     for n in doc["config"]["n_uavs_list"]:
         for name in learned:
-            mine, base, plan = res[n, name], res[n, rule], res.get((n, PLANNER))
+            mine, base, plan = res[n, name], res[n, rule], res.get((n, planner))
             vs_rule = pair[n, name, rule]
             row = {
                 "n_uavs": n, "policy": name, "ret": mine["ret_mean"],
@@ -58,28 +58,33 @@ def seed_rows(doc: dict[str, Any]) -> list[dict[str, Any]]:
             }  # fmt: skip
             if plan is not None:
                 gap = plan["ret_mean"] - base["ret_mean"]
-                row["vs_planner"] = pair[n, name, PLANNER]["diff_mean"]
+                vs_plan = pair[n, name, planner]
+                row.update(vs_planner=vs_plan["diff_mean"], vs_planner_ci95=vs_plan["diff_ci95"])
                 row["gap_closed"] = vs_rule["diff_mean"] / gap if gap > 0 else None
             rows.append(row)
     return rows
 
 
+def _ci(mean: float, ci95: Any) -> str:
+    return f"{mean:+.0f} [{ci95[0]:+.0f}, {ci95[1]:+.0f}]"
+
+
 def table(doc: dict[str, Any]) -> str:
-    rule = reference_policy(doc["config"]["scenario"])
+    scenario = doc["config"]["scenario"]
+    rule, planner = reference_policy(scenario), PLANNERS.get(scenario, "planner")
     rows = seed_rows(doc)
     lines = [
         f"| fleet | policy | return | controllable cost | visits | failures | − {rule} "
-        f"[95 % CI] | − {PLANNER} | gap closed |",
+        f"[95 % CI] | − {planner} [95 % CI] | gap closed |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        lo, hi = r["vs_rule_ci95"]
         gap = r.get("gap_closed")
+        vs_plan = _ci(r["vs_planner"], r["vs_planner_ci95"]) if "vs_planner" in r else "n/a"
         lines.append(
             f"| {r['n_uavs']} | {r['policy']} | {r['ret']:.0f} | {r['controllable_cost']:.0f} "
             f"(rule {r['rule_controllable_cost']:.0f}) | {r['visits']:.1f} | "
-            f"{r['failures']:.2f} | {r['vs_rule']:+.0f} [{lo:+.0f}, {hi:+.0f}] | "
-            f"{r.get('vs_planner', float('nan')):+.0f} | "
+            f"{r['failures']:.2f} | {_ci(r['vs_rule'], r['vs_rule_ci95'])} | {vs_plan} | "
             f"{'n/a' if gap is None else f'{gap:.0%}'} |"
         )
     for n in doc["config"]["n_uavs_list"]:
@@ -87,11 +92,16 @@ def table(doc: dict[str, Any]) -> str:
         if len(mine) < 2:
             continue
         diff = mean_ci(np.array([r["vs_rule"] for r in mine]))
+        plans = [r["vs_planner"] for r in mine if "vs_planner" in r]
+        plan = "n/a"
+        if len(plans) == len(mine):
+            p = mean_ci(np.array(plans))
+            plan = f"**{_ci(p.mean, p.ci95)}** (t over seeds)"
         gaps = [r["gap_closed"] for r in mine if r.get("gap_closed") is not None]
         gap = f"{np.mean(gaps):.0%}" if gaps else "n/a"
         lines.append(
-            f"| {n} | **{len(mine)} seeds** | | | | | **{diff.mean:+.0f} "
-            f"[{diff.ci95[0]:+.0f}, {diff.ci95[1]:+.0f}]** (t over seeds) | | {gap} |"
+            f"| {n} | **{len(mine)} seeds** | | | | | **{_ci(diff.mean, diff.ci95)}** (t over "
+            f"seeds) | {plan} | {gap} |"
         )
     return "\n".join(lines)
 

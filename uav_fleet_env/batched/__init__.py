@@ -1,5 +1,5 @@
-"""Batched envs: many fleets stepped by one core call (:class:`~uav_fleet_env.core.FleetSimulator`
-or :class:`~uav_fleet_env.core.MaintainedFleets`).
+"""Batched envs: many fleets stepped by one core call (``core.MaintainedFleets``, v0's rule set or
+v1's), through one :class:`FleetBatch` (``fleets``: the slots' seeding, resets and step).
 
 - :class:`UAVFleetAllocationVectorEnv`: the centralized view as a Gymnasium ``VectorEnv``
   (``gym.make_vec("uav_fleet/UAVFleetAllocation-v0", num_envs=B)``).
@@ -11,15 +11,14 @@ or :class:`~uav_fleet_env.core.MaintainedFleets`).
   (``agent_death="mask"``; ``make_native_sb3_vec_env(env="uav_fleet_v1")``), both on
   :class:`FleetAgentBatch` (``agents``).
 - :class:`FleetBatchVectorEnv` (``vector_base``): the autoreset bookkeeping both vector envs share,
-  with ``AutoresetMode``; :class:`SlotEpisodes` (``fleets``): the slots' seeding both batches share.
+  with ``AutoresetMode``.
 """
 
 from .agents import FleetAgentBatch, MaintainedFleetAgentBatch, UAVFleetAgentBatch
 from .allocation_vector import UAVFleetAllocationVectorEnv, make_allocation_vec_env
-from .fleets import FleetBatch, SlotEpisodes
+from .fleets import FleetBatch, v0_fleets
 from .maintained_vector import (
     MaintainedFleetAllocationVectorEnv,
-    MaintainedFleetBatch,
     make_maintained_allocation_vec_env,
 )
 from .vector_base import (
@@ -37,11 +36,10 @@ __all__ = [
     "FleetBatchVectorEnv",
     "MaintainedFleetAgentBatch",
     "MaintainedFleetAllocationVectorEnv",
-    "MaintainedFleetBatch",
-    "SlotEpisodes",
     "UAVFleetAgentBatch",
     "UAVFleetAllocationVectorEnv",
     "check_autoreset_mode",
     "make_allocation_vec_env",
     "make_maintained_allocation_vec_env",
+    "v0_fleets",
 ]

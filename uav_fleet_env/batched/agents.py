@@ -131,8 +131,8 @@ from ..observation import (
     maintained_obs_dim,
 )
 from ..render import ansi_table, maintained_frame, rgb_array
-from .fleets import FleetBatch, SlotEpisodes, SlotSeeds, check_num_envs
-from .maintained_vector import MaintainedFleetBatch, batch_bytes_per_fleet
+from .fleets import FleetBatch, SlotSeeds, check_num_envs, v0_fleets
+from .maintained_vector import batch_bytes_per_fleet
 from .vector_base import AutoresetMode
 
 __all__ = ["FleetAgentBatch", "MaintainedFleetAgentBatch", "UAVFleetAgentBatch"]
@@ -151,7 +151,7 @@ class FleetAgentBatch:
         "autoreset_mode": AutoresetMode.SAME_STEP,
     }
 
-    _fleets: SlotEpisodes
+    _fleets: FleetBatch
     sim: Any
     num_fleets: int
     n_uavs: int
@@ -281,7 +281,7 @@ class UAVFleetAgentBatch(FleetAgentBatch):
     ) -> None:
         """``fleet``: the arguments of :func:`~uav_fleet_env.checks.build_simulator`."""
         self.action_encoding = check_action_encoding(action_encoding)
-        self._fleets = FleetBatch(check_num_envs(num_fleets, "num_fleets"), n_uavs, **fleet)
+        self._fleets = v0_fleets(check_num_envs(num_fleets, "num_fleets"), n_uavs, **fleet)
         self.render_mode = check_render_mode(render_mode)
         if not isinstance(observe_fleet, bool | np.bool_):  # bool("no") is True
             raise TypeError(f"observe_fleet must be a bool, got {observe_fleet!r}")
@@ -419,7 +419,7 @@ class MaintainedFleetAgentBatch(FleetAgentBatch):
                 f"{n} UAVs that fit in MAX_BATCH_BYTES = {MAX_BATCH_BYTES / 2**30:.4g} GiB (about "
                 f"{per_fleet} bytes per fleet); step fewer fleets at once"
             )
-        self._fleets = MaintainedFleetBatch(b, sim)
+        self._fleets = FleetBatch(b, sim)
         w_low, w_high = share_bounds(self.action_encoding)
         low = np.array([w_low, 0.0], np.float32)
         high = np.array([w_high, 1.0], np.float32)

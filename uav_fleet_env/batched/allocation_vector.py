@@ -127,7 +127,7 @@ from ..checks import build_simulator, check_kwargs
 from ..core import MaintenanceOutcome
 from ..observation import fleet_state, state_dim
 from ..render import ansi_table, rgb_array
-from .fleets import FleetBatch
+from .fleets import v0_fleets
 from .vector_base import AutoresetMode, FleetBatchVectorEnv
 
 __all__ = ["UAVFleetAllocationVectorEnv", "make_allocation_vec_env"]
@@ -157,7 +157,7 @@ class UAVFleetAllocationVectorEnv(FleetBatchVectorEnv):
     ) -> None:
         """``fleet``: the arguments of :func:`~uav_fleet_env.checks.build_simulator`."""
         self.action_encoding = check_action_encoding(action_encoding)
-        self._fleets = FleetBatch(num_envs, n_uavs, **fleet)
+        self._fleets = v0_fleets(num_envs, n_uavs, **fleet)
         self._init_modes(render_mode, autoreset_mode)
         self.sim = self._fleets.sim
         self.num_envs = self._fleets.num_envs

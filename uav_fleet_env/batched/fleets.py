@@ -1,5 +1,6 @@
-"""B fleets on one :class:`~uav_fleet_env.core.FleetSimulator`, each slot an episode stream of its
-own, seeded and truncated exactly as the single envs do it: the engine of both batched envs.
+"""B fleets on one core (:class:`~uav_fleet_env.core.MaintainedFleets`, any rule set), each slot an
+episode stream of its own, seeded and truncated exactly as the single envs do it: the engine of
+every batched env, v0's and v1's.
 
 Slot ``j`` keeps a :class:`numpy.random.SeedSequence` root, as ``UAVFleetAllocationEnv`` and
 ``UAVFleetParallelEnv`` keep one: ``reset(seed=s)`` makes it ``SeedSequence(s + j)`` and plays the
@@ -16,10 +17,9 @@ from typing import Any
 import numpy as np
 
 from ..checks import build_simulator
-from ..core import FleetSimulator, MaintenanceOutcome
+from ..core import MaintainedFleets, MaintenanceOutcome
 from ..core.memory import check_batch_memory
 from ..core.params import check_int
-from ..observation import FleetObservation, fleet_observation
 
 SlotSeeds = int | Sequence[int | np.random.SeedSequence | None] | None
 
@@ -52,23 +52,19 @@ def slot_seeds(seed: SlotSeeds, n: int) -> list[int | np.random.SeedSequence | N
     return [s if s is None or isinstance(s, np.random.SeedSequence) else int(s) for s in seeds]
 
 
-class SlotEpisodes:
-    """The episode streams of ``num_envs`` slots on one batched core ``sim`` (its ``reset(seeds)``
-    and ``reset_fleets(slots, seeds)``), seeded as the single envs seed theirs (see the module
-    docstring): :class:`FleetBatch`'s and ``MaintainedFleetBatch``'s seeding and resets. A
-    subclass sets ``sim`` and calls ``__init__`` with ``num_envs`` checked (:func:`check_num_envs`)
-    and its memory too (this allocates per slot); :meth:`_restarted` hears of the slots that start
-    a new episode."""
+class FleetBatch:
+    """Seeding and stepping of ``num_envs`` fleets on one core ``sim`` (a
+    :class:`~uav_fleet_env.core.MaintainedFleets` of any rule set, v0's :class:`FleetSimulator`
+    included; not reset yet), seeded as the single envs seed theirs (the module docstring). The
+    core truncates and terminates the episodes itself; :func:`v0_fleets` builds v0's."""
 
-    sim: Any
-
-    def __init__(self, num_envs: int) -> None:
-        self.num_envs = num_envs
+    def __init__(self, num_envs: int, sim: MaintainedFleets) -> None:
+        self.num_envs = check_num_envs(num_envs)
+        self.sim = sim
+        self.n_uavs = sim.n_uavs
+        self.max_cycles: int = sim.params.max_cycles
         self.started = False
         self._roots: list[np.random.SeedSequence | None] = [None] * self.num_envs
-
-    def _restarted(self, idx: np.ndarray | None) -> None:
-        """Slots ``idx`` (every slot if None) just started a new episode."""
 
     def _episode(self, j: int, seed: int | np.random.SeedSequence | None) -> np.random.SeedSequence:
         # The single envs' rule (FleetAgents._next_episode), slot by slot: a seed (or the first
@@ -86,7 +82,6 @@ class SlotEpisodes:
         seeds = slot_seeds(seed, self.num_envs)
         if mask is None:
             self.sim.reset([self._episode(j, s) for j, s in enumerate(seeds)])
-            self._restarted(None)
             self.started = True
             return np.arange(self.num_envs)
         if not self.started:
@@ -94,7 +89,6 @@ class SlotEpisodes:
         idx = np.flatnonzero(mask)
         slots = idx.tolist()
         self.sim.reset_fleets(slots, [self._episode(j, seeds[j]) for j in slots])
-        self._restarted(idx)
         return idx
 
     def reset_slots(self, idx: np.ndarray, seeds: SlotSeeds = None) -> None:
@@ -105,46 +99,37 @@ class SlotEpisodes:
         self.sim.reset_fleets(
             slots, [self._episode(j, s) for j, s in zip(slots, given, strict=True)]
         )
-        self._restarted(idx)
 
+    @property
+    def num_moves(self) -> np.ndarray:
+        """(B,) missions of each slot's current episode (a new array)."""
+        if not self.started:
+            return np.zeros(self.num_envs, dtype=np.int64)
+        return self.sim.missions_elapsed.copy()
 
-class FleetBatch(SlotEpisodes):
-    """Seeding, stepping and truncation of ``num_envs`` fleets (see the module docstring)."""
-
-    def __init__(self, num_envs: int, n_uavs: int, **fleet: Any) -> None:
-        """``fleet``: the arguments of :func:`~uav_fleet_env.checks.build_simulator`."""
-        b = check_num_envs(num_envs)
-        self.sim: FleetSimulator = build_simulator(n_uavs, **fleet)
-        self.max_cycles: int = self.sim.params.max_cycles
-        self.n_uavs = self.sim.n_uavs
-        check_batch_memory(b, self.n_uavs, self.sim.n_components)
-        self.num_moves = np.zeros(b, dtype=np.int64)
-        super().__init__(b)
-
-    def _restarted(self, idx: np.ndarray | None) -> None:
-        if idx is None:
-            self.num_moves[:] = 0
-        else:
-            self.num_moves[idx] = 0
-
-    def observation(self, privileged: bool = False) -> FleetObservation:
-        """What a policy sees of every fleet before the next mission (:class:`FleetObservation`);
-        the simulator itself only if ``privileged``."""
-        return fleet_observation(self.sim, privileged)
+    def step(self, action: Any) -> tuple[MaintenanceOutcome, np.ndarray, np.ndarray]:
+        """Fly one mission in every slot with ``action``: the allocation (B, N), or ``(weights,
+        requests)``, each (B, N), where the rule set has maintenance. Returns (outcome,
+        terminated (B,), truncated (B,)) of the slots' episodes (slots already done stay
+        frozen: their flags stay up)."""
+        out = self.sim.step(*action) if isinstance(action, tuple) else self.sim.step(action)
+        terminated = self.sim.terminated.copy()
+        return out, terminated, self.sim.truncated & ~terminated
 
     def state_dict(self) -> dict:
         """The batch mid-episode, for an exact resume (the slots' seed roots are not kept: a
         caller that resumes passes the seeds of the episodes it starts)."""
-        return {**self.sim.state_dict(), "num_moves": self.num_moves.copy()}
+        return self.sim.state_dict()
 
     def load_state_dict(self, state: dict) -> None:
         self.sim.load_state_dict(state)
-        self.num_moves = np.array(state["num_moves"], dtype=np.int64)
         self.started = True
 
-    def step(self, allocation: np.ndarray) -> tuple[MaintenanceOutcome, np.ndarray, np.ndarray]:
-        """Fly one mission in every slot: (outcome, terminated (B,), truncated (B,)) of this
-        mission (a failure, or ``max_cycles`` missions)."""
-        out = self.sim.step(allocation)
-        self.num_moves += 1
-        return out, out.terminated.copy(), out.truncated.copy()
+
+def v0_fleets(num_envs: int, n_uavs: int, **fleet: Any) -> FleetBatch:
+    """``num_envs`` fleets of ``uav_fleet_v0`` (``fleet``: the arguments of
+    :func:`~uav_fleet_env.checks.build_simulator`), their memory checked first."""
+    b = check_num_envs(num_envs)
+    sim = build_simulator(n_uavs, **fleet)
+    check_batch_memory(b, sim.n_uavs, sim.n_components)
+    return FleetBatch(b, sim)

@@ -117,12 +117,11 @@ from ..observation import (
     maintained_state_dim,
 )
 from ..render import maintained_frame
-from .fleets import SlotEpisodes, check_num_envs
+from .fleets import FleetBatch, check_num_envs
 from .vector_base import AutoresetMode, FleetBatchVectorEnv
 
 __all__ = [
     "MaintainedFleetAllocationVectorEnv",
-    "MaintainedFleetBatch",
     "make_maintained_allocation_vec_env",
 ]
 
@@ -164,38 +163,6 @@ INFO_KEYS = AGENT_INFO_KEYS + TEAM_INFO_KEYS
 
 
 # -- uav_fleet_v1 -------------------------------------------------------------------------------
-class MaintainedFleetBatch(SlotEpisodes):
-    """Seeding and stepping of ``num_envs`` fleets on one :class:`MaintainedFleets` (``sim``, not
-    reset yet), with :class:`~.fleets.FleetBatch`'s interface and seed rule (their
-    :class:`~.fleets.SlotEpisodes`): slot ``j`` keeps a ``SeedSequence`` root as the single env
-    does; a seed (or the first reset) makes a new root, whose first episode is the root itself,
-    and every later episode is its next child. The core truncates and terminates episodes
-    itself."""
-
-    def __init__(self, num_envs: int, sim: MaintainedFleets) -> None:
-        super().__init__(check_num_envs(num_envs))
-        self.sim: MaintainedFleets = sim
-        self.n_uavs = sim.n_uavs
-        self.max_cycles = sim.params.max_cycles
-
-    @property
-    def num_moves(self) -> np.ndarray:
-        """(B,) missions of each slot's current episode (a new array)."""
-        if not self.started:
-            return np.zeros(self.num_envs, dtype=np.int64)
-        return self.sim.missions_elapsed.copy()
-
-    def step(
-        self, action: tuple[np.ndarray, np.ndarray]
-    ) -> tuple[MaintenanceOutcome, np.ndarray, np.ndarray]:
-        """Fly one mission in every slot with ``(weights, requests)``, each (B, N): (outcome,
-        terminated (B,), truncated (B,)) of the slots' episodes (slots already done stay
-        frozen: their flags stay up)."""
-        out = self.sim.step(*action)
-        terminated = self.sim.terminated.copy()
-        return out, terminated, self.sim.truncated & ~terminated
-
-
 def batch_bytes_per_fleet(sim: MaintainedFleets) -> int:
     """Memory of one fleet of the batch, as :meth:`MaintainedFleets.reset` estimates it."""
     n, c = sim.n_uavs, sim.n_components
@@ -231,7 +198,7 @@ class MaintainedFleetAllocationVectorEnv(FleetBatchVectorEnv):
                 f"MAX_BATCH_BYTES = {MAX_BATCH_BYTES / 2**30:.4g} GiB (about {per_fleet} bytes "
                 "per fleet); step fewer fleets at once"
             )
-        self._fleets = MaintainedFleetBatch(b, self.sim)
+        self._fleets = FleetBatch(b, self.sim)
         self.num_envs = b
         self.scenario, self.params = self.sim.scenario, self.sim.params
         self.max_cycles = self.params.max_cycles

@@ -278,7 +278,7 @@ def test_a_checkpoint_whose_features_lack_v1_prior_is_refused_by_name(tmp_path):
 
     with checkpoint("uav_fleet_v1-prescriptive") as path:
         state = torch.load(path, weights_only=True)
-    assert state["features"]["v1_prior"] == "rule"  # the shipped one corrects the rule
+    assert state["features"]["v1_prior"] == "planner"  # the shipped one corrects the planner
     old = dict(state, format="uav-fleet-rl/policy/4")
     for features in (old["features"], old["train_config"]["features"]):
         del features["v1_prior"]

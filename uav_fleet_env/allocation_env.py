@@ -36,38 +36,45 @@ code path, as ``uav_fleet/MaintainedFleetAllocation-v0``'s are.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium
 
-from .batched.allocation_vector import INFO_KEYS, UAVFleetAllocationVectorEnv
+from .batched.allocation_vector import UAVFleetAllocationVectorEnv
 from .checks import RENDER_MODES, build_simulator, check_kwargs, check_render_mode, check_seed
 from .render import ansi_table, rgb_array
 
 
-class UAVFleetAllocationEnv(gymnasium.Env):
-    """See the module docstring."""
+class SlotEnv(gymnasium.Env):
+    """A centralized single env that is the one slot of its native vector env
+    (``autoreset_mode="Disabled"``): the single env and the vector env are one code path. A
+    subclass names the vector env (``_vector``), the builder of its core (``_fleet_builder``,
+    whose arguments the env takes as ``**fleet``), the info entries given as Python numbers
+    (``_scalar_keys``) and renders."""
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 4}
+    _vector: Callable[..., Any]
+    _fleet_builder: Callable[..., Any]
+    _scalar_keys: tuple[str, ...]
 
     def __init__(self, n_uavs: int = 4, **kwargs: Any) -> None:
-        """``kwargs``: ``render_mode``, ``action_encoding`` and the arguments of
-        :func:`~uav_fleet_env.checks.build_simulator`."""
-        # gym.make passes its kwargs straight to the class: a misspelt one gets a did-you-mean
+        # gym.make passes its kwargs straight to the class: a misspelt one (n_uav=8) gets a
+        # did-you-mean, not Python's bare "unexpected keyword argument".
         check_kwargs(
-            (UAVFleetAllocationVectorEnv.__init__, build_simulator),
+            (self._vector.__init__, self._fleet_builder),  # type: ignore[misc]
             {"n_uavs": n_uavs, **kwargs},
             without=("num_envs", "autoreset_mode"),
         )
         render_mode = kwargs.pop("render_mode", None)
-        self._batch = UAVFleetAllocationVectorEnv(1, n_uavs, autoreset_mode="Disabled", **kwargs)
+        self._batch = batch = self._vector(1, n_uavs, autoreset_mode="Disabled", **kwargs)
         self.render_mode = check_render_mode(render_mode)
-        batch = self._batch
         self.sim, self.max_cycles, self.n_uavs = batch.sim, batch.max_cycles, batch.n_uavs
         self.action_encoding = batch.action_encoding
         self.observation_space = batch.single_observation_space
         self.action_space = batch.single_action_space
         self._started = self._done = False
+        self._info: dict[str, Any] = {}
 
     @property
     def num_moves(self) -> int:
@@ -96,12 +103,25 @@ class UAVFleetAllocationEnv(gymnasium.Env):
         self._done = bool(terms[0] or truncs[0])
         return obs[0], float(rewards[0]), bool(terms[0]), bool(truncs[0]), self._one(info)
 
-    @staticmethod
-    def _one(infos: dict[str, Any]) -> dict[str, Any]:
-        """Slot 0's info, without the vector env's masks (the distance a Python float)."""
-        info = {k: infos[k][0] for k in INFO_KEYS}
-        info["mission_distance"] = info["mission_distance"].item()
+    def _one(self, infos: dict[str, Any]) -> dict[str, Any]:
+        """Slot 0's info, without the vector env's masks: the ``_scalar_keys`` as Python
+        numbers, the others as the slot's arrays."""
+        info = {k: v[0] for k, v in infos.items() if not k.startswith("_")}
+        for key in self._scalar_keys:
+            info[key] = info[key].item()
+        self._info = info
         return info
+
+    def close(self) -> None:
+        self._batch.close()
+
+
+class UAVFleetAllocationEnv(SlotEnv):
+    """See the module docstring."""
+
+    _vector = UAVFleetAllocationVectorEnv
+    _fleet_builder = build_simulator
+    _scalar_keys = ("mission_distance",)
 
     def render(self):
         if self.render_mode is None:
@@ -115,6 +135,3 @@ class UAVFleetAllocationEnv(gymnasium.Env):
             print(text, end="")
             return None
         return text
-
-    def close(self) -> None:
-        self._batch.close()

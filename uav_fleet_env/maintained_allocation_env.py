@@ -63,76 +63,24 @@ from typing import Any
 
 import gymnasium
 
+from .allocation_env import SlotEnv
 from .batched.maintained_vector import TEAM_INFO_KEYS, MaintainedFleetAllocationVectorEnv
-from .checks import RENDER_MODES, check_kwargs, check_render_mode, check_seed
 from .core.maintenance import build_maintained_fleets
 from .render import maintained_frame
 
 ENV_ID = "uav_fleet/MaintainedFleetAllocation-v0"
 
 
-class MaintainedFleetAllocationEnv(gymnasium.Env):
+class MaintainedFleetAllocationEnv(SlotEnv):
     """See the module docstring."""
 
-    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 4}
+    _vector = MaintainedFleetAllocationVectorEnv
+    _fleet_builder = build_maintained_fleets
+    _scalar_keys = TEAM_INFO_KEYS
 
     def __init__(self, n_uavs: int = 4, **kwargs: Any) -> None:
-        # gym.make passes its kwargs straight to the class: a misspelt one (n_uav=8) gets v1's
-        # did-you-mean, not Python's bare "unexpected keyword argument".
-        check_kwargs(
-            (MaintainedFleetAllocationVectorEnv.__init__, build_maintained_fleets),
-            {"n_uavs": n_uavs, **kwargs},
-            without=("num_envs", "autoreset_mode"),
-        )
-        render_mode = kwargs.pop("render_mode", None)
-        self._batch = MaintainedFleetAllocationVectorEnv(
-            1, n_uavs, autoreset_mode="Disabled", **kwargs
-        )
-        self.render_mode = check_render_mode(render_mode)
-        batch = self._batch
-        self.sim, self.params, self.max_cycles = batch.sim, batch.params, batch.max_cycles
-        self.scenario, self.action_encoding = batch.scenario, batch.action_encoding
-        self.n_uavs = batch.n_uavs
-        self.observation_space = batch.single_observation_space
-        self.action_space = batch.single_action_space
-        self._started = self._done = False
-        self._info: dict[str, Any] = {}
-
-    @property
-    def num_moves(self) -> int:
-        return int(self._batch.num_moves[0])
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        seed = check_seed(seed)
-        super().reset(seed=seed)
-        obs, infos = self._batch.reset(seed=seed)
-        self._started, self._done = True, False
-        return obs[0], self._one(infos)
-
-    def check_action(self, action: Any) -> None:
-        """Raise the ``ValueError``/``TypeError`` that :meth:`step` would raise for ``action``,
-        without stepping (whatever the episode's state)."""
-        self._batch.check_action(action)
-
-    def step(self, action):
-        if not self._started:
-            raise RuntimeError("step() called before reset()")
-        if self._done:
-            raise RuntimeError("step() called after the episode ended; call reset() first")
-        batch = self._batch
-        # checked once, with the single env's errors (no slot named)
-        obs, rewards, terms, truncs, info, _ = batch.advance(batch.slot_action(action))
-        self._done = bool(terms[0] or truncs[0])
-        return obs[0], float(rewards[0]), bool(terms[0]), bool(truncs[0]), self._one(info)
-
-    def _one(self, infos: dict[str, Any]) -> dict[str, Any]:
-        """Slot 0's info, without the vector env's masks: team entries as Python numbers, as the
-        ParallelEnv's, per-UAV entries as arrays in UAV order."""
-        info = {k: v[0] for k, v in infos.items() if not k.startswith("_")}
-        for key in TEAM_INFO_KEYS:
-            info[key] = info[key].item()
-        self._info = info
-        return info
+        super().__init__(n_uavs, **kwargs)
+        self.params, self.scenario = self._batch.params, self._batch.scenario
 
     def render(self):
         mode = self.render_mode
@@ -148,6 +96,3 @@ class MaintainedFleetAllocationEnv(gymnasium.Env):
             print(frame, end="")
             return None
         return frame
-
-    def close(self) -> None:
-        self._batch.close()

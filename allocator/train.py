@@ -572,6 +572,7 @@ class Trainer:
             if isinstance(envs, MaintainedSetAllocatorEnv):
                 # fleets with every UAV down decide nothing; their transitions span the wait
                 if warm and cfg.warmup_policy == "rule":  # the rule decides for every fleet
+                    assert self._warmup_rule is not None  # uav_fleet_v1's (validate)
                     action = envs.rule_actions(self._warmup_rule, self._run_to_failure)
                 else:
                     action = act_on_up(act, obs, 2 * cfg.n_uavs)

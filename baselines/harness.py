@@ -113,7 +113,7 @@ class EpisodeMetrics:
         return ("missions", "failed", "distance", "failed_uav", "failed_component")
 
 
-FleetFactory = Callable[[int], FleetBatch]
+FleetFactory = Callable[[int], FleetBatch[FleetSimulator]]
 """``make_fleets(k)``: a :class:`~uav_fleet_env.batched.FleetBatch` of ``k`` slots, one per
 episode, with the evaluation's env configuration and ``max_cycles = max_cycles``."""
 

@@ -12,16 +12,17 @@ next spawned child. Slot ``j`` therefore plays exactly what a single env plays a
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 
 from ..checks import build_simulator
-from ..core import MaintainedFleets, MaintenanceOutcome
+from ..core import FleetSimulator, MaintainedFleets, MaintenanceOutcome
 from ..core.memory import check_batch_memory
 from ..core.params import check_int
 
 SlotSeeds = int | Sequence[int | np.random.SeedSequence | None] | None
+Core = TypeVar("Core", bound=MaintainedFleets)
 
 
 def check_num_envs(num_envs: Any, name: str = "num_envs") -> int:
@@ -52,15 +53,15 @@ def slot_seeds(seed: SlotSeeds, n: int) -> list[int | np.random.SeedSequence | N
     return [s if s is None or isinstance(s, np.random.SeedSequence) else int(s) for s in seeds]
 
 
-class FleetBatch:
+class FleetBatch(Generic[Core]):
     """Seeding and stepping of ``num_envs`` fleets on one core ``sim`` (a
     :class:`~uav_fleet_env.core.MaintainedFleets` of any rule set, v0's :class:`FleetSimulator`
     included; not reset yet), seeded as the single envs seed theirs (the module docstring). The
     core truncates and terminates the episodes itself; :func:`v0_fleets` builds v0's."""
 
-    def __init__(self, num_envs: int, sim: MaintainedFleets) -> None:
+    def __init__(self, num_envs: int, sim: Core) -> None:
         self.num_envs = check_num_envs(num_envs)
-        self.sim = sim
+        self.sim: Core = sim
         self.n_uavs = sim.n_uavs
         self.max_cycles: int = sim.params.max_cycles
         self.started = False
@@ -126,7 +127,7 @@ class FleetBatch:
         self.started = True
 
 
-def v0_fleets(num_envs: int, n_uavs: int, **fleet: Any) -> FleetBatch:
+def v0_fleets(num_envs: int, n_uavs: int, **fleet: Any) -> FleetBatch[FleetSimulator]:
     """``num_envs`` fleets of ``uav_fleet_v0`` (``fleet``: the arguments of
     :func:`~uav_fleet_env.checks.build_simulator`), their memory checked first."""
     b = check_num_envs(num_envs)

@@ -22,12 +22,15 @@ from pathlib import Path
 from typing import Any
 
 from allocator import train as train_mod
+from allocator.env import AllocatorEnv
 from allocator.features import FleetFeatures
 from allocator.sac import SACAgent
 from uav_fleet_env.batched import FleetBatch
 
 PARTS: tuple[tuple[str, Any, str], ...] = (
-    *(("env: fleets (step, auto-reset)", FleetBatch, m) for m in ("step", "reset_slots")),
+    *(("env: fleets (step, auto-reset, observation)", cls, m)
+      for cls, m in ((FleetBatch, "step"), (FleetBatch, "reset_slots"),
+                     (AllocatorEnv, "_observation"))),
     *(("allocator features (wear filter, action mapping)", FleetFeatures, m)
       for m in ("observe", "record", "reset", "allocation")),
     ("act", SACAgent, "act"),

@@ -100,11 +100,6 @@ from uav_fleet_env.core.maintenance import SCENARIOS, MaintenanceParams, scenari
 ENVS = ("uav_fleet_v0", "uav_fleet_v1")
 ARCHES = ("mlp", "set")
 WARMUP_POLICIES = ("random", "prognostic", "policy", "rule")
-RULE_MARGIN = 2.0
-"""Residual actions on uav_fleet_v1: the advantage (scaled reward, 100 distance units per unit
-on prescriptive: about two visits' cost) the critic must give for the request head to overrule
-the rule it corrects (``allocator.set_sac.check_maintenance``'s ``rule_margin``; 0.5 let it
-drop needed visits, 7 failures per episode 500 updates after the critic burn-in, 2.0 0.3)."""
 RULE_WARMUP_FAILURES = 0.25
 """warmup_policy 'rule': the share of the fleet slots that fly the rule's shares without its
 maintenance through the warm-up (run to failure), so that the critic has seen what a failure
@@ -137,6 +132,12 @@ class TrainConfig:
     request_entropy: float = DEFAULT_REQUEST_ENTROPY
     """uav_fleet_v1: target entropy of the maintenance requests per UAV up (nats, in (0, log 2));
     the requests have their own temperature (hybrid SAC). Unused on uav_fleet_v0."""
+    rule_margin: float = 2.0
+    """uav_fleet_v1, residual actions: the advantage (scaled reward, 100 distance units per unit
+    on prescriptive: about two visits' cost) the critic must give for the request head to
+    overrule the request of the policy it corrects (allocator.set_sac.check_maintenance; over
+    the rule, 0.5 let it drop needed visits, 7 failures per episode 500 updates after the critic
+    burn-in, 2.0 0.3). Unused elsewhere."""
     n_uavs: int = 4
     """Number of UAVs N (the allocation has N entries); with arch set and n_uavs_list given,
     the largest of them (derived)."""
@@ -280,6 +281,15 @@ class TrainConfig:
             raise ValueError(
                 f"features.v1_prior {self.features.v1_prior!r} is what residual actions on "
                 "uav_fleet_v1 correct: it needs --env uav_fleet_v1 and --features.action residual"
+            )
+        if self.rule_margin < 0.0:
+            raise ValueError(f"rule_margin must be >= 0, got {self.rule_margin!r}")
+        if self.rule_margin != TrainConfig.rule_margin and (
+            self.env != "uav_fleet_v1" or self.features.action != "residual"
+        ):
+            raise ValueError(
+                "rule_margin is what residual actions on uav_fleet_v1 must beat to overrule "
+                "their prior's request: it needs --env uav_fleet_v1 and --features.action residual"
             )
         if self.warmup_policy == "rule" and self.env != "uav_fleet_v1":
             raise ValueError("warmup_policy 'rule' flies a uav_fleet_v1 scenario's tuned rule")
@@ -753,7 +763,7 @@ def request_settings(cfg: TrainConfig) -> dict[str, Any]:
     settings: dict[str, Any] = {"target_entropy": cfg.request_entropy}
     if cfg.features.action == "residual":
         forecast = cfg.v1_params().demand is not None
-        settings.update(rule_column=rule_request_column(forecast), rule_margin=RULE_MARGIN)
+        settings.update(rule_column=rule_request_column(forecast), rule_margin=cfg.rule_margin)
     return settings
 
 

@@ -5,6 +5,8 @@ of ``prescriptive``."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -306,6 +308,24 @@ def test_a_planner_prior_is_refused_where_there_is_none_or_nothing_reads_it():
     with pytest.raises(ValueError, match="scenario 'maintenance' has no planner"):
         TrainConfig(env="uav_fleet_v1", scenario="maintenance", arch="set", n_uavs_list=[4],
                     features=planner).validate()  # fmt: skip
+
+
+def test_a_rule_margin_is_refused_where_it_is_bad_or_nothing_reads_it():
+    from allocator.train import TrainConfig, request_settings
+
+    residual = FeatureConfig(action="residual", v1_prior="planner")
+    v1 = dict(env="uav_fleet_v1", scenario="prescriptive", arch="set", n_uavs_list=[4])
+    cfg = TrainConfig(**v1, features=residual, rule_margin=0.5)
+    cfg.validate()
+    assert request_settings(cfg)["rule_margin"] == 0.5  # what the head must beat
+    for bad in (-1.0, math.nan, math.inf, "2"):
+        with pytest.raises(ValueError, match=r"rule_margin(=.2.: expected float| must be)"):
+            TrainConfig(**v1, features=residual, rule_margin=bad).validate()
+    unread = "rule_margin is what residual actions on uav_fleet_v1 must beat"
+    with pytest.raises(ValueError, match=unread):
+        TrainConfig(rule_margin=0.5).validate()  # v0
+    with pytest.raises(ValueError, match=unread):
+        TrainConfig(**v1, features=FeatureConfig(action="direct"), rule_margin=0.5).validate()
 
 
 def test_residual_shares_fly_the_rules_weights_times_the_action_where_enabled(monkeypatch):

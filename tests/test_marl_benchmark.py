@@ -441,6 +441,21 @@ def test_baseline_rows_say_which_allocator_did_not_fly(monkeypatch):
     assert "broken" not in rows["evaluation"]["policies"]
 
 
+@pytest.mark.slow  # ~15 s: the planners and the bound on the scenario's 300-mission episodes
+def test_prescriptive_rows_are_scored_on_the_bound_with_the_shipped_allocator():
+    """On ``prescriptive`` the score's 1 is the upper bound of the same episodes, and the shipped
+    hybrid allocator flies next to the baselines (its shares and requests)."""
+    sc = common.SCENARIOS["v1-prescriptive-n8"]
+    assert sc.one == "bound" and sc.zero == "equal+rtf"
+    ev = run_table.baseline_rows(sc, 2, 0)["evaluation"]
+    rows = ev["policies"]
+    assert ev["one"] == "bound" and rows["bound"]["score"] == 1.0
+    assert set(sc.baselines()) | {run_table.PRESCRIPTIVE} == set(rows)
+    for name, row in rows.items():  # nothing above the bound on its own episodes
+        assert row["score"] <= 1.0 + 1e-9, name
+    assert rows[run_table.PRESCRIPTIVE]["failures"] < rows["equal+rtf"]["failures"]
+
+
 def test_script_budgets_are_the_tables():
     """Each learner script's default --steps is its full budget in the table (read from the
     source: the scripts import libraries this environment may lack)."""

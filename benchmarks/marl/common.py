@@ -13,9 +13,11 @@ numbers), and its score and its paired differences are exact comparisons.
 **Normalised score** of a policy on a scenario: ``(m - m_zero) / (m_one - m_zero)`` with ``m`` its
 mean metric over the evaluation episodes, ``zero`` the equal split (``equal``; v1:
 ``equal+rtf``, equal shares and run to failure) and ``one`` the privileged reference (``oracle``;
-v1: ``oracle+life10``, the calibration's ceiling, which reads the hidden state; on v1 it is not
-a bound: docs/availability.md). The metric is successful missions per episode on v0 and the
-return (distance flown on completed missions minus repair and maintenance costs) on v1.
+v1 ``maintenance``: ``oracle+life10``, the calibration's ceiling, which reads the hidden state
+and is not a bound: docs/availability.md; v1 ``prescriptive``: the upper bound ``bound``,
+:mod:`baselines.bound`, which no policy's mean exceeds). The metric is successful missions per
+episode on v0 and the return (distance flown on completed missions minus repair and
+maintenance costs) on v1.
 
 **Action encoding** (``--action-encoding``, every learner): ``weight`` is the env's default, a share
 weight in ``Box(0, 1)`` (all weights 0: the equal split); ``logit`` is the env's
@@ -47,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from baselines.availability import AvailabilityObservation, FleetPolicy
+from baselines.bound import BOUND, renewal_bound
 from baselines.harness import AvailabilityMetrics, evaluate, evaluate_availability
 from baselines.policy import Policy
 from baselines.registry import DEFAULT_POLICIES, default_policies, make_fleet_policy, make_policies
@@ -59,6 +62,7 @@ from uav_fleet_env.allocation import (
     weights_to_allocation,
 )
 from uav_fleet_env.core.maintenance import MaintenanceParams, scenario_params
+from uav_fleet_env.core.streams import episode_seeds
 from uav_fleet_env.observation import (
     FleetObservation,
     agent_observations,
@@ -115,8 +119,11 @@ class Scenario:
 
     @property
     def one(self) -> str:
-        """The privileged policy whose score is 1."""
-        return "oracle+life10" if self.is_v1 else "oracle"
+        """The privileged policy (or, where the scenario has one, the upper bound) whose score is
+        1: the bound where the scenario's baselines hold it (``prescriptive``)."""
+        if self.is_v1:
+            return BOUND if BOUND in self.baselines() else "oracle+life10"
+        return "oracle"
 
     def baselines(self) -> list[str]:
         """Every baseline the table shows for this scenario (the committed results' lists)."""
@@ -150,6 +157,7 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario("v0-n8", "uav_fleet_v0", 8),
         Scenario("v1-maintenance-n4", "uav_fleet_v1", 4, "maintenance"),
         Scenario("v1-maintenance-n8", "uav_fleet_v1", 8, "maintenance"),
+        Scenario("v1-prescriptive-n8", "uav_fleet_v1", 8, "prescriptive"),
     )
 }
 
@@ -306,9 +314,13 @@ def _finite(x: float) -> float | None:
 def _per_episode(scenario: Scenario, policies: Mapping[str, Any], episodes: int, seed: int):
     """{name: per-episode metric} and {name: extra per-episode arrays} on the same episodes."""
     if scenario.is_v1:
-        res: Mapping[str, AvailabilityMetrics] = evaluate_availability(
-            dict(policies), scenario.n_uavs, scenario.params, episodes, seed
+        rules = {k: p for k, p in policies.items() if k != BOUND}
+        res: dict[str, AvailabilityMetrics] = evaluate_availability(
+            rules, scenario.n_uavs, scenario.params, episodes, seed
         )
+        if BOUND in policies:  # read off the same episodes' hidden state and future
+            seeds = np.asarray(episode_seeds(seed, episodes), dtype=np.uint32)
+            res[BOUND] = renewal_bound(scenario.n_uavs, scenario.params, seeds)
         metric = {k: m.ret for k, m in res.items()}
         extra = {
             k: {
@@ -335,8 +347,9 @@ def evaluate_policies(
     if scenario.zero in policies or scenario.one in policies:
         named = dict(policies)
     else:
+        one = scenario.one
         refs = (
-            {n: make_fleet_policy(n) for n in (scenario.zero, scenario.one)}
+            {n: BOUND if n == BOUND else make_fleet_policy(n) for n in (scenario.zero, one)}
             if scenario.is_v1
             else make_policies([scenario.zero, scenario.one])
         )

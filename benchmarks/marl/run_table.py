@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from baselines.bound import BOUND
 from baselines.registry import make_fleet_policy, make_policies
 from baselines.results_io import output_problem, write_file
 from baselines.stats import mean_ci
@@ -72,6 +73,8 @@ LEARNERS: dict[str, Learner] = {
 }
 SET = "uav_fleet_v0-set"
 """The pretrained set allocator (issue 17: one policy for every fleet size and for v1)."""
+PRESCRIPTIVE = "uav_fleet_v1-prescriptive"
+"""The pretrained hybrid set SAC of the ``prescriptive`` scenario (issue 30)."""
 REDUCED_EPISODES = 20
 FULL_SEEDS = (0, 1, 2)
 
@@ -176,12 +179,15 @@ def cell_mismatch(
 
 def allocators(scenario: common.Scenario) -> dict[str, Any]:
     """Our pretrained allocators for the scenario (name -> constructor): on v0 the residual MLP
-    of that fleet size and the set allocator; on v1 the set allocator's shares with the
-    ``life10`` maintenance rule (``set+life10``: against ``wear_aware+life10`` the allocation is
-    the only difference)."""
+    of that fleet size and the set allocator; on v1 ``maintenance`` the set allocator's shares
+    with the ``life10`` maintenance rule (``set+life10``: against ``wear_aware+life10`` the
+    allocation is the only difference); on ``prescriptive`` its shipped hybrid set SAC, shares
+    and requests (``uav_fleet_v1-prescriptive``)."""
     from allocator.policy import AllocatorPolicy, SetFleetPolicy
 
     n = scenario.n_uavs
+    if scenario.v1_scenario == "prescriptive":
+        return {PRESCRIPTIVE: lambda: prescriptive_policy(n)}
     if scenario.is_v1:
         return {"set+life10": lambda: SetFleetPolicy(AllocatorPolicy.from_pretrained(SET, n))}
     return {
@@ -190,11 +196,26 @@ def allocators(scenario: common.Scenario) -> dict[str, Any]:
     }
 
 
+def prescriptive_policy(n_uavs: int) -> Any:
+    """The shipped ``prescriptive`` allocator at ``n_uavs`` UAVs, as ``allocator.evaluate``
+    flies it (its own shares and requests, residual on the scenario's planner)."""
+    from allocator import pretrained
+    from allocator.checkpoint import load_actor
+    from allocator.maintained import MaintenanceHeadPolicy, residual_prior
+
+    with pretrained.checkpoint(PRESCRIPTIVE) as path:
+        actor, features, cfg = load_actor(path)
+    prior = residual_prior(features, cfg["scenario"])
+    return MaintenanceHeadPolicy(actor, features.for_fleet(n_uavs), prior=prior)
+
+
 def baseline_rows(scenario: common.Scenario, episodes: int, seed: int) -> dict[str, Any]:
     """Every baseline and our pretrained allocators on the cells' episodes."""
     names = scenario.baselines()
     policies: dict[str, Any] = (
-        {n: make_fleet_policy(n) for n in names} if scenario.is_v1 else make_policies(names)
+        {n: BOUND if n == BOUND else make_fleet_policy(n) for n in names}
+        if scenario.is_v1
+        else make_policies(names)
     )
     notes = {}
     for name, make in allocators(scenario).items():
@@ -492,7 +513,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "steps_scale": args.steps_scale,
             "action_encoding": args.action_encoding,
             "score": "(m - m_zero) / (m_one - m_zero) on the same episodes; zero: equal "
-            "(v1: equal+rtf), one: oracle (v1: oracle+life10)",
+            "(v1: equal+rtf), one: oracle (v1: oracle+life10; prescriptive: the bound)",
         },
         "cells": cells,
         "not_run": not_run,

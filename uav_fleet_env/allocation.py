@@ -115,19 +115,26 @@ def real_weights(actions: Any, shapes: tuple, what: str) -> np.ndarray:
     them: ``TypeError`` for bools, strings, complex numbers or objects, ``ValueError`` for a
     ragged nest or another shape."""
     shapes = shapes if isinstance(shapes[0], tuple) else (shapes,)
-    expected = " or ".join(map(str, shapes))
     try:
         w = np.asarray(actions)
     except (TypeError, ValueError):  # ragged nests, objects numpy cannot read
-        raise ValueError(f"actions are {actions!r:.80}; expected {expected}: {what}") from None
+        raise ValueError(
+            f"actions are {actions!r:.80}; expected {_shapes(shapes)}: {what}"
+        ) from None
     if w.dtype.kind not in "iuf":  # np.asarray(..., dtype=float) would read "1.0" or True
         raise TypeError(
-            f"actions have dtype {w.dtype}; expected real share weights of shape {expected} (an "
-            "integer or float dtype; not bools, strings, complex numbers or objects)"
+            f"actions have dtype {w.dtype}; expected real share weights of shape "
+            f"{_shapes(shapes)} (an integer or float dtype; not bools, strings, complex numbers "
+            "or objects)"
         )
     if w.shape not in shapes:
-        raise ValueError(f"actions have shape {w.shape}; expected {expected}: {what}")
+        raise ValueError(f"actions have shape {w.shape}; expected {_shapes(shapes)}: {what}")
     return w
+
+
+def _shapes(shapes: tuple[tuple[int, ...], ...]) -> str:
+    # spelt out only for an error: every step of the single envs passes here
+    return " or ".join(map(str, shapes))
 
 
 def weights_to_allocation(weights: np.ndarray, names: Sequence[str] | None = None) -> np.ndarray:

@@ -307,18 +307,7 @@ class MaintainedFleetParallelEnv(FleetAgents):
         return logits_to_weights(np.array(w)), np.array(req)
 
     def step(self, actions: dict[str, Any]):
-        if not self._started:
-            raise RuntimeError("step() called before reset()")
-        if type(actions) is not dict and not isinstance(actions, Mapping):
-            raise TypeError(
-                f"step() takes a dict {{agent: action}}, got {type(actions).__name__}: "
-                f"{actions!r:.80}"
-            )
-        if not self.agents:
-            if actions:
-                raise ValueError(
-                    "step(): the episode has ended (all agents are done); call reset() first"
-                )
+        if not self._steppable(actions):
             return {}, {}, {}, {}, {}
         weights, requested = self._read_actions(actions)
         acting = self.agents
@@ -377,22 +366,7 @@ class MaintainedFleetParallelEnv(FleetAgents):
         self.agents = next_agents
         return obs, rewards, terms, truncs, self._infos
 
-    # -- rendering ---------------------------------------------------------------------------
-    def render(self, mode: str | None = None):
-        """Render in ``render_mode``; RLlib passes the mode positionally, which is accepted."""
-        mode = check_render_mode(mode) if mode is not None else self.render_mode
-        if mode is None:
-            gymnasium.logger.warn("render() called without a render_mode; nothing to render")
-            return None
-        if not self._started:
-            raise RuntimeError("render() called before reset()")
+    def _frame(self, mode: str) -> Any:
         # a UAV out of env.agents (agent_death="remove") has no info: it flew no share
         shares = [self._infos.get(a, {}).get("share", 0.0) for a in self.possible_agents]
-        frame = maintained_frame(self.sim, 0, self.num_moves, self._down_for.tolist(), shares, mode)
-        if mode == "human":
-            print(frame, end="")
-            return None
-        return frame
-
-    def close(self) -> None:
-        pass
+        return maintained_frame(self.sim, 0, self.num_moves, self._down_for.tolist(), shares, mode)

@@ -75,8 +75,11 @@ class FleetAgents(ParallelEnv):
     did-you-mean for an unknown one, and the episode seeds of ``reset``."""
 
     n_uavs: int
+    agents: list[str]
+    render_mode: str | None
     _agent_set: frozenset[str] | set[str]
     _seed_seq: np.random.SeedSequence | None
+    _started: bool
 
     # -- spaces ------------------------------------------------------------------------------
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
@@ -93,6 +96,46 @@ class FleetAgents(ParallelEnv):
                 f"unknown agent {agent!r}: this fleet has uav_0..uav_{self.n_uavs - 1}{extra}"
             )
         return agent
+
+    def _steppable(self, actions: Any) -> bool:
+        """Check a call of ``step(actions)``; False for the empty step of an episode that has
+        ended (SuperSuit and the AEC conversion step a finished env with no actions)."""
+        if not self._started:
+            raise RuntimeError("step() called before reset()")
+        if type(actions) is not dict and not isinstance(actions, Mapping):
+            raise TypeError(
+                f"step() takes a dict {{agent: action}}, got {type(actions).__name__}: "
+                f"{actions!r:.80}"
+            )
+        if not self.agents:
+            if actions:
+                raise ValueError(
+                    "step(): the episode has ended (all agents are done); call reset() first"
+                )
+            return False
+        return True
+
+    # -- rendering ---------------------------------------------------------------------------
+    def render(self, mode: str | None = None):
+        """Render in ``render_mode``; RLlib passes the mode positionally, which is accepted."""
+        mode = check_render_mode(mode) if mode is not None else self.render_mode
+        if mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; nothing to render")
+            return None
+        if not self._started:
+            raise RuntimeError("render() called before reset()")
+        frame = self._frame(mode)
+        if mode == "human":
+            print(frame, end="")
+            return None
+        return frame
+
+    def _frame(self, mode: str) -> Any:
+        """The frame of ``mode``: an RGB array for ``"rgb_array"``, else the text."""
+        raise NotImplementedError
+
+    def close(self) -> None:
+        pass
 
     def _next_episode(self, seed: Any) -> np.random.SeedSequence:
         """The episode of ``reset(seed)``: ``reset(seed=s)`` is reproducible and equals episode
@@ -233,19 +276,7 @@ class UAVFleetParallelEnv(FleetAgents):
         return w
 
     def step(self, actions: dict[str, Any]):
-        if not self._started:
-            raise RuntimeError("step() called before reset()")
-        if type(actions) is not dict and not isinstance(actions, Mapping):
-            raise TypeError(
-                f"step() takes a dict {{agent: action}}, got {type(actions).__name__}: "
-                f"{actions!r:.80}"
-            )
-        if not self.agents:
-            if actions:
-                raise ValueError(
-                    "step(): the episode has ended (all agents are done); call reset() first"
-                )
-            # SuperSuit and the AEC conversion step a finished env with no actions.
+        if not self._steppable(actions):
             return {}, {}, {}, {}, {}
         if self.action_encoding == "weight":
             alloc = weights_to_allocation(self._weights(actions), self.possible_agents)
@@ -280,24 +311,9 @@ class UAVFleetParallelEnv(FleetAgents):
         s = self.sim
         return fleet_state(s.health, *s.upcoming_legs(), s.mission_params.max_distance)[0]
 
-    # -- rendering ---------------------------------------------------------------------------
-    def render(self, mode: str | None = None):
-        """Render in ``render_mode``; RLlib passes the mode positionally, which is accepted."""
-        mode = check_render_mode(mode) if mode is not None else self.render_mode
-        if mode is None:
-            gymnasium.logger.warn("render() called without a render_mode; nothing to render")
-            return None
-        if not self._started:
-            raise RuntimeError("render() called before reset()")
+    def _frame(self, mode: str) -> Any:
         health = self.sim.health[0]
         title = f"mission {self.num_moves}: next D={self.sim.mission_distance[0]:.1f}"
         if mode == "rgb_array":
             return rgb_array(health, self.component_names, title)
-        text = ansi_table(health, self.component_names, title)
-        if mode == "human":
-            print(text, end="")
-            return None
-        return text
-
-    def close(self) -> None:
-        pass
+        return ansi_table(health, self.component_names, title)

@@ -13,9 +13,8 @@ import gymnasium
 import numpy as np
 
 from .allocation import check_action_encoding, logits_to_weights, pair_error, share_bounds
-from .checks import RENDER_MODES, check_bool, check_render_mode
+from .checks import RENDER_MODES, check_bool
 from .core.maintenance import UP, MaintenanceOutcome, build_maintained_fleets, fleet_arguments
-from .core.memory import check_fleet_memory
 from .core.params import check_choice
 from .observation import (
     AvailabilityFeatures,
@@ -26,7 +25,7 @@ from .observation import (
     maintained_state_dim,
 )
 from .render import maintained_frame
-from .uav_fleet import AGENT_BYTES, OBS_ENTRY_BYTES, FleetAgents
+from .uav_fleet import FleetAgents
 
 AGENT_DEATH_MODES = ("remove", "mask")
 _FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
@@ -123,27 +122,9 @@ class MaintainedFleetParallelEnv(FleetAgents):
         self.sim = build_maintained_fleets(n_uavs, **fleet)
         self.scenario = self.sim.scenario
         self.params = self.sim.params
-        self.observe_fleet = check_bool("observe_fleet", observe_fleet)
+        observe_fleet = check_bool("observe_fleet", observe_fleet)
         self.agent_death = check_choice("agent_death", agent_death, AGENT_DEATH_MODES)
-        self.render_mode = check_render_mode(render_mode)
-        self.n_uavs = n = self.sim.n_uavs
-        c = self.sim.n_components
-        h = self.sim.forecast_length
-        dim = maintained_obs_dim(n, c, self.observe_fleet, h)
-        why = f" with {n} agents observing {dim} entries each"
-        if self.observe_fleet:
-            why += " (observe_fleet=True: every UAV's healths, so memory grows as n_uavs**2)"
-        extra = n * (AGENT_BYTES + OBS_ENTRY_BYTES * dim) + self.sim._extra_bytes(n, c)
-        check_fleet_memory(n, c, extra=extra, why=why)
-        self.max_cycles = self.params.max_cycles
-        self.component_names = self.sim.layout.names
-        self.possible_agents = [f"uav_{i}" for i in range(n)]
-        self.agents: list[str] = []
-        self._agent_set = frozenset(self.possible_agents)
-        self._index = {a: i for i, a in enumerate(self.possible_agents)}
-        self.observation_spaces = {
-            a: gymnasium.spaces.Box(0.0, 1.0, (dim,), np.float32) for a in self.possible_agents
-        }
+        n, c, h = self.sim.n_uavs, self.sim.n_components, self.sim.forecast_length
         low: float | np.ndarray
         high: float | np.ndarray
         if self.action_encoding == "weight":
@@ -152,14 +133,13 @@ class MaintainedFleetParallelEnv(FleetAgents):
             w_low, w_high = share_bounds(self.action_encoding)
             low = np.array([w_low, 0.0], np.float32)
             high = np.array([w_high, 1.0], np.float32)
-        self.action_spaces = {
-            a: gymnasium.spaces.Box(low, high, (2,), np.float32) for a in self.possible_agents
-        }
-        self.state_space = gymnasium.spaces.Box(
-            0.0, 1.0, (maintained_state_dim(n, c, h),), np.float32
-        )
-        self._seed_seq: np.random.SeedSequence | None = None
-        self._started = False
+        self._agents_of(
+            observe_fleet, render_mode, maintained_obs_dim(n, c, observe_fleet, h),
+            gymnasium.spaces.Box(low, high, (2,), np.float32), maintained_state_dim(n, c, h),
+            self.sim._extra_bytes(n, c),
+        )  # fmt: skip
+        self.max_cycles = self.params.max_cycles
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
         self.num_moves = 0
         self._down_for = np.zeros(n, dtype=np.int64)
         self._up = np.ones(n, dtype=bool)

@@ -3,6 +3,7 @@ what the fleet envs share (:class:`FleetAgents`)."""
 
 from __future__ import annotations
 
+import copy
 import difflib
 from collections.abc import Mapping
 from typing import Any
@@ -97,6 +98,33 @@ class FleetAgents(ParallelEnv):
             )
         return agent
 
+    def _agents_of(
+        self, observe_fleet: bool, render_mode: str | None, obs_dim: int,
+        action_space: gymnasium.spaces.Box, state_entries: int, extra_bytes: int = 0,
+    ) -> None:  # fmt: skip
+        """The agents of the core ``self.sim``, their spaces (the same for every UAV) and the
+        state's, after the memory check of the whole env."""
+        self.observe_fleet = observe_fleet
+        self.render_mode = check_render_mode(render_mode)
+        self.n_uavs = n = self.sim.n_uavs
+        c = self.sim.n_components
+        why = f" with {n} agents observing {obs_dim} entries each"
+        if observe_fleet:
+            why += " (observe_fleet=True: every UAV's healths, so memory grows as n_uavs**2)"
+        extra = n * (AGENT_BYTES + OBS_ENTRY_BYTES * obs_dim) + extra_bytes
+        check_fleet_memory(n, c, extra=extra, why=why)
+        self.component_names = self.sim.layout.names
+        self.possible_agents = [f"uav_{i}" for i in range(n)]
+        self.agents = []
+        self._agent_set = frozenset(self.possible_agents)
+        obs_space = gymnasium.spaces.Box(0.0, 1.0, (obs_dim,), np.float32)
+        # one Box per agent, as PettingZoo's own envs hold them (none is shared by two agents)
+        self.observation_spaces = {a: copy.deepcopy(obs_space) for a in self.possible_agents}
+        self.action_spaces = {a: copy.deepcopy(action_space) for a in self.possible_agents}
+        self.state_space = gymnasium.spaces.Box(0.0, 1.0, (state_entries,), np.float32)
+        self._seed_seq = None
+        self._started = False
+
     def _steppable(self, actions: Any) -> bool:
         """Check a call of ``step(actions)``; False for the empty step of an episode that has
         ended (SuperSuit and the AEC conversion step a finished env with no actions)."""
@@ -182,30 +210,13 @@ class UAVFleetParallelEnv(FleetAgents):
         self.action_encoding = check_action_encoding(action_encoding)
         self.sim = build_simulator(n_uavs, **fleet)
         self.max_cycles = self.sim.params.max_cycles
-        self.observe_fleet = check_bool("observe_fleet", observe_fleet)
-        self.render_mode = check_render_mode(render_mode)
-        self.n_uavs = self.sim.n_uavs
-        n, c = self.n_uavs, self.sim.n_components
-        obs_dim = agent_obs_dim(n, c, self.observe_fleet)
-        why = f" with {n} agents observing {obs_dim} entries each"
-        if self.observe_fleet:
-            why += " (observe_fleet=True: every UAV's healths, so memory grows as n_uavs**2)"
-        check_fleet_memory(n, c, extra=n * (AGENT_BYTES + OBS_ENTRY_BYTES * obs_dim), why=why)
-        self.component_names = self.sim.layout.names
-        self.possible_agents = [f"uav_{i}" for i in range(n)]
-        self.agents: list[str] = []
-        self._agent_set = frozenset(self.possible_agents)
-        obs_box = (obs_dim,)
-        self.observation_spaces = {
-            a: gymnasium.spaces.Box(0.0, 1.0, obs_box, np.float32) for a in self.possible_agents
-        }
+        n, c = self.sim.n_uavs, self.sim.n_components
+        observe_fleet = check_bool("observe_fleet", observe_fleet)
         low, high = share_bounds(self.action_encoding)
-        self.action_spaces = {
-            a: gymnasium.spaces.Box(low, high, (1,), np.float32) for a in self.possible_agents
-        }
-        self.state_space = gymnasium.spaces.Box(0.0, 1.0, (state_dim(n, c),), np.float32)
-        self._seed_seq: np.random.SeedSequence | None = None
-        self._started = False
+        self._agents_of(
+            observe_fleet, render_mode, agent_obs_dim(n, c, observe_fleet),
+            gymnasium.spaces.Box(low, high, (1,), np.float32), state_dim(n, c),
+        )  # fmt: skip
         self._infos: dict[str, dict[str, Any]] = {}
 
     # -- episode -----------------------------------------------------------------------------

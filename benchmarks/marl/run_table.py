@@ -77,6 +77,9 @@ PRESCRIPTIVE = "uav_fleet_v1-prescriptive"
 """The pretrained hybrid set SAC of the ``prescriptive`` scenario (issue 30)."""
 REDUCED_EPISODES = 20
 FULL_SEEDS = (0, 1, 2)
+TABLE_SCENARIOS = ("v0-n4", "v0-n8", "v1-maintenance-n4", "v1-maintenance-n8")
+"""The scenarios of ``results/marl_learners.json``; ``v1-prescriptive-n8`` has a table of its own
+(``results/marl_learners-prescriptive.json``, docs/marl_benchmark.md)."""
 
 
 def cell_path(runs: Path, learner: str, scenario: str, seed: int) -> Path:
@@ -404,8 +407,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--learners", nargs="+", default=None, choices=list(LEARNERS),
                    help="default: " + " ".join(default_learners({}))
                    + " and every learner --python names")  # fmt: skip
-    p.add_argument("--scenarios", nargs="+", default=list(common.SCENARIOS),
-                   choices=list(common.SCENARIOS))  # fmt: skip
+    p.add_argument("--scenarios", nargs="+", default=None, choices=list(common.SCENARIOS),
+                   help="default " + " ".join(TABLE_SCENARIOS)
+                   + " (reduced: every scenario)")  # fmt: skip
     p.add_argument("--seeds", nargs="+", type=int, default=None, help="default 0 1 2 (reduced: 0)")
     p.add_argument("--steps-scale", type=float, default=1.0,
                    help="multiply every learner's step budget (default 1)")  # fmt: skip
@@ -428,6 +432,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = p.parse_args(argv)
     reduced = args.reduced
     args.seeds = args.seeds or ([0] if reduced else list(FULL_SEEDS))
+    args.scenarios = args.scenarios or list(common.SCENARIOS if reduced else TABLE_SCENARIOS)
     if args.episodes is None:  # not `or`: --episodes 0 is refused, not replaced by the default
         args.episodes = REDUCED_EPISODES if reduced else common.DEFAULT_EVAL_EPISODES
     args.runs_dir = args.runs_dir or Path("runs/marl-reduced" if reduced else "runs/marl")

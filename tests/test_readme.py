@@ -133,9 +133,11 @@ def committed_tables(monkeypatch, capsys) -> str:
     sets.append(load_script("v1_allocator_table").table(v1_doc))
     from benchmarks.marl import run_table
 
-    marl_doc = json.loads((ROOT / "results" / "marl_learners.json").read_text())
-    marl = [run_table.markdown(marl_doc), run_table.costs_markdown(marl_doc),
-            run_table.upkeep_markdown(marl_doc)]  # fmt: skip
+    marl = []
+    for name in ("marl_learners.json", "marl_learners-prescriptive.json"):
+        marl_doc = json.loads((ROOT / "results" / name).read_text())
+        marl += [run_table.markdown(marl_doc), run_table.costs_markdown(marl_doc),
+                 run_table.upkeep_markdown(marl_doc)]  # fmt: skip
     return "\n\n".join([baselines, simplex, allocators, failures, headroom, *v1, *sets, *marl])
 
 

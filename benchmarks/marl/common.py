@@ -132,6 +132,13 @@ class Scenario:
             return default_policies(self.v1_scenario, self.params.preventive)
         return list(DEFAULT_POLICIES)
 
+    def policies(self, names: Sequence[str]) -> dict[str, Any]:
+        """The baselines ``names`` as the harness flies them (v1: fleet policies, the bound
+        by its name: :func:`_per_episode` reads it off the episodes)."""
+        if self.is_v1:
+            return {n: BOUND if n == BOUND else make_fleet_policy(n) for n in names}
+        return make_policies(list(names))
+
     def env_kwargs(self, **extra: Any) -> dict[str, Any]:
         """Keyword arguments of ``uav_fleet_v0/_v1.parallel_env`` for training."""
         kw: dict[str, Any] = {"n_uavs": self.n_uavs, "max_distance": MAX_DISTANCE}
@@ -347,12 +354,7 @@ def evaluate_policies(
     if scenario.zero in policies or scenario.one in policies:
         named = dict(policies)
     else:
-        one = scenario.one
-        refs = (
-            {n: BOUND if n == BOUND else make_fleet_policy(n) for n in (scenario.zero, one)}
-            if scenario.is_v1
-            else make_policies([scenario.zero, scenario.one])
-        )
+        refs = scenario.policies([scenario.zero, scenario.one])
         named = {**policies, **refs}
     t0 = time.perf_counter()
     metric, extra = _per_episode(scenario, named, episodes, seed)

@@ -36,8 +36,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from baselines.bound import BOUND
-from baselines.registry import make_fleet_policy, make_policies
 from baselines.results_io import output_problem, write_file
 from baselines.stats import mean_ci
 from benchmarks.marl import common
@@ -215,11 +213,7 @@ def prescriptive_policy(n_uavs: int) -> Any:
 def baseline_rows(scenario: common.Scenario, episodes: int, seed: int) -> dict[str, Any]:
     """Every baseline and our pretrained allocators on the cells' episodes."""
     names = scenario.baselines()
-    policies: dict[str, Any] = (
-        {n: BOUND if n == BOUND else make_fleet_policy(n) for n in names}
-        if scenario.is_v1
-        else make_policies(names)
-    )
+    policies = scenario.policies(names)
     notes = {}
     for name, make in allocators(scenario).items():
         try:

@@ -431,6 +431,82 @@ def test_a_corrupt_cell_record_is_refused_by_name(tmp_path, capsys, corrupt, wor
     assert not (tmp_path / "table.json").exists()
 
 
+def _fake_cells(monkeypatch, baselines: dict) -> None:
+    """Cells that "train" by writing a record whose score is 0.1 x (seed + 1), and fixed
+    baseline rows: the table's bookkeeping without a learning library."""
+
+    def run_cell(python, learner, scenario, seed, steps, args):
+        out = run_table.cell_path(args.runs_dir, learner.name, scenario, seed)
+        rec = _record(learner.name, scenario, seed, run_table.cell_args(scenario, seed, steps,
+                                                                        out, args))  # fmt: skip
+        rec["score"] = 0.1 * (seed + 1)
+        rec["evaluation"]["policies"][learner.name]["failures"] = float(seed)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(rec))
+        return out, None
+
+    monkeypatch.setattr(run_table, "run_cell", run_cell)
+    monkeypatch.setattr(run_table, "baseline_rows", lambda sc, episodes, seed: baselines[sc.name])
+
+
+def test_a_table_extended_with_seeds_is_the_table_of_all_of_them(tmp_path, monkeypatch, capsys):
+    """``--extend`` adds seeds to a table made earlier: the cells are aggregated over every seed,
+    the earlier command is kept; another setting, a seed again, other baselines (other episodes)
+    or a failed cell are refused and write nothing."""
+    equal = {"missions": {"mean": 80.0, "ci95": [79.0, 81.0], "n": 20}, "score": 0.0}
+    ev = {"metric": "missions", "zero": "equal", "one": "equal", "episodes": 20, "seed": 0,
+          "policies": {"equal": equal}, "seconds": 3.0}  # fmt: skip
+    rows = {"v0-n4": {"evaluation": ev, "notes": {}}}
+    _fake_cells(monkeypatch, rows)
+    first = tmp_path / "first.json"
+    base = ["--learners", "sac_sb3", "--scenarios", "v0-n4", "--episodes", "20", "--runs-dir"]
+    assert (
+        run_table.main([*base, str(tmp_path / "a"), "--seeds", "0", "1", "--out", str(first)]) == 0
+    )
+    whole = tmp_path / "whole.json"
+    assert run_table.main([*base, str(tmp_path / "w"), "--seeds", "0", "1", "2",
+                           "--out", str(whole)]) == 0  # fmt: skip
+    ev["seconds"] = 9.0  # timing is not a result
+    out = tmp_path / "extended.json"
+    argv = [*base, str(tmp_path / "b"), "--seeds", "2", "--extend", str(first), "--out", str(out)]
+    assert run_table.main(argv) == 0
+    doc, want = json.loads(out.read_text()), json.loads(whole.read_text())
+    cell, want_cell = doc["cells"]["sac_sb3"]["v0-n4"], want["cells"]["sac_sb3"]["v0-n4"]
+    assert cell["seeds"] == [0, 1, 2] and doc["config"]["seeds"] == [0, 1, 2]
+    for key in ("score", "missions", "per_episode", "env_steps", "train_seconds"):
+        assert cell[key] == want_cell[key], key
+    assert cell["commands"][:2] == json.loads(first.read_text())["cells"]["sac_sb3"]["v0-n4"][
+        "commands"]  # fmt: skip
+    assert doc["earlier"] == [{"command": json.loads(first.read_text())["command"],
+                               "wall_seconds": json.loads(first.read_text())["wall_seconds"],
+                               "seeds": [0, 1]}]  # fmt: skip
+    refused = {
+        ("--seeds", "1"): "has seeds [1] already",
+        ("--seeds", "3", "--episodes", "30"): "episodes 20 (this run: 30)",
+        ("--seeds", "3", "--steps-scale", "2"): "steps_scale 1.0 (this run: 2.0)",
+    }
+    for extra, words in refused.items():
+        with pytest.raises(SystemExit) as stop:
+            run_table.main([*base, str(tmp_path / "c"), "--extend", str(first), *extra,
+                            "--out", str(tmp_path / "no.json")])  # fmt: skip
+        assert stop.value.code == 2 and words in capsys.readouterr().err, extra
+    with pytest.raises(SystemExit) as stop:
+        run_table.main([*base, str(tmp_path / "c"), "--extend", str(tmp_path / "none.json"),
+                        "--seeds", "3", "--out", str(tmp_path / "no.json")])  # fmt: skip
+    assert stop.value.code == 2 and "cannot read a table there" in capsys.readouterr().err
+    equal["failures"] = 1.0
+    with pytest.raises(SystemExit) as stop:
+        run_table.main([*base, str(tmp_path / "d"), "--seeds", "3", "--extend", str(first),
+                        "--out", str(tmp_path / "no.json")])  # fmt: skip
+    assert stop.value.code == 1 and "its baselines are not this run's" in capsys.readouterr().err
+    monkeypatch.setattr(run_table, "run_cell", lambda *a: (Path("x"), "exit status 1: boom"))
+    with pytest.raises(SystemExit) as stop:
+        run_table.main([*base, str(tmp_path / "e"), "--seeds", "4", "--extend", str(first),
+                        "--out", str(tmp_path / "no.json")])  # fmt: skip
+    assert stop.value.code == 1 and "boom" in capsys.readouterr().err
+    assert not (tmp_path / "no.json").exists()
+
+
 def test_baseline_rows_say_which_allocator_did_not_fly(monkeypatch):
     def broken():
         raise RuntimeError("no such checkpoint")

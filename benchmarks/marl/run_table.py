@@ -17,6 +17,11 @@ and metrics with their mean and 95 % t interval over seeds (:func:`baselines.sta
 the environment steps and wall times of every run, and every baseline and our pretrained
 allocators (:func:`allocators`), evaluated by the same harness on the same episodes. Cells a
 learner cannot run are listed with the reason.
+
+``--extend TABLE`` adds ``--seeds`` to a table made earlier (its cells' JSONs need not exist: the
+table holds every seed's figures): same learners, scenarios, budgets and evaluation, none of its
+seeds again, and the baselines, evaluated again, must be its own (the same episodes); its commands
+are kept under ``earlier``.
 """
 
 from __future__ import annotations
@@ -257,6 +262,56 @@ def aggregate(records: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+EXTEND_KEYS = ("learners", "scenarios", "episodes", "eval_seed", "reduced", "steps_scale",
+               "action_encoding")  # fmt: skip
+"""The settings a table extended with more seeds must share with the run extending it."""
+
+
+def extend_problem(prev: Mapping[str, Any], config: Mapping[str, Any]) -> str | None:
+    """Why the table ``prev`` cannot take this run's seeds (None if it can)."""
+    try:
+        ran = prev["config"]
+        cells, not_run, baselines = prev["cells"], prev["not_run"], prev["baselines"]
+    except (TypeError, KeyError) as err:
+        return f"is not a MARL table (no {err})"
+    if not (isinstance(ran, dict) and isinstance(cells, dict) and isinstance(not_run, dict)
+            and isinstance(baselines, dict)):  # fmt: skip
+        return "is not a MARL table (config, cells, not_run and baselines must be objects)"
+    other = [f"{k} {ran.get(k)!r} (this run: {config[k]!r})" for k in EXTEND_KEYS
+             if ran.get(k) != config[k]]  # fmt: skip
+    if other:
+        return "was made with other settings: " + "; ".join(other)
+    again = sorted(set(ran.get("seeds", [])) & set(config["seeds"]))
+    if again:
+        return f"has seeds {again} already (a seed twice would count twice in its interval)"
+    failed = [f"{lr}/{sc}" for lr, d in not_run.items() for sc, why in d.items()
+              if str(why).startswith("failed")]  # fmt: skip
+    if failed:
+        return f"has failed cells ({', '.join(failed)}): re-make it instead"
+    return None
+
+
+def split(cell: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The per-seed records an :func:`aggregate` was made of (what it kept of them), so that
+    an extended table aggregates its old seeds and new ones alike."""
+    metric = cell["metric"]
+    return [
+        {"seed": seed, "metric": metric, "score": cell["score"]["values"][i],
+         f"{metric}_mean": cell[metric]["values"][i], "learner": "_",
+         "evaluation": {"policies": {"_": {k: v[i] for k, v in cell["per_episode"].items()}}},
+         **{k: cell[k][i] for k in ("env_steps", "agent_steps", "train_seconds",
+                                    "eval_seconds")},
+         "command": cell["commands"][i]}
+        for i, seed in enumerate(cell["seeds"])
+    ]  # fmt: skip
+
+
+def _without_timing(baselines: Mapping[str, Any]) -> dict[str, Any]:
+    return {sc: {**row, "evaluation": {k: v for k, v in row["evaluation"].items()
+                                       if k != "seconds"}}
+            for sc, row in baselines.items()}  # fmt: skip
+
+
 def fmt(value: float | None, digits: int) -> str:
     return "nan" if value is None else f"{value:+.{digits}f}" if digits == 2 else f"{value:.0f}"
 
@@ -415,6 +470,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="aggregate (default results/marl_learners.json, reduced: "
                         "<runs-dir>/marl_learners.json)")  # fmt: skip
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    p.add_argument("--extend", type=Path, default=None, metavar="TABLE",
+                   help="add --seeds to this table made earlier (same settings)")  # fmt: skip
     p.add_argument("--jobs", type=int, default=1,
                    help="cells trained at a time, one process each (default 1)")  # fmt: skip
     p.add_argument("--python", nargs="*", default=[], metavar="LEARNER=PATH")
@@ -453,6 +510,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         if shutil.which(interpreter) is None:
             p.error(f"--python {name}={interpreter}: no executable interpreter there")
     args.learners = args.learners or default_learners(pythons)
+    config = {
+        "learners": args.learners, "scenarios": args.scenarios, "seeds": args.seeds,
+        "episodes": args.episodes, "eval_seed": args.eval_seed, "reduced": reduced,
+        "steps_scale": args.steps_scale, "action_encoding": args.action_encoding,
+        "score": "(m - m_zero) / (m_one - m_zero) on the same episodes; zero: equal "
+        "(v1: equal+rtf), one: oracle (v1: oracle+life10; prescriptive: the bound)",
+    }  # fmt: skip
+    prev: dict[str, Any] | None = None
+    if args.extend is not None:
+        try:
+            prev = json.loads(args.extend.read_text())
+        except (OSError, ValueError) as err:
+            p.error(f"--extend {args.extend}: cannot read a table there ({err})")
+        why = extend_problem(prev, config)
+        if why:
+            p.error(f"--extend {args.extend} {why}")
     plan = []  # (learner, scenario, steps), the cells of the runnable ones
     not_run: dict[str, dict[str, str]] = {}
     for name in args.learners:
@@ -495,25 +568,34 @@ def main(argv: Sequence[str] | None = None) -> int:
         if failures:
             not_run.setdefault(learner.name, {})[sc] = "failed: " + " | ".join(failures)
         elif records:
+            if prev is not None and sc in prev["cells"].get(learner.name, {}):
+                records = sorted(split(prev["cells"][learner.name][sc]) + records,
+                                 key=lambda r: r["seed"])  # fmt: skip
             cells.setdefault(learner.name, {})[sc] = aggregate(records)
+    failed = {f"{lr}/{sc}": why for lr, d in not_run.items() for sc, why in d.items()
+              if why.startswith("failed")}  # fmt: skip
+    if prev is not None and failed:  # the earlier table stays whole; the cells made are kept
+        p.exit(1, f"{p.prog}: not extending {args.extend}: {failed}\n")
     baselines = {
         sc: baseline_rows(common.SCENARIOS[sc], args.episodes, args.eval_seed)
         for sc in args.scenarios
     }
+    earlier: list[dict[str, Any]] = []
+    if prev is not None:
+        # through JSON, as the earlier table's floats were written and read
+        if _without_timing(json.loads(json.dumps(baselines))) != _without_timing(prev["baselines"]):
+            p.exit(
+                1,
+                f"{p.prog}: not extending {args.extend}: its baselines are not this run's "
+                "on the same episodes (another version of the env or the baselines)\n",
+            )
+        earlier = [*prev.get("earlier", []), {k: prev.get(k) for k in ("command", "wall_seconds")}
+                   | {"seeds": prev["config"]["seeds"]}]  # fmt: skip
+        config["seeds"] = sorted([*prev["config"]["seeds"], *args.seeds])
     doc = {
         "command": common.command_line("benchmarks.marl.run_table", argv),
-        "config": {
-            "learners": args.learners,
-            "scenarios": args.scenarios,
-            "seeds": args.seeds,
-            "episodes": args.episodes,
-            "eval_seed": args.eval_seed,
-            "reduced": reduced,
-            "steps_scale": args.steps_scale,
-            "action_encoding": args.action_encoding,
-            "score": "(m - m_zero) / (m_one - m_zero) on the same episodes; zero: equal "
-            "(v1: equal+rtf), one: oracle (v1: oracle+life10; prescriptive: the bound)",
-        },
+        "config": config,
+        **({"earlier": earlier} if earlier else {}),
         "cells": cells,
         "not_run": not_run,
         "baselines": baselines,

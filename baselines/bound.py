@@ -31,8 +31,8 @@ from uav_fleet_env.core import DegradationParams, MissionParams
 from uav_fleet_env.core.maintenance import MaintainedFleets, MaintenanceParams
 
 from .fluid import new_uav_capacity, uav_capacity
-from .harness import AvailabilityMetrics
 from .oracle import true_remaining
+from .outcomes import AvailabilityMetrics
 
 BOUND = "bound"
 """The bound's row name in results (``"privileged": true``)."""

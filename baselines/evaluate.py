@@ -42,10 +42,9 @@ import numpy as np
 import uav_fleet_env
 from uav_fleet_env.core.maintenance import scenario_params
 from uav_fleet_env.core.params import MissionParams
-from uav_fleet_env.core.streams import episode_seeds
 
 from .availability import FORECAST_RULES, FleetPolicy
-from .bound import BOUND, renewal_bound
+from .bound import BOUND
 from .harness import (
     DEFAULT_MAX_CYCLES,
     AvailabilityMetrics,
@@ -334,7 +333,7 @@ def family(name: str) -> str:
 
 def availability_records(
     results: Mapping[str, AvailabilityMetrics], n_uavs: int, scenario: str, max_distance: float,
-    policies: Mapping[str, FleetPolicy] | None = None,
+    policies: Mapping[str, FleetPolicy | str] | None = None,
 ) -> dict[str, list[dict[str, Any]]]:  # fmt: skip
     """``{"results": [...], "paired": [...]}`` of one configuration (every ordered pair);
     ``policies``: the ones flown, where a name is not the registry's (a trained allocator)."""
@@ -343,7 +342,10 @@ def availability_records(
     for row in summary_records(results):
         name = row.pop("policy")
         flown = policies.get(name) if policies is not None else None
-        privileged = name == BOUND or (flown or make_fleet_policy(name)).privileged
+        if name == BOUND or isinstance(flown, str):  # the bound reads the hidden state
+            privileged = True
+        else:
+            privileged = (flown if flown is not None else make_fleet_policy(name)).privileged
         rows.append({**key, "policy": name, "family": family(name),
                      "privileged": privileged, **row})  # fmt: skip
     if BOUND in results and "equal+rtf" in results:
@@ -378,10 +380,9 @@ def availability_document(
         for d in args.max_distances:
             mission = MissionParams(max_distance=d)
             extra = more(n) if more is not None else {}
-            rules = {
-                name: extra.get(name) or make_fleet_policy(name)
+            rules: dict[str, FleetPolicy | str] = {
+                name: extra.get(name) or (BOUND if name == BOUND else make_fleet_policy(name))
                 for name in args.policies
-                if name != BOUND
             }
             res = evaluate_availability(
                 rules,
@@ -392,10 +393,6 @@ def availability_document(
                 mission=mission,
                 progress=None if args.no_progress else partial(_done, n, d, time.perf_counter()),
             )
-            if BOUND in args.policies:
-                seeds = np.asarray(episode_seeds(args.seed, args.episodes), dtype=np.uint32)
-                res[BOUND] = renewal_bound(n, params, seeds, mission=mission)
-                res = {name: res[name] for name in args.policies}  # in the order asked
             recs = availability_records(res, n, args.scenario, d, rules)
             out["results"] += recs["results"]
             out["paired"] += recs["paired"]

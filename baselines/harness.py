@@ -44,6 +44,8 @@ from uav_fleet_env.core.maintenance import MaintainedFleets, MaintenanceParams
 from uav_fleet_env.observation import FleetObservation, fleet_observation
 
 from .availability import AvailabilityObservation, FleetPolicy
+from .bound import BOUND, renewal_bound
+from .outcomes import AVAILABILITY_FIELDS, AvailabilityMetrics, EpisodeMetrics
 from .policy import Policy
 from .registry import make_fleet_policy, make_policies
 from .stats import Summary, mean_ci, paired_ci
@@ -76,41 +78,6 @@ def checked_act(policy: Policy, obs: FleetObservation, who: str) -> np.ndarray:
             f"({obs.batch_size}, {obs.n_uavs}): one row per fleet of the batch"
         )
     return alloc
-
-
-@dataclass
-class EpisodeMetrics:
-    """Per-episode outcomes of one policy, each array of length ``episodes``."""
-
-    missions: np.ndarray
-    """int: successful missions."""
-    failed: np.ndarray
-    """bool: the episode ended with a failure (False: truncated at ``max_cycles``)."""
-    distance: np.ndarray
-    """float: distance of the successful missions, distance units."""
-    failed_uav: np.ndarray
-    """int: the UAV whose component crossed 0 first, -1 if truncated."""
-    failed_component: np.ndarray
-    """int: that component's index, -1 if truncated."""
-
-    @property
-    def missions_paper(self) -> np.ndarray:
-        """The paper's count: env steps including the failing mission."""
-        return self.missions + self.failed
-
-    @property
-    def truncated(self) -> np.ndarray:
-        return ~self.failed
-
-    @staticmethod
-    def concatenate(parts: list[EpisodeMetrics]) -> EpisodeMetrics:
-        return EpisodeMetrics(
-            *(np.concatenate([getattr(p, k) for p in parts]) for k in EpisodeMetrics._fields())
-        )
-
-    @staticmethod
-    def _fields() -> tuple[str, ...]:
-        return ("missions", "failed", "distance", "failed_uav", "failed_component")
 
 
 FleetFactory = Callable[[int], FleetBatch[FleetSimulator]]
@@ -452,38 +419,6 @@ def trace_episode(
 
 
 # -- the harness of uav_fleet_v1 ----------------------------------------------------------------
-@dataclass
-class AvailabilityMetrics:
-    """Per-episode totals of one policy (arrays ``(episodes,)``)."""
-
-    ret: np.ndarray
-    mission_reward: np.ndarray
-    repair_costs: np.ndarray
-    maintenance_costs: np.ndarray
-    failures: np.ndarray
-    maintenance: np.ndarray
-    availability: np.ndarray
-    """Mean share of the fleet up over the episode's missions."""
-    missions: np.ndarray
-    demand: np.ndarray
-    """The distance of the episode's missions (the same for every policy, common random
-    numbers, where episodes last the horizon; under ``attrition`` an episode ends with its
-    fleet)."""
-    seconds: float = 0.0
-    decisions: int = 0
-
-    @property
-    def seconds_per_decision(self) -> float:
-        return self.seconds / max(self.decisions, 1)
-
-    @property
-    def controllable_cost(self) -> np.ndarray:
-        """(episodes,) what the policy's decisions cost: the distance of the missions not
-        flown (lost to failures, downtime and the range cap) plus the repair and maintenance
-        costs, ``demand - ret``."""
-        return self.demand - self.ret
-
-
 def run_fleet_policy(
     policy: FleetPolicy,
     n_uavs: int,
@@ -536,7 +471,7 @@ def run_fleet_policy(
 
 
 def evaluate_availability(
-    policies: Mapping[str, FleetPolicy] | list[str],
+    policies: Mapping[str, FleetPolicy | str] | list[str],
     n_uavs: int,
     params: MaintenanceParams,
     episodes: int,
@@ -545,39 +480,40 @@ def evaluate_availability(
     mission: MissionParams | None = None,
     progress: Callable[[str], object] | None = None,
 ) -> dict[str, AvailabilityMetrics]:
-    """Every policy on the same ``episodes`` episodes of ``seed`` (``episode_seeds``);
-    ``progress(name)`` after each policy (a long evaluation says where it is)."""
+    """Every policy on the same ``episodes`` episodes of ``seed`` (``episode_seeds``), in the
+    order given; the name :data:`~baselines.bound.BOUND` (or a value ``"bound"``) is the upper
+    bound of those episodes, read off their hidden state and future (PRIVILEGED,
+    :func:`~baselines.bound.renewal_bound`). ``progress(name)`` after each policy (a long
+    evaluation says where it is)."""
     if not isinstance(policies, Mapping):
-        policies = {name: make_fleet_policy(name) for name in policies}
+        policies = {name: name if name == BOUND else make_fleet_policy(name) for name in policies}
     seeds = np.asarray(episode_seeds(seed, episodes), dtype=np.uint32)
     out: dict[str, AvailabilityMetrics] = {}
     for name, policy in policies.items():
-        parts = [
-            run_fleet_policy(policy, n_uavs, params, seeds[i : i + batch], mission=mission)
-            for i in range(0, episodes, batch)
-        ]
-        arrays = {f: np.concatenate([getattr(p, f) for p in parts]) for f in _ARRAYS}
-        out[name] = AvailabilityMetrics(
-            **arrays,
-            seconds=sum(p.seconds for p in parts),
-            decisions=sum(p.decisions for p in parts),
-        )
+        if isinstance(policy, str):
+            if policy != BOUND:
+                raise ValueError(
+                    f"policy {name!r} is the string {policy!r}: a name stands for the upper "
+                    f"bound only ({BOUND!r}); pass a FleetPolicy (baselines.registry."
+                    "make_fleet_policy) for a registry name"
+                )
+            out[name] = renewal_bound(n_uavs, params, seeds, mission=mission)
+        else:
+            parts = [
+                run_fleet_policy(policy, n_uavs, params, seeds[i : i + batch], mission=mission)
+                for i in range(0, episodes, batch)
+            ]
+            arrays = {
+                f: np.concatenate([getattr(p, f) for p in parts]) for f in AVAILABILITY_FIELDS
+            }
+            out[name] = AvailabilityMetrics(
+                **arrays,
+                seconds=sum(p.seconds for p in parts),
+                decisions=sum(p.decisions for p in parts),
+            )
         if progress is not None:
             progress(name)
     return out
-
-
-_ARRAYS = (
-    "ret",
-    "mission_reward",
-    "repair_costs",
-    "maintenance_costs",
-    "failures",
-    "maintenance",
-    "availability",
-    "missions",
-    "demand",
-)
 
 
 def summary_records(results: Mapping[str, AvailabilityMetrics]) -> list[dict[str, Any]]:
@@ -585,7 +521,7 @@ def summary_records(results: Mapping[str, AvailabilityMetrics]) -> list[dict[str
     rows = []
     for name, m in results.items():
         row: dict[str, Any] = {"policy": name, "episodes": len(m.ret)}
-        for f in (*_ARRAYS, "controllable_cost"):
+        for f in (*AVAILABILITY_FIELDS, "controllable_cost"):
             s = mean_ci(getattr(m, f))
             row[f"{f}_mean"], row[f"{f}_ci95"] = s.mean, list(s.ci95)
         row["seconds_per_decision"] = m.seconds_per_decision

@@ -218,6 +218,19 @@ def test_bound_on_maintenance_and_its_refusals():
         renewal_bound(4, scenario_params("attrition"), seeds)
 
 
+def test_the_harness_flies_the_bound_by_name_on_its_own_episodes():
+    """``bound`` among the harness's policies is the bound of the same episodes, in the order
+    asked; any other string in a mapping is refused by name."""
+    params = scenario_params("maintenance")
+    res = evaluate_availability(["bound", "wear_aware+life10"], 4, params, 6, 3, batch=6)
+    assert list(res) == ["bound", "wear_aware+life10"]
+    alone = renewal_bound(4, params, np.asarray(episode_seeds(3, 6), dtype=np.uint32))
+    assert np.array_equal(res["bound"].ret, alone.ret)
+    assert np.array_equal(res["bound"].maintenance, alone.maintenance)
+    with pytest.raises(ValueError, match="policy 'x' is the string 'equal'"):
+        evaluate_availability({"x": "equal"}, 4, params, 2, 0)
+
+
 # -- the calibration script and the committed picks ---------------------------------------------
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 

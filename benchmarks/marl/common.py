@@ -49,7 +49,7 @@ from typing import Any
 import numpy as np
 
 from baselines.availability import AvailabilityObservation, FleetPolicy
-from baselines.bound import BOUND, renewal_bound
+from baselines.bound import BOUND
 from baselines.harness import AvailabilityMetrics, evaluate, evaluate_availability
 from baselines.policy import Policy
 from baselines.registry import DEFAULT_POLICIES, default_policies, make_fleet_policy, make_policies
@@ -62,7 +62,6 @@ from uav_fleet_env.allocation import (
     weights_to_allocation,
 )
 from uav_fleet_env.core.maintenance import MaintenanceParams, scenario_params
-from uav_fleet_env.core.streams import episode_seeds
 from uav_fleet_env.observation import (
     FleetObservation,
     agent_observations,
@@ -321,13 +320,9 @@ def _finite(x: float) -> float | None:
 def _per_episode(scenario: Scenario, policies: Mapping[str, Any], episodes: int, seed: int):
     """{name: per-episode metric} and {name: extra per-episode arrays} on the same episodes."""
     if scenario.is_v1:
-        rules = {k: p for k, p in policies.items() if k != BOUND}
         res: dict[str, AvailabilityMetrics] = evaluate_availability(
-            rules, scenario.n_uavs, scenario.params, episodes, seed
+            dict(policies), scenario.n_uavs, scenario.params, episodes, seed
         )
-        if BOUND in policies:  # read off the same episodes' hidden state and future
-            seeds = np.asarray(episode_seeds(seed, episodes), dtype=np.uint32)
-            res[BOUND] = renewal_bound(scenario.n_uavs, scenario.params, seeds)
         metric = {k: m.ret for k, m in res.items()}
         extra = {
             k: {

@@ -14,7 +14,7 @@ import numpy as np
 
 from .allocation import check_action_encoding, logits_to_weights, pair_error, share_bounds
 from .checks import RENDER_MODES, check_bool
-from .core.maintenance import UP, MaintenanceOutcome, build_maintained_fleets, fleet_arguments
+from .core.maintenance import MaintenanceOutcome, build_maintained_fleets, fleet_arguments
 from .core.params import check_choice
 from .observation import (
     AvailabilityFeatures,
@@ -136,7 +136,7 @@ class MaintainedFleetParallelEnv(FleetAgents):
         self._agents_of(
             observe_fleet, render_mode, maintained_obs_dim(n, c, observe_fleet, h),
             gymnasium.spaces.Box(low, high, (2,), np.float32), maintained_state_dim(n, c, h),
-            self.sim._extra_bytes(n, c),
+            self.sim.extra_bytes(n, c),
         )  # fmt: skip
         self.max_cycles = self.params.max_cycles
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
@@ -292,7 +292,7 @@ class MaintainedFleetParallelEnv(FleetAgents):
         weights, requested = self._read_actions(actions)
         acting = self.agents
         sim = self.sim
-        was_up = sim._status[0] == UP
+        was_up = sim.up[0]
         out = sim.step(weights[None, :], requested[None, :])
         reward = float(out.reward[0])
         returned = out.returned[0]
@@ -302,10 +302,7 @@ class MaintainedFleetParallelEnv(FleetAgents):
             # Nobody up, the episode not over: the missions until a UAV is back fly no one and
             # pay nothing (reward 0), so they are flown here rather than handed to no agent.
             n = self.n_uavs
-            while (
-                np.count_nonzero(sim._status[0]) == n  # UP is 0: nobody is up
-                and not (sim.terminated[0] or sim.truncated[0])
-            ):
+            while not sim.up[0].any() and not (sim.terminated[0] or sim.truncated[0]):
                 more = sim.step(np.zeros((1, n)))
                 reward += float(more.reward[0])
                 returned = returned | more.returned[0]

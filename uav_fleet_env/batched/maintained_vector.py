@@ -166,7 +166,7 @@ INFO_KEYS = AGENT_INFO_KEYS + TEAM_INFO_KEYS
 def batch_bytes_per_fleet(sim: MaintainedFleets) -> int:
     """Memory of one fleet of the batch, as :meth:`MaintainedFleets.reset` estimates it."""
     n, c = sim.n_uavs, sim.n_components
-    return n * c * BYTES_PER_COMPONENT + sim._extra_bytes(n, c)
+    return n * c * BYTES_PER_COMPONENT + sim.extra_bytes(n, c)
 
 
 class MaintainedFleetAllocationVectorEnv(FleetBatchVectorEnv):

@@ -493,7 +493,7 @@ class MaintainedFleets:
                 f"MAX_FLEET_BYTES = {MAX_FLEET_BYTES / 1024**3:.4g} GiB (it is drawn whole at "
                 "the episode's start): shorten the episode or the forecast"
             )
-        check_fleet_memory(n, c, extra=self._extra_bytes(n, c) + self._demand_bytes)
+        check_fleet_memory(n, c, extra=self.extra_bytes(n, c) + self._demand_bytes)
         d = self.degradation
         bearing = self.layout.is_bearing
         b_mu, b_var = d.bearing_wear_moments
@@ -525,7 +525,8 @@ class MaintainedFleets:
         self._streams: MissionNoiseStreams | None = None
 
     @staticmethod
-    def _extra_bytes(n_uavs: int, n_components: int) -> int:
+    def extra_bytes(n_uavs: int, n_components: int) -> int:
+        """Bytes of one fleet's maintenance state beyond v0's healths (the memory checks')."""
         return int(n_uavs) * (
             int(n_components) * MAINTENANCE_BYTES_PER_COMPONENT + MAINTENANCE_BYTES_PER_UAV
         )
@@ -576,7 +577,7 @@ class MaintainedFleets:
         if len(seeds) < 1:
             raise ValueError("reset needs at least one episode seed")
         n, c = self.n_uavs, self.n_components
-        per_fleet = n * c * BYTES_PER_COMPONENT + self._extra_bytes(n, c) + self._demand_bytes
+        per_fleet = n * c * BYTES_PER_COMPONENT + self.extra_bytes(n, c) + self._demand_bytes
         if len(seeds) * per_fleet > MAX_BATCH_BYTES:
             raise ValueError(
                 f"a batch of {len(seeds)} fleets of {n} UAVs needs about "

@@ -13,6 +13,12 @@ Usage::
         [--updates 100] [--repeats 7] [--threads 1]
 
 Reports medians over ``--repeats`` timed blocks of ``--updates`` updates each.
+
+``--variants`` times the candidates of a faster update (issue 27) against ``ours``, interleaved,
+per 256 replayed samples (one default update): Adam with ``fused=True``; the networks under bf16
+autocast (their outputs back in fp32, so the Dirichlet and the losses stay fp32); one update of
+a batch 4x ``--batch`` in place of four (the same samples per step). Speed only: whether the
+allocator loses with one is a training comparison (docs/allocator.md#speed).
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
+from allocator.networks import LEAKY_RELU_SLOPE
 from allocator.sac import SACAgent, SACConfig, set_torch_threads
 
 WARMUP_UPDATES = 20
@@ -76,6 +83,84 @@ def bare_step_fn(agent: SACAgent, batch: int):
     return step
 
 
+class _BF16(torch.nn.Module):
+    """A network run under bf16 autocast, its output back in fp32."""
+
+    def __init__(self, net: torch.nn.Module) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            return self.net(x).float()
+
+
+class _StackedTwinQ(torch.nn.Module):
+    """The two critics of a ``TwinQ`` as one stack of weights, both evaluated by one batched
+    matmul per layer (the same initial weights)."""
+
+    def __init__(self, twin: torch.nn.Module) -> None:
+        super().__init__()
+        layers = [(a, b) for a, b in zip(twin.q1, twin.q2, strict=True)
+                  if isinstance(a, torch.nn.Linear)]  # fmt: skip
+        self.weights = torch.nn.ParameterList(
+            torch.stack([a.weight.detach().T, b.weight.detach().T]) for a, b in layers
+        )
+        self.biases = torch.nn.ParameterList(
+            torch.stack([a.bias.detach(), b.bias.detach()])[:, None, :] for a, b in layers
+        )
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        x = torch.cat([obs, action], dim=-1)
+        h = x.expand(2, *x.shape)
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            h = torch.baddbmm(b, h, w)
+            if i < last:
+                h = F.leaky_relu(h, LEAKY_RELU_SLOPE)
+        return h[0].squeeze(-1), h[1].squeeze(-1)
+
+
+def variant_agents(policy: str, obs_dim: int, k: int, hidden: tuple[int, ...], batch: int):
+    """{name: (agent, updates per default update)} of ``--variants``."""
+    fused = make_agent(policy, obs_dim, k, hidden, batch)
+    for name in ("actor_opt", "critic_opt", "alpha_opt"):
+        old = getattr(fused, name)
+        params = [p for g in old.param_groups for p in g["params"]]
+        setattr(fused, name, torch.optim.Adam(params, lr=old.param_groups[0]["lr"], fused=True))
+    bf16 = make_agent(policy, obs_dim, k, hidden, batch)
+    bf16.actor.net = _BF16(bf16.actor.net)
+    for twin in (bf16.critic, bf16.critic_target):
+        twin.q1, twin.q2 = _BF16(twin.q1), _BF16(twin.q2)
+    stacked = make_agent(policy, obs_dim, k, hidden, batch)
+    stacked.critic_target = _StackedTwinQ(stacked.critic).requires_grad_(False)
+    stacked.critic = _StackedTwinQ(stacked.critic)
+    stacked.critic_opt = torch.optim.Adam(stacked.critic.parameters(), lr=stacked.config.lr)
+    stacked._critic_params = list(stacked.critic.parameters())
+    stacked._target_params = list(stacked.critic_target.parameters())
+    return {
+        "default": (make_agent(policy, obs_dim, k, hidden, batch), 1),
+        "fused Adam": (fused, 1),
+        "stacked twin critics": (stacked, 1),
+        "bf16 networks": (bf16, 1),
+        f"batch {4 * batch}, 1/4 updates": (make_agent(policy, obs_dim, k, hidden, 4 * batch), 4),
+    }
+
+
+def time_variants(args: argparse.Namespace, hidden: tuple[int, ...]) -> None:
+    for policy in args.policies:
+        agents = variant_agents(policy, args.obs_dim, args.k, hidden, args.batch)
+        rates: dict[str, list[float]] = {name: [] for name in agents}
+        for _ in range(args.repeats):  # interleaved: load drift hits every variant alike
+            for name, (agent, per) in agents.items():
+                rates[name].append(per * time_blocks(agent.update, max(1, args.updates // per), 1))
+        base = statistics.median(rates["default"])
+        print(f"{policy}: {'variant':<24}{'default updates/s':>19}{'x default':>11}")
+        for name, values in rates.items():
+            r = statistics.median(values)
+            print(f"{'':<{len(policy) + 2}}{name:<24}{r:>19.1f}{r / base:>11.2f}")
+
+
 def time_blocks(fn, updates: int, repeats: int) -> float:
     """Median updates per second over ``repeats`` blocks of ``updates`` calls."""
     for _ in range(WARMUP_UPDATES):
@@ -101,6 +186,8 @@ def main() -> None:
     parser.add_argument(
         "--policies", nargs="+", default=["dirichlet", "gaussian-softmax", "logistic-normal"]
     )
+    parser.add_argument("--variants", action="store_true",
+                        help="time the faster-update candidates against ours instead")  # fmt: skip
     args = parser.parse_args()
     set_torch_threads(args.threads)
     hidden = tuple(args.hidden)
@@ -109,6 +196,9 @@ def main() -> None:
         f"threads={torch.get_num_threads()} torch={torch.__version__}; "
         f"median of {args.repeats} x {args.updates} updates"
     )
+    if args.variants:
+        time_variants(args, hidden)
+        return
     print(f"{'policy':<18}{'ours [upd/s]':>14}{'ceiling [upd/s]':>17}{'ms/upd':>9}{'ratio':>8}")
     for policy in args.policies:
         # Interleave the two measurements so that machine-load drift hits both alike.

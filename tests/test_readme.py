@@ -127,8 +127,9 @@ def committed_tables(monkeypatch, capsys) -> str:
     sets += [set_table.table(gs_doc), set_table.v1_table(gs_doc)]
     gs15 = json.loads((ROOT / "results" / "set-allocator-gaussian-softmax-15k.json").read_text())
     sets.append(set_table.table(gs15))
-    res_doc = json.loads((ROOT / "results" / "set-allocator-residual.json").read_text())
-    sets += [set_table.table(res_doc), set_table.v1_table(res_doc)]
+    for name in ("residual", "fixed-alpha", "actor-lr3e-5"):  # the stabilisers tried
+        doc = json.loads((ROOT / "results" / f"set-allocator-{name}.json").read_text())
+        sets += [set_table.table(doc), set_table.v1_table(doc)]
     v1_doc = json.loads((ROOT / "results" / "set-allocator-v1.json").read_text())
     sets.append(load_script("v1_allocator_table").table(v1_doc))
     from benchmarks.marl import run_table

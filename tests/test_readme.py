@@ -127,7 +127,12 @@ def committed_tables(monkeypatch, capsys) -> str:
     sets += [set_table.table(gs_doc), set_table.v1_table(gs_doc)]
     gs15 = json.loads((ROOT / "results" / "set-allocator-gaussian-softmax-15k.json").read_text())
     sets.append(set_table.table(gs15))
-    for name in ("residual", "fixed-alpha", "actor-lr3e-5"):  # the stabilisers tried
+    for name in (
+        "residual",
+        "fixed-alpha",
+        "actor-lr3e-5",
+        "actor-lr3e-5-peak",
+    ):  # the stabilisers tried
         doc = json.loads((ROOT / "results" / f"set-allocator-{name}.json").read_text())
         sets += [set_table.table(doc), set_table.v1_table(doc)]
     v1_doc = json.loads((ROOT / "results" / "set-allocator-v1.json").read_text())

@@ -494,6 +494,13 @@ def test_a_table_extended_with_seeds_is_the_table_of_all_of_them(tmp_path, monke
         run_table.main([*base, str(tmp_path / "c"), "--extend", str(tmp_path / "none.json"),
                         "--seeds", "3", "--out", str(tmp_path / "no.json")])  # fmt: skip
     assert stop.value.code == 2 and "cannot read a table there" in capsys.readouterr().err
+    damaged = json.loads(first.read_text())
+    del damaged["cells"]["sac_sb3"]["v0-n4"]["commands"]
+    (tmp_path / "damaged.json").write_text(json.dumps(damaged))
+    with pytest.raises(SystemExit) as stop:
+        run_table.main([*base, str(tmp_path / "c"), "--extend", str(tmp_path / "damaged.json"),
+                        "--seeds", "3", "--out", str(tmp_path / "no.json")])  # fmt: skip
+    assert stop.value.code == 2 and "damaged cell sac_sb3/v0-n4" in capsys.readouterr().err
     equal["failures"] = 1.0
     with pytest.raises(SystemExit) as stop:
         run_table.main([*base, str(tmp_path / "d"), "--seeds", "3", "--extend", str(first),

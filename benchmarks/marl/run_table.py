@@ -281,7 +281,17 @@ def extend_problem(prev: Mapping[str, Any], config: Mapping[str, Any]) -> str | 
              if ran.get(k) != config[k]]  # fmt: skip
     if other:
         return "was made with other settings: " + "; ".join(other)
-    again = sorted(set(ran.get("seeds", [])) & set(config["seeds"]))
+    seeds = ran.get("seeds")
+    if not (isinstance(seeds, list) and all(type(x) is int for x in seeds)):
+        return f"is not a MARL table (config.seeds is {seeds!r}, not a list of seeds)"
+    for lr, d in cells.items():  # read now, not after hours of training
+        for sc, cell in d.items() if isinstance(d, dict) else [("?", None)]:
+            try:
+                if [r["seed"] for r in split(cell)] != cell["seeds"]:
+                    raise ValueError
+            except (TypeError, KeyError, IndexError, ValueError, AttributeError):
+                return f"has a damaged cell {lr}/{sc} (its per-seed figures cannot be read)"
+    again = sorted(set(seeds) & set(config["seeds"]))
     if again:
         return f"has seeds {again} already (a seed twice would count twice in its interval)"
     failed = [f"{lr}/{sc}" for lr, d in not_run.items() for sc, why in d.items()

@@ -15,10 +15,9 @@ PACKAGES = ("uav_fleet_env", "baselines", "allocator")
 FLOORS = {"uav_fleet_env": 1, "baselines": 2, "allocator": 3, "benchmarks": 4, "scripts": 4}
 ENGINE = ("uav_fleet_env.core", "uav_fleet_env.batched")
 VIEWS = (
-    "uav_fleet_env.uav_fleet",
+    "uav_fleet_env.parallel_env",
     "uav_fleet_env.uav_fleet_v0",
     "uav_fleet_env.uav_fleet_v1",
-    "uav_fleet_env.maintained_env",
     "uav_fleet_env.allocation_env",
     "uav_fleet_env.maintained_allocation_env",
     "uav_fleet_env.simplex_regression",

@@ -64,10 +64,11 @@ ANY_VALUE = st.one_of(
 
 def _one_weight(value) -> float | None:
     """The share weight ``value`` stands for, or None where it must be refused (the spec: one
-    int or float, not a bool, finite and >= 0, alone or in any container holding exactly one)."""
+    real number (an int, a float, a Fraction), not a bool, finite and >= 0, alone or in any
+    container holding exactly one)."""
     if isinstance(value, bool | np.bool_):
         return None
-    if isinstance(value, int | float | np.integer | np.floating):
+    if isinstance(value, numbers.Real):
         try:
             w = float(value)
         except OverflowError:
@@ -76,10 +77,10 @@ def _one_weight(value) -> float | None:
     if isinstance(value, list | tuple):
         return _one_weight(value[0]) if len(value) == 1 else None
     if isinstance(value, np.ndarray):
-        if value.size != 1 or value.dtype.kind not in "iuf":
+        if value.size != 1 or value.dtype.kind not in "iufO":
             return None
-        return _one_weight(value.reshape(-1)[0].item())
-    return None  # strings, bytes, None, complex, Fractions, dicts, other objects
+        return _one_weight(value.reshape(-1).tolist()[0])
+    return None  # strings, bytes, None, complex, dicts, other objects
 
 
 def _raises_naming(fn, names):

@@ -14,8 +14,8 @@ import uav_fleet_env  # noqa: F401  (registers the ids)
 from uav_fleet_env import MaintainedFleetAllocationEnv, uav_fleet_v1
 from uav_fleet_env.batched import MaintainedFleetAllocationVectorEnv
 from uav_fleet_env.maintained_allocation_env import TEAM_INFO_KEYS
-from uav_fleet_env.maintained_env import MaintainedFleetParallelEnv
 from uav_fleet_env.observation import maintained_state
+from uav_fleet_env.parallel_env import FleetParallelEnv
 
 ID = "uav_fleet/MaintainedFleetAllocation-v0"
 # Long missions and no range cap: failures within a few missions, so the one hangar slot is
@@ -84,8 +84,8 @@ def test_arguments_are_v1s_without_observe_fleet_and_agent_death():
     # the two it sets itself, and those are v1's without the two a flat action cannot mean.
     ours = inspect.signature(MaintainedFleetAllocationVectorEnv.__init__).parameters
     ours = {k: p for k, p in ours.items() if k not in ("num_envs", "autoreset_mode")}
-    v1 = inspect.signature(MaintainedFleetParallelEnv.__init__).parameters
-    expected = [p for name, p in v1.items() if name not in ("observe_fleet", "agent_death")]
+    v1 = inspect.signature(FleetParallelEnv.__init__).parameters
+    expected = [p for name, p in v1.items() if name not in ("task", "observe_fleet", "agent_death")]
     assert sorted((p.name, p.default) for p in ours.values()) == sorted(
         (p.name, p.default) for p in expected
     )
@@ -403,7 +403,7 @@ def assert_same_output(x, y):
         (2.5, ValueError, "num_envs=2.5 must be an integer"),
         (float("nan"), ValueError, "num_envs=nan"),
         pytest.param(
-            10**7, ValueError, "num_envs=10000000 is more than the .* envs of 4 UAVs", id="10**7"
+            10**7, ValueError, "num_envs=10000000 is more than the .* fleets of 4 UAVs", id="10**7"
         ),
         pytest.param(10**400, ValueError, r"num_envs=2\*\*1328 is more than", id="10**400"),
         ("2", TypeError, "num_envs must be an integer"),

@@ -13,6 +13,7 @@ from gymnasium.utils import env_checker
 from test_maintained_allocation_env import OBSERVATION_WRAPPERS, assert_same_output
 
 import uav_fleet_env  # noqa: F401  (registers the ids)
+from uav_fleet_env import uav_fleet_v1
 from uav_fleet_env.batched import (
     AutoresetMode,
     MaintainedFleetAllocationVectorEnv,
@@ -20,7 +21,6 @@ from uav_fleet_env.batched import (
 )
 from uav_fleet_env.batched.maintained_vector import INFO_KEYS
 from uav_fleet_env.core import MaintainedFleets, scenario_params
-from uav_fleet_env.maintained_env import MaintainedFleetParallelEnv
 from uav_fleet_env.observation import (
     AVAILABILITY_FEATURES,
     maintained_agent_observations,
@@ -328,7 +328,9 @@ def test_bad_arguments_are_refused_as_the_single_env_refuses_them():
     for bad in ("3", True, None):
         with pytest.raises(TypeError, match="num_envs must be an integer"):
             gym.make_vec(ID, num_envs=bad)
-    with pytest.raises(ValueError, match=r"num_envs=10000000 is more than the \d+ envs of 4 UAVs"):
+    with pytest.raises(
+        ValueError, match=r"num_envs=10000000 is more than the \d+ fleets of 4 UAVs"
+    ):
         gym.make_vec(ID, num_envs=10**7)
     with pytest.raises(ValueError, match=r"num_envs=2\*\*1328 is more than"):
         gym.make_vec(ID, num_envs=10**400)
@@ -592,7 +594,7 @@ def test_batched_layouts_are_the_parallel_envs_bit_for_bit(scenario, observe_fle
     """maintained_agent_observations / maintained_state of a batch are, row by row, the v1
     ParallelEnv's observations and state() (its own fleet in a batch of one)."""
     kw = {"scenario": scenario, **SCENARIO_KW[scenario], "max_cycles": 30}
-    envs = [MaintainedFleetParallelEnv(**kw, observe_fleet=observe_fleet) for _ in range(3)]
+    envs = [uav_fleet_v1.parallel_env(**kw, observe_fleet=observe_fleet) for _ in range(3)]
     batch = MaintainedFleets(envs[0].n_uavs, envs[0].params, mission=envs[0].sim.mission_params)
     obs = [e.reset(seed=j) for j, e in enumerate(envs)]
     batch.reset([0, 1, 2])

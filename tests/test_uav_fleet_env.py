@@ -208,13 +208,24 @@ def test_bad_actions_raise_naming_the_problem(live_env, bad, match):
 
 @pytest.mark.parametrize(
     "value", ["a lot", "1.0", b"1", True, np.bool_(False), [True], 1 + 0j, np.array([1j]), None,
-              [None], object(), {"w": 1.0}, np.array(["1"]), np.datetime64("2020"), Fraction(1),
-              [Fraction(1, 2)]],
+              [None], object(), {"w": 1.0}, np.array(["1"]), np.datetime64("2020")],
 )  # fmt: skip
 def test_actions_that_are_not_real_numbers_raise_type_error(live_env, value):
     with pytest.raises(TypeError, match=r"action of uav_1 .*expected a real number"):
         live_env.step({"uav_0": [1.0], "uav_1": value, "uav_2": [1.0]})
     assert live_env.num_moves == 0  # nothing was flown
+
+
+@pytest.mark.parametrize("value", [Fraction(1, 2), [Fraction(1, 2)], [2**70]])
+def test_other_real_numbers_are_read_as_their_float_as_v1_reads_them(live_env, value):
+    # one reader for both tasks' agents (parallel_env.agent_action): a Fraction is a real number
+    twin = uav_fleet_v0.parallel_env(n_uavs=3)
+    twin.reset(seed=0)
+    acts = {"uav_0": [1.0], "uav_2": [1.0]}
+    got = live_env.step({**acts, "uav_1": value})
+    want = twin.step({**acts, "uav_1": [float(np.asarray(value, dtype=object).reshape(-1)[0])]})
+    assert got[4]["uav_1"]["share"] == want[4]["uav_1"]["share"]
+    assert got[1] == want[1]
 
 
 @pytest.mark.parametrize("actions", [[[1.0], [1.0], [1.0]], ([1.0],) * 3, None, 1.0, "uav_0"])

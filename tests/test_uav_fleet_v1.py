@@ -33,6 +33,7 @@ from uav_fleet_env.core.maintenance import (
 )
 from uav_fleet_env.core.params import MAX_DISTANCE
 from uav_fleet_env.core.streams import draw_fleets
+from uav_fleet_env.parallel_env import FleetParallelEnv
 
 SCENARIO_NAMES = sorted(SCENARIOS)
 
@@ -235,6 +236,22 @@ def test_same_model_as_v0_until_the_first_failure():
                 np.testing.assert_array_equal(i0[a]["health"], i1[a]["health"])
                 assert i0[a]["failed_component"] == i1[a]["failed_component"]
         assert any(i["failed"] for i in i1.values())
+
+
+def test_both_tasks_are_one_parallel_env_and_each_face_takes_only_its_arguments():
+    e0, e1 = uav_fleet_v0.parallel_env(n_uavs=2), uav_fleet_v1.parallel_env(n_uavs=2)
+    assert type(e0) is type(e1) is FleetParallelEnv
+    assert (e0.metadata["name"], e1.metadata["name"]) == ("uav_fleet_v0", "uav_fleet_v1")
+    assert e0.action_space("uav_0").shape == (1,) and e1.action_space("uav_0").shape == (2,)
+    for key in ("task", "agent_death", "scenario"):  # v0's rule set has no hangar
+        with pytest.raises(TypeError, match=f"unknown keyword argument '{key}'"):
+            uav_fleet_v0.parallel_env(**{key: "mask"})
+    with pytest.raises(TypeError, match="unknown keyword argument 'task'"):
+        uav_fleet_v1.parallel_env(task="uav_fleet_v0")
+    with pytest.raises(ValueError, match="agent_death='remove' is uav_fleet_v1's"):
+        FleetParallelEnv(task="uav_fleet_v0", agent_death="remove")
+    with pytest.raises(ValueError, match="task='uav_fleet_v2'"):
+        FleetParallelEnv(task="uav_fleet_v2")
 
 
 # -- availability ------------------------------------------------------------------------------

@@ -27,7 +27,7 @@ from uav_fleet_env.core.demand import MAX_FORECAST, DemandParams
 from uav_fleet_env.core.maintenance import MAX_COST, MAX_MISSIONS, SCENARIOS
 from uav_fleet_env.core.memory import MAX_FLEET_BYTES
 from uav_fleet_env.core.params import MAX_DISTANCE
-from uav_fleet_env.maintained_env import AGENT_DEATH_MODES
+from uav_fleet_env.parallel_env import AGENT_DEATH_MODES
 
 # -- numbers of every type ---------------------------------------------------------------------
 

@@ -14,7 +14,13 @@ from typing import Any
 
 import numpy as np
 
-from .core import ComponentLayout, DegradationParams, FleetSimulator, MissionParams
+from .core import (
+    ComponentLayout,
+    DegradationParams,
+    FleetSimulator,
+    MaintainedFleets,
+    MissionParams,
+)
 from .core.params import check_int, check_real, coerce
 
 RENDER_MODES = ("human", "ansi", "rgb_array")
@@ -87,7 +93,7 @@ def build_simulator(
     )
 
 
-def simulator_arguments(sim: FleetSimulator) -> dict[str, Any]:
+def simulator_arguments(sim: MaintainedFleets) -> dict[str, Any]:
     """The keyword arguments of :func:`build_simulator` that build ``sim`` again (validated
     values, ``max_distance`` inside ``mission``)."""
     return {

@@ -188,7 +188,7 @@ _STATUSES = np.arange(len(STATUS_NAMES), dtype=np.int8)
 
 def availability_features(sim: MaintainedFleets) -> AvailabilityFeatures:
     """:class:`AvailabilityFeatures` of every fleet of ``sim`` before its next mission, in the
-    float64 operations ``MaintainedFleetParallelEnv`` uses for its batch of one (so the float32
+    float64 operations ``FleetParallelEnv`` uses for its batch of one (so the float32
     observations below are its very bits)."""
     status = sim.status
     b, n = status.shape
@@ -253,7 +253,7 @@ def maintained_agent_observations(
     features: AvailabilityFeatures | None = None,
 ) -> np.ndarray:
     """(B, N, :func:`maintained_obs_dim`) float32: every UAV's ``uav_fleet_v1`` observation,
-    bit for bit what ``MaintainedFleetParallelEnv`` gives each agent (its batch of one): its
+    bit for bit what ``FleetParallelEnv`` gives each agent (its batch of one): its
     healths clipped to [0, 1], the upcoming hover and cruise ``/ max_distance``, then
     :data:`AVAILABILITY_FEATURES`; with ``observe_fleet`` every UAV's clipped healths (UAV by
     UAV), availability and missions until back; last the ``H`` forecast distances

@@ -26,8 +26,9 @@ Truncation                  after ``max_cycles`` missions
 **Actions.** ``step`` takes a dict ``{agent: action}`` with an action for every live agent
 (any other container is a ``TypeError``). Agent ``i``'s action is its share weight ``w_i >= 0``:
 one real number of any integer or floating dtype (float16 to float64, int8 to uint64, a Python
-int or float), as a scalar or an array-like of any shape holding exactly one element (``(1,)``
-as in the action space, ``()``, ``(1, 1)``; agents may mix forms in one step). The allocation is
+int, float or ``Fraction``, as v1 reads them), as a scalar or an array-like of any shape holding
+exactly one element (``(1,)`` as in the action space, ``()``, ``(1, 1)``; agents may mix forms in
+one step). The allocation is
 ``a = w / sum(w)`` (all zero: equal split; weights too large to sum in float64 are scaled down
 first, which keeps their ratios). Weights above 1 are accepted as weights; NaN, inf and negative
 weights and a size other than 1 raise ``ValueError``; bools, strings, bytes, complex numbers,
@@ -118,15 +119,20 @@ seed continue deterministically.
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from .checks import build_simulator, check_kwargs
-from .uav_fleet import UAVFleetParallelEnv
+from .parallel_env import FleetParallelEnv
 
-__all__ = ["UAVFleetParallelEnv", "env", "parallel_env", "raw_env"]
+__all__ = ["FleetParallelEnv", "env", "parallel_env", "raw_env"]
+
+ARGUMENTS = (FleetParallelEnv.__init__, build_simulator)
+"""Where this task's keyword arguments are defined: the env's own, then its core builder's."""
+NOT_ARGUMENTS = ("task", "agent_death")
+"""The env's arguments this task does not take (its rule set: no UAV leaves before the end)."""
 
 
-def parallel_env(**kwargs) -> UAVFleetParallelEnv:
+def parallel_env(**kwargs) -> FleetParallelEnv:
     """The native ParallelEnv (see the module docstring for every argument)."""
-    check_kwargs((UAVFleetParallelEnv.__init__, build_simulator), kwargs)
-    return UAVFleetParallelEnv(**kwargs)
+    check_kwargs(ARGUMENTS, kwargs, without=NOT_ARGUMENTS)
+    return FleetParallelEnv(task="uav_fleet_v0", **kwargs)
 
 
 def raw_env(**kwargs):

@@ -284,15 +284,26 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from .checks import check_kwargs
 from .core.maintenance import FROM_SCENARIO, build_maintained_fleets
-from .maintained_env import MaintainedFleetParallelEnv
+from .parallel_env import AGENT_DEATH_MODES, FleetParallelEnv
 
-__all__ = ["FROM_SCENARIO", "MaintainedFleetParallelEnv", "env", "parallel_env", "raw_env"]
+__all__ = [
+    "AGENT_DEATH_MODES",
+    "FROM_SCENARIO",
+    "FleetParallelEnv",
+    "env",
+    "parallel_env",
+    "raw_env",
+]
+
+ARGUMENTS = (FleetParallelEnv.__init__, build_maintained_fleets)
+"""Where this task's keyword arguments are defined: the env's own, then its core builder's."""
+NOT_ARGUMENTS = ("task",)
 
 
-def parallel_env(**kwargs) -> MaintainedFleetParallelEnv:
+def parallel_env(**kwargs) -> FleetParallelEnv:
     """The native ParallelEnv (see the module docstring for every argument)."""
-    check_kwargs((MaintainedFleetParallelEnv.__init__, build_maintained_fleets), kwargs)
-    return MaintainedFleetParallelEnv(**kwargs)
+    check_kwargs(ARGUMENTS, kwargs, without=NOT_ARGUMENTS)
+    return FleetParallelEnv(task="uav_fleet_v1", **kwargs)
 
 
 def raw_env(**kwargs):

@@ -120,8 +120,7 @@ from ..core import MaintainedFleets, MaintenanceOutcome
 from ..core.maintenance import (
     build_maintained_fleets,
 )
-from ..core.memory import MAX_BATCH_BYTES
-from ..core.params import check_choice, shown
+from ..core.params import check_choice
 from ..observation import (
     AvailabilityFeatures,
     agent_obs_dim,
@@ -131,8 +130,7 @@ from ..observation import (
     maintained_obs_dim,
 )
 from ..render import ansi_table, maintained_frame, rgb_array
-from .fleets import FleetBatch, SlotSeeds, check_num_envs, v0_fleets
-from .maintained_vector import batch_bytes_per_fleet
+from .fleets import FleetBatch, SlotSeeds, check_fleets_fit, check_num_envs, v0_fleets
 from .vector_base import AutoresetMode
 
 __all__ = ["FleetAgentBatch", "MaintainedFleetAgentBatch", "UAVFleetAgentBatch"]
@@ -177,6 +175,26 @@ class FleetAgentBatch:
         self.action_space = gymnasium.spaces.Box(low, high, (action_dims,), np.float32)
         self.reset_infos = [{} for _ in range(self.num_envs)]
         self.closed = False
+
+    TASK: str
+    """The task of the ParallelEnv whose agents this batch holds (its ``metadata["name"]``)."""
+
+    @classmethod
+    def from_parallel_env(cls, par_env: Any, num_fleets: int = 1) -> Any:
+        """``num_fleets`` fleets configured like ``par_env``, a bare ``parallel_env(...)`` of the
+        batch's task (v1: with ``agent_death="mask"``)."""
+        # asked of the class, not the instance: PettingZoo's wrappers forward attribute reads, and
+        # a wrapper the native path would silently drop must be refused (the engine imports no
+        # view); a class with batch_config is the bare env, whose own metadata names its task
+        batch_config = getattr(type(par_env), "batch_config", None)
+        if batch_config is None or par_env.metadata.get("name") != cls.TASK:
+            raise TypeError(
+                f"the native batch copies the configuration of a bare {cls.TASK}.parallel_env(...)"
+                f"; got {type(par_env).__name__}. Wrappers are not applied by the native path: "
+                "build the vector env with uav_fleet_env.wrappers.make_sb3_vec_env / make_vec_env"
+                " for a wrapped env"
+            )
+        return cls(num_fleets, **batch_config(par_env))  # type: ignore[call-arg]
 
     @property
     def num_moves(self) -> np.ndarray:
@@ -269,6 +287,8 @@ class FleetAgentBatch:
 class UAVFleetAgentBatch(FleetAgentBatch):
     """See the module docstring: it is the specification of this batch."""
 
+    TASK = "uav_fleet_v0"
+
     def __init__(
         self,
         num_fleets: int = 1,
@@ -290,22 +310,6 @@ class UAVFleetAgentBatch(FleetAgentBatch):
         dim = agent_obs_dim(fleets.n_uavs, fleets.sim.n_components, self.observe_fleet)
         low, high = share_bounds(self.action_encoding)
         self._init_slots(dim, low, high, 1)
-
-    @classmethod
-    def from_parallel_env(cls, par_env: Any, num_fleets: int = 1) -> UAVFleetAgentBatch:
-        """``num_fleets`` fleets configured like ``par_env`` (a bare ``uav_fleet_v0`` env)."""
-        # asked of the class, not the instance: PettingZoo's wrappers forward attribute reads, and
-        # a wrapper the native path would silently drop must be refused (the engine imports no view)
-        batch_config = getattr(type(par_env), "batch_config", None)
-        name = getattr(type(par_env), "metadata", {}).get("name")
-        if batch_config is None or name != "uav_fleet_v0":
-            raise TypeError(
-                "the native batch copies the configuration of a bare uav_fleet_v0.parallel_env(...)"
-                f"; got {type(par_env).__name__}. Wrappers are not applied by the native path: "
-                "build the vector env with uav_fleet_env.wrappers.make_sb3_vec_env / make_vec_env"
-                " for a wrapped env"
-            )
-        return cls(num_fleets, **batch_config(par_env))
 
     def _decode(self, actions) -> np.ndarray:
         s, n = self.num_envs, self.n_uavs
@@ -381,6 +385,8 @@ class MaintainedFleetAgentBatch(FleetAgentBatch):
     """B ``uav_fleet_v1`` fleets x N UAV agents as ``N * B`` slots (``agent_death="mask"``); see
     the module docstring."""
 
+    TASK = "uav_fleet_v1"
+
     def __init__(
         self,
         num_fleets: int = 1,
@@ -412,13 +418,7 @@ class MaintainedFleetAgentBatch(FleetAgentBatch):
         self.render_mode = check_render_mode(render_mode)
         n, c = sim.n_uavs, sim.n_components
         dim = maintained_obs_dim(n, c, self.observe_fleet, sim.forecast_length)
-        per_fleet = batch_bytes_per_fleet(sim) + n * dim * 4
-        if b * per_fleet > MAX_BATCH_BYTES:
-            raise ValueError(
-                f"num_fleets={shown(b)} is more than the {MAX_BATCH_BYTES // per_fleet} fleets of "
-                f"{n} UAVs that fit in MAX_BATCH_BYTES = {MAX_BATCH_BYTES / 2**30:.4g} GiB (about "
-                f"{per_fleet} bytes per fleet); step fewer fleets at once"
-            )
+        check_fleets_fit(b, sim, "num_fleets", extra=n * dim * 4)  # (+ its observations)
         self._fleets = FleetBatch(b, sim)
         w_low, w_high = share_bounds(self.action_encoding)
         low = np.array([w_low, 0.0], np.float32)
@@ -427,23 +427,6 @@ class MaintainedFleetAgentBatch(FleetAgentBatch):
         self.sim: MaintainedFleets = sim
         self._features: AvailabilityFeatures | None = None
         self._shares: np.ndarray | None = None  # (B, N) of the last step, for rgb_array
-
-    @classmethod
-    def from_parallel_env(cls, par_env: Any, num_fleets: int = 1) -> MaintainedFleetAgentBatch:
-        """``num_fleets`` fleets configured like ``par_env`` (a bare ``uav_fleet_v1`` env with
-        ``agent_death="mask"``)."""
-        # the class is asked, not the instance: wrappers forward attribute reads (see v0's)
-        cls_ = type(par_env)
-        name = getattr(cls_, "metadata", {}).get("name")
-        batch_config = getattr(cls_, "batch_config", None)
-        if batch_config is None or name != "uav_fleet_v1":
-            raise TypeError(
-                "the native batch copies the configuration of a bare uav_fleet_v1.parallel_env(...)"
-                f"; got {cls_.__name__}. Wrappers are not applied by the native path: build the "
-                "vector env with uav_fleet_env.wrappers.make_sb3_vec_env / make_vec_env for a "
-                "wrapped env"
-            )
-        return cls(num_fleets, **batch_config(par_env))
 
     # -- actions -----------------------------------------------------------------------------
     def _decode(self, actions: Any) -> tuple[np.ndarray, np.ndarray]:

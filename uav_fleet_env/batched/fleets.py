@@ -3,7 +3,7 @@ episode stream of its own, seeded and truncated exactly as the single envs do it
 every batched env, v0's and v1's.
 
 Slot ``j`` keeps a :class:`numpy.random.SeedSequence` root, as ``UAVFleetAllocationEnv`` and
-``UAVFleetParallelEnv`` keep one: ``reset(seed=s)`` makes it ``SeedSequence(s + j)`` and plays the
+``FleetParallelEnv`` keep one: ``reset(seed=s)`` makes it ``SeedSequence(s + j)`` and plays the
 root itself; every later episode of the slot (auto-reset, or a reset without a seed) is the root's
 next spawned child. Slot ``j`` therefore plays exactly what a single env plays after
 ``reset(seed=s + j)`` followed by ``reset()`` calls.
@@ -18,8 +18,8 @@ import numpy as np
 
 from ..checks import build_simulator
 from ..core import FleetSimulator, MaintainedFleets, MaintenanceOutcome
-from ..core.memory import check_batch_memory
-from ..core.params import check_int
+from ..core.memory import BYTES_PER_COMPONENT, MAX_BATCH_BYTES, check_batch_memory
+from ..core.params import check_int, shown
 
 SlotSeeds = int | Sequence[int | np.random.SeedSequence | None] | None
 Core = TypeVar("Core", bound=MaintainedFleets)
@@ -68,7 +68,7 @@ class FleetBatch(Generic[Core]):
         self._roots: list[np.random.SeedSequence | None] = [None] * self.num_envs
 
     def _episode(self, j: int, seed: int | np.random.SeedSequence | None) -> np.random.SeedSequence:
-        # The single envs' rule (FleetAgents._next_episode), slot by slot: a seed (or the first
+        # The single envs' rule (FleetParallelEnv.reset), slot by slot: a seed (or the first
         # reset) makes a new root, whose first episode is the root itself; later episodes are its
         # next children.
         root = self._roots[j]
@@ -134,3 +134,18 @@ def v0_fleets(num_envs: int, n_uavs: int, **fleet: Any) -> FleetBatch[FleetSimul
     sim = build_simulator(n_uavs, **fleet)
     check_batch_memory(b, sim.n_uavs, sim.n_components)
     return FleetBatch(b, sim)
+
+
+def check_fleets_fit(count: int, sim: MaintainedFleets, name: str, extra: int = 0) -> None:
+    """Refuse ``name=count`` fleets like ``sim`` (each with ``extra`` bytes of its views) beyond
+    ``MAX_BATCH_BYTES``, before any of them is allocated: the estimate of
+    :meth:`MaintainedFleets.reset`."""
+    n, c = sim.n_uavs, sim.n_components
+    per_fleet = n * c * BYTES_PER_COMPONENT + sim.extra_bytes(n, c) + extra
+    fit = MAX_BATCH_BYTES // per_fleet
+    if count > fit:
+        raise ValueError(
+            f"{name}={shown(count)} is more than the {fit} fleets of {n} UAVs that fit in "
+            f"MAX_BATCH_BYTES = {MAX_BATCH_BYTES / 2**30:.4g} GiB (about {per_fleet} bytes per "
+            "fleet); step fewer fleets at once"
+        )

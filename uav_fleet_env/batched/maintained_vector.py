@@ -108,8 +108,6 @@ from ..core import MaintainedFleets, MaintenanceOutcome
 from ..core.maintenance import (
     build_maintained_fleets,
 )
-from ..core.memory import BYTES_PER_COMPONENT, MAX_BATCH_BYTES
-from ..core.params import shown
 from ..observation import (
     AvailabilityFeatures,
     availability_features,
@@ -117,7 +115,7 @@ from ..observation import (
     maintained_state_dim,
 )
 from ..render import maintained_frame
-from .fleets import FleetBatch, check_num_envs
+from .fleets import FleetBatch, check_fleets_fit, check_num_envs
 from .vector_base import AutoresetMode, FleetBatchVectorEnv
 
 __all__ = [
@@ -163,12 +161,6 @@ INFO_KEYS = AGENT_INFO_KEYS + TEAM_INFO_KEYS
 
 
 # -- uav_fleet_v1 -------------------------------------------------------------------------------
-def batch_bytes_per_fleet(sim: MaintainedFleets) -> int:
-    """Memory of one fleet of the batch, as :meth:`MaintainedFleets.reset` estimates it."""
-    n, c = sim.n_uavs, sim.n_components
-    return n * c * BYTES_PER_COMPONENT + sim.extra_bytes(n, c)
-
-
 class MaintainedFleetAllocationVectorEnv(FleetBatchVectorEnv):
     """See the module docstring: it is the specification of this vector env."""
 
@@ -190,14 +182,7 @@ class MaintainedFleetAllocationVectorEnv(FleetBatchVectorEnv):
         self.sim: MaintainedFleets = build_maintained_fleets(n_uavs, **fleet)
         self._init_modes(render_mode, autoreset_mode)
         self.n_uavs = n = self.sim.n_uavs
-        per_fleet = batch_bytes_per_fleet(self.sim)
-        fit = MAX_BATCH_BYTES // per_fleet
-        if b > fit:
-            raise ValueError(
-                f"num_envs={shown(b)} is more than the {fit} envs of {n} UAVs that fit in "
-                f"MAX_BATCH_BYTES = {MAX_BATCH_BYTES / 2**30:.4g} GiB (about {per_fleet} bytes "
-                "per fleet); step fewer fleets at once"
-            )
+        check_fleets_fit(b, self.sim, "num_envs")
         self._fleets = FleetBatch(b, self.sim)
         self.num_envs = b
         self.scenario, self.params = self.sim.scenario, self.sim.params
@@ -360,7 +345,7 @@ class MaintainedFleetAllocationVectorEnv(FleetBatchVectorEnv):
         return tuple(self._frame(j, f) for j in range(self.num_envs))
 
     def _frame(self, j: int, f: AvailabilityFeatures) -> Any:
-        # MaintainedFleetParallelEnv.render's frame of slot j (its title after "slot j, ")
+        # FleetParallelEnv.render's frame of slot j (its title after "slot j, ")
         s = self.sim
         shares = self._info["share"][j].tolist() if self._info else [0.0] * self.n_uavs
         mission = int(s.missions_elapsed[j])

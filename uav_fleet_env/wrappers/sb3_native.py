@@ -54,24 +54,19 @@ from typing import Any
 
 import numpy as np
 
+from .. import uav_fleet_v0, uav_fleet_v1
 from ..batched import FleetAgentBatch, MaintainedFleetAgentBatch, UAVFleetAgentBatch
 from ..batched.fleets import check_num_envs
-from ..checks import build_simulator, check_kwargs
-from ..core.maintenance import build_maintained_fleets
-from ..maintained_env import MaintainedFleetParallelEnv
-from ..uav_fleet import UAVFleetParallelEnv
+from ..checks import check_kwargs
 
 __all__ = ["NATIVE_ENVS", "make_native_sb3_vec_env"]  # and NativeSB3VecEnv, built on first access
 
-NATIVE_ENVS: dict[str, tuple[Any, tuple[Any, ...]]] = {
-    "uav_fleet_v0": (UAVFleetAgentBatch, (UAVFleetParallelEnv.__init__, build_simulator)),
-    "uav_fleet_v1": (
-        MaintainedFleetAgentBatch,
-        (MaintainedFleetParallelEnv.__init__, build_maintained_fleets),
-    ),
+NATIVE_ENVS: dict[str, tuple[Any, Any]] = {
+    "uav_fleet_v0": (UAVFleetAgentBatch, uav_fleet_v0),
+    "uav_fleet_v1": (MaintainedFleetAgentBatch, uav_fleet_v1),
 }
-"""The envs of ``make_native_sb3_vec_env(env=...)``: (agent batch, what defines the arguments of
-the ParallelEnv it batches: its ``__init__`` and the builder of its ``**fleet``)."""
+"""The envs of ``make_native_sb3_vec_env(env=...)``: (agent batch, the face of the task whose
+ParallelEnv it batches: its ``ARGUMENTS`` and ``NOT_ARGUMENTS`` define what it takes)."""
 
 
 def __getattr__(name: str):
@@ -204,8 +199,8 @@ def make_native_sb3_vec_env(
         fleets = check_num_envs(1 if num_envs is None else num_envs, "num_envs")
     name = None if env is None else _env_name(env)
     if par_env is None:
-        batch_cls, arguments = NATIVE_ENVS[name or "uav_fleet_v0"]
-        check_kwargs(arguments, env_kwargs)
+        batch_cls, face = NATIVE_ENVS[name or "uav_fleet_v0"]
+        check_kwargs(face.ARGUMENTS, env_kwargs, without=face.NOT_ARGUMENTS)
         batch: FleetAgentBatch = batch_cls(fleets, **env_kwargs)
     else:
         if isinstance(par_env, int | np.integer) and not isinstance(par_env, bool):
@@ -218,7 +213,9 @@ def make_native_sb3_vec_env(
                 f"got both a ParallelEnv and env keyword arguments {sorted(env_kwargs)}; the "
                 "fleets copy the env's configuration, so configure the env instead"
             )
-        version = getattr(type(par_env), "metadata", {}).get("name")
+        # the bare env (its class has batch_config) names its task; a wrapper is refused below
+        bare = getattr(type(par_env), "batch_config", None) is not None
+        version = par_env.metadata.get("name") if bare else None
         if name is not None and version in NATIVE_ENVS and version != name:
             raise ValueError(f"env={name!r} but the ParallelEnv given is {version}'s")
         batch_cls = NATIVE_ENVS[version if version in NATIVE_ENVS else name or "uav_fleet_v0"][0]

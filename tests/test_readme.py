@@ -135,6 +135,8 @@ def committed_tables(monkeypatch, capsys) -> str:
     ):  # the stabilisers tried
         doc = json.loads((ROOT / "results" / f"set-allocator-{name}.json").read_text())
         sets += [set_table.table(doc), set_table.v1_table(doc)]
+    sampling = json.loads((ROOT / "results" / "set-policy-sampling.json").read_text())
+    sets.append(load_script("set_policy_sampling").table(sampling))
     v1_doc = json.loads((ROOT / "results" / "set-allocator-v1.json").read_text())
     sets.append(load_script("v1_allocator_table").table(v1_doc))
     from benchmarks.marl import run_table

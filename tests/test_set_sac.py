@@ -394,3 +394,33 @@ def test_the_comparison_script_scores_seeds_against_equal_and_the_oracle(trained
     with pytest.raises(SystemExit):  # a written result is never replaced silently
         table.main(args)
     assert "exists" in capsys.readouterr().err
+
+
+def test_the_sampling_script_flies_each_checkpoint_as_its_mean_and_sampled(
+    trained, tmp_path, capsys
+):
+    script = load_script("set_policy_sampling")
+    runs = tmp_path / "drift"
+    runs.mkdir()
+    for seed in (0, 1):  # two "seeds" (the same checkpoint): a t interval over seeds exists
+        shutil.copy(trained / "best.pt", runs / f"s{seed}-40.pt")
+    out = tmp_path / "sampling.json"
+    args = [str(runs), "--steps", "40", "--sizes", "3", "--episodes", "4", "--out", str(out)]
+    assert script.main(args) == 0
+    doc = json.loads(out.read_text())
+    (row,) = doc["rows"]
+    score = row["score"]
+    assert score["equal"] == 0 and score["oracle"] == 1
+    assert score["s0-40-mean"] == score["s1-40-mean"]  # the same policy, the same episodes
+    assert score["s0-40-sampled"] != score["s0-40-mean"]  # sampling flies other shares
+    assert "| 40 | 3 |" in capsys.readouterr().out
+    again = tmp_path / "again.json"
+    script.main([*args[:-1], str(again)])
+    assert json.loads(again.read_text())["rows"] == doc["rows"]  # the same draws again
+    with pytest.raises(SystemExit):  # a written result is never replaced silently
+        script.main(args)
+    with pytest.raises(FileNotFoundError, match=r"step\(s\) \[50\]"):
+        script.main([str(runs), "--steps", "40", "50", "--sizes", "3", "--episodes", "4"])
+    shutil.copy(trained / "best.pt", runs / "s0-50.pt")  # seed 1 has no step 50
+    with pytest.raises(FileNotFoundError, match=r"no \['s1-50.pt'\]"):
+        script.main([str(runs), "--steps", "40", "50", "--sizes", "3", "--episodes", "4"])

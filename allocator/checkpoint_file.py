@@ -17,8 +17,8 @@ import torch
 
 from baselines.results_io import write_file
 
-TRAIN_FORMAT = "uav-fleet-rl/train-state/8"
-POLICY_FORMAT = "uav-fleet-rl/policy/5"
+TRAIN_FORMAT = "uav-fleet-rl/train-state/9"
+POLICY_FORMAT = "uav-fleet-rl/policy/6"
 OLD_FORMATS = {
     "uav-fleet-rl/train-state/1": TRAIN_FORMAT,
     "uav-fleet-rl/train-state/2": TRAIN_FORMAT,

@@ -25,7 +25,7 @@ import numpy as np
 import uav_fleet_env
 from baselines.results_io import write_file
 
-RUN_FORMAT = "uav-fleet-rl/run/6"
+RUN_FORMAT = "uav-fleet-rl/run/7"
 """``config.json``'s format: the resolved ``TrainConfig`` as a nested dict, every field."""
 
 
@@ -134,10 +134,13 @@ def _check_line(line: str, header: list[str] | None) -> tuple[list[str], str | N
     return cells, None
 
 
-def actor_learned(step: int, warmup_steps: int, updates_per_step: int, actor_delay: int) -> bool:
+def actor_learned(
+    step: int, warmup_steps: int, updates_per_step: int, update_every: int, actor_delay: int
+) -> bool:
     """Whether the policy at vector step ``step`` is one the actor has learned: after the warm-up
-    and past the critic burn-in of ``actor_delay`` updates (before it, the initial policy)."""
-    return (step - warmup_steps) * updates_per_step > actor_delay
+    and past the critic burn-in of ``actor_delay`` updates (before it, the initial policy).
+    ``updates_per_step`` updates are made every ``update_every`` steps after the warm-up."""
+    return max(step - warmup_steps, 0) // update_every * updates_per_step > actor_delay
 
 
 class RunDirectory:
@@ -336,7 +339,7 @@ class RunDirectory:
             raise ValueError(f"{path} is not an eval.csv of train.py: {err}") from err
         for step, score in zip(steps, scores, strict=True):
             if actor_learned(step, cfg["warmup_steps"], cfg["updates_per_step"],
-                             cfg["actor_delay"]):  # fmt: skip
+                             cfg["update_every"], cfg["actor_delay"]):  # fmt: skip
                 if best is None or score > best[1]:
                     best = (step, score)
             elif start is None:

@@ -119,6 +119,10 @@ class SACConfig:
     (the trainer decides; a bare agent takes None as false)."""
     device: str = "cpu"
     """Torch device of networks and update."""
+    fused_adam: bool = True
+    """Adam's fused kernel (``torch.optim.Adam(fused=True)``): the same update, 3x quicker per
+    step on these CPUs, different in the last bits; false: the per-parameter loop that trained
+    the pretrained checkpoints (docs/allocator.md#speed)."""
 
     def __post_init__(self) -> None:
         if isinstance(self.entropy, Mapping):
@@ -425,10 +429,11 @@ def optimisers(
     log_alpha = torch.tensor(float(np.log(config.initial_alpha)), device=device, requires_grad=True)
     actor_lr = config.actor_lr if config.actor_lr is not None else config.lr
     alpha_lr = config.alpha_lr if config.alpha_lr is not None else config.lr
+    fused = config.fused_adam
     return (
         log_alpha,
-        torch.optim.Adam(actor.parameters(), lr=actor_lr),
-        torch.optim.Adam(critic.parameters(), lr=config.lr),
+        torch.optim.Adam(actor.parameters(), lr=actor_lr, fused=fused),
+        torch.optim.Adam(critic.parameters(), lr=config.lr, fused=fused),
         torch.optim.Adam([log_alpha], lr=alpha_lr),
     )
 

@@ -183,7 +183,11 @@ class TrainConfig:
     """Updates of the critics alone after the warm-up before the actor and the temperature
     learn (a critic burn-in, as in residual policy learning, Silver et al. 2018); 0: none."""
     updates_per_step: int = 1
-    """Gradient updates per vector step (the paper: 1)."""
+    """Gradient updates per update step (the paper: 1 per vector step)."""
+    update_every: int = 1
+    """Vector steps from one update step to the next (the paper: 1). With 4 and a 4x
+    ``sac.batch_size`` each update sees the samples of four (docs/allocator.md#speed); the
+    counts in updates (``actor_delay``, the entropy schedule's) are not rescaled."""
     reward_scale: float | None = None
     """Reward multiplier; default 2 / max_distance (a mean mission pays 1)."""
     eval_every: int = 2000
@@ -227,7 +231,8 @@ class TrainConfig:
             coerce(setting, value)  # the type: a bool is no integer, a string no number
             if isinstance(value, float) and not math.isfinite(value):
                 raise ValueError(f"{name} must be a finite number, got {value!r}")
-        for name in ("n_uavs", "total_steps", "num_envs", "updates_per_step", "eval_every",
+        for name in ("n_uavs", "total_steps", "num_envs", "updates_per_step", "update_every",
+                     "eval_every",
                      "eval_episodes", "checkpoint_every", "log_every", "max_cycles",
                      "torch_threads"):  # fmt: skip
             if getattr(self, name) < 1:
@@ -304,8 +309,11 @@ class TrainConfig:
                 f"warm-up gives {self.warmup_steps * self.num_envs} transitions, fewer than "
                 f"sac.batch_size={sac.batch_size}; raise warmup_steps"
             )
-        if (self.total_steps - self.warmup_steps) * self.updates_per_step <= self.actor_delay:
-            first = self.warmup_steps + self.actor_delay // self.updates_per_step + 1
+        if not actor_learned(self.total_steps, self.warmup_steps, self.updates_per_step,
+                             self.update_every, self.actor_delay):  # fmt: skip
+            first = self.warmup_steps + self.update_every * (
+                self.actor_delay // self.updates_per_step + 1
+            )
             raise ValueError(
                 f"total_steps={self.total_steps} ends before the actor learns (warm-up and "
                 f"critic burn-in last to step {first - 1}): no policy would be trained; raise "
@@ -575,6 +583,7 @@ class Trainer:
         obs = scale.obs(envs.observe())
         metrics: dict[str, float] = {}
         latest: dict[str, Any] | None = None  # the latest update's metrics (tensors)
+        batch_size = cfg.sac.batch_size
         start_time = time.perf_counter() - prog.elapsed_s
         while prog.step < cfg.total_steps:
             warm = prog.step < cfg.warmup_steps
@@ -607,12 +616,12 @@ class Trainer:
                 self._log_episodes(t.ended, t.missions)
             if prog.step == cfg.warmup_steps + 1:
                 self._behaviour_cloning()
-            if prog.step > cfg.warmup_steps and len(agent.buffer) >= cfg.sac.batch_size:
+            since = prog.step - cfg.warmup_steps
+            if since > 0 and since % cfg.update_every == 0 and len(agent.buffer) >= batch_size:
                 for _ in range(cfg.updates_per_step):
-                    m = agent.update(update_actor=agent.n_updates >= cfg.actor_delay)
-                latest = m
-                if prog.step % cfg.log_every == 0:
-                    metrics = metrics_to_floats(m)
+                    latest = agent.update(update_actor=agent.n_updates >= cfg.actor_delay)
+            if prog.step % cfg.log_every == 0 and latest is not None:
+                metrics = metrics_to_floats(latest)
             prog.elapsed_s = time.perf_counter() - start_time
             if prog.step % cfg.log_every == 0:
                 self._log(metrics, prog.elapsed_s)
@@ -729,7 +738,8 @@ class Trainer:
         cfg, prog = self.cfg, self.progress
         row = {"step": prog.step, **result}
         self.run.append_csv("eval.csv", list(row), [list(row.values())])
-        learned = actor_learned(prog.step, cfg.warmup_steps, cfg.updates_per_step, cfg.actor_delay)
+        learned = actor_learned(prog.step, cfg.warmup_steps, cfg.updates_per_step,
+                                cfg.update_every, cfg.actor_delay)  # fmt: skip
         score = result[self.run.score[0]]
         if learned and score > prog.best_eval:
             prog.best_eval = score

@@ -20,13 +20,14 @@ path already is decides what happens:
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import secrets
 import stat
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
-from typing import BinaryIO, cast
+from typing import Any, BinaryIO, cast
 
 REPO = Path(__file__).resolve().parents[1]
 COMMITTED_RESULTS = REPO / "results"
@@ -202,3 +203,28 @@ def at_least(low: int) -> Callable[[str], int]:
         return value
 
     return parse
+
+
+def add_result_arguments(parser: argparse.ArgumentParser, episodes: int = 1000) -> None:
+    """The options of a script that flies policies on paired episodes and writes one results
+    JSON: ``--episodes``, ``--seed``, ``--out``, ``--overwrite`` and ``--table`` (print a
+    written JSON's table and stop); :func:`result_table_or_checked_output` acts on them."""
+    parser.add_argument("--episodes", type=at_least(2), default=episodes,
+                        help="paired episodes (default: %(default)s)")  # fmt: skip
+    parser.add_argument("--seed", type=at_least(0), default=0, help="their root seed")
+    parser.add_argument("--out", type=Path, help="JSON file to write")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    parser.add_argument("--table", type=Path, help="print the table of this JSON and stop")
+
+
+def result_table_or_checked_output(
+    parser: argparse.ArgumentParser, args: argparse.Namespace, table: Callable[[Any], str]
+) -> bool:
+    """True once ``--table``'s table is printed (the script is done); else ``--out`` is checked
+    before any work (a ``parser`` error naming the problem) and False."""
+    if args.table is not None:
+        print(table(json.loads(args.table.read_text())))
+        return True
+    if args.out is not None and (problem := output_problem(args.out, args.overwrite)):
+        parser.error(f"--out {problem}")
+    return False

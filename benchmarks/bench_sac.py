@@ -14,10 +14,12 @@ Usage::
 
 Reports medians over ``--repeats`` timed blocks of ``--updates`` updates each.
 
-``--variants`` times the candidates of a faster update (issue 27) against ``ours``, interleaved,
-per 256 replayed samples (one default update): Adam with ``fused=True``; the networks under bf16
-autocast (their outputs back in fp32, so the Dirichlet and the losses stay fp32); one update of
-a batch 4x ``--batch`` in place of four (the same samples per step). Speed only: whether the
+``--variants`` times the candidates of a faster update (issue 27), interleaved, per 256 replayed
+samples (one default update), against Adam's per-parameter loop (what trained the committed
+runs): its fused kernel (the default, ``SACConfig.fused_adam``) and, on it, the twin critics as
+one stacked network, the networks under bf16 autocast (their outputs back in fp32, so the
+Dirichlet and the losses stay fp32), one update of a batch 4x ``--batch`` in place of four (the
+same samples per step). Speed only: whether the
 allocator loses with one is a training comparison (docs/allocator.md#speed).
 """
 
@@ -26,6 +28,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from typing import Any
 
 import numpy as np
 import torch
@@ -38,10 +41,11 @@ WARMUP_UPDATES = 20
 BUFFER_FILL = 10_000
 
 
-def make_agent(policy: str, obs_dim: int, k: int, hidden: tuple[int, ...], batch: int) -> SACAgent:
-    agent = SACAgent(
-        obs_dim, k, SACConfig(policy=policy, hidden_sizes=hidden, batch_size=batch), seed=0
-    )
+def make_agent(
+    policy: str, obs_dim: int, k: int, hidden: tuple[int, ...], batch: int, **config: Any
+) -> SACAgent:
+    config = SACConfig(policy=policy, hidden_sizes=hidden, batch_size=batch, **config)
+    agent = SACAgent(obs_dim, k, config, seed=0)
     rng = np.random.default_rng(0)
     obs = rng.random((BUFFER_FILL, obs_dim), dtype=np.float32)
     agent.buffer.add(
@@ -122,12 +126,7 @@ class _StackedTwinQ(torch.nn.Module):
 
 
 def variant_agents(policy: str, obs_dim: int, k: int, hidden: tuple[int, ...], batch: int):
-    """{name: (agent, updates per default update)} of ``--variants``."""
-    fused = make_agent(policy, obs_dim, k, hidden, batch)
-    for name in ("actor_opt", "critic_opt", "alpha_opt"):
-        old = getattr(fused, name)
-        params = [p for g in old.param_groups for p in g["params"]]
-        setattr(fused, name, torch.optim.Adam(params, lr=old.param_groups[0]["lr"], fused=True))
+    """{name: (agent, updates per default update)} of ``--variants``, the reference first."""
     bf16 = make_agent(policy, obs_dim, k, hidden, batch)
     bf16.actor.net = _BF16(bf16.actor.net)
     for twin in (bf16.critic, bf16.critic_target):
@@ -135,12 +134,16 @@ def variant_agents(policy: str, obs_dim: int, k: int, hidden: tuple[int, ...], b
     stacked = make_agent(policy, obs_dim, k, hidden, batch)
     stacked.critic_target = _StackedTwinQ(stacked.critic).requires_grad_(False)
     stacked.critic = _StackedTwinQ(stacked.critic)
-    stacked.critic_opt = torch.optim.Adam(stacked.critic.parameters(), lr=stacked.config.lr)
+    stacked.critic_opt = torch.optim.Adam(stacked.critic.parameters(), lr=stacked.config.lr,
+                                          fused=True)  # fmt: skip
     stacked._critic_params = list(stacked.critic.parameters())
     stacked._target_params = list(stacked.critic_target.parameters())
     return {
-        "default": (make_agent(policy, obs_dim, k, hidden, batch), 1),
-        "fused Adam": (fused, 1),
+        "loop Adam (until now)": (
+            make_agent(policy, obs_dim, k, hidden, batch, fused_adam=False),
+            1,
+        ),
+        "fused Adam (default)": (make_agent(policy, obs_dim, k, hidden, batch), 1),
         "stacked twin critics": (stacked, 1),
         "bf16 networks": (bf16, 1),
         f"batch {4 * batch}, 1/4 updates": (make_agent(policy, obs_dim, k, hidden, 4 * batch), 4),
@@ -154,11 +157,11 @@ def time_variants(args: argparse.Namespace, hidden: tuple[int, ...]) -> None:
         for _ in range(args.repeats):  # interleaved: load drift hits every variant alike
             for name, (agent, per) in agents.items():
                 rates[name].append(per * time_blocks(agent.update, max(1, args.updates // per), 1))
-        base = statistics.median(rates["default"])
-        print(f"{policy}: {'variant':<24}{'default updates/s':>19}{'x default':>11}")
+        base = statistics.median(next(iter(rates.values())))
+        print(f"{policy}: {'variant':<24}{'updates/s of 256':>19}{'x loop Adam':>13}")
         for name, values in rates.items():
             r = statistics.median(values)
-            print(f"{'':<{len(policy) + 2}}{name:<24}{r:>19.1f}{r / base:>11.2f}")
+            print(f"{'':<{len(policy) + 2}}{name:<24}{r:>19.1f}{r / base:>13.2f}")
 
 
 def time_blocks(fn, updates: int, repeats: int) -> float:

@@ -85,7 +85,7 @@ def curves(runs: Path) -> Row:
             rows = [
                 r for r in csv.DictReader(f)
                 if actor_learned(int(r["step"]), cfg["warmup_steps"], cfg["updates_per_step"],
-                                 cfg["actor_delay"])
+                                 cfg["update_every"], cfg["actor_delay"])
             ]  # fmt: skip
         for n in cfg["n_uavs_list"]:
             if rows and f"n{n}_diff_mean" not in rows[0]:

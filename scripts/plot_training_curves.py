@@ -78,7 +78,7 @@ def read_panels(runs: Path) -> list[Panel]:
         panel = panels.setdefault((action, n), Panel(action, n))
         steps, missions = read_episodes(run / "episodes.csv")
         panel.runs.append(Run(cfg["sac"]["policy"], int(cfg["seed"]), steps, missions))
-        burn_in = math.ceil(cfg["actor_delay"] / cfg["updates_per_step"])
+        burn_in = cfg["update_every"] * math.ceil(cfg["actor_delay"] / cfg["updates_per_step"])
         panel.total_steps = max(
             panel.total_steps, int(cfg["total_steps"]), int(steps.max(initial=0))
         )

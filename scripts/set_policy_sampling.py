@@ -38,7 +38,7 @@ from allocator.policy import AllocatorPolicy
 from allocator.sac import set_torch_threads
 from baselines.harness import evaluate
 from baselines.registry import make_policies
-from baselines.results_io import output_problem, write_file
+from baselines.results_io import add_result_arguments, result_table_or_checked_output, write_file
 from baselines.stats import mean_ci
 
 MODES = ("mean", "sampled")
@@ -111,22 +111,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("runs", nargs="?", type=Path, help="the folder of s<seed>-<step>.pt files")
     p.add_argument("--steps", type=int, nargs="+", default=[4000, 10000])
     p.add_argument("--sizes", type=int, nargs="+", default=[4, 8, 12])
-    p.add_argument("--episodes", type=int, default=1000)
-    p.add_argument("--seed", type=int, default=0)
     p.add_argument("--jobs", type=int, default=1, help="processes (one torch thread each)")
-    p.add_argument("--out", type=Path, help="JSON file to write")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
-    p.add_argument("--table", type=Path, help="print the table of this JSON and stop")
+    add_result_arguments(p)
     args = p.parse_args(argv)
-    if args.table is not None:
-        print(table(json.loads(args.table.read_text())))
+    if result_table_or_checked_output(p, args, table):
         return 0
     if args.runs is None:
         p.error("give the runs folder (or --table FILE)")
-    if args.episodes < 2 or args.seed < 0 or args.jobs < 1 or min(args.sizes) < 1:
-        p.error("--episodes must be >= 2, --seed >= 0, --jobs >= 1 and every size >= 1")
-    if args.out is not None and (problem := output_problem(args.out, args.overwrite)):
-        p.error(f"--out {problem}")
+    if args.jobs < 1 or min(args.sizes) < 1:
+        p.error("--jobs must be >= 1 and every size >= 1")
     found = checkpoints(args.runs, args.steps)
     start = time.perf_counter()
     # each size is a harness call of its own: the results do not depend on --jobs

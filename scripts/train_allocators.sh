@@ -9,7 +9,8 @@ cd "$(dirname "$0")/.."
 runs=${1:-runs/allocators}
 shift || true
 parallel=${PARALLEL:-2}
-common=(--total-steps 10000 --eval-every 2000 --sac.entropy.initial-gap 1.0 --sac.entropy.gap-step 0.5)
+# --sac.fused-adam false: the committed runs predate the fused default (docs/allocator.md#speed)
+common=(--total-steps 10000 --eval-every 2000 --sac.entropy.initial-gap 1.0 --sac.entropy.gap-step 0.5 --sac.fused-adam false)
 # The paper's setup: the policy flies its action directly, one learning rate 1e-4 (Table 1),
 # flat random warm-up, no critic burn-in; 4 fleets per step, as the reported direct runs had.
 paper=(--features.action direct --sac.lr 1e-4 --sac.actor-lr 1e-4 --warmup-policy random --actor-delay 0 --num-envs 4)

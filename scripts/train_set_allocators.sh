@@ -14,7 +14,8 @@ cd "$(dirname "$0")/.."
 runs=${1:-runs/set}
 shift || true
 parallel=${PARALLEL:-2}
-common=(--features.action direct --warmup-policy random --sac.actor-lr 1e-4 --actor-delay 1000
+# --sac.fused-adam false: the committed runs predate the fused default (docs/allocator.md#speed)
+common=(--features.action direct --warmup-policy random --sac.actor-lr 1e-4 --actor-delay 1000 --sac.fused-adam false
         --total-steps 10000 --eval-every 2000)
 declare -A jobs=()
 for seed in 0 1 2 3 4; do

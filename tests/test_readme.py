@@ -139,6 +139,8 @@ def committed_tables(monkeypatch, capsys) -> str:
     sets.append(load_script("set_policy_sampling").table(sampling))
     v1_doc = json.loads((ROOT / "results" / "set-allocator-v1.json").read_text())
     sets.append(load_script("v1_allocator_table").table(v1_doc))
+    speed = json.loads((ROOT / "results" / "allocator-speed.json").read_text())
+    sets.append(load_script("training_speed_table").table(speed))
     from benchmarks.marl import run_table
 
     marl = []

@@ -88,7 +88,8 @@ def test_cli_smoke_run_writes_everything(tmp_path):
 
 
 def test_the_end_of_a_run_says_when_best_pt_is_below_its_starting_policy(tmp_path):
-    config = {"warmup_steps": 1000, "updates_per_step": 1, "actor_delay": 3000, "bc_updates": 0,
+    config = {"warmup_steps": 1000, "updates_per_step": 1, "update_every": 1, "actor_delay": 3000,
+              "bc_updates": 0,
               "features": {"action": "residual"}, "env": "uav_fleet_v0"}  # fmt: skip
     run_dir = RunDirectory(tmp_path, config)
     # steps 2000 and 4000 are the critic burn-in (the prior); 6000 on is the learned actor
@@ -103,7 +104,13 @@ def test_the_end_of_a_run_says_when_best_pt_is_below_its_starting_policy(tmp_pat
 
 
 def test_an_eval_csv_that_is_not_train_pys_is_named(tmp_path):
-    config = {"warmup_steps": 10, "updates_per_step": 1, "actor_delay": 0, "env": "uav_fleet_v0"}
+    config = {
+        "warmup_steps": 10,
+        "updates_per_step": 1,
+        "update_every": 1,
+        "actor_delay": 0,
+        "env": "uav_fleet_v0",
+    }
     run_dir = RunDirectory(tmp_path, config)
     run_dir.append_csv("eval.csv", ["step", "missions"], [[20, 50.1]])
     with pytest.raises(ValueError, match=r"eval\.csv is not an eval\.csv of train\.py"):
@@ -648,3 +655,75 @@ def test_a_pretrained_checkpoints_command_trains_its_recorded_config(name, comma
     assert state["exported_from"] == f"{out}/best.pt"
     agent, features, _ = load_policy(REPO / "allocator" / "pretrained" / name)
     assert features.to_dict() == want["features"] and agent.config.to_dict() == want["sac"]
+
+
+def test_update_every_k_steps_counts_the_burn_in_in_updates(tmp_path, capsys):
+    # TINY: warm-up 20 steps, actor_delay 10 updates; one update every 4 steps after the warm-up
+    with pytest.raises(SystemExit):  # 5 updates by step 40: the actor would never learn
+        run(tmp_path / "short", 40, "--update-every", "4")
+    assert "critic burn-in last to step 63" in capsys.readouterr().err
+    out = run(tmp_path / "run", 80, "--update-every", "4")
+    state = torch.load(out / "last.pt", weights_only=True)
+    assert state["agent"]["n_updates"] == (80 - 20) // 4  # steps 24, 28, ..., 80
+    assert RunDirectory.open(out).evaluations()[1][0] == 80  # step 64 on is the learned actor
+
+
+def test_fused_adam_is_the_default_and_false_is_torchs_loop_bit_for_bit():
+    small = {"hidden_sizes": (8,), "batch_size": 16, "buffer_size": 64}
+
+    def critic_after_updates(agent: SACAgent) -> torch.Tensor:
+        rng = np.random.default_rng(0)
+        obs = rng.random((64, 6), dtype=np.float32)
+        agent.buffer.add(obs, agent.random_actions(64), rng.random(64), obs,
+                         np.zeros(64, bool), np.zeros(64, bool))  # fmt: skip
+        for _ in range(3):
+            agent.update()
+        return torch.cat([p.detach().flatten() for p in agent.critic.parameters()])
+
+    fused = SACAgent(6, 3, SACConfig(**small), seed=0)
+    loop = SACAgent(6, 3, SACConfig(**small, fused_adam=False), seed=0)
+    assert fused.critic_opt.defaults["fused"] and not loop.critic_opt.defaults["fused"]
+    fused_weights, loop_weights = critic_after_updates(fused), critic_after_updates(loop)
+    assert not torch.equal(fused_weights, loop_weights)  # the last bits differ ...
+    torch.testing.assert_close(fused_weights, loop_weights)  # ... and only they
+    # false is torch's default Adam: the updates of the pretrained checkpoints' runs
+    reference = SACAgent(6, 3, SACConfig(**small, fused_adam=False), seed=0)
+    reference.critic_opt = torch.optim.Adam(reference.critic.parameters(), lr=reference.config.lr)
+    reference.actor_opt = torch.optim.Adam(
+        reference.actor.parameters(), lr=reference.config.actor_lr
+    )
+    assert torch.equal(critic_after_updates(reference), loop_weights)
+
+
+def test_the_speed_table_compares_recipes_seed_by_seed_on_paired_episodes(tmp_path, capsys):
+    script = load_script("training_speed_table")
+    runs = tmp_path / "speed"
+    for seed in ("0", "1"):
+        run(runs / f"loop-s{seed}", 40, "--seed", seed, "--sac.fused-adam", "false")
+        run(runs / f"fused-s{seed}", 40, "--seed", seed)
+    out = tmp_path / "speed.json"
+    args = [str(runs), "--arms", "loop", "fused", "--episodes", "4", "--out", str(out)]
+    capsys.readouterr()  # (the trainings' progress lines)
+    assert script.main(args) == 0
+    doc = json.loads(out.read_text())
+    assert doc["recipes"] == {"loop": "the reference", "fused": "sac.fused_adam=True"}
+    assert doc["seeds"] == [0, 1] and set(doc["training_seconds"]["fused"]) == {"0", "1"}
+    assert {"loop-s0", "fused-s1", "wear_aware_tuned", "oracle"} <= set(doc["missions"])
+    table = capsys.readouterr().out
+    assert table.count("\n| ") == 2 and "| fused | sac.fused_adam=True |" in table  # 2 arms
+    assert script.table(doc) == table.strip()
+    with pytest.raises(SystemExit):  # a written result is never replaced silently
+        script.main(args)
+    assert "exists" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # a CI needs two episodes
+        script.main([str(runs), "--episodes", "1"])
+    assert "--episodes: 1 must be >= 2" in capsys.readouterr().err
+    shutil.rmtree(runs / "fused-s1")
+    with pytest.raises(SystemExit):  # the arms must have the same seeds
+        script.main([*args[:-1], str(tmp_path / "other.json")])
+    assert "different seeds" in capsys.readouterr().err
+    run(runs / "fused-s1", 40, "--seed", "1", "--max-cycles", "30")
+    capsys.readouterr()
+    with pytest.raises(SystemExit):  # and differ in their recipe alone
+        script.main([*args[:-1], str(tmp_path / "other.json")])
+    assert "more than its recipe" in capsys.readouterr().err

@@ -120,9 +120,10 @@ class SACConfig:
     device: str = "cpu"
     """Torch device of networks and update."""
     fused_adam: bool = True
-    """Adam's fused kernel (``torch.optim.Adam(fused=True)``): the same update, 3x quicker per
-    step on these CPUs, different in the last bits; false: the per-parameter loop that trained
-    the pretrained checkpoints (docs/allocator.md#speed)."""
+    """Adam's fused kernel (``torch.optim.Adam(fused=True)``): the same update, different in the
+    last bits, its optimiser step about 3x quicker on these CPUs (the whole SAC update 4-12 %);
+    false: the per-parameter loop that trained the pretrained checkpoints
+    (docs/allocator.md#speed)."""
 
     def __post_init__(self) -> None:
         if isinstance(self.entropy, Mapping):

@@ -286,7 +286,8 @@ def add_config_arguments(
                 parser.add_argument_group(f"{section} settings") if section else parser
             )
         hint, optional = _base(s.hint)
-        kwargs: dict[str, Any] = {"help": s.doc, "default": argparse.SUPPRESS}
+        # argparse %-formats every help text: a docstring's own "%" (in "4-12 %") is a literal
+        kwargs: dict[str, Any] = {"help": s.doc.replace("%", "%%"), "default": argparse.SUPPRESS}
         if typing.get_origin(hint) is tuple:
             kwargs.update(nargs="+", type=int, metavar="INT")
         elif hint is bool:
@@ -296,7 +297,7 @@ def add_config_arguments(
                 type=_parse_optional(hint) if optional else hint, metavar=hint.__name__.upper()
             )
         if s.doc and s.default is not None and not _states_default(s.doc):
-            kwargs["help"] += f" (default: {s.default})"
+            kwargs["help"] += f" (default: {s.default})".replace("%", "%%")
         groups[section].add_argument(s.flag, dest=s.name, **kwargs)
 
 
